@@ -1,0 +1,43 @@
+//! One module per subcommand. Each owns its clap `Args` and a `run` that maps
+//! library errors to messages; exit codes are chosen in one place below.
+
+pub mod check_config;
+pub mod dbc;
+pub mod decode;
+pub mod run;
+pub mod sim;
+
+use std::process::ExitCode;
+
+/// Exit codes, following sysexits(3) where one fits, so that systemd and
+/// scripts can tell a bad configuration from a runtime failure.
+pub const EXIT_USAGE: u8 = 64; // EX_USAGE
+pub const EXIT_DATAERR: u8 = 65; // EX_DATAERR: bad DBC, scenario or config contents
+pub const EXIT_NOINPUT: u8 = 66; // EX_NOINPUT: a file could not be opened
+pub const EXIT_UNAVAILABLE: u8 = 69; // EX_UNAVAILABLE: CAN interface missing
+pub const EXIT_SOFTWARE: u8 = 70; // EX_SOFTWARE
+pub const EXIT_CONFIG: u8 = 78; // EX_CONFIG
+
+/// Picks the exit code for an error by looking for a typed library error in
+/// its chain; anything unrecognised is a generic failure (1).
+pub fn exit_code_for(e: &anyhow::Error) -> ExitCode {
+    for cause in e.chain() {
+        if let Some(code) = cause.downcast_ref::<CodedError>() {
+            return ExitCode::from(code.0);
+        }
+    }
+    ExitCode::from(1)
+}
+
+/// Wraps an error with the exit code it should produce.
+#[derive(Debug, thiserror::Error)]
+#[error("exit code {0}")]
+pub struct CodedError(pub u8);
+
+/// `Err(anyhow)` carrying `code`, with `e` as the message.
+pub fn coded<E>(code: u8, e: E) -> anyhow::Error
+where
+    E: std::fmt::Display + std::fmt::Debug + Send + Sync + 'static,
+{
+    anyhow::Error::new(CodedError(code)).context(e.to_string())
+}

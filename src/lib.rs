@@ -1,0 +1,30 @@
+//! absd: an anti-lock braking service daemon for SocketCAN.
+//!
+//! The crate is a library with a thin binary on top, so that every part that
+//! decides something (codec, controllers, estimators, supervisor) can be tested
+//! without a CAN socket. ARCHITECTURE.md has the map and the invariants.
+
+pub mod frame;
+
+// DBC loading and the compiled, allocation-free signal codec.
+pub mod dbc;
+// Alive counters and CRC-8 of protected messages.
+pub mod e2e;
+// Parsing candump output (log and human formats).
+pub mod candump;
+
+// Per-wheel slip controllers behind one interface; no I/O.
+pub mod control;
+// Estimators: vehicle reference speed, slip of peak friction.
+pub mod estimate;
+// Offline closed-loop quarter-car simulator (`absd sim`).
+pub mod sim;
+
+// Daemon configuration (TOML via the config crate, env overrides).
+pub mod config;
+// CAN I/O: SocketCAN and an in-memory bus for tests.
+pub mod can_io;
+// Safety supervisor: freshness, E2E checks, plausibility, degradation.
+pub mod supervisor;
+// The 1 kHz control loop, trigger modes, status, telemetry, lifecycle.
+pub mod runtime;

@@ -1,0 +1,46 @@
+//! The `absd` command line. This is the binary edge: errors become anyhow
+//! messages and exit codes here, never inside the library.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "absd", version, about = "Anti-lock braking service daemon for SocketCAN")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Decode candump output (stdin) with a DBC file.
+    Decode(cli::decode::Args),
+    /// List the messages and signals of a DBC file.
+    Dbc(cli::dbc::Args),
+    /// Run an offline closed-loop braking simulation from a scenario file.
+    Sim(cli::sim::Args),
+    /// Run the daemon on a CAN interface.
+    Run(cli::run::Args),
+    /// Validate a daemon configuration file without running.
+    CheckConfig(cli::check_config::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Decode(a) => cli::decode::run(a),
+        Command::Dbc(a) => cli::dbc::run(a),
+        Command::Sim(a) => cli::sim::run(a),
+        Command::Run(a) => cli::run::run(a),
+        Command::CheckConfig(a) => cli::check_config::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("absd: error: {e:#}");
+            cli::exit_code_for(&e)
+        }
+    }
+}
