@@ -32,8 +32,24 @@ pub const G: f64 = 9.806_65;
 pub trait TyreCurve {
     /// Friction coefficient at `slip` in [0, 1].
     fn mu_at(&self, slip: f64) -> f64;
-    /// An upper bound of |d mu / d slip| over [0, 1] (sets the stiff-step substeps).
+    /// An upper bound of |d mu / d slip| over [0, 1].
     fn max_slope(&self) -> f64;
+    /// An upper bound of |d mu / d slip| over [lo, hi] (sets the stiff-step substeps). The
+    /// default samples the curve and adds a margin, falling back to [`TyreCurve::max_slope`]
+    /// near the steep origin.
+    fn slope_bound(&self, lo: f64, hi: f64) -> f64 {
+        if lo < 0.02 {
+            return self.max_slope();
+        }
+        let n = 8;
+        let step = (hi - lo) / n as f64;
+        let mut m: f64 = 0.0;
+        for j in 0..n {
+            let a = lo + j as f64 * step;
+            m = m.max(((self.mu_at(a + step) - self.mu_at(a)) / step).abs());
+        }
+        (1.5 * m).min(self.max_slope())
+    }
 }
 
 /// Body and wheel parameters (defaults: the sheet's 1230 kg hatchback, BUS-CONTRACT.md).
@@ -319,7 +335,9 @@ impl<T: TyreCurve> Plant<'_, T> {
         d
     }
 
-    /// RK4 substeps needed for step `h` from state `s` (stiffness of the wheel dynamics).
+    /// RK4 substeps needed for step `h` from state `s`: keeps `h * |∂ω'/∂ω|` below 2, with
+    /// the friction slope taken as its largest value within 0.05 of the current slip (curves
+    /// are steepest at small slip, where a wheel may go during the step).
     fn substeps(&self, s: &State, curves: &[&T; 4], h: f64) -> usize {
         let p = &self.p;
         // Largest load each wheel can see: front at 1.3 g, rear at rest.
@@ -329,7 +347,14 @@ impl<T: TyreCurve> Plant<'_, T> {
         for i in 0..4 {
             let fz = hard[i].max(rest[i]);
             let speed = s.v.max(s.omega[i] * r).max(1e-3);
-            k = k.max(r * r * fz * curves[i].max_slope() / (p.wheel_inertia_kgm2 * speed));
+            let gain = r * r * fz / (p.wheel_inertia_kgm2 * speed);
+            let mut slope = curves[i].max_slope();
+            if h * gain * slope > 2.0 {
+                // Only worth refining where the conservative bound would cost substeps.
+                let lo = (slip(s.v, s.omega[i] * r).abs() - 0.05).max(0.0);
+                slope = curves[i].slope_bound(lo, (lo + 0.1).min(1.0));
+            }
+            k = k.max(gain * slope);
         }
         if let Some(tau) = self.lag {
             k = k.max(1.0 / tau);
