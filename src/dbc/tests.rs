@@ -1,0 +1,156 @@
+//! Tests of loading: the project's own matrix, multiplexing, extended ids,
+//! FD, float signals and located errors.
+
+use super::*;
+
+const ABS_DBC: &str = include_str!("../../dbc/abs.dbc");
+
+fn abs() -> Database {
+    Database::parse(ABS_DBC, "dbc/abs.dbc").unwrap()
+}
+
+#[test]
+fn loads_abs_matrix() {
+    let db = abs();
+    assert_eq!(db.messages().len(), 5);
+    let ws = db.message_by_id(0x0A0, false).unwrap();
+    assert_eq!(ws.name, "WHEEL_SPEEDS");
+    assert_eq!(ws.size, 8);
+    assert_eq!(ws.cycle_time_ms, Some(1));
+    assert_eq!(ws.senders, vec!["WSS".to_string()]);
+    assert!(db.message_by_id(0x0A0, true).is_none());
+    let fl = ws.signal("WHL_SPD_FL").unwrap();
+    assert_eq!(fl.unit, "rad/s");
+    assert_eq!(fl.codec.raw_max(), 0x7FFF);
+    assert_eq!((fl.codec.min(), fl.codec.max()), (0.0, 327.66));
+    let e2e = ws.e2e.unwrap();
+    assert!(e2e.crc.is_none());
+    assert_eq!(e2e.counter.unwrap().start_bit(), 60);
+
+    let cmd = db.message_by_name("BRAKE_PRESSURE_CMD").unwrap();
+    assert_eq!(cmd.id, 0x100);
+    let e2e = cmd.e2e.unwrap();
+    assert_eq!(e2e.data_id, 0x10);
+    assert_eq!(e2e.crc.unwrap().start_bit(), 56);
+    assert_eq!(e2e.counter.unwrap().start_bit(), 52);
+    assert_eq!(
+        db.message_by_name("VEHICLE_MOTION")
+            .unwrap()
+            .e2e
+            .unwrap()
+            .data_id,
+        0xB0
+    );
+    assert_eq!(
+        db.message_by_name("DRIVER_BRAKE").unwrap().cycle_time_ms,
+        Some(10)
+    );
+    assert!(db.comment.as_deref().unwrap().contains("CRC-8 SAE J1850"));
+}
+
+#[test]
+fn abs_status_multiplexing() {
+    let db = abs();
+    let st = db.message_by_id(0x110, false).unwrap();
+    assert!(st.unsupported.is_none());
+    assert_eq!(st.multiplexor().unwrap().name, "STATUS_PAGE");
+    // Page 1: STATUS_PAGE raw 1 in bits 0..1; SLIP_FL 4|12@1- = -5 (0xFFB):
+    // bits 4..15: byte0 high nibble = 0xB, byte1 = 0xFF. byte0 = 0xB1.
+    let data = [0xB1, 0xFF, 0, 0, 0, 0, 0, 0];
+    let mut got = Vec::new();
+    st.for_each_decoded(&data, |s, v| got.push((s.name.clone(), v)));
+    let names: Vec<&str> = got.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "STATUS_PAGE",
+            "SLIP_FL",
+            "SLIP_FR",
+            "SLIP_RL",
+            "SLIP_RR",
+            "STATUS_ALIVE",
+            "STATUS_CRC"
+        ]
+    );
+    assert_eq!(got[0].1, 1.0);
+    assert!((got[1].1 - -0.005).abs() < 1e-12);
+    // Page 3 selects no group: only the switch and the plain signals.
+    let mut n = 0;
+    st.for_each_decoded(&[3, 0, 0, 0, 0, 0, 0, 0], |_, _| n += 1);
+    assert_eq!(n, 3);
+}
+
+const EXTRA: &str = r#"VERSION ""
+NS_ :
+BS_:
+BU_: A B
+BO_ 2566844926 EXT_FD: 64 A
+ SG_ F32 : 0|32@1- (1,0) [0|0] "" B
+ SG_ F64 : 448|64@1- (2,1) [0|0] "" B
+ SG_ BE : 39|16@0+ (0.5,-10) [-10|100] "km/h" B
+BO_ 100 BIGMUX: 8 A
+ SG_ SEL M : 0|8@1+ (1,0) [0|0] "" B
+ SG_ X m0 : 8|8@1+ (1,0) [0|0] "" B
+ SG_ Y m1M : 16|8@1+ (1,0) [0|0] "" B
+ SG_ Z m2 : 24|8@1+ (1,0) [0|0] "" B
+SIG_VALTYPE_ 2566844926 F32 : 1;
+SIG_VALTYPE_ 2566844926 F64 : 2;
+"#;
+
+#[test]
+fn extended_fd_float_and_unsupported_mux() {
+    let db = Database::parse(EXTRA, "extra.dbc").unwrap();
+    // 2566844926 = 0x98FEF1FE: bit 31 flags extended, id 0x18FEF1FE.
+    let m = db.message_by_id(0x18FE_F1FE, true).unwrap();
+    assert!(m.extended && m.is_fd());
+    assert_eq!(m.size, 64);
+    let mut data = [0u8; 64];
+    let f32c = m.signal("F32").unwrap().codec;
+    assert_eq!(f32c.kind(), ValueKind::Float32);
+    f32c.encode(&mut data, -2.5).unwrap();
+    assert_eq!(&data[..4], &(-2.5f32).to_le_bytes());
+    let f64c = m.signal("F64").unwrap().codec;
+    // physical 7 = raw 3.0 * 2 + 1; raw f64 3.0 in bytes 56..63 little-endian.
+    f64c.encode(&mut data, 7.0).unwrap();
+    assert_eq!(&data[56..], &3.0f64.to_le_bytes());
+    assert_eq!(f64c.decode(&data), Some(7.0));
+    // BE 39|16@0+: MSB byte4 bit7, bytes 4..5 big-endian; 50 km/h = (50+10)/0.5 = raw 120 = 0x0078.
+    let be = m.signal("BE").unwrap();
+    be.codec.encode(&mut data, 50.0).unwrap();
+    assert_eq!(&data[4..6], &[0x00, 0x78]);
+    assert!(be.codec.encode(&mut data, 100.5).is_err(), "above DBC max");
+    let bm = db.message_by_name("BIGMUX").unwrap();
+    assert!(bm.unsupported.is_some());
+    assert!(bm.multiplexor().is_none());
+    let mut names = Vec::new();
+    bm.for_each_decoded(&[0; 8], |s, _| names.push(s.name.clone()));
+    assert_eq!(names, ["SEL"]);
+}
+
+#[test]
+fn syntax_error_names_file_and_line() {
+    let text =
+        "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 1 M: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0 \"\" A\n";
+    let e = Database::parse(text, "bad.dbc").unwrap_err();
+    assert_eq!(e.file(), "bad.dbc");
+    assert_eq!(e.line(), Some(6), "{e}");
+    assert!(e.to_string().starts_with("bad.dbc:6:"), "{e}");
+}
+
+#[test]
+fn layout_error_names_signal_line() {
+    let text = "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 1 M: 8 A\n SG_ OK : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ S : 0|0@1+ (1,0) [0|0] \"\" A\n";
+    let e = Database::parse(text, "bad.dbc").unwrap_err();
+    assert_eq!(e.line(), Some(7), "{e}");
+    assert!(e.to_string().contains("M.S"), "{e}");
+    let text = text.replace("0|0@1+", "0|16@1+").replace("SIG_", "") + "SIG_VALTYPE_ 1 S : 1;\n";
+    let e = Database::parse(&text, "bad.dbc").unwrap_err();
+    assert!(e.to_string().contains("32 bits"), "{e}");
+}
+
+#[test]
+fn missing_file_is_io_error() {
+    let e = Database::from_file(Path::new("/nonexistent/x.dbc")).unwrap_err();
+    assert!(matches!(e, DbcError::Io { .. }));
+    assert!(e.to_string().contains("/nonexistent/x.dbc"));
+}

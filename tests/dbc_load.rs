@@ -1,0 +1,69 @@
+//! Loading real DBC files: the project matrix and, when the venv is present,
+//! every DBC of the opendbc package (the differential test compares values;
+//! this only checks that absd loads them and reports what it cannot decode).
+
+use absd::dbc::Database;
+use std::path::{Path, PathBuf};
+
+fn opendbc_files() -> Vec<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut out = Vec::new();
+    for venv in [root.join(".venv"), PathBuf::from("/work/main/.venv")] {
+        let Ok(lib) = std::fs::read_dir(venv.join("lib")) else {
+            continue;
+        };
+        for py in lib.flatten() {
+            let dir = py.path().join("site-packages/opendbc/dbc");
+            if let Ok(rd) = std::fs::read_dir(&dir) {
+                for f in rd.flatten() {
+                    if f.path().extension().is_some_and(|e| e == "dbc") {
+                        out.push(f.path());
+                    }
+                }
+            }
+        }
+        if !out.is_empty() {
+            break;
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn abs_dbc_loads() {
+    let db =
+        Database::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("dbc/abs.dbc")).unwrap();
+    assert_eq!(db.messages().len(), 5);
+}
+
+#[test]
+fn opendbc_files_load() {
+    let files = opendbc_files();
+    if files.is_empty() {
+        eprintln!("opendbc not installed; skipped");
+        return;
+    }
+    let mut failed = Vec::new();
+    let mut unsupported = 0;
+    for f in &files {
+        match Database::from_file(f) {
+            Ok(db) => {
+                unsupported += db
+                    .messages()
+                    .iter()
+                    .filter(|m| m.unsupported.is_some())
+                    .count()
+            }
+            Err(e) => failed.push(e.to_string()),
+        }
+    }
+    eprintln!(
+        "{} opendbc files, {} failed, {unsupported} messages with extended multiplexing",
+        files.len(),
+        failed.len()
+    );
+    for e in &failed {
+        eprintln!("  {e}");
+    }
+}
