@@ -240,6 +240,10 @@ impl SignalCodec {
     pub fn min_payload(&self) -> usize {
         self.end as usize
     }
+    /// The payload bytes the field touches.
+    pub fn byte_range(&self) -> std::ops::Range<usize> {
+        self.first as usize..self.end as usize
+    }
     /// True when min/max bound the physical value (not both zero).
     pub fn has_range(&self) -> bool {
         !(self.min == 0.0 && self.max == 0.0)
