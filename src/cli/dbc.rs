@@ -1,10 +1,272 @@
-//! Placeholder until this subcommand lands.
+//! `absd dbc FILE [--bus-load [--bitrate N]]`: lists a DBC's messages and
+//! signals (like `cantools dump`), or computes its bus load.
+//!
+//! Why a listing of the *compiled* view rather than an echo of the file: it
+//! shows what absd will actually decode (byte order, signedness, float
+//! type, multiplexing, E2E roles, messages it cannot decode and why), which
+//! is what one needs when wiring a new vehicle's DBC into the config.
 
+use absd::dbc::busload::{bus_load, BusLoad};
+use absd::dbc::{ByteOrder, Database, Message, MuxRole, ValueKind};
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The DBC file.
+    pub file: PathBuf,
+    /// Print the bus load of the periodic messages instead of the listing.
+    #[arg(long)]
+    pub bus_load: bool,
+    /// Bit rate for --bus-load in bit/s (default: show 500000 and 1000000).
+    #[arg(long, value_name = "N", requires = "bus_load", value_parser = clap::value_parser!(u64).range(1..))]
+    pub bitrate: Option<u64>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let db = super::decode::load_dbc(&args.file)?;
+    let text = if args.bus_load {
+        let rates = match args.bitrate {
+            Some(r) => vec![r],
+            None => vec![500_000, 1_000_000],
+        };
+        format_bus_load(&db, &bus_load(&db), &rates)
+    } else {
+        format_listing(&db)
+    };
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())?;
+    out.flush()?;
+    Ok(ExitCode::SUCCESS)
+}
+
+fn num(x: f64) -> String {
+    format!("{x}")
+}
+
+fn id_hex(m: &Message) -> String {
+    if m.extended {
+        format!("0x{:08X}", m.id)
+    } else {
+        format!("0x{:03X}", m.id)
+    }
+}
+
+fn format_listing(db: &Database) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "{}: {} messages", db.origin(), db.messages().len());
+    for m in db.messages() {
+        let _ = writeln!(s);
+        let _ = writeln!(s, "{} {}", m.name, id_hex(m));
+        let _ = writeln!(
+            s,
+            "  id:         {} ({} bits, {})",
+            id_hex(m),
+            if m.extended { 29 } else { 11 },
+            if m.extended { "extended" } else { "standard" }
+        );
+        let _ = writeln!(
+            s,
+            "  length:     {} bytes{}",
+            m.size,
+            if m.is_fd() { " (CAN FD)" } else { "" }
+        );
+        let _ = writeln!(
+            s,
+            "  cycle time: {}",
+            m.cycle_time_ms
+                .map_or("-".to_string(), |c| format!("{c} ms"))
+        );
+        let _ = writeln!(
+            s,
+            "  senders:    {}",
+            if m.senders.is_empty() {
+                "-".to_string()
+            } else {
+                m.senders.join(", ")
+            }
+        );
+        if let Some(e) = &m.e2e {
+            let role = |c: Option<absd::dbc::SignalCodec>| {
+                c.and_then(|c| m.signals.iter().find(|s| s.codec == c))
+                    .map_or("-".to_string(), |s| s.name.clone())
+            };
+            let data_id = if e.crc.is_some() {
+                format!("data id 0x{:02X}, ", e.data_id)
+            } else {
+                String::new()
+            };
+            let _ = writeln!(
+                s,
+                "  e2e:        {data_id}alive counter {}, CRC-8 SAE J1850 {}",
+                role(e.counter),
+                role(e.crc)
+            );
+        }
+        if let Some(why) = &m.unsupported {
+            let _ = writeln!(s, "  NOT DECODED: {why}");
+        }
+        if let Some(c) = &m.comment {
+            let _ = writeln!(s, "  comment:    {c}");
+        }
+        let header = [
+            "signal", "start", "len", "order", "type", "factor", "offset", "min", "max", "unit",
+            "mux",
+        ];
+        let mut rows: Vec<Vec<String>> = vec![header.iter().map(|h| h.to_string()).collect()];
+        for sig in &m.signals {
+            let c = &sig.codec;
+            rows.push(vec![
+                sig.name.clone(),
+                c.start_bit().to_string(),
+                c.len().to_string(),
+                match c.byte_order() {
+                    ByteOrder::Intel => "intel",
+                    ByteOrder::Motorola => "motorola",
+                }
+                .to_string(),
+                match c.kind() {
+                    ValueKind::Unsigned => "unsigned",
+                    ValueKind::Signed => "signed",
+                    ValueKind::Float32 => "float32",
+                    ValueKind::Float64 => "float64",
+                }
+                .to_string(),
+                num(c.factor()),
+                num(c.offset()),
+                if c.has_range() {
+                    num(c.min())
+                } else {
+                    "-".into()
+                },
+                if c.has_range() {
+                    num(c.max())
+                } else {
+                    "-".into()
+                },
+                if sig.unit.is_empty() {
+                    "-".into()
+                } else {
+                    sig.unit.clone()
+                },
+                match sig.mux {
+                    MuxRole::Plain => "-".to_string(),
+                    MuxRole::Multiplexor => "M".to_string(),
+                    MuxRole::Multiplexed(v) => format!("m{v}"),
+                },
+            ]);
+        }
+        table(&mut s, &rows, "    ");
+    }
+    s
+}
+
+/// Left-aligned columns separated by two spaces.
+fn table(s: &mut String, rows: &[Vec<String>], indent: &str) {
+    let cols = rows.iter().map(|r| r.len()).max().unwrap_or(0);
+    let widths: Vec<usize> = (0..cols)
+        .map(|i| {
+            rows.iter()
+                .filter_map(|r| r.get(i))
+                .map(|c| c.chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    for r in rows {
+        let mut line = String::from(indent);
+        for (i, c) in r.iter().enumerate() {
+            if i + 1 == r.len() {
+                line.push_str(c);
+            } else {
+                let _ = write!(line, "{c:<w$}  ", w = widths[i]);
+            }
+        }
+        let _ = writeln!(s, "{}", line.trim_end());
+    }
+}
+
+fn format_bus_load(db: &Database, l: &BusLoad, rates: &[u64]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "Bus load of {} (classic CAN, periodic messages at their GenMsgCycleTime)",
+        db.origin()
+    );
+    let _ = writeln!(
+        s,
+        "frame bits  = 47 + 8*DLC (11-bit id), 67 + 8*DLC (29-bit id), without stuff bits"
+    );
+    let _ = writeln!(s, "stuff bits <= floor((34 + 8*DLC - 1) / 4) (11-bit), floor((54 + 8*DLC - 1) / 4) (29-bit), worst case");
+    let _ = writeln!(
+        s,
+        "multiplexed messages: one frame per multiplexor value per cycle"
+    );
+    let _ = writeln!(s);
+    let mut rows = vec![[
+        "message",
+        "id",
+        "dlc",
+        "cycle",
+        "frames/s",
+        "bits",
+        "bits+stuff",
+        "kbit/s",
+        "kbit/s+stuff",
+    ]
+    .iter()
+    .map(|h| h.to_string())
+    .collect::<Vec<_>>()];
+    for m in &l.messages {
+        let per_s = m.frames_per_cycle as f64 * 1000.0 / m.cycle_ms as f64;
+        rows.push(vec![
+            m.name.clone(),
+            if m.extended {
+                format!("0x{:08X}", m.id)
+            } else {
+                format!("0x{:03X}", m.id)
+            },
+            m.dlc.to_string(),
+            format!("{} ms", m.cycle_ms),
+            format!("{}", per_s),
+            m.bits.0.to_string(),
+            m.bits.1.to_string(),
+            format!("{:.1}", m.bit_rate.0 / 1000.0),
+            format!("{:.1}", m.bit_rate.1 / 1000.0),
+        ]);
+    }
+    rows.push(
+        ["total", "", "", "", "", "", ""]
+            .iter()
+            .map(|x| x.to_string())
+            .chain([
+                format!("{:.1}", l.total.0 / 1000.0),
+                format!("{:.1}", l.total.1 / 1000.0),
+            ])
+            .collect(),
+    );
+    table(&mut s, &rows, "");
+    let _ = writeln!(s);
+    for &r in rates {
+        let _ = writeln!(
+            s,
+            "load at {} kbit/s: {:.1} % nominal, {:.1} % with worst-case stuffing",
+            num(r as f64 / 1000.0),
+            100.0 * l.total.0 / r as f64,
+            100.0 * l.total.1 / r as f64
+        );
+    }
+    if !l.aperiodic.is_empty() {
+        let _ = writeln!(s, "not counted (no cycle time): {}", l.aperiodic.join(", "));
+    }
+    if !l.fd.is_empty() {
+        let _ = writeln!(
+            s,
+            "not counted (CAN FD, formula does not apply): {}",
+            l.fd.join(", ")
+        );
+    }
+    s
 }

@@ -21,6 +21,7 @@
 //! and the `AbsE2eRole` signal attribute ("AliveCounter", "Crc8SaeJ1850")
 //! compile into an [`E2eSpec`] that `absd::e2e` applies.
 
+pub mod busload;
 mod codec;
 mod error;
 mod load;
