@@ -1,1 +1,470 @@
-//! (module being written)
+//! Per-wheel slip controllers behind one interface.
+//!
+//! Design decisions:
+//! - **One wheel, one instance, no I/O.** The daemon runs four independent
+//!   [`Controller`]s (FL, FR, RL, RR); the simulator runs one. Everything a
+//!   controller needs arrives in [`StepInput`] each period, everything it
+//!   decides leaves in [`StepOutput`], so the same code is tested offline and
+//!   deployed on the bus.
+//! - **Enum dispatch, not `Box<dyn>`.** [`Controller`] is a plain enum whose
+//!   variants hold their whole state inline (fixed-size arrays for delay
+//!   lines), so a step never allocates and the four wheels sit in one
+//!   contiguous array.
+//! - **Safety envelope shared by every kind.** Whatever the law computes, the
+//!   torque leaves through [`envelope`]: it is clamped to `[0, driver demand]`
+//!   (an ABS can only take torque away), non-finite inputs fall back to the
+//!   driver's demand (conventional braking), and below the switch-off speed the
+//!   demand passes through unchanged because slip is singular as v -> 0.
+//! - **Configuration is data.** [`ControllerConfig`] is the `[controller]` table
+//!   of both the sim scenario and the daemon config; `validate` rejects what
+//!   would be unstable in discrete time with a message saying why, so a bad
+//!   gain is a configuration error, not a wheel lock.
+
+pub mod pid;
+pub mod rule_based;
+pub mod slip_ref;
+pub mod two_time_scale;
+
+pub use pid::{Pid, PidConfig};
+pub use rule_based::{RuleBased, RuleBasedConfig};
+pub use slip_ref::{AdaptiveSlipConfig, SlipRef};
+pub use two_time_scale::{TwoTimeScale, TwoTimeScaleConfig};
+
+use serde::Deserialize;
+
+/// Physical parameters of one wheel.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WheelParams {
+    /// Rolling radius r (m).
+    pub radius_m: f64,
+    /// Wheel inertia J (kg m^2).
+    pub inertia_kgm2: f64,
+    /// Nominal vertical load Fz (N), used only for the friction estimate μ̂.
+    pub normal_load_n: f64,
+    /// Brake torque per bar of brake pressure (N m / bar).
+    pub torque_per_bar: f64,
+}
+
+impl WheelParams {
+    /// The quarter car of the paper (m = 1230/4 kg, r = 0.31 m, J = 0.6 kg m^2,
+    /// Fz = m g) with 20 N m/bar, the plant's front brake gain.
+    pub fn paper() -> WheelParams {
+        WheelParams {
+            radius_m: 0.31,
+            inertia_kgm2: 0.6,
+            normal_load_n: 1230.0 / 4.0 * crate::sim::G,
+            torque_per_bar: 20.0,
+        }
+    }
+
+    /// Every parameter must be finite and strictly positive.
+    pub fn validate(&self) -> Result<(), ControlConfigError> {
+        for (key, value) in [
+            ("radius_m", self.radius_m),
+            ("inertia_kgm2", self.inertia_kgm2),
+            ("normal_load_n", self.normal_load_n),
+            ("torque_per_bar", self.torque_per_bar),
+        ] {
+            positive(key, value)?;
+        }
+        Ok(())
+    }
+}
+
+/// What a controller receives each control period.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepInput {
+    /// Wheel angular speed ω (rad/s), >= 0.
+    pub omega_radps: f64,
+    /// Vehicle reference speed v (m/s), measured or estimated.
+    pub v_ref_mps: f64,
+    /// Torque the driver asks for (N m); the upper bound of the output.
+    pub driver_torque_nm: f64,
+    /// Time since the previous step (s).
+    pub dt_s: f64,
+}
+
+/// What a controller decides each control period, with its internal signals.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepOutput {
+    /// Brake torque to apply (N m), in `[0, max(driver, 0)]`.
+    pub torque_nm: f64,
+    /// The same as a brake pressure (bar), via `torque_per_bar`.
+    pub pressure_bar: f64,
+    /// Measured slip λ = (v - ωr)/v, clamped to [-1, 1]; 0 below the switch-off speed.
+    pub slip: f64,
+    /// The estimator's state λ̂ (equals `slip` for controllers without one).
+    pub slip_hat: f64,
+    /// Disturbance estimate δ̂ (N m) = -r Fz μ̂; 0 without an estimator.
+    pub delta_hat: f64,
+    /// Road friction estimate μ̂; 0 without an estimator.
+    pub mu_hat: f64,
+    /// Slip the controller regulates to; 0 for controllers without a reference.
+    pub slip_ref: f64,
+    /// True when the torque is below the driver's demand.
+    pub intervening: bool,
+}
+
+/// One wheel's controller.
+pub trait WheelController {
+    /// One control period. Never allocates, never returns NaN/inf.
+    fn step(&mut self, input: &StepInput) -> StepOutput;
+    /// Back to the state after construction (e.g. after a supervisor fallback).
+    fn reset(&mut self);
+}
+
+/// Invalid controller configuration; the message names the key and says why.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ControlConfigError {
+    /// A value is out of its allowed range.
+    #[error("{key} = {value}: {reason}")]
+    Invalid {
+        /// The offending key (or expression of keys).
+        key: &'static str,
+        /// Its value.
+        value: f64,
+        /// Why it is rejected.
+        reason: String,
+    },
+}
+
+pub(crate) fn invalid(
+    key: &'static str,
+    value: f64,
+    reason: impl Into<String>,
+) -> ControlConfigError {
+    ControlConfigError::Invalid {
+        key,
+        value,
+        reason: reason.into(),
+    }
+}
+
+/// `value` must be finite and > 0.
+pub(crate) fn positive(key: &'static str, value: f64) -> Result<(), ControlConfigError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, value, "must be a finite number > 0"))
+    }
+}
+
+/// `value` must be finite and >= 0.
+pub(crate) fn non_negative(key: &'static str, value: f64) -> Result<(), ControlConfigError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(key, value, "must be a finite number >= 0"))
+    }
+}
+
+/// Driver pass-through ("no ABS"): the demand is applied unchanged.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PassThroughConfig {}
+
+/// Constant torque (capped by the driver's demand), the paper's "no ABS" baseline.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstantTorqueConfig {
+    /// The torque applied whenever the driver asks for at least as much (N m).
+    pub torque_nm: f64,
+}
+
+/// The `[controller]` table (without `period_s`, which belongs to the caller).
+///
+/// Internally tagged by `kind`; unknown keys are rejected.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(tag = "kind", deny_unknown_fields)]
+pub enum ControllerConfig {
+    /// The paper's two-time-scale law, optionally actuator-aware and with an adaptive slip reference.
+    #[serde(rename = "two-time-scale")]
+    TwoTimeScale(TwoTimeScaleConfig),
+    /// PID on slip.
+    #[serde(rename = "pid")]
+    Pid(PidConfig),
+    /// Threshold ABS with build / hold / dump phases.
+    #[serde(rename = "rule-based")]
+    RuleBased(RuleBasedConfig),
+    /// No ABS: the driver's demand passes through.
+    #[serde(rename = "none")]
+    PassThrough(PassThroughConfig),
+    /// No ABS: a constant torque.
+    #[serde(rename = "constant-torque")]
+    ConstantTorque(ConstantTorqueConfig),
+}
+
+impl Default for ControllerConfig {
+    /// The paper's numerical set-up: k1 1000, ε 0.001, λr 0.15, off below 0.2 m/s.
+    fn default() -> Self {
+        ControllerConfig::TwoTimeScale(TwoTimeScaleConfig::default())
+    }
+}
+
+impl ControllerConfig {
+    /// The `kind` string of this configuration.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ControllerConfig::TwoTimeScale(_) => "two-time-scale",
+            ControllerConfig::Pid(_) => "pid",
+            ControllerConfig::RuleBased(_) => "rule-based",
+            ControllerConfig::PassThrough(_) => "none",
+            ControllerConfig::ConstantTorque(_) => "constant-torque",
+        }
+    }
+
+    /// Checks the configuration for a controller run every `period_s` seconds.
+    pub fn validate(&self, period_s: f64) -> Result<(), ControlConfigError> {
+        positive("period_s", period_s)?;
+        match self {
+            ControllerConfig::TwoTimeScale(c) => c.validate(period_s),
+            ControllerConfig::Pid(c) => c.validate(period_s),
+            ControllerConfig::RuleBased(c) => c.validate(period_s),
+            ControllerConfig::PassThrough(_) => Ok(()),
+            ControllerConfig::ConstantTorque(c) => non_negative("torque_nm", c.torque_nm),
+        }
+    }
+
+    /// Validates, then builds a controller for one wheel.
+    pub fn build(
+        &self,
+        params: WheelParams,
+        period_s: f64,
+    ) -> Result<Controller, ControlConfigError> {
+        params.validate()?;
+        self.validate(period_s)?;
+        Ok(match self {
+            ControllerConfig::TwoTimeScale(c) => {
+                Controller::TwoTimeScale(TwoTimeScale::new(c, params, period_s))
+            }
+            ControllerConfig::Pid(c) => Controller::Pid(Pid::new(c, params)),
+            ControllerConfig::RuleBased(c) => Controller::RuleBased(RuleBased::new(c, params)),
+            ControllerConfig::PassThrough(_) => Controller::PassThrough(PassThrough { params }),
+            ControllerConfig::ConstantTorque(c) => Controller::ConstantTorque(ConstantTorque {
+                params,
+                torque_nm: c.torque_nm,
+            }),
+        })
+    }
+}
+
+/// A built controller of any kind (enum dispatch, state inline).
+#[derive(Clone, Debug)]
+pub enum Controller {
+    /// See [`TwoTimeScale`].
+    TwoTimeScale(TwoTimeScale),
+    /// See [`Pid`].
+    Pid(Pid),
+    /// See [`RuleBased`].
+    RuleBased(RuleBased),
+    /// See [`PassThrough`].
+    PassThrough(PassThrough),
+    /// See [`ConstantTorque`].
+    ConstantTorque(ConstantTorque),
+}
+
+impl WheelController for Controller {
+    #[inline]
+    fn step(&mut self, input: &StepInput) -> StepOutput {
+        match self {
+            Controller::TwoTimeScale(c) => c.step(input),
+            Controller::Pid(c) => c.step(input),
+            Controller::RuleBased(c) => c.step(input),
+            Controller::PassThrough(c) => c.step(input),
+            Controller::ConstantTorque(c) => c.step(input),
+        }
+    }
+
+    fn reset(&mut self) {
+        match self {
+            Controller::TwoTimeScale(c) => c.reset(),
+            Controller::Pid(c) => c.reset(),
+            Controller::RuleBased(c) => c.reset(),
+            Controller::PassThrough(c) => c.reset(),
+            Controller::ConstantTorque(c) => c.reset(),
+        }
+    }
+}
+
+/// Sanitised view of one step's input, shared by every controller kind.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Sample {
+    /// Driver demand, >= 0 and finite (0 if the input was not).
+    pub driver: f64,
+    /// Vehicle speed, finite and >= 0.
+    pub v: f64,
+    /// Slip clamped to [-1, 1] (0 when `active` is false).
+    pub slip: f64,
+    /// Wheel circumferential speed ω r.
+    pub wheel_mps: f64,
+    /// Period, finite and > 0.
+    pub dt: f64,
+    /// False below the switch-off speed or for non-finite input: pass the demand through.
+    pub active: bool,
+}
+
+/// Sanitises the input: slip computation, switch-off, non-finite fallbacks.
+#[inline]
+pub(crate) fn sample(input: &StepInput, radius: f64, off_below: f64, period: f64) -> Sample {
+    let driver = if input.driver_torque_nm.is_finite() {
+        input.driver_torque_nm.max(0.0)
+    } else {
+        0.0
+    };
+    let finite = input.v_ref_mps.is_finite() && input.omega_radps.is_finite();
+    let v = if finite {
+        input.v_ref_mps.max(0.0)
+    } else {
+        0.0
+    };
+    let wheel_mps = if finite {
+        input.omega_radps * radius
+    } else {
+        0.0
+    };
+    let dt = if input.dt_s.is_finite() && input.dt_s > 0.0 {
+        input.dt_s
+    } else {
+        period
+    };
+    let active = finite && v >= off_below && v > 0.0;
+    let slip = if active {
+        ((v - wheel_mps) / v).clamp(-1.0, 1.0)
+    } else {
+        0.0
+    };
+    Sample {
+        driver,
+        v,
+        slip,
+        wheel_mps,
+        dt,
+        active,
+    }
+}
+
+/// Clamps a law's torque into the safety envelope and fills the common outputs.
+#[inline]
+pub(crate) fn envelope(torque: f64, s: &Sample, params: &WheelParams) -> StepOutput {
+    let torque = if torque.is_finite() {
+        torque.clamp(0.0, s.driver)
+    } else {
+        s.driver
+    };
+    StepOutput {
+        torque_nm: torque,
+        pressure_bar: torque / params.torque_per_bar,
+        slip: s.slip,
+        slip_hat: s.slip,
+        delta_hat: 0.0,
+        mu_hat: 0.0,
+        slip_ref: 0.0,
+        intervening: torque < s.driver,
+    }
+}
+
+/// No ABS: the driver's demand passes through.
+#[derive(Clone, Debug)]
+pub struct PassThrough {
+    params: WheelParams,
+}
+
+impl WheelController for PassThrough {
+    fn step(&mut self, input: &StepInput) -> StepOutput {
+        let s = sample(input, self.params.radius_m, 0.0, 1.0);
+        envelope(s.driver, &s, &self.params)
+    }
+    fn reset(&mut self) {}
+}
+
+/// No ABS: a constant torque, never above the driver's demand.
+#[derive(Clone, Debug)]
+pub struct ConstantTorque {
+    params: WheelParams,
+    torque_nm: f64,
+}
+
+impl WheelController for ConstantTorque {
+    fn step(&mut self, input: &StepInput) -> StepOutput {
+        let s = sample(input, self.params.radius_m, 0.0, 1.0);
+        envelope(self.torque_nm, &s, &self.params)
+    }
+    fn reset(&mut self) {}
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<ControllerConfig, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    #[test]
+    fn config_is_tagged_by_kind_and_rejects_unknown_keys() {
+        let c = parse("kind = \"two-time-scale\"\nk1 = 500.0\nepsilon = 0.002\n").unwrap();
+        match c {
+            ControllerConfig::TwoTimeScale(t) => {
+                assert_eq!(t.k1, 500.0);
+                assert_eq!(t.epsilon, 0.002);
+                assert_eq!(t.slip_ref, SlipRef::Fixed(0.15));
+                assert_eq!(t.off_below_mps, 0.2);
+            }
+            other => panic!("wrong kind {other:?}"),
+        }
+        let e = parse("kind = \"two-time-scale\"\nk2 = 5.0\n").unwrap_err();
+        assert!(e.to_string().contains("k2"), "{e}");
+        let e = parse("kind = \"none\"\nk1 = 5.0\n").unwrap_err();
+        assert!(e.to_string().contains("k1"), "{e}");
+        let e = parse("kind = \"fuzzy\"\n").unwrap_err();
+        assert!(e.to_string().contains("fuzzy"), "{e}");
+        assert_eq!(
+            parse("kind = \"none\"\n").unwrap(),
+            ControllerConfig::PassThrough(PassThroughConfig {})
+        );
+        let c = parse("kind = \"two-time-scale\"\nslip_ref = \"adaptive\"\n").unwrap();
+        match c {
+            ControllerConfig::TwoTimeScale(t) => assert_eq!(t.slip_ref, SlipRef::Adaptive),
+            other => panic!("wrong kind {other:?}"),
+        }
+        assert!(parse("kind = \"two-time-scale\"\nslip_ref = \"best\"\n").is_err());
+    }
+
+    #[test]
+    fn pass_through_and_constant_respect_the_envelope() {
+        let p = WheelParams::paper();
+        let mut c = ControllerConfig::PassThrough(PassThroughConfig {})
+            .build(p, 0.001)
+            .unwrap();
+        let mut input = StepInput {
+            omega_radps: 0.0,
+            v_ref_mps: 10.0,
+            driver_torque_nm: 1500.0,
+            dt_s: 0.001,
+        };
+        let out = c.step(&input);
+        assert_eq!(out.torque_nm, 1500.0);
+        assert_eq!(out.pressure_bar, 75.0);
+        assert_eq!(out.slip, 1.0);
+        assert!(!out.intervening);
+        let mut k = ControllerConfig::ConstantTorque(ConstantTorqueConfig { torque_nm: 2000.0 })
+            .build(p, 0.001)
+            .unwrap();
+        assert_eq!(k.step(&input).torque_nm, 1500.0);
+        input.driver_torque_nm = 2500.0;
+        assert_eq!(k.step(&input).torque_nm, 2000.0);
+        input.driver_torque_nm = f64::NAN;
+        assert_eq!(k.step(&input).torque_nm, 0.0);
+        input.driver_torque_nm = -3.0;
+        assert_eq!(c.step(&input).torque_nm, 0.0);
+    }
+
+    #[test]
+    fn wheel_params_are_validated() {
+        let mut p = WheelParams::paper();
+        p.inertia_kgm2 = 0.0;
+        let e = ControllerConfig::default().build(p, 0.001).unwrap_err();
+        assert!(e.to_string().contains("inertia_kgm2"), "{e}");
+    }
+}

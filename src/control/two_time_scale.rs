@@ -1,0 +1,552 @@
+//! The paper's two-time-scale slip controller (Sun, Zhang, Liu, IEEE TIE 2018),
+//! equations (8), (9), (11) and (20) of the reference sheet, discretised at
+//! the control period with forward Euler, as the paper runs it.
+//!
+//! Per step k, with b = r/(v J) the input gain of the degraded slip model:
+//!
+//! ```text
+//! e      = λ - λr
+//! δ̂      = -(λ̂ - λ) / (b ε)                  (9, output)
+//! Tb     = (dλr/dt - k1 e) / b - δ̂            (8) + (11)
+//! Tb     = clamp(Tb, 0, driver)               (safety envelope)
+//! λ̂     += (dt/ε) (-(λ̂ - λ) + ε b Tb_applied) (9, state)
+//! μ̂      = -δ̂ / (r Fz)                        (20)
+//! ```
+//!
+//! Decisions the paper leaves open:
+//! - the estimator integrates the torque *applied after the limits*, so δ̂
+//!   cannot wind up while the torque saturates at 0 or at the driver's demand;
+//! - λ̂ starts at the first measured λ after (re)activation, so δ̂ starts at 0
+//!   instead of carrying a stale estimate across a switch-off;
+//! - if a step's dt ever makes dt/ε >= 1.9 (a late step in the daemon), that
+//!   step uses the dead-beat gain 1 instead, which is stable for any dt.
+//!
+//! **Actuator-aware variant** (`actuator_aware = true`): the paper assumes the
+//! torque acts at once; real hydraulics lag and delay it, and the estimator
+//! then attributes the lag to the road. The controller carries a model of the
+//! actuator ([`crate::sim::actuator::Actuator`] at the control period) and
+//! 1. feeds the estimator the *modelled applied* torque (mean over the period)
+//!    instead of the command, so δ̂ sees the torque the wheel really gets;
+//! 2. predicts the slip over the dead time with the slip model driven by the
+//!    torques already in the delay line (a Smith predictor), and regulates
+//!    the predicted slip;
+//! 3. inverts the first-order lag: it commands the torque that brings the
+//!    modelled applied torque to the law's value after `lag_horizon_s`
+//!    (dead-beat for one control period by default), within [0, driver].
+
+use super::slip_ref::{AdaptiveSlipConfig, SlipRef, SlipRefState};
+use super::{envelope, invalid, non_negative, positive, sample, ControlConfigError};
+use super::{StepInput, StepOutput, WheelController, WheelParams};
+use crate::sim::actuator::{Actuator, ActuatorConfig, MAX_DELAY_STEPS};
+use serde::Deserialize;
+
+fn d_k1() -> f64 {
+    1000.0
+}
+fn d_eps() -> f64 {
+    0.001
+}
+fn d_off() -> f64 {
+    0.2
+}
+fn d_min() -> f64 {
+    0.03
+}
+fn d_max() -> f64 {
+    0.5
+}
+fn d_start() -> f64 {
+    0.15
+}
+fn d_dither() -> f64 {
+    0.1
+}
+fn d_half() -> f64 {
+    0.012
+}
+fn d_cost() -> f64 {
+    0.02
+}
+
+/// Configuration of the two-time-scale law (`kind = "two-time-scale"`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TwoTimeScaleConfig {
+    /// Tracking gain k1 (1/s); the paper: 1000 (numerical), 100 (full vehicle).
+    #[serde(default = "d_k1")]
+    pub k1: f64,
+    /// Estimator time scale ε (s); the paper: 0.001 (numerical), 0.01.
+    #[serde(default = "d_eps")]
+    pub epsilon: f64,
+    /// Reference slip: a number (0.15 in the paper) or "adaptive".
+    #[serde(default)]
+    pub slip_ref: SlipRef,
+    /// Below this speed (m/s) the driver's demand passes through.
+    #[serde(default = "d_off")]
+    pub off_below_mps: f64,
+    /// Model the actuator inside the estimator and compensate it.
+    #[serde(default)]
+    pub actuator_aware: bool,
+    /// Modelled actuator lag τ (s), used when `actuator_aware`.
+    #[serde(default)]
+    pub actuator_lag_s: f64,
+    /// Modelled actuator dead time (s), used when `actuator_aware`.
+    #[serde(default)]
+    pub actuator_dead_time_s: f64,
+    /// Modelled torque rise-rate limit (N m/s), used when `actuator_aware`.
+    #[serde(default)]
+    pub actuator_rise_rate_nm_per_s: Option<f64>,
+    /// Modelled torque fall-rate limit (N m/s), used when `actuator_aware`.
+    #[serde(default)]
+    pub actuator_fall_rate_nm_per_s: Option<f64>,
+    /// Time over which the lag inversion brings the applied torque to the
+    /// law's value (s); 0 = one control period (dead-beat).
+    #[serde(default)]
+    pub lag_horizon_s: f64,
+    /// Adaptive search: lower bound of λr.
+    #[serde(default = "d_min")]
+    pub slip_ref_min: f64,
+    /// Adaptive search: upper bound of λr.
+    #[serde(default = "d_max")]
+    pub slip_ref_max: f64,
+    /// Adaptive search: starting λr.
+    #[serde(default = "d_start")]
+    pub slip_ref_start: f64,
+    /// Adaptive search: dither amplitude relative to the centre slip.
+    #[serde(default = "d_dither")]
+    pub slip_ref_dither: f64,
+    /// Adaptive search: dither half-period (s).
+    #[serde(default = "d_half")]
+    pub slip_ref_half_period_s: f64,
+    /// Adaptive search: cost κ per unit slip (prefer less slip when μ is flat).
+    #[serde(default = "d_cost")]
+    pub slip_ref_cost: f64,
+}
+
+impl Default for TwoTimeScaleConfig {
+    fn default() -> Self {
+        TwoTimeScaleConfig {
+            k1: d_k1(),
+            epsilon: d_eps(),
+            slip_ref: SlipRef::default(),
+            off_below_mps: d_off(),
+            actuator_aware: false,
+            actuator_lag_s: 0.0,
+            actuator_dead_time_s: 0.0,
+            actuator_rise_rate_nm_per_s: None,
+            actuator_fall_rate_nm_per_s: None,
+            lag_horizon_s: 0.0,
+            slip_ref_min: d_min(),
+            slip_ref_max: d_max(),
+            slip_ref_start: d_start(),
+            slip_ref_dither: d_dither(),
+            slip_ref_half_period_s: d_half(),
+            slip_ref_cost: d_cost(),
+        }
+    }
+}
+
+impl TwoTimeScaleConfig {
+    /// The modelled actuator of the actuator-aware variant.
+    pub fn actuator_model(&self) -> ActuatorConfig {
+        ActuatorConfig {
+            lag_s: self.actuator_lag_s,
+            dead_time_s: self.actuator_dead_time_s,
+            rise_rate_nm_per_s: self.actuator_rise_rate_nm_per_s,
+            fall_rate_nm_per_s: self.actuator_fall_rate_nm_per_s,
+            min_torque_nm: 0.0,
+            max_torque_nm: None,
+        }
+    }
+
+    /// The adaptive search's tuning.
+    pub fn adaptive(&self) -> AdaptiveSlipConfig {
+        AdaptiveSlipConfig {
+            min: self.slip_ref_min,
+            max: self.slip_ref_max,
+            start: self.slip_ref_start,
+            dither_rel: self.slip_ref_dither,
+            half_period_s: self.slip_ref_half_period_s,
+            cost: self.slip_ref_cost,
+        }
+    }
+
+    /// Rejects gains that are unstable in discrete time or violate k1 > 1.
+    pub fn validate(&self, period_s: f64) -> Result<(), ControlConfigError> {
+        positive("k1", self.k1)?;
+        positive("epsilon", self.epsilon)?;
+        positive("off_below_mps", self.off_below_mps)?;
+        if self.k1 <= 1.0 {
+            return Err(invalid(
+                "k1",
+                self.k1,
+                "the paper's Lyapunov condition needs k1 > 1",
+            ));
+        }
+        if self.k1 * period_s >= 2.0 {
+            return Err(invalid(
+                "k1*period_s",
+                self.k1 * period_s,
+                "must be < 2: the discrete slip-tracking loop (forward Euler) is unstable",
+            ));
+        }
+        if period_s / self.epsilon >= 2.0 {
+            return Err(invalid(
+                "period_s/epsilon",
+                period_s / self.epsilon,
+                "must be < 2: the discrete fast estimator (forward Euler) is unstable",
+            ));
+        }
+        match self.slip_ref {
+            SlipRef::Fixed(x) => {
+                if !(x.is_finite() && x > 0.0 && x < 1.0) {
+                    return Err(invalid(
+                        "slip_ref",
+                        x,
+                        "must be a slip strictly between 0 and 1",
+                    ));
+                }
+            }
+            SlipRef::Adaptive => {
+                for (k, v) in [
+                    ("slip_ref_min", self.slip_ref_min),
+                    ("slip_ref_max", self.slip_ref_max),
+                    ("slip_ref_start", self.slip_ref_start),
+                ] {
+                    if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                        return Err(invalid(k, v, "must be a slip strictly between 0 and 1"));
+                    }
+                }
+                if self.slip_ref_min >= self.slip_ref_max {
+                    return Err(invalid(
+                        "slip_ref_min",
+                        self.slip_ref_min,
+                        "must be below slip_ref_max",
+                    ));
+                }
+                if !(self.slip_ref_min..=self.slip_ref_max).contains(&self.slip_ref_start) {
+                    return Err(invalid(
+                        "slip_ref_start",
+                        self.slip_ref_start,
+                        "must lie within [slip_ref_min, slip_ref_max]",
+                    ));
+                }
+                positive("slip_ref_dither", self.slip_ref_dither)?;
+                if self.slip_ref_dither >= 0.5 {
+                    return Err(invalid(
+                        "slip_ref_dither",
+                        self.slip_ref_dither,
+                        "must be < 0.5",
+                    ));
+                }
+                non_negative("slip_ref_cost", self.slip_ref_cost)?;
+                positive("slip_ref_half_period_s", self.slip_ref_half_period_s)?;
+                if self.slip_ref_half_period_s < 3.0 * period_s {
+                    return Err(invalid(
+                        "slip_ref_half_period_s",
+                        self.slip_ref_half_period_s,
+                        "must span at least 3 control periods",
+                    ));
+                }
+            }
+        }
+        non_negative("lag_horizon_s", self.lag_horizon_s)?;
+        if self.actuator_aware {
+            self.actuator_model()
+                .validate(period_s)
+                .map_err(|e| invalid(actuator_key(e.key), e.value, e.reason))?;
+        }
+        Ok(())
+    }
+}
+
+fn actuator_key(k: &str) -> &'static str {
+    match k {
+        "lag_s" => "actuator_lag_s",
+        "dead_time_s" => "actuator_dead_time_s",
+        "rise_rate_nm_per_s" => "actuator_rise_rate_nm_per_s",
+        "fall_rate_nm_per_s" => "actuator_fall_rate_nm_per_s",
+        _ => "actuator",
+    }
+}
+
+/// The two-time-scale controller of one wheel.
+#[derive(Clone, Debug)]
+pub struct TwoTimeScale {
+    params: WheelParams,
+    k1: f64,
+    eps: f64,
+    off_below: f64,
+    period: f64,
+    slip_ref: SlipRefState,
+    /// Actuator model (actuator-aware variant only).
+    model: Option<Actuator>,
+    /// Lag-inversion gain: 1 / (fraction of a step closed per control period).
+    inv_gain: f64,
+    lambda_hat: f64,
+    prev_ref: f64,
+    prev_mu_hat: f64,
+    active: bool,
+}
+
+impl TwoTimeScale {
+    /// Builds from a configuration already validated for `period_s`.
+    pub fn new(cfg: &TwoTimeScaleConfig, params: WheelParams, period_s: f64) -> Self {
+        let model = if cfg.actuator_aware {
+            Actuator::new(&cfg.actuator_model(), period_s, 0.0).ok()
+        } else {
+            None
+        };
+        let horizon = cfg.lag_horizon_s.max(period_s);
+        let inv_gain = if cfg.actuator_aware && cfg.actuator_lag_s > 0.0 {
+            1.0 / -(-horizon / cfg.actuator_lag_s).exp_m1()
+        } else {
+            1.0
+        };
+        TwoTimeScale {
+            params,
+            k1: cfg.k1,
+            eps: cfg.epsilon,
+            off_below: cfg.off_below_mps,
+            period: period_s,
+            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive()),
+            model,
+            inv_gain,
+            lambda_hat: 0.0,
+            prev_ref: 0.0,
+            prev_mu_hat: 0.0,
+            active: false,
+        }
+    }
+
+    /// Predicted slip after the model's dead time and the modelled applied
+    /// torque at that moment, from the torques already in the delay line.
+    #[inline]
+    fn predict(model: &Actuator, slip: f64, b: f64, delta_hat: f64, dt: f64) -> (f64, f64) {
+        let mut t = model.applied();
+        let mut lam = slip;
+        for k in 0..model.delay_steps().min(MAX_DELAY_STEPS) {
+            let next = model.lag_step(t, model.queued(k));
+            lam += dt * b * (0.5 * (t + next) + delta_hat);
+            t = next;
+        }
+        (lam, t)
+    }
+}
+
+impl WheelController for TwoTimeScale {
+    fn step(&mut self, input: &StepInput) -> StepOutput {
+        let p = self.params;
+        let s = sample(input, p.radius_m, self.off_below, self.period);
+        if !s.active {
+            self.active = false;
+            let mut out = envelope(s.driver, &s, &p);
+            if let Some(m) = self.model.as_mut() {
+                m.step(out.torque_nm);
+            }
+            out.slip_ref = self.slip_ref.centre();
+            return out;
+        }
+        let b = p.radius_m / (s.v * p.inertia_kgm2);
+        if !self.active {
+            self.active = true;
+            self.lambda_hat = s.slip;
+            self.prev_ref = self.slip_ref.centre();
+            self.prev_mu_hat = 0.0;
+        }
+        let dt = s.dt;
+        let delta_hat = -(self.lambda_hat - s.slip) / (b * self.eps);
+        let mu_hat = -delta_hat / (p.radius_m * p.normal_load_n);
+        let lr = self.slip_ref.update(s.slip, mu_hat, dt);
+        let dlr = (lr - self.prev_ref) / dt;
+        self.prev_ref = lr;
+
+        let (out, applied) = match self.model.as_mut() {
+            None => {
+                let tb = (dlr - self.k1 * (s.slip - lr)) / b - delta_hat;
+                let out = envelope(tb, &s, &p);
+                (out, out.torque_nm)
+            }
+            Some(m) => {
+                let (lam_pred, t_pred) = Self::predict(m, s.slip, b, delta_hat, dt);
+                let want = (dlr - self.k1 * (lam_pred - lr)) / b - delta_hat;
+                let cmd = t_pred + (want - t_pred) * self.inv_gain;
+                let out = envelope(cmd, &s, &p);
+                let before = m.applied();
+                let after = m.step(out.torque_nm);
+                (out, 0.5 * (before + after))
+            }
+        };
+
+        let ratio = dt / self.eps;
+        let alpha = if ratio < 1.9 { ratio } else { 1.0 };
+        let lh = self.lambda_hat + alpha * (-(self.lambda_hat - s.slip) + self.eps * b * applied);
+        // Bounded state: a slip estimate beyond ±10 is meaningless and would
+        // only arise from inputs outside the guarantees (keeps μ̂ finite).
+        self.lambda_hat = if lh.is_finite() {
+            lh.clamp(-10.0, 10.0)
+        } else {
+            s.slip
+        };
+        self.prev_mu_hat = mu_hat;
+
+        StepOutput {
+            slip_hat: self.lambda_hat,
+            delta_hat,
+            mu_hat,
+            slip_ref: lr,
+            ..out
+        }
+    }
+
+    fn reset(&mut self) {
+        self.slip_ref.reset();
+        if let Some(m) = self.model.as_mut() {
+            m.reset(0.0);
+        }
+        self.lambda_hat = 0.0;
+        self.prev_ref = 0.0;
+        self.prev_mu_hat = 0.0;
+        self.active = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::ControllerConfig;
+
+    fn cfg() -> TwoTimeScaleConfig {
+        TwoTimeScaleConfig::default()
+    }
+
+    #[test]
+    fn validation_rejects_unstable_and_paper_violating_gains() {
+        let check = |c: TwoTimeScaleConfig, dt: f64, key: &str| {
+            let e = c.validate(dt).unwrap_err().to_string();
+            assert!(e.contains(key), "{e}");
+        };
+        assert!(cfg().validate(0.001).is_ok());
+        check(
+            TwoTimeScaleConfig {
+                k1: 2000.0,
+                ..cfg()
+            },
+            0.001,
+            "k1*period_s",
+        );
+        check(
+            TwoTimeScaleConfig {
+                epsilon: 0.0005,
+                ..cfg()
+            },
+            0.001,
+            "period_s/epsilon",
+        );
+        check(TwoTimeScaleConfig { k1: 1.0, ..cfg() }, 0.001, "k1 > 1");
+        check(
+            TwoTimeScaleConfig {
+                k1: f64::NAN,
+                ..cfg()
+            },
+            0.001,
+            "k1",
+        );
+        check(
+            TwoTimeScaleConfig {
+                epsilon: -1.0,
+                ..cfg()
+            },
+            0.001,
+            "epsilon",
+        );
+        check(
+            TwoTimeScaleConfig {
+                off_below_mps: 0.0,
+                ..cfg()
+            },
+            0.001,
+            "off_below_mps",
+        );
+        check(
+            TwoTimeScaleConfig {
+                slip_ref: SlipRef::Fixed(1.0),
+                ..cfg()
+            },
+            0.001,
+            "slip_ref",
+        );
+        let e = ControllerConfig::TwoTimeScale(cfg())
+            .validate(0.0)
+            .unwrap_err();
+        assert!(e.to_string().contains("period_s"), "{e}");
+    }
+
+    /// Anti-windup, by hand: with λ held below λr the law saturates at the
+    /// driver's demand; because the estimator integrates the *applied*
+    /// torque, its fixed point is λ̂ - λ = ε b T_driver (μ̂ = T/(r Fz)) and
+    /// the torque falls as soon as the slip exceeds the reference, instead
+    /// of staying saturated while a wound-up δ̂ unwinds.
+    #[test]
+    fn estimator_is_fed_the_applied_torque() {
+        let p = WheelParams::paper();
+        let mut c = TwoTimeScale::new(&cfg(), p, 0.001);
+        let v = 10.0;
+        let at = |slip: f64| StepInput {
+            omega_radps: v * (1.0 - slip) / p.radius_m,
+            v_ref_mps: v,
+            driver_torque_nm: 2000.0,
+            dt_s: 0.001,
+        };
+        let mut out = c.step(&at(0.10));
+        for _ in 0..50 {
+            out = c.step(&at(0.10));
+        }
+        let b = p.radius_m / (v * p.inertia_kgm2);
+        assert_eq!(out.torque_nm, 2000.0);
+        assert!(
+            (out.slip_hat - 0.10 - 0.001 * b * 2000.0).abs() < 1e-9,
+            "{out:?}"
+        );
+        let mu = 2000.0 / (p.radius_m * p.normal_load_n);
+        assert!((out.mu_hat - mu).abs() < 1e-9, "{out:?}");
+        // Slip jumps to 0.16: e = 0.01 and the observer sees the jump too,
+        // δ̂ = -(λ̂ - λ)/(b ε) with λ̂ = 0.10 + ε b 2000: about 645 N m, well
+        // below the demand (a wound-up δ̂ would keep it at 2000).
+        let out = c.step(&at(0.16));
+        let lambda_hat = 0.10 + 0.001 * b * 2000.0;
+        let expected = -1000.0 * 0.01 / b + (lambda_hat - 0.16) / (b * 0.001);
+        assert!(expected > 500.0 && expected < 800.0, "{expected}");
+        assert!(
+            (out.torque_nm - expected).abs() < 1e-6,
+            "{out:?} vs {expected}"
+        );
+    }
+
+    #[test]
+    fn passes_the_driver_through_below_switch_off() {
+        let mut c = TwoTimeScale::new(&cfg(), WheelParams::paper(), 0.001);
+        let out = c.step(&StepInput {
+            omega_radps: 0.0,
+            v_ref_mps: 0.19,
+            driver_torque_nm: 1234.0,
+            dt_s: 0.001,
+        });
+        assert_eq!(out.torque_nm, 1234.0);
+        assert!(!out.intervening);
+    }
+
+    #[test]
+    fn locked_wheel_releases_the_brake() {
+        let mut c = TwoTimeScale::new(&cfg(), WheelParams::paper(), 0.001);
+        let out = c.step(&StepInput {
+            omega_radps: 0.0,
+            v_ref_mps: 10.0,
+            driver_torque_nm: 2000.0,
+            dt_s: 0.001,
+        });
+        assert_eq!(out.torque_nm, 0.0);
+        assert!(out.intervening);
+        assert_eq!(out.slip, 1.0);
+    }
+}
