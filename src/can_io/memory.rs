@@ -1,0 +1,170 @@
+//! An in-memory bus for tests: the daemon side implements [`CanBus`], the test
+//! side ([`TestPort`]) injects frames and collects what the daemon sent.
+//!
+//! Built on std mpsc channels, so sending from the control loop takes no lock
+//! the test thread can hold. The interface can be taken "down" to exercise
+//! reopen-with-backoff: while down, `open` fails and an open receive half
+//! reports an I/O error, as a SocketCAN socket does on ENETDOWN.
+
+use super::{monotonic_ns, BusError, CanBus, CanRx, CanTx, RxEvent, RxFrame};
+use crate::frame::Frame;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+struct Shared {
+    up: AtomicBool,
+    opens: AtomicU64,
+    to_daemon_rx: Mutex<Option<Receiver<RxEvent>>>,
+}
+
+/// The daemon's side of an in-memory bus.
+pub struct MemoryBus {
+    shared: Arc<Shared>,
+    from_daemon: Sender<Frame>,
+    name: String,
+}
+
+/// The test's side: inject frames, read the daemon's frames, pull the plug.
+pub struct TestPort {
+    shared: Arc<Shared>,
+    to_daemon: Sender<RxEvent>,
+    from_daemon: Receiver<Frame>,
+}
+
+/// Creates a connected bus / test-port pair (interface up).
+pub fn pair() -> (MemoryBus, TestPort) {
+    let (to_daemon, to_daemon_rx) = mpsc::channel();
+    let (from_daemon, from_daemon_rx) = mpsc::channel();
+    let shared = Arc::new(Shared {
+        up: AtomicBool::new(true),
+        opens: AtomicU64::new(0),
+        to_daemon_rx: Mutex::new(Some(to_daemon_rx)),
+    });
+    (
+        MemoryBus { shared: shared.clone(), from_daemon, name: "mem0".into() },
+        TestPort { shared, to_daemon, from_daemon: from_daemon_rx },
+    )
+}
+
+fn down_error() -> BusError {
+    BusError::Io { iface: "mem0".into(), source: std::io::Error::from_raw_os_error(libc::ENETDOWN) }
+}
+
+/// Transmit half of the in-memory bus.
+pub struct MemoryTx {
+    shared: Arc<Shared>,
+    tx: Sender<Frame>,
+}
+
+/// Receive half of the in-memory bus; gives the channel back when dropped so
+/// the bus can be reopened.
+pub struct MemoryRx {
+    shared: Arc<Shared>,
+    rx: Option<Receiver<RxEvent>>,
+}
+
+impl CanBus for MemoryBus {
+    type Tx = MemoryTx;
+    type Rx = MemoryRx;
+
+    fn open(&mut self, _filters: &[(u32, bool)]) -> Result<(MemoryTx, MemoryRx), BusError> {
+        if !self.shared.up.load(Ordering::Acquire) {
+            return Err(BusError::Open {
+                iface: self.name.clone(),
+                source: std::io::Error::from_raw_os_error(libc::ENODEV),
+            });
+        }
+        let rx = self.shared.to_daemon_rx.lock().map_err(|_| BusError::Closed)?.take();
+        let rx = rx.ok_or(BusError::Open {
+            iface: self.name.clone(),
+            source: std::io::Error::from_raw_os_error(libc::EBUSY),
+        })?;
+        self.shared.opens.fetch_add(1, Ordering::AcqRel);
+        Ok((
+            MemoryTx { shared: self.shared.clone(), tx: self.from_daemon.clone() },
+            MemoryRx { shared: self.shared.clone(), rx: Some(rx) },
+        ))
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+impl CanTx for MemoryTx {
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        if !self.shared.up.load(Ordering::Acquire) {
+            return Err(down_error());
+        }
+        self.tx.send(*frame).map_err(|_| BusError::Closed)
+    }
+}
+
+impl CanRx for MemoryRx {
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RxEvent>, BusError> {
+        if !self.shared.up.load(Ordering::Acquire) {
+            return Err(down_error());
+        }
+        let rx = self.rx.as_ref().ok_or(BusError::Closed)?;
+        match rx.recv_timeout(timeout) {
+            Ok(ev) => Ok(Some(ev)),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+            Err(RecvTimeoutError::Disconnected) => Err(BusError::Closed),
+        }
+    }
+}
+
+impl Drop for MemoryRx {
+    fn drop(&mut self) {
+        if let (Some(rx), Ok(mut slot)) = (self.rx.take(), self.shared.to_daemon_rx.lock()) {
+            *slot = Some(rx);
+        }
+    }
+}
+
+impl TestPort {
+    /// Delivers a frame to the daemon, stamped with the current monotonic time.
+    pub fn send(&self, frame: Frame) {
+        let ev = RxEvent::Frame(RxFrame { frame, mono_ns: monotonic_ns(), kernel_ns: None });
+        let _ = self.to_daemon.send(ev);
+    }
+
+    /// Delivers a controller error frame (SocketCAN error class bits).
+    pub fn send_bus_error(&self, class: u32) {
+        let _ = self.to_daemon.send(RxEvent::BusError(class));
+    }
+
+    /// Waits up to `timeout` for the next frame the daemon sent.
+    pub fn recv(&self, timeout: Duration) -> Option<Frame> {
+        self.from_daemon.recv_timeout(timeout).ok()
+    }
+
+    /// Waits for the next frame with the given identifier, discarding others.
+    pub fn recv_id(&self, raw_id: u32, timeout: Duration) -> Option<Frame> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let left = deadline.checked_duration_since(std::time::Instant::now())?;
+            let f = self.recv(left)?;
+            if f.raw_id() == raw_id {
+                return Some(f);
+            }
+        }
+    }
+
+    /// Everything the daemon sent so far, without waiting.
+    pub fn drain(&self) -> Vec<Frame> {
+        self.from_daemon.try_iter().collect()
+    }
+
+    /// Takes the interface down (true) or brings it back up (false).
+    pub fn set_down(&self, down: bool) {
+        self.shared.up.store(!down, Ordering::Release);
+    }
+
+    /// How many times the daemon opened the bus.
+    pub fn opens(&self) -> u64 {
+        self.shared.opens.load(Ordering::Acquire)
+    }
+}

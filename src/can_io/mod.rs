@@ -1,0 +1,104 @@
+//! CAN I/O behind two small traits, so the daemon runs unchanged on SocketCAN
+//! and on an in-memory bus (tests, CI without kernel CAN).
+//!
+//! Why a connector plus separate transmit and receive halves: the control loop
+//! owns the transmit half and must never wait for the receive side, while a
+//! dedicated receive thread blocks in `recv`. A lost interface is handled by the
+//! receive thread calling [`CanBus::open`] again with backoff and handing the new
+//! transmit half to the loop through a channel; the loop never reopens anything
+//! itself. Timestamps are monotonic nanoseconds taken at reception (what the
+//! supervisor ages inputs by) plus, where the kernel provides it, the kernel
+//! receive time (SO_TIMESTAMPNS, wall clock) for latency telemetry.
+
+pub mod memory;
+pub mod socketcan;
+
+use crate::frame::Frame;
+use std::time::Duration;
+
+/// A received frame with its timestamps.
+#[derive(Clone, Copy, Debug)]
+pub struct RxFrame {
+    /// The frame.
+    pub frame: Frame,
+    /// CLOCK_MONOTONIC nanoseconds when the frame was read from the socket.
+    pub mono_ns: u64,
+    /// Kernel receive time (SO_TIMESTAMPNS), nanoseconds since the UNIX epoch.
+    pub kernel_ns: Option<u64>,
+}
+
+/// What the receive side reports besides frames.
+#[derive(Clone, Copy, Debug)]
+pub enum RxEvent {
+    /// A data frame.
+    Frame(RxFrame),
+    /// An error frame from the controller (bus-off, error passive, ...):
+    /// the raw SocketCAN error class bits.
+    BusError(u32),
+}
+
+/// Errors of the CAN layer.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// The interface could not be opened (missing, AF_CAN unsupported, down).
+    #[error("cannot open CAN interface {iface}: {source}")]
+    Open { iface: String, source: std::io::Error },
+    /// An I/O error on an open socket (interface went down, buffer full, ...).
+    #[error("CAN I/O on {iface}: {source}")]
+    Io { iface: String, source: std::io::Error },
+    /// The in-memory bus was closed by the test side.
+    #[error("bus closed")]
+    Closed,
+    /// The frame cannot be sent on this socket (e.g. FD frame on a classic socket).
+    #[error("frame not representable on this socket: {0:?}")]
+    Unsendable(Frame),
+}
+
+impl BusError {
+    /// True when the socket should be dropped and reopened (interface gone),
+    /// false for transient conditions such as a full transmit queue.
+    pub fn needs_reopen(&self) -> bool {
+        match self {
+            BusError::Open { .. } | BusError::Closed => true,
+            BusError::Unsendable(_) => false,
+            BusError::Io { source, .. } => !matches!(
+                source.raw_os_error(),
+                Some(libc::ENOBUFS) | Some(libc::EAGAIN) | Some(libc::EINTR)
+            ),
+        }
+    }
+}
+
+/// The transmit half, owned by the control loop. `send` must not block for
+/// longer than the kernel needs to queue the frame.
+pub trait CanTx: Send + 'static {
+    /// Queues one frame for transmission.
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError>;
+}
+
+/// The receive half, owned by the receive thread.
+pub trait CanRx: Send + 'static {
+    /// Waits up to `timeout` for the next frame or bus event; `Ok(None)` on timeout.
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RxEvent>, BusError>;
+}
+
+/// Opens (and reopens) a bus. `filters` are the (raw id, extended) pairs the
+/// daemon wants to receive; implementations install them as kernel filters.
+pub trait CanBus: Send + 'static {
+    /// The transmit half.
+    type Tx: CanTx;
+    /// The receive half.
+    type Rx: CanRx;
+    /// Opens the bus; called again after a failure, with backoff by the caller.
+    fn open(&mut self, filters: &[(u32, bool)]) -> Result<(Self::Tx, Self::Rx), BusError>;
+    /// A name for messages (interface name).
+    fn name(&self) -> &str;
+}
+
+/// CLOCK_MONOTONIC in nanoseconds.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime writes into the timespec we own; CLOCK_MONOTONIC always exists.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}

@@ -1,0 +1,202 @@
+//! SocketCAN implementation of [`CanBus`] with the `socketcan` 4.x crate.
+//!
+//! One raw socket per open, shared (Arc) by the transmit half (control loop)
+//! and the receive half (receive thread): the kernel serialises the two
+//! directions, so no user-space lock is needed. Kernel filters restrict
+//! reception to the configured identifiers, so the receive thread never wakes
+//! for traffic absd does not use; SO_TIMESTAMPNS gives the kernel's receive
+//! time for each frame through `recvmsg` (one syscall, no race). Error frames
+//! for bus-off, controller problems and restarts are subscribed to so the
+//! supervisor can report them.
+
+use super::{monotonic_ns, BusError, CanBus, CanRx, CanTx, RxEvent, RxFrame};
+use crate::frame::Frame;
+use embedded_can::Frame as _;
+use socketcan::{
+    CanAnyFrame, CanDataFrame, CanFdFrame, CanFdSocket, CanFilter, CanFrame, CanSocket, Socket,
+    SocketOptions,
+};
+use std::io::ErrorKind;
+use std::sync::Arc;
+use std::time::{Duration, UNIX_EPOCH};
+
+/// Error classes subscribed to: TX timeout, controller problems, bus-off, restarted.
+pub const ERROR_MASK: u32 = 0x001 | 0x004 | 0x040 | 0x100;
+/// Error class bit for bus-off.
+pub const CAN_ERR_BUSOFF: u32 = 0x040;
+
+/// Options of the SocketCAN bus.
+#[derive(Clone, Debug)]
+pub struct SocketCanOptions {
+    /// Interface name, e.g. "vcan0".
+    pub iface: String,
+    /// Open a CAN FD socket (receives and sends classic and FD frames).
+    pub fd: bool,
+    /// Ask the kernel for receive timestamps.
+    pub kernel_timestamps: bool,
+    /// Upper bound for a blocking send (SO_SNDTIMEO).
+    pub send_timeout: Duration,
+}
+
+/// A SocketCAN interface that can be (re)opened.
+pub struct SocketCanBus {
+    opts: SocketCanOptions,
+}
+
+impl SocketCanBus {
+    /// A bus on the given interface (not opened yet).
+    pub fn new(opts: SocketCanOptions) -> Self {
+        SocketCanBus { opts }
+    }
+}
+
+enum Sock {
+    Classic(CanSocket),
+    Fd(CanFdSocket),
+}
+
+/// Transmit half of a SocketCAN socket.
+pub struct SocketCanTx {
+    sock: Arc<Sock>,
+    iface: String,
+}
+
+/// Receive half of a SocketCAN socket.
+pub struct SocketCanRx {
+    sock: Arc<Sock>,
+    iface: String,
+    timeout: Option<Duration>,
+}
+
+/// The kernel filter that passes exactly one identifier.
+pub fn filter_for(raw_id: u32, extended: bool) -> CanFilter {
+    if extended {
+        CanFilter::new(
+            raw_id | libc::CAN_EFF_FLAG,
+            libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG,
+        )
+    } else {
+        CanFilter::new(raw_id, libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG)
+    }
+}
+
+impl CanBus for SocketCanBus {
+    type Tx = SocketCanTx;
+    type Rx = SocketCanRx;
+
+    fn open(&mut self, filters: &[(u32, bool)]) -> Result<(SocketCanTx, SocketCanRx), BusError> {
+        let o = &self.opts;
+        let err = |source| BusError::Open { iface: o.iface.clone(), source };
+        let sock = if o.fd {
+            Sock::Fd(CanFdSocket::open(&o.iface).map_err(err)?)
+        } else {
+            Sock::Classic(CanSocket::open(&o.iface).map_err(err)?)
+        };
+        let kf: Vec<CanFilter> = filters.iter().map(|&(id, ext)| filter_for(id, ext)).collect();
+        macro_rules! setup {
+            ($s:expr) => {{
+                if kf.is_empty() {
+                    $s.set_filter_drop_all().map_err(err)?;
+                } else {
+                    $s.set_filters(&kf).map_err(err)?;
+                }
+                $s.set_error_filter(ERROR_MASK).map_err(err)?;
+                if o.kernel_timestamps {
+                    $s.set_recv_timestamp(true).map_err(err)?;
+                }
+                $s.set_write_timeout(o.send_timeout).map_err(err)?;
+            }};
+        }
+        match &sock {
+            Sock::Classic(s) => setup!(s),
+            Sock::Fd(s) => setup!(s),
+        }
+        let sock = Arc::new(sock);
+        Ok((
+            SocketCanTx { sock: sock.clone(), iface: o.iface.clone() },
+            SocketCanRx { sock, iface: o.iface.clone(), timeout: None },
+        ))
+    }
+
+    fn name(&self) -> &str {
+        &self.opts.iface
+    }
+}
+
+impl CanTx for SocketCanTx {
+    fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
+        let io = |source| BusError::Io { iface: self.iface.clone(), source };
+        match &*self.sock {
+            Sock::Classic(s) => {
+                if frame.is_fd() {
+                    return Err(BusError::Unsendable(*frame));
+                }
+                let f = CanDataFrame::new(frame.id(), frame.data())
+                    .ok_or(BusError::Unsendable(*frame))?;
+                s.write_frame(&CanFrame::Data(f)).map_err(io)
+            }
+            Sock::Fd(s) => {
+                let any = if frame.is_fd() {
+                    CanAnyFrame::Fd(
+                        CanFdFrame::new(frame.id(), frame.data())
+                            .ok_or(BusError::Unsendable(*frame))?,
+                    )
+                } else {
+                    CanAnyFrame::Normal(
+                        CanDataFrame::new(frame.id(), frame.data())
+                            .ok_or(BusError::Unsendable(*frame))?,
+                    )
+                };
+                s.write_frame(&any).map_err(io)
+            }
+        }
+    }
+}
+
+fn convert(any: CanAnyFrame) -> Option<RxEvent> {
+    let frame = match any {
+        CanAnyFrame::Normal(d) => Frame::data_frame(d.id(), d.data())?,
+        CanAnyFrame::Fd(d) => Frame::fd_frame(d.id(), d.data())?,
+        CanAnyFrame::Remote(_) => return None,
+        CanAnyFrame::Error(e) => return Some(RxEvent::BusError(e.error_bits())),
+    };
+    Some(RxEvent::Frame(RxFrame { frame, mono_ns: 0, kernel_ns: None }))
+}
+
+impl CanRx for SocketCanRx {
+    fn recv(&mut self, timeout: Duration) -> Result<Option<RxEvent>, BusError> {
+        let timeout = timeout.max(Duration::from_micros(1));
+        let iface = &self.iface;
+        let io = |source| BusError::Io { iface: iface.clone(), source };
+        if self.timeout != Some(timeout) {
+            match &*self.sock {
+                Sock::Classic(s) => s.set_read_timeout(timeout).map_err(io)?,
+                Sock::Fd(s) => s.set_read_timeout(timeout).map_err(io)?,
+            }
+            self.timeout = Some(timeout);
+        }
+        let read = match &*self.sock {
+            Sock::Classic(s) => s.read_frame_with_timestamps().map(|(f, t)| (CanAnyFrame::from(f), t)),
+            Sock::Fd(s) => s.read_frame_with_timestamps(),
+        };
+        match read {
+            Ok((any, ts)) => {
+                let mono_ns = monotonic_ns();
+                let kernel_ns = ts
+                    .socket
+                    .and_then(|t| t.duration_since(UNIX_EPOCH).ok())
+                    .map(|d| d.as_nanos() as u64);
+                Ok(convert(any).map(|ev| match ev {
+                    RxEvent::Frame(f) => RxEvent::Frame(RxFrame { mono_ns, kernel_ns, ..f }),
+                    other => other,
+                }))
+            }
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => {
+                Ok(None)
+            }
+            // A malformed read (wrong MTU) is not a reason to reopen.
+            Err(e) if e.kind() == ErrorKind::InvalidData => Ok(None),
+            Err(e) => Err(io(e)),
+        }
+    }
+}
