@@ -1,1 +1,6 @@
-//! (module being written)
+//! The daemon runtime: the control loop on its own thread, the receive thread,
+//! and the hand-over structures between them.
+
+pub mod snapshot;
+pub mod telemetry;
+pub mod timing;

@@ -1,0 +1,136 @@
+//! The hand-over of decoded inputs from the receive thread to the control loop.
+//!
+//! One slot per input message, each a seqlock over atomics: the receive thread
+//! is the only writer, the loop only reads. Why not a mutex: the loop may run
+//! SCHED_FIFO while the receive thread does not; a mutex held by a preempted
+//! receiver would stall the loop (priority inversion). Why not a channel: the
+//! loop wants the latest value, not a queue it has to drain. The reader retries
+//! a torn read a bounded number of times and otherwise reports "no new sample"
+//! for this step, so it can never spin behind a preempted writer.
+//!
+//! All fields are atomics (values as f64 bit patterns), so a torn read is
+//! detected by the sequence number and is never undefined behaviour.
+
+use crate::config::resolve::{MAX_SLOTS, MAX_VALUES};
+use std::sync::atomic::{fence, AtomicU64, Ordering};
+
+/// One input message's latest decoded values.
+pub struct Slot {
+    seq: AtomicU64,
+    samples: AtomicU64,
+    stamp_ns: AtomicU64,
+    values: [AtomicU64; MAX_VALUES],
+}
+
+/// What the loop reads from a slot.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SlotRead {
+    /// Number of samples published so far (0: none yet).
+    pub samples: u64,
+    /// Receive time (CLOCK_MONOTONIC ns) of the latest sample.
+    pub stamp_ns: u64,
+    /// The values of the latest sample (NaN = rejected signal).
+    pub values: [f64; MAX_VALUES],
+}
+
+impl Default for Slot {
+    fn default() -> Self {
+        Slot {
+            seq: AtomicU64::new(0),
+            samples: AtomicU64::new(0),
+            stamp_ns: AtomicU64::new(0),
+            values: std::array::from_fn(|_| AtomicU64::new(f64::NAN.to_bits())),
+        }
+    }
+}
+
+impl Slot {
+    /// Publishes a new sample. Only one thread may call this.
+    pub fn publish(&self, values: &[f64], stamp_ns: u64) {
+        let s = self.seq.load(Ordering::Relaxed);
+        self.seq.store(s + 1, Ordering::Relaxed);
+        fence(Ordering::Release);
+        for (a, v) in self.values.iter().zip(values) {
+            a.store(v.to_bits(), Ordering::Relaxed);
+        }
+        self.stamp_ns.store(stamp_ns, Ordering::Relaxed);
+        let n = self.samples.load(Ordering::Relaxed);
+        self.samples.store(n + 1, Ordering::Relaxed);
+        self.seq.store(s + 2, Ordering::Release);
+    }
+
+    /// Reads a consistent copy, or `None` after `tries` torn reads.
+    pub fn read(&self, tries: u32) -> Option<SlotRead> {
+        for _ in 0..tries {
+            let s1 = self.seq.load(Ordering::Acquire);
+            if s1 & 1 == 1 {
+                std::hint::spin_loop();
+                continue;
+            }
+            let mut out = SlotRead {
+                samples: self.samples.load(Ordering::Relaxed),
+                stamp_ns: self.stamp_ns.load(Ordering::Relaxed),
+                ..Default::default()
+            };
+            for (o, a) in out.values.iter_mut().zip(&self.values) {
+                *o = f64::from_bits(a.load(Ordering::Relaxed));
+            }
+            fence(Ordering::Acquire);
+            if self.seq.load(Ordering::Relaxed) == s1 {
+                return Some(out);
+            }
+        }
+        None
+    }
+
+    /// Samples published so far (a cheap check for "anything new?").
+    pub fn samples(&self) -> u64 {
+        self.samples.load(Ordering::Acquire)
+    }
+}
+
+/// All slots, shared between the receive thread and the loop.
+pub struct Snapshot {
+    pub slots: [Slot; MAX_SLOTS],
+}
+
+impl Default for Snapshot {
+    fn default() -> Self {
+        Snapshot { slots: std::array::from_fn(|_| Slot::default()) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Arc;
+
+    #[test]
+    fn reader_never_sees_a_mixed_sample() {
+        // The writer publishes samples whose values are all equal; a torn read
+        // would show two different values in one copy.
+        let snap = Arc::new(Snapshot::default());
+        let w = snap.clone();
+        let writer = std::thread::spawn(move || {
+            for i in 1..=200_000u64 {
+                w.slots[0].publish(&[i as f64; MAX_VALUES], i);
+            }
+        });
+        let mut last = 0.0;
+        let mut reads = 0;
+        while !writer.is_finished() || reads == 0 {
+            if let Some(r) = snap.slots[0].read(8) {
+                if r.samples > 0 {
+                    assert!(r.values.iter().all(|&v| v == r.values[0]), "torn: {:?}", r.values);
+                    assert!(r.values[0] >= last, "went backwards");
+                    assert_eq!(r.values[0] as u64, r.samples, "count matches values");
+                    assert_eq!(r.stamp_ns, r.samples, "stamp matches values");
+                    last = r.values[0];
+                }
+                reads += 1;
+            }
+        }
+        writer.join().unwrap();
+        assert_eq!(snap.slots[0].read(8).unwrap().samples, 200_000);
+    }
+}

@@ -1,0 +1,217 @@
+//! Telemetry: counters the loop and the receive thread update with relaxed
+//! atomics, histograms handed over by value, and fixed-size events.
+//!
+//! Nothing here lets the loop wait: counters are atomics read by the slower
+//! side; the lateness/compute histograms are owned by the loop and swapped
+//! for an empty pair through bounded channels (`try_send`/`try_recv`), so the
+//! logger formats one while the loop fills the other; fault and recovery
+//! events go through a bounded channel with `try_send`, and an event that does
+//! not fit is counted, not waited for.
+
+use crate::config::resolve::MAX_SLOTS;
+use crate::supervisor::{FaultReason, Transition};
+use hdrhistogram::Histogram;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+
+/// Per input message counters (receive thread).
+#[derive(Default)]
+pub struct SlotCounters {
+    pub received: AtomicU64,
+    pub rejected_crc: AtomicU64,
+    pub rejected_counter: AtomicU64,
+    pub rejected_length: AtomicU64,
+    /// Frames with at least one value out of range or SNA.
+    pub rejected_value: AtomicU64,
+}
+
+impl SlotCounters {
+    /// All rejections of this message.
+    pub fn rejected(&self) -> u64 {
+        self.rejected_crc.load(Relaxed)
+            + self.rejected_counter.load(Relaxed)
+            + self.rejected_length.load(Relaxed)
+            + self.rejected_value.load(Relaxed)
+    }
+}
+
+/// Counters shared by the loop, the receive thread and the reporting side.
+#[derive(Default)]
+pub struct Counters {
+    /// Loop iterations (control steps and frame-mode idle steps): watchdog progress.
+    pub steps: AtomicU64,
+    pub overruns: AtomicU64,
+    /// Frame mode: trigger samples that arrived while a step was running.
+    pub trigger_skipped: AtomicU64,
+    pub commands_sent: AtomicU64,
+    /// Steps in which no command was sent on purpose (driver demand unknown).
+    pub commands_withheld: AtomicU64,
+    pub status_sent: AtomicU64,
+    pub tx_errors: AtomicU64,
+    pub slots: [SlotCounters; MAX_SLOTS],
+    pub bus_errors: AtomicU64,
+    pub reopens: AtomicU64,
+    pub events_dropped: AtomicU64,
+    pub bus_up: AtomicBool,
+    /// Set by the receive thread on error frames or reopen; cleared by the loop after a status.
+    pub bus_fault_latched: AtomicBool,
+    /// Latest overall mode (ABS_MODE encoding) and fault bits, for STATUS= lines.
+    pub mode: AtomicU64,
+    pub fault_bits: AtomicU64,
+}
+
+impl Counters {
+    /// All rejected frames of all input messages.
+    pub fn rx_rejected(&self) -> u64 {
+        self.slots.iter().map(SlotCounters::rejected).sum()
+    }
+}
+
+/// Which input an event is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum InputId {
+    Wheel(u8),
+    ReferenceSpeed,
+    Ax,
+    Driver,
+    Pedal,
+}
+
+impl std::fmt::Display for InputId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            InputId::Wheel(i) => write!(f, "wheel speed {}", crate::config::WHEEL_NAMES[*i as usize % 4]),
+            InputId::ReferenceSpeed => f.write_str("reference speed"),
+            InputId::Ax => f.write_str("longitudinal acceleration"),
+            InputId::Driver => f.write_str("driver demand"),
+            InputId::Pedal => f.write_str("brake pedal switch"),
+        }
+    }
+}
+
+/// A fixed-size event from the loop or the receive thread.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Event {
+    Input { input: InputId, transition: Transition, at_step: u64 },
+    BusDown,
+    BusUp { reopens: u64 },
+    BusErrorFrame(u32),
+    ShutdownStarted,
+}
+
+/// The loop's histograms (nanoseconds).
+pub struct LoopHistograms {
+    /// Timer mode: wake-up after the deadline; frame mode: step start after the trigger frame's reception.
+    pub lateness: Histogram<u64>,
+    /// Time from step start to the command being queued.
+    pub compute: Histogram<u64>,
+}
+
+impl LoopHistograms {
+    /// Empty histograms covering 1 ns .. 10 s with 2 significant digits (about 40 kB each).
+    pub fn new() -> Self {
+        let h = || Histogram::new_with_bounds(1, 10_000_000_000, 2).expect("static bounds are valid");
+        LoopHistograms { lateness: h(), compute: h() }
+    }
+
+    /// Clears both for reuse.
+    pub fn reset(&mut self) {
+        self.lateness.reset();
+        self.compute.reset();
+    }
+
+    /// One line: p50/p99/max of both, in microseconds.
+    pub fn summary(&self) -> String {
+        let q = |h: &Histogram<u64>, p: f64| h.value_at_quantile(p) as f64 / 1000.0;
+        format!(
+            "lateness p50 {:.1} us p99 {:.1} us max {:.1} us; compute p50 {:.1} us p99 {:.1} us max {:.1} us ({} steps)",
+            q(&self.lateness, 0.5),
+            q(&self.lateness, 0.99),
+            self.lateness.max() as f64 / 1000.0,
+            q(&self.compute, 0.5),
+            q(&self.compute, 0.99),
+            self.compute.max() as f64 / 1000.0,
+            self.compute.len()
+        )
+    }
+}
+
+impl Default for LoopHistograms {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Human text for a transition.
+pub fn describe_transition(input: InputId, t: Transition) -> Option<String> {
+    Some(match t {
+        Transition::None => return None,
+        Transition::Acquired => format!("{input}: first valid sample"),
+        Transition::Recovered => format!("{input}: recovered"),
+        Transition::Fault(FaultReason::Timeout) => format!("{input}: timeout"),
+        Transition::Fault(FaultReason::Implausible) => format!("{input}: implausible value"),
+    })
+}
+
+/// Rate limiter for fault logging: at most one line per key per interval;
+/// suppressed lines are counted and reported with the next one that passes.
+pub struct RateLimiter {
+    interval_ns: u64,
+    last: Vec<(InputId, u64, u64)>,
+}
+
+impl RateLimiter {
+    /// At most one line per input per `interval_ns`.
+    pub fn new(interval_ns: u64) -> Self {
+        RateLimiter { interval_ns, last: Vec::new() }
+    }
+
+    /// `Some(suppressed since last)` if a line about `key` may be logged now.
+    pub fn allow(&mut self, key: InputId, now_ns: u64) -> Option<u64> {
+        match self.last.iter_mut().find(|e| e.0 == key) {
+            None => {
+                self.last.push((key, now_ns, 0));
+                Some(0)
+            }
+            Some(e) if now_ns.saturating_sub(e.1) >= self.interval_ns => {
+                let n = e.2;
+                e.1 = now_ns;
+                e.2 = 0;
+                Some(n)
+            }
+            Some(e) => {
+                e.2 += 1;
+                None
+            }
+        }
+    }
+}
+
+/// Per-message counter line, e.g. `WHEEL_SPEEDS rx 1000 rej 3 (crc 0 cnt 3 len 0 val 0)`.
+pub fn slot_summary(name: &str, c: &SlotCounters) -> String {
+    format!(
+        "{name} rx {} rejected {} (crc {} counter {} length {} value {})",
+        c.received.load(Relaxed),
+        c.rejected(),
+        c.rejected_crc.load(Relaxed),
+        c.rejected_counter.load(Relaxed),
+        c.rejected_length.load(Relaxed),
+        c.rejected_value.load(Relaxed)
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_limiter_counts_suppressed() {
+        let mut r = RateLimiter::new(1000);
+        let k = InputId::Wheel(2);
+        assert_eq!(r.allow(k, 0), Some(0));
+        assert_eq!(r.allow(k, 10), None);
+        assert_eq!(r.allow(k, 999), None);
+        assert_eq!(r.allow(InputId::Driver, 999), Some(0), "other keys independent");
+        assert_eq!(r.allow(k, 1000), Some(2));
+        assert_eq!(r.allow(k, 1500), None);
+    }
+}

@@ -1,0 +1,133 @@
+//! Loop timing and real-time set-up of the control thread.
+//!
+//! The timer uses absolute deadlines (clock_nanosleep with TIMER_ABSTIME on
+//! CLOCK_MONOTONIC), so a late wake-up never shifts later periods. A wake-up
+//! more than one period late skips the missed deadlines (counted as overruns)
+//! instead of running them back to back: a burst of stale steps would send a
+//! burst of commands computed from the same inputs.
+
+use crate::can_io::monotonic_ns;
+
+/// Absolute-deadline periodic timer.
+pub struct PeriodicTimer {
+    period_ns: u64,
+    next_ns: u64,
+}
+
+/// One wake-up of the timer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Tick {
+    /// The deadline this step belongs to.
+    pub deadline_ns: u64,
+    /// How late the thread woke (ns).
+    pub lateness_ns: u64,
+    /// Deadlines skipped before this one.
+    pub missed: u64,
+}
+
+fn to_timespec(ns: u64) -> libc::timespec {
+    libc::timespec { tv_sec: (ns / 1_000_000_000) as libc::time_t, tv_nsec: (ns % 1_000_000_000) as _ }
+}
+
+impl PeriodicTimer {
+    /// A timer whose first deadline is one period from now.
+    pub fn new(period_ns: u64) -> Self {
+        PeriodicTimer { period_ns, next_ns: monotonic_ns() + period_ns }
+    }
+
+    /// Sleeps until the next deadline; see [`Tick`].
+    pub fn wait(&mut self) -> Tick {
+        let ts = to_timespec(self.next_ns);
+        loop {
+            // SAFETY: plain syscall with a valid timespec; the remainder is unused with TIMER_ABSTIME.
+            let r = unsafe {
+                libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut())
+            };
+            if r != libc::EINTR {
+                break;
+            }
+        }
+        let now = monotonic_ns();
+        self.advance(now)
+    }
+
+    /// The bookkeeping of `wait` for a wake-up at `now` (separate for tests).
+    pub fn advance(&mut self, now: u64) -> Tick {
+        let deadline = self.next_ns;
+        let late = now.saturating_sub(deadline);
+        let missed = late / self.period_ns;
+        let deadline_ns = deadline + missed * self.period_ns;
+        self.next_ns = deadline_ns + self.period_ns;
+        Tick { deadline_ns, lateness_ns: now.saturating_sub(deadline_ns), missed }
+    }
+}
+
+/// Real-time options for the control thread.
+#[derive(Clone, Debug, Default)]
+pub struct RealtimeOptions {
+    pub sched_fifo_priority: Option<u8>,
+    pub cpu_affinity: Option<Vec<usize>>,
+    pub mlockall: bool,
+}
+
+/// Applies the options to the calling thread; returns what failed (empty = all ok).
+pub fn apply_realtime(o: &RealtimeOptions) -> Vec<String> {
+    let mut failed = vec![];
+    if o.mlockall {
+        // SAFETY: plain syscall.
+        if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+            failed.push(format!("mlockall: {}", std::io::Error::last_os_error()));
+        }
+    }
+    if let Some(cpus) = &o.cpu_affinity {
+        // SAFETY: cpu_set_t is plain data; CPU_SET bounds were checked by config validation.
+        unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            for &c in cpus {
+                libc::CPU_SET(c, &mut set);
+            }
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                failed.push(format!("cpu affinity {cpus:?}: {}", std::io::Error::last_os_error()));
+            }
+        }
+    }
+    if let Some(p) = o.sched_fifo_priority {
+        let param = libc::sched_param { sched_priority: p as i32 };
+        // SAFETY: pthread_self is always valid; param lives across the call.
+        let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        if r != 0 {
+            failed.push(format!("SCHED_FIFO priority {p}: {}", std::io::Error::from_raw_os_error(r)));
+        }
+    }
+    failed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn late_wakeups_skip_missed_deadlines() {
+        let mut t = PeriodicTimer { period_ns: 1000, next_ns: 10_000 };
+        assert_eq!(t.advance(10_050), Tick { deadline_ns: 10_000, lateness_ns: 50, missed: 0 });
+        // Next deadline 11_000; wake at 13_400: deadlines 11_000 and 12_000 are missed,
+        // this step is the 13_000 one, 400 ns late.
+        assert_eq!(t.advance(13_400), Tick { deadline_ns: 13_000, lateness_ns: 400, missed: 2 });
+        assert_eq!(t.next_ns, 14_000);
+        // Early (spurious) wake-up: no lateness, no skip.
+        assert_eq!(t.advance(13_990), Tick { deadline_ns: 14_000, lateness_ns: 0, missed: 0 });
+    }
+
+    #[test]
+    fn timer_keeps_absolute_schedule() {
+        let mut t = PeriodicTimer::new(1_000_000);
+        let first = t.wait();
+        let mut last = first;
+        for _ in 0..20 {
+            last = t.wait();
+        }
+        // Deadlines lie on the grid no matter how late the wake-ups were.
+        assert_eq!((last.deadline_ns - first.deadline_ns) % 1_000_000, 0);
+        assert!(last.deadline_ns - first.deadline_ns >= 20_000_000);
+    }
+}

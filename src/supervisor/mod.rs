@@ -1,0 +1,237 @@
+//! Safety supervisor: decides, per input and per step, whether a value may be
+//! used. Plain state machines over f64 values and nanosecond times, no I/O, so
+//! every degradation path is unit-testable and the loop stays allocation-free.
+//!
+//! Design decisions:
+//! - An input starts `Unknown` and becomes usable on its first good sample:
+//!   start-up is not a recovery (otherwise a daemon started before its peers
+//!   would stay silent for N samples and the brakes would see a gap).
+//! - After a fault (timeout or implausible sample) an input needs
+//!   `recovery_samples` consecutive good samples before it is used again, so a
+//!   flickering sensor cannot toggle control on and off every frame.
+//! - Transitions are returned to the caller, which logs each one once (through
+//!   a non-blocking channel); the supervisor itself never logs.
+//! - Wheel acceleration is checked between consecutive samples, against the
+//!   previous sample even when that one was rejected: a single spike then
+//!   costs two rejected samples instead of latching the wheel out forever.
+
+/// Why an input is not usable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FaultReason {
+    /// No sample within the timeout.
+    Timeout,
+    /// Out of range, SNA, or physically impossible change.
+    Implausible,
+}
+
+/// The state of one monitored input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputState {
+    /// No good sample seen yet.
+    Unknown,
+    /// Usable.
+    Ok,
+    /// Not usable; `good` consecutive good samples seen since.
+    Faulted { reason: FaultReason, good: u32 },
+}
+
+/// A change worth one log line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Transition {
+    None,
+    /// Became unusable.
+    Fault(FaultReason),
+    /// Usable again after a fault.
+    Recovered,
+    /// First good sample after start.
+    Acquired,
+}
+
+/// What the loop saw of an input in this step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sample {
+    /// No new sample since the last step.
+    Nothing,
+    /// A new sample that passed the checks.
+    Good,
+    /// A new sample that failed the checks.
+    Bad,
+}
+
+/// Deadline monitoring and recovery counting for one input.
+#[derive(Clone, Copy, Debug)]
+pub struct InputMonitor {
+    state: InputState,
+    timeout_ns: u64,
+    recovery: u32,
+    last_good_ns: u64,
+}
+
+impl InputMonitor {
+    /// A monitor with the given timeout and recovery count (>= 1).
+    pub fn new(timeout_ns: u64, recovery_samples: u32) -> Self {
+        InputMonitor {
+            state: InputState::Unknown,
+            timeout_ns,
+            recovery: recovery_samples.max(1),
+            last_good_ns: 0,
+        }
+    }
+
+    /// Current state.
+    pub fn state(&self) -> InputState {
+        self.state
+    }
+
+    /// True when the latest value may be used.
+    pub fn usable(&self) -> bool {
+        self.state == InputState::Ok
+    }
+
+    /// Feeds this step's observation at time `now_ns`.
+    pub fn update(&mut self, sample: Sample, now_ns: u64) -> Transition {
+        match (self.state, sample) {
+            (InputState::Unknown, Sample::Good) => {
+                self.last_good_ns = now_ns;
+                self.state = InputState::Ok;
+                Transition::Acquired
+            }
+            (InputState::Unknown, _) => Transition::None,
+            (InputState::Ok, Sample::Good) => {
+                self.last_good_ns = now_ns;
+                Transition::None
+            }
+            (InputState::Ok, Sample::Bad) => self.fault(FaultReason::Implausible),
+            (InputState::Ok, Sample::Nothing) => {
+                if now_ns.saturating_sub(self.last_good_ns) > self.timeout_ns {
+                    self.fault(FaultReason::Timeout)
+                } else {
+                    Transition::None
+                }
+            }
+            (InputState::Faulted { reason, good }, Sample::Good) => {
+                self.last_good_ns = now_ns;
+                if good + 1 >= self.recovery {
+                    self.state = InputState::Ok;
+                    Transition::Recovered
+                } else {
+                    self.state = InputState::Faulted { reason, good: good + 1 };
+                    Transition::None
+                }
+            }
+            (InputState::Faulted { reason, .. }, Sample::Bad) => {
+                self.state = InputState::Faulted { reason, good: 0 };
+                Transition::None
+            }
+            (InputState::Faulted { reason, good }, Sample::Nothing) => {
+                // A gap longer than the timeout also breaks a recovery run.
+                if good > 0 && now_ns.saturating_sub(self.last_good_ns) > self.timeout_ns {
+                    self.state = InputState::Faulted { reason, good: 0 };
+                }
+                Transition::None
+            }
+        }
+    }
+
+    fn fault(&mut self, reason: FaultReason) -> Transition {
+        self.state = InputState::Faulted { reason, good: 0 };
+        Transition::Fault(reason)
+    }
+}
+
+/// Plausibility of a wheel-speed sample: range and acceleration bound.
+#[derive(Clone, Copy, Debug)]
+pub struct WheelPlausibility {
+    max_speed_mps: f64,
+    max_accel_mps2: f64,
+    radius_m: f64,
+    last: Option<(f64, u64)>,
+}
+
+impl WheelPlausibility {
+    /// Bounds in circumferential m/s and m/s^2 for a wheel of `radius_m`.
+    pub fn new(max_speed_mps: f64, max_accel_mps2: f64, radius_m: f64) -> Self {
+        WheelPlausibility { max_speed_mps, max_accel_mps2, radius_m, last: None }
+    }
+
+    /// Checks a new sample `omega_radps` (NaN = rejected by the decoder) taken at `t_ns`.
+    pub fn check(&mut self, omega_radps: f64, t_ns: u64) -> Sample {
+        if !omega_radps.is_finite() {
+            return Sample::Bad;
+        }
+        let v = omega_radps * self.radius_m;
+        let prev = self.last.replace((v, t_ns));
+        if !(-0.01..=self.max_speed_mps).contains(&v) {
+            return Sample::Bad;
+        }
+        if let Some((pv, pt)) = prev {
+            let dt = t_ns.saturating_sub(pt) as f64 * 1e-9;
+            if dt > 0.0 && pv.is_finite() && ((v - pv) / dt).abs() > self.max_accel_mps2 {
+                return Sample::Bad;
+            }
+        }
+        Sample::Good
+    }
+
+    /// Forgets the previous sample (after a timeout the next one has no reference).
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+}
+
+/// A value checked against a closed range; NaN (decoder rejection) is bad.
+pub fn in_range(v: f64, lo: f64, hi: f64) -> Sample {
+    if v.is_finite() && v >= lo && v <= hi {
+        Sample::Good
+    } else {
+        Sample::Bad
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn first_sample_acquires_then_timeout_faults() {
+        let mut m = InputMonitor::new(5 * MS, 3);
+        assert_eq!(m.update(Sample::Nothing, 0), Transition::None);
+        assert!(!m.usable());
+        assert_eq!(m.update(Sample::Good, MS), Transition::Acquired);
+        assert!(m.usable());
+        // 5 ms after the last good sample: still within the timeout (> is required).
+        assert_eq!(m.update(Sample::Nothing, 6 * MS), Transition::None);
+        assert_eq!(m.update(Sample::Nothing, 6 * MS + 1), Transition::Fault(FaultReason::Timeout));
+        assert!(!m.usable());
+        assert_eq!(m.update(Sample::Nothing, 7 * MS), Transition::None, "fault logged once");
+    }
+
+    #[test]
+    fn recovery_needs_consecutive_good_samples() {
+        let mut m = InputMonitor::new(5 * MS, 3);
+        m.update(Sample::Good, 0);
+        assert_eq!(m.update(Sample::Bad, MS), Transition::Fault(FaultReason::Implausible));
+        assert_eq!(m.update(Sample::Good, 2 * MS), Transition::None);
+        assert_eq!(m.update(Sample::Good, 3 * MS), Transition::None);
+        assert_eq!(m.update(Sample::Bad, 4 * MS), Transition::None, "run broken");
+        assert_eq!(m.update(Sample::Good, 5 * MS), Transition::None);
+        assert_eq!(m.update(Sample::Good, 6 * MS), Transition::None);
+        assert!(!m.usable());
+        assert_eq!(m.update(Sample::Good, 7 * MS), Transition::Recovered);
+        assert!(m.usable());
+    }
+
+    #[test]
+    fn wheel_acceleration_bound() {
+        // r = 0.5 m, bound 1000 m/s^2: over 1 ms the rim speed may change by 1 m/s.
+        let mut p = WheelPlausibility::new(100.0, 1000.0, 0.5);
+        assert_eq!(p.check(20.0, 0), Sample::Good); // 10 m/s
+        assert_eq!(p.check(21.9, MS), Sample::Good); // +0.95 m/s
+        assert_eq!(p.check(26.0, 2 * MS), Sample::Bad); // +2.05 m/s
+        assert_eq!(p.check(22.0, 3 * MS), Sample::Bad); // back down: -2 m/s
+        assert_eq!(p.check(22.5, 4 * MS), Sample::Good);
+        assert_eq!(p.check(f64::NAN, 5 * MS), Sample::Bad);
+        assert_eq!(p.check(250.0, 6 * MS), Sample::Bad, "125 m/s above the 100 m/s bound");
+    }
+}
