@@ -1,0 +1,278 @@
+"""The plant loop: one 1 ms step at a time, in lockstep with absd or on the wall clock.
+
+Why the split between ``Plant`` and the loops: everything that decides what goes on the bus and
+what a received frame does lives in ``Plant`` (pure, no I/O), so unit tests drive it frame by
+frame without a bus; ``run_lockstep`` / ``run_realtime`` only move frames between a python-can
+bus and ``Plant`` and keep the waiting rules of BUS-CONTRACT.md. Any python-can interface
+works: socketcan on vcan0 in the e2e suite, ``virtual`` (in-process) in the unit tests.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from dataclasses import dataclass, field
+
+from . import codec as cc
+from .brakes import Brakes
+from .driver import Driver
+from .scenario import Scenario
+from .vehicle import WHEELS, Vehicle
+
+DT = 0.001
+V_STOP = 0.05  # m/s: the stop has ended
+
+STATUS_SIGNALS = ("ABS_MODE", "CNT_RX_REJECTED", "CNT_OVERRUN", "FLT_SHUTDOWN", "FLT_RX_REJECT",
+                  "FLT_REF_SPEED", "FLT_DRIVER_DEMAND")
+COLUMNS = (
+    ["t", "X", "Y", "psi_deg", "u", "v", "r", "ax", "ay", "distance", "mc_bar", "sw_deg",
+     "fallback", "cmd_age_ms"]
+    + [f"{q}_{w}" for q in ("omega", "slip", "p", "p_cmd", "abs", "fz", "mu_true",
+                            "mu_est", "slip_est", "state", "flt_wss") for w in WHEELS]
+    + [s.lower() for s in STATUS_SIGNALS]
+)
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    mode: str
+    daemon: bool
+    rows: list[tuple] = field(default_factory=list)
+    columns: tuple = tuple(COLUMNS)
+    stats: dict = field(default_factory=dict)  # counters of the bus side
+    metrics: dict = field(default_factory=dict)  # filled by metrics.compute
+
+    def column(self, name: str) -> list[float]:
+        i = self.columns.index(name)
+        return [r[i] for r in self.rows]
+
+
+class Plant:
+    """Vehicle + brakes + driver + sensors for one scenario, advanced one step at a time."""
+
+    def __init__(self, scn: Scenario, codec: cc.Codec | None = None):
+        self.scn = scn
+        self.codec = codec or cc.Codec()
+        self.veh = Vehicle(scn.vehicle, scn.road, scn.v0_mps)
+        self.brakes = Brakes(scn.brakes)
+        self.driver = Driver(scn.driver, scn.vehicle.steering_ratio)
+        self.rng = random.Random(scn.seed)
+        self.k = 0
+        self.steer = 0.0
+        self.last_cmd: list[float] | None = None
+        self.last_flags = [0, 0, 0, 0]
+        self.status = {}  # latest decoded value of every status signal
+        self.rows: list[tuple] = []
+        self.crc_corrupted = 0
+        self.st = dict(commands=0, commands_rejected=0, status_frames=0, status_rejected=0,
+                       missed_steps=0, first_miss_t=None, sensor_frames_sent=0, cmd_times=[],
+                       last_commands=[])
+
+    @property
+    def t(self) -> float:
+        """Plant time since brake onset (negative during the preroll)."""
+        return self.k * DT - self.scn.preroll_s
+
+    def done(self) -> bool:
+        t = self.t
+        return t > self.scn.t_max_s or (t > 0.0 and self.veh.speed() < V_STOP)
+
+    def sensor_frames(self) -> list[tuple[int, bytes]]:
+        """Frames to send before step k (VEHICLE_MOTION and DRIVER_BRAKE first on every 10th)."""
+        t, f, c, v = self.t, self.scn.faults, self.codec, self.veh
+        if f.sensors_stop_after_s is not None and t >= f.sensors_stop_after_s:
+            return []
+        out = []
+        if self.k % 10 == 0:
+            corrupt = (f.crc_corrupt_after_s is not None and t >= f.crc_corrupt_after_s
+                       and self.crc_corrupted < f.crc_corrupt_count)
+            cm = corrupt and f.crc_corrupt_message == "VEHICLE_MOTION"
+            cd = corrupt and f.crc_corrupt_message == "DRIVER_BRAKE"
+            if corrupt:
+                self.crc_corrupted += 1
+            out.append((cc.ID_VEHICLE_MOTION, c.vehicle_motion(max(v.u, 0.0), v.ax, v.ay, v.r, cm)))
+            out.append((cc.ID_DRIVER_BRAKE, c.driver_brake(self.driver.master_cylinder(t), self.driver.pedal(t), cd)))
+        om = v.omega
+        if self.scn.noise_radps > 0.0:
+            g, s = self.rng.gauss, self.scn.noise_radps
+            om = [w + g(0.0, s) for w in om]
+        sna = tuple(f.wheel_sna == i and t >= f.wheel_sna_after_s for i in range(4))
+        out.append((cc.ID_WHEEL_SPEEDS, c.wheel_speeds(om, sna)))
+        self.st["sensor_frames_sent"] += len(out)
+        return out
+
+    def on_frame(self, frame_id: int, data: bytes, timestamp: float | None = None) -> bool:
+        """Handle one received frame; True if it was a BRAKE_PRESSURE_CMD (valid or not)."""
+        if frame_id == cc.ID_BRAKE_CMD:
+            d = self.codec.decode_command(bytes(data))
+            if d is None:
+                self.st["commands_rejected"] += 1
+            else:
+                p, flags, _ = d
+                self.brakes.on_command(p)
+                self.last_cmd, self.last_flags = p, flags
+                self.st["commands"] += 1
+                if timestamp is not None:
+                    self.st["cmd_times"].append(timestamp)
+                lc = self.st["last_commands"]
+                lc.append((round(self.t, 4), p, flags, self.driver.master_cylinder(self.t)))
+                if len(lc) > 20:
+                    del lc[0]
+            return True
+        if frame_id == cc.ID_ABS_STATUS:
+            d = self.codec.decode_status(bytes(data))
+            if d is None:
+                self.st["status_rejected"] += 1
+            else:
+                self.st["status_frames"] += 1
+                self.status.update(d)
+        return False
+
+    def miss(self) -> None:
+        self.st["missed_steps"] += 1
+        if self.st["first_miss_t"] is None:
+            self.st["first_miss_t"] = round(self.t, 4)
+
+    def advance(self) -> None:
+        """Integrate one step with the current command state and record a trace row."""
+        t = self.t
+        v, dr = self.veh, self.driver
+        mc = dr.master_cylinder(t)
+        self.steer = dr.steer(v.Y, v.psi, v.u, v.r, DT)
+        age = self.brakes.since_valid_s
+        pr = self.brakes.step(mc, DT)
+        v.step(pr, self.steer, t, DT)
+        st = self.status
+        cmd = self.last_cmd or (0.0, 0.0, 0.0, 0.0)
+        row = [t + DT, v.X, v.Y, math.degrees(v.psi), v.u, v.v, v.r, v.ax, v.ay, v.distance, mc,
+               dr.sw_deg, int(self.brakes.fallback), age * 1000.0 if age != math.inf else -1.0]
+        row += v.omega
+        row += v.slip
+        row += pr
+        row += cmd
+        row += self.last_flags
+        row += v.fz
+        row += v.mu_true
+        for pre in ("MU_EST_", "SLIP_", "WHL_STATE_", "FLT_WSS_"):
+            row += [st.get(pre + w, math.nan) for w in WHEELS]
+        row += [st.get(s, math.nan) for s in STATUS_SIGNALS]
+        self.rows.append(tuple(row))
+        self.k += 1
+
+
+def _result(plant: Plant, mode: str, daemon: bool) -> RunResult:
+    from . import metrics
+
+    res = RunResult(plant.scn, mode, daemon, plant.rows, stats=plant.st)
+    res.stats["crc_corrupted_sent"] = plant.crc_corrupted
+    metrics.compute(res)
+    return res
+
+
+def _send(bus, frames, can_mod) -> None:
+    for fid, data in frames:
+        bus.send(can_mod.Message(arbitration_id=fid, data=data, is_extended_id=False))
+
+
+def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
+                 wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005) -> RunResult:
+    """Lockstep (BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
+
+    bus may be None with daemon=False (a pure run with no frames at all). on_step(plant) is
+    called before every step (fault tests use it to signal absd at a chosen plant time).
+    """
+    import can
+
+    plant = Plant(scn)
+    missed = False
+    while not plant.done():
+        if on_step is not None:
+            on_step(plant)
+        frames = plant.sensor_frames()
+        if bus is not None:
+            _send(bus, frames, can)
+        if daemon:
+            deadline = time.monotonic() + (wait_after_miss_s if missed else wait_first_s)
+            got = False
+            while True:
+                rem = deadline - time.monotonic()
+                if rem <= 0:
+                    break
+                msg = bus.recv(rem)
+                if msg is None:
+                    break
+                if plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp):
+                    got = True
+                    break
+            if not got:
+                missed = True
+                plant.miss()
+        elif bus is not None:
+            while (msg := bus.recv(0)) is not None:
+                plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+        plant.advance()
+    if bus is not None:  # status pages sent after the last command
+        end = time.monotonic() + (0.02 if daemon else 0.0)
+        while (msg := bus.recv(max(0.0, end - time.monotonic()))) is not None:
+            plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+    return _result(plant, "lockstep", daemon)
+
+
+def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunResult:
+    """Realtime: sensor frames on a wall-clock 1 ms schedule, latest valid command applied.
+
+    If Python cannot hold 1 kHz (in a TCG guest it cannot), plant time stretches behind wall
+    time rather than skipping steps; use this mode for liveness, not control quality.
+    """
+    import can
+
+    plant = Plant(scn)
+    nxt = time.monotonic()
+    while not plant.done():
+        if on_step is not None:
+            on_step(plant)
+        _send(bus, plant.sensor_frames(), can)
+        before = plant.st["commands"] + plant.st["commands_rejected"]
+        nxt += DT
+        while True:
+            rem = nxt - time.monotonic()
+            msg = bus.recv(rem if rem > 0 else 0.0)
+            if msg is None:
+                break
+            plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+        if (daemon and plant.st["commands"] + plant.st["commands_rejected"] == before
+                and plant.brakes.since_valid_s > scn.brakes.fallback_after_s):
+            plant.miss()  # realtime: a miss is a command gap longer than the fallback window
+        plant.advance()
+        if time.monotonic() - nxt > 0.05:
+            nxt = time.monotonic()  # fell behind: do not try to catch up in a burst
+    return _result(plant, "realtime", daemon)
+
+
+def open_bus(interface: str = "socketcan", channel: str = "vcan0"):
+    """A python-can bus that receives only absd's frames (kernel filters on socketcan)."""
+    import can
+
+    filters = [{"can_id": cc.ID_BRAKE_CMD, "can_mask": 0x7FF, "extended": False},
+               {"can_id": cc.ID_ABS_STATUS, "can_mask": 0x7FF, "extended": False}]
+    return can.Bus(interface=interface, channel=channel, can_filters=filters,
+                   receive_own_messages=False)
+
+
+def run(scn: Scenario, mode: str = "lockstep", interface: str = "socketcan", channel: str = "vcan0",
+        daemon: bool = True, on_step=None, bus=None) -> RunResult:
+    """Open a bus (unless given), run the scenario in the mode, close the bus."""
+    if mode not in ("lockstep", "realtime"):
+        raise ValueError(f"unknown mode {mode!r} (lockstep, realtime)")
+    own = bus is None
+    if own:
+        bus = open_bus(interface, channel)
+    try:
+        if mode == "lockstep":
+            return run_lockstep(scn, bus, daemon, on_step)
+        return run_realtime(scn, bus, daemon, on_step)
+    finally:
+        if own:
+            bus.shutdown()
