@@ -117,9 +117,13 @@ class Codec:
 
     # ---- transmit -------------------------------------------------------------------------
     def _next_counter(self, frame_id: int) -> int:
-        c = self.tx_counter[frame_id]
+        c = self.tx_counter.get(frame_id, 0)
         self.tx_counter[frame_id] = (c + 1) % 16
         return c
+
+    def encode(self, frame_id: int, values: dict, corrupt_crc: bool = False) -> bytes:
+        """Encode any message of the DBC with its alive counter and CRC filled in."""
+        return self._protect(frame_id, dict(values), corrupt_crc)
 
     def _protect(self, frame_id: int, values: dict, corrupt_crc: bool = False) -> bytes:
         m = self.msgs[frame_id]

@@ -18,11 +18,11 @@ class DriverParams:
     mc_max_bar: float = 150.0
     ramp_s: float = 0.2
     steering: str = "straight"  # or "lane_keeping"
-    preview_s: float = 0.6
+    preview_s: float = 0.8
     preview_min_m: float = 4.0
-    gain_rad_per_m: float = 0.02  # road-wheel angle per metre of previewed lateral error
-    yaw_rate_gain_s: float = 0.0
-    lag_s: float = 0.15
+    gain_rad_per_m: float = 0.08  # road-wheel angle per metre of previewed lateral error
+    yaw_rate_gain_s: float = 0.1
+    lag_s: float = 0.1
     max_rate_deg_s: float = 600.0  # steering-wheel rate limit
     max_angle_deg: float = 540.0  # steering-wheel angle limit
 
