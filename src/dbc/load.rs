@@ -71,11 +71,11 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             .or_default()
             .extend(t.transmitter.iter().cloned());
     }
-    let ext_mux: std::collections::HashSet<MessageId> = dbc
-        .extended_multiplex
-        .iter()
-        .map(|e| e.message_id)
-        .collect();
+    let mut ext_mux: HashMap<MessageId, Vec<&can_dbc::ExtendedMultiplex>> = HashMap::new();
+    for e in &dbc.extended_multiplex {
+        ext_mux.entry(e.message_id).or_default().push(e);
+    }
+    let text_ids = bo_ids_in_text(text);
     let role_names: Vec<String> = dbc
         .attribute_definitions
         .iter()
@@ -107,13 +107,16 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
         }
         let mut signals = Vec::with_capacity(m.signals.len());
         let mut mux_count = 0;
-        let mut unsupported = ext_mux
-            .contains(&m.id)
-            .then(|| "extended multiplexing (SG_MUL_VAL_)".to_string());
-        if !extended && id > 0x7FF {
-            // Such a frame cannot exist on the bus; cantools also loads these
-            // in non-strict mode. Keep the file usable, flag the message.
-            unsupported = Some(format!("standard identifier {id:#x} exceeds 11 bits"));
+        let mut unsupported = None;
+        // can-dbc truncates standard ids to 16 bits: check the number as written.
+        let written = text_ids
+            .get(m.name.as_str())
+            .copied()
+            .unwrap_or(dbc_id as u64);
+        if !extended && (id > 0x7FF || (written & 0x8000_0000 == 0 && written != id as u64)) {
+            // Such a frame cannot exist on the bus. Keep the file usable
+            // (other messages may be fine), flag the message.
+            unsupported = Some(format!("standard identifier {written:#x} exceeds 11 bits"));
         }
         let mut counter = None;
         let mut crc = None;
@@ -215,6 +218,23 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                 receivers: s.receivers.clone(),
             });
         }
+        let entries = ext_mux.get(&m.id).map(Vec::as_slice).unwrap_or(&[]);
+        if mux_count == 0 {
+            // A switch written as a lone `m` parses as a plain signal; the
+            // SG_MUL_VAL_ lines still name it as the multiplexor (vw_pq.dbc).
+            if let Some(first) = entries.first() {
+                let name = &first.multiplexor_signal_name;
+                if entries.iter().all(|e| &e.multiplexor_signal_name == name) {
+                    if let Some(sw) = signals
+                        .iter_mut()
+                        .find(|s| &s.name == name && s.mux == MuxRole::Plain)
+                    {
+                        sw.mux = MuxRole::Multiplexor;
+                        mux_count = 1;
+                    }
+                }
+            }
+        }
         let has_multiplexed = signals
             .iter()
             .any(|s| matches!(s.mux, MuxRole::Multiplexed(_)));
@@ -224,11 +244,29 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             unsupported
                 .get_or_insert_with(|| "multiplexed signals without a multiplexor".to_string());
         }
-        let mux = if unsupported.is_none() {
-            signals.iter().position(|s| s.mux == MuxRole::Multiplexor)
-        } else {
-            None
-        };
+        let mux = signals.iter().position(|s| s.mux == MuxRole::Multiplexor);
+        // SG_MUL_VAL_ that only restates plain multiplexing (the one switch,
+        // single values equal to the mN of each signal) is fine.
+        let switch = mux.map(|i| signals[i].name.as_str());
+        let plain = entries.iter().all(|e| {
+            let role = signals
+                .iter()
+                .find(|s| s.name == e.signal_name)
+                .map(|s| s.mux);
+            match (role, switch) {
+                (Some(MuxRole::Multiplexed(v)), Some(sw)) => {
+                    sw == e.multiplexor_signal_name
+                        && e.mappings.len() == 1
+                        && e.mappings[0].min_value == v
+                        && e.mappings[0].max_value == v
+                }
+                _ => false,
+            }
+        });
+        if !plain {
+            unsupported.get_or_insert_with(|| "extended multiplexing (SG_MUL_VAL_)".to_string());
+        }
+        let mux = if unsupported.is_none() { mux } else { None };
 
         let data_id =
             match msg_attrs.get(&(m.id, ATTR_DATA_ID)) {
@@ -322,6 +360,22 @@ fn parse_ast(text: &str, origin: &str) -> Result<can_dbc::Dbc, DbcError> {
             }
         }
     })
+}
+
+/// The identifier number written after `BO_` for each message name (the
+/// AST may have truncated it).
+fn bo_ids_in_text(text: &str) -> HashMap<&str, u64> {
+    let mut out = HashMap::new();
+    for l in text.lines() {
+        let mut t = l.split_whitespace();
+        if t.next() != Some("BO_") {
+            continue;
+        }
+        if let (Some(Ok(id)), Some(name)) = (t.next().map(str::parse::<u64>), t.next()) {
+            out.insert(name.trim_end_matches(':'), id);
+        }
+    }
+    out
 }
 
 fn numeric(v: NumericValue) -> f64 {

@@ -154,3 +154,28 @@ fn missing_file_is_io_error() {
     assert!(matches!(e, DbcError::Io { .. }));
     assert!(e.to_string().contains("/nonexistent/x.dbc"));
 }
+
+#[test]
+fn sg_mul_val_restating_plain_mux_and_lone_m_switch() {
+    // As in opendbc's vw_pq.dbc: the switch is written `m` (no M) and the
+    // SG_MUL_VAL_ lines name it; each maps one value equal to the signal's mN.
+    let text = "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 648 M2: 8 A\n SG_ CODE m : 6|2@1+ (1,0) [0|3] \"\" A\n SG_ V0 m0 : 0|6@1+ (1,0) [0|63] \"\" A\n SG_ V1 m1 : 0|6@1+ (10,0) [0|630] \"\" A\nBO_ 100 TRUNC: 8 A\n SG_ X : 0|8@1+ (1,0) [0|0] \"\" A\nBO_ 70000 BIG: 8 A\n SG_ X : 0|8@1+ (1,0) [0|0] \"\" A\n\nSG_MUL_VAL_ 648 V0 CODE 0-0;\nSG_MUL_VAL_ 648 V1 CODE 1-1;\n";
+    let db = Database::parse(text, "mux.dbc").unwrap();
+    let m = db.message_by_name("M2").unwrap();
+    assert!(m.unsupported.is_none(), "{:?}", m.unsupported);
+    assert_eq!(m.multiplexor().unwrap().name, "CODE");
+    // CODE raw 1 in bits 6..7 (0x40), V1 raw 5 in bits 0..5 -> 0x45 -> 50.
+    let mut got = Vec::new();
+    m.for_each_decoded(&[0x45, 0, 0, 0, 0, 0, 0, 0], |s, v| {
+        got.push((s.name.clone(), v))
+    });
+    assert_eq!(got, [("CODE".to_string(), 1.0), ("V1".to_string(), 50.0)]);
+    // 70000 = 0x11170 has no 11-bit spelling (can-dbc would truncate it to 16 bits).
+    let big = db.message_by_name("BIG").unwrap();
+    assert!(
+        big.unsupported.as_deref().unwrap().contains("0x11170"),
+        "{:?}",
+        big.unsupported
+    );
+    assert!(db.message_by_name("TRUNC").unwrap().unsupported.is_none());
+}
