@@ -27,7 +27,7 @@ fn reference_raw(data: &[u8], start: u64, len: u64, order: ByteOrder) -> u64 {
             let mut pos = start;
             for _ in 0..len {
                 raw = (raw << 1) | bit(pos);
-                pos = if pos % 8 == 0 { pos + 15 } else { pos - 1 };
+                pos = if pos.is_multiple_of(8) { pos + 15 } else { pos - 1 };
             }
         }
     }
