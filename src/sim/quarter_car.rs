@@ -1,0 +1,430 @@
+//! The quarter-car plant of the reference sheet, closed around one controller.
+//!
+//! ```text
+//! J dω/dt = r Fz μ(λ) - Tb      m dv/dt = -Fz μ(λ)      Fz = m g
+//! ```
+//!
+//! Integration: classic RK4 at `[sim] plant_rate_hz` (10 kHz default) or
+//! finer; the plant step divides the control period exactly, so the controller
+//! samples (ω, v) on plant-step boundaries and its torque is held (zero-order
+//! hold) for the period, as on the real bus. The wheel equation is stiff at
+//! low speed (its eigenvalue is about -r² Fz μ'(λ)/(v J)), so each plant step
+//! is split further whenever that bound times the step exceeds 1; without
+//! this the free-rolling wheel goes unstable below about 0.5 m/s at 10 kHz.
+//! The brake is a friction brake: it cannot turn the wheel backwards, so
+//! ω stays >= 0 and a locked wheel stays locked while Tb exceeds r Fz μ(1).
+//!
+//! Stopping: the run ends when v falls below `[sim] stop_below_mps`
+//! (0.05 m/s by default). The stopping distance is the distance travelled from
+//! t = 0 (brake demand applied, wheel free-rolling) to that moment,
+//! interpolated within the plant step; the unsimulated rest (at most
+//! 0.05² / (2 g μ) = 0.3 mm on wet cobblestone) is left out, as in the
+//! sheet's re-simulation. The ideal distance v0²/(2 g μ_peak) is the
+//! physical limit for a uniform road.
+
+use super::actuator::Actuator;
+use super::scenario::{RoadSegment, Scenario, ScenarioError, SegmentStart};
+use super::tyre::Burckhardt;
+use crate::control::{StepInput, WheelController};
+use serde::Serialize;
+
+/// Speed above which a locked wheel counts towards `lock_time_s` (15 km/h).
+pub const LOCK_SPEED_MPS: f64 = 15.0 / 3.6;
+/// Slip above which the wheel counts as locked.
+pub const LOCK_SLIP: f64 = 0.95;
+/// Statistics of μ̂ skip this long after a segment starts (s).
+pub const MU_SETTLE_S: f64 = 0.1;
+/// Statistics (slip RMSE, μ̂, utilisation) use samples above this speed (m/s).
+pub const STATS_MIN_SPEED_MPS: f64 = 1.0;
+
+/// One control-period sample of the run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct TraceRow {
+    /// Time (s).
+    pub t_s: f64,
+    /// Vehicle speed (m/s).
+    pub v_mps: f64,
+    /// Wheel circumferential speed ω r (m/s).
+    pub wheel_mps: f64,
+    /// True slip of the plant.
+    pub slip: f64,
+    /// The controller's λ̂.
+    pub slip_hat: f64,
+    /// The controller's μ̂.
+    pub mu_hat: f64,
+    /// Torque at the wheel (N m): the command with an ideal actuator, else
+    /// the actuator's output at the sample.
+    pub torque_nm: f64,
+    /// Distance travelled (m).
+    pub distance_m: f64,
+    /// Torque the controller commanded (N m).
+    pub command_nm: f64,
+    /// The controller's slip reference.
+    pub slip_ref: f64,
+}
+
+/// μ̂ statistics over one road segment.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SegmentStats {
+    /// Surface name or coefficients.
+    pub surface: String,
+    /// Time the segment became active (s); None if never reached.
+    pub start_s: Option<f64>,
+    /// Peak friction of the segment.
+    pub mu_peak: f64,
+    /// Mean μ̂ from 0.1 s after the segment starts while v > 1 m/s.
+    pub mu_hat_mean: Option<f64>,
+    /// Standard deviation of μ̂ over the same samples.
+    pub mu_hat_std: Option<f64>,
+    /// Mean true μ(λ) over the same samples.
+    pub mu_mean: Option<f64>,
+    /// Number of samples.
+    pub samples: usize,
+}
+
+/// The summary metrics of a run (`absd sim --json`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Controller kind.
+    pub controller: String,
+    /// Distance from t = 0 until v < stop_below_mps (m).
+    pub stopping_distance_m: f64,
+    /// Time until v < stop_below_mps (s).
+    pub stopping_time_s: f64,
+    /// False when max_time_s ran out first.
+    pub stopped: bool,
+    /// v0^2/(2 g μ_peak) for a uniform road, else None (null).
+    pub ideal_distance_m: Option<f64>,
+    /// stopping / ideal distance.
+    pub ratio: Option<f64>,
+    /// RMS of (slip - slip_ref) over samples with v > 1 m/s (None for
+    /// controllers without a slip reference).
+    pub slip_rmse: Option<f64>,
+    /// Time with v > 15 km/h and slip > 0.95 (s).
+    pub lock_time_s: f64,
+    /// Mean μ(λ)/μ_peak of the active segment over samples with v > 1 m/s
+    /// (adhesion utilisation).
+    pub mu_utilisation: f64,
+    /// Mean slip reference over samples with v > 1 m/s.
+    pub slip_ref_mean: f64,
+    /// μ̂ per road segment.
+    pub segments: Vec<SegmentStats>,
+}
+
+/// Metrics plus traces of a run.
+#[derive(Clone, Debug)]
+pub struct SimResult {
+    /// Summary.
+    pub metrics: Metrics,
+    /// One row per control period.
+    pub trace: Vec<TraceRow>,
+}
+
+#[derive(Clone, Copy)]
+struct Plant {
+    m: f64,
+    r: f64,
+    j: f64,
+    fz: f64,
+}
+
+#[derive(Clone, Copy)]
+struct State {
+    v: f64,
+    omega: f64,
+    x: f64,
+}
+
+impl Plant {
+    #[inline]
+    fn slip(&self, v: f64, omega: f64) -> f64 {
+        if v <= 1e-6 {
+            0.0
+        } else {
+            ((v - omega * self.r) / v).clamp(-1.0, 1.0)
+        }
+    }
+
+    #[inline]
+    fn deriv(&self, s: State, tb: f64, road: &Burckhardt) -> State {
+        let v = s.v.max(0.0);
+        let omega = s.omega.max(0.0);
+        let fx = self.fz * road.mu(self.slip(v, omega));
+        let net = self.r * fx - tb;
+        let domega = if omega <= 0.0 && net < 0.0 {
+            0.0
+        } else {
+            net / self.j
+        };
+        let dv = if v <= 0.0 { 0.0 } else { -fx / self.m };
+        State {
+            v: dv,
+            omega: domega,
+            x: v,
+        }
+    }
+
+    fn rk4(&self, s: State, tb: f64, road: &Burckhardt, h: f64) -> State {
+        let add = |a: State, k: State, f: f64| State {
+            v: a.v + f * k.v,
+            omega: a.omega + f * k.omega,
+            x: a.x + f * k.x,
+        };
+        let k1 = self.deriv(s, tb, road);
+        let k2 = self.deriv(add(s, k1, h / 2.0), tb, road);
+        let k3 = self.deriv(add(s, k2, h / 2.0), tb, road);
+        let k4 = self.deriv(add(s, k3, h), tb, road);
+        State {
+            v: (s.v + h / 6.0 * (k1.v + 2.0 * k2.v + 2.0 * k3.v + k4.v)).max(0.0),
+            omega: (s.omega + h / 6.0 * (k1.omega + 2.0 * k2.omega + 2.0 * k3.omega + k4.omega))
+                .max(0.0),
+            x: s.x + h / 6.0 * (k1.x + 2.0 * k2.x + 2.0 * k3.x + k4.x),
+        }
+    }
+}
+
+fn active_segment(road: &[RoadSegment], t: f64, x: f64) -> usize {
+    let mut idx = 0;
+    for (i, r) in road.iter().enumerate() {
+        let on = match r.start {
+            SegmentStart::Begin => true,
+            SegmentStart::Time(t0) => t >= t0,
+            SegmentStart::Distance(d0) => x >= d0,
+        };
+        if on {
+            idx = i;
+        }
+    }
+    idx
+}
+
+#[derive(Default, Clone, Copy)]
+struct Acc {
+    n: usize,
+    mu_hat: f64,
+    mu_hat2: f64,
+    mu: f64,
+}
+
+/// Runs the scenario; fails only if it is invalid.
+pub fn run(sc: &Scenario) -> Result<SimResult, ScenarioError> {
+    run_with(sc, true)
+}
+
+/// Runs the scenario, recording traces only if `trace` (faster for sweeps).
+pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> {
+    sc.validate("scenario")?;
+    let params = sc.vehicle.wheel_params();
+    let mut ctl =
+        sc.controller
+            .build(params, sc.period_s)
+            .map_err(|source| ScenarioError::Controller {
+                origin: "scenario".into(),
+                source,
+            })?;
+    let n_sub = sc.substeps();
+    let h = sc.plant_step_s();
+    let mut act = match &sc.actuator {
+        Some(a) if !a.is_ideal() => {
+            Some(
+                Actuator::new(a, h, 0.0).map_err(|source| ScenarioError::Actuator {
+                    origin: "scenario".into(),
+                    source,
+                })?,
+            )
+        }
+        _ => None,
+    };
+    let plant = Plant {
+        m: sc.vehicle.mass_kg,
+        r: sc.vehicle.wheel_radius_m,
+        j: sc.vehicle.wheel_inertia_kgm2,
+        fz: sc.vehicle.normal_load_n(),
+    };
+    let max_slope = sc
+        .road
+        .iter()
+        .map(|r| r.curve.max_slope())
+        .fold(0.0, f64::max);
+    let stiff_num = plant.r * plant.r * plant.fz * max_slope / plant.j;
+
+    let v0 = sc.initial_speed_mps;
+    let mut st = State {
+        v: v0,
+        omega: v0 / plant.r,
+        x: 0.0,
+    };
+    let mut t = 0.0;
+    let mut rows = Vec::new();
+    let mut seg_start: Vec<Option<f64>> = vec![None; sc.road.len()];
+    seg_start[0] = Some(0.0);
+    let mut seg_acc = vec![Acc::default(); sc.road.len()];
+    let (mut n_stats, mut se, mut n_ref, mut util, mut ref_sum) = (0usize, 0.0, 0usize, 0.0, 0.0);
+    let mut lock_time = 0.0;
+    let mut stop: Option<(f64, f64)> = None;
+    let steps_max = (sc.sim.max_time_s / sc.period_s).ceil() as usize;
+
+    let mut plant_steps: u64 = 0;
+    'outer: for _ in 0..steps_max {
+        let seg = active_segment(&sc.road, t, st.x);
+        if seg_start[seg].is_none() {
+            seg_start[seg] = Some(t);
+        }
+        let driver = sc.driver.demand(t);
+        let out = ctl.step(&StepInput {
+            omega_radps: st.omega,
+            v_ref_mps: st.v,
+            driver_torque_nm: driver,
+            dt_s: sc.period_s,
+        });
+        let slip = plant.slip(st.v, st.omega);
+        let road = &sc.road[seg];
+        if trace {
+            rows.push(TraceRow {
+                t_s: t,
+                v_mps: st.v,
+                wheel_mps: st.omega * plant.r,
+                slip,
+                slip_hat: out.slip_hat,
+                mu_hat: out.mu_hat,
+                torque_nm: act.as_ref().map_or(out.torque_nm, |a| a.applied()),
+                distance_m: st.x,
+                command_nm: out.torque_nm,
+                slip_ref: out.slip_ref,
+            });
+        }
+        if st.v > LOCK_SPEED_MPS && slip > LOCK_SLIP {
+            lock_time += sc.period_s;
+        }
+        if st.v > STATS_MIN_SPEED_MPS {
+            n_stats += 1;
+            util += road.curve.mu(slip) / road.curve.peak().1;
+            if out.slip_ref > 0.0 {
+                n_ref += 1;
+                se += (slip - out.slip_ref).powi(2);
+                ref_sum += out.slip_ref;
+            }
+            if seg_start[seg].is_some_and(|t0| t - t0 >= MU_SETTLE_S) {
+                let a = &mut seg_acc[seg];
+                a.n += 1;
+                a.mu_hat += out.mu_hat;
+                a.mu_hat2 += out.mu_hat * out.mu_hat;
+                a.mu += road.curve.mu(slip);
+            }
+        }
+        for _ in 0..n_sub {
+            let seg = active_segment(&sc.road, t, st.x);
+            let curve = sc.road[seg].curve;
+            let applied = match act.as_mut() {
+                Some(a) => a.step(out.torque_nm),
+                None => out.torque_nm,
+            };
+            let k = stiff_num / st.v.max(0.01);
+            let n = ((h * k).ceil() as usize).clamp(1, 1000);
+            let hh = h / n as f64;
+            let before = st;
+            for _ in 0..n {
+                st = plant.rk4(st, applied, &curve, hh);
+            }
+            plant_steps += 1;
+            // From the step count, not by summing h: segment switches by time
+            // then happen on the exact step, not one step late after rounding.
+            t = plant_steps as f64 * h;
+            if st.v < sc.sim.stop_below_mps {
+                // Linear interpolation to the crossing within this step.
+                let f = ((before.v - sc.sim.stop_below_mps) / (before.v - st.v)).clamp(0.0, 1.0);
+                let tc = t - h + f * h;
+                let xc = before.x + f * (st.x - before.x);
+                stop = Some((xc, tc));
+                break 'outer;
+            }
+        }
+    }
+    let (dist, time, stopped) = match stop {
+        Some((x, t)) => (x, t, true),
+        None => (st.x, t, false),
+    };
+    let ideal = sc.ideal_distance_m();
+    let segments = sc
+        .road
+        .iter()
+        .zip(&seg_acc)
+        .zip(&seg_start)
+        .map(|((r, a), start)| {
+            let n = a.n as f64;
+            let mean = (a.n > 0).then(|| a.mu_hat / n);
+            SegmentStats {
+                surface: r.label(),
+                start_s: *start,
+                mu_peak: r.curve.peak().1,
+                mu_hat_mean: mean,
+                mu_hat_std: mean.map(|m| (a.mu_hat2 / n - m * m).max(0.0).sqrt()),
+                mu_mean: (a.n > 0).then(|| a.mu / n),
+                samples: a.n,
+            }
+        })
+        .collect();
+    let metrics = Metrics {
+        controller: sc.controller.kind().to_string(),
+        stopping_distance_m: dist,
+        stopping_time_s: time,
+        stopped,
+        ideal_distance_m: ideal,
+        ratio: ideal.map(|i| dist / i),
+        slip_rmse: (n_ref > 0).then(|| (se / n_ref as f64).sqrt()),
+        lock_time_s: lock_time,
+        mu_utilisation: if n_stats > 0 {
+            util / n_stats as f64
+        } else {
+            0.0
+        },
+        slip_ref_mean: if n_ref > 0 {
+            ref_sum / n_ref as f64
+        } else {
+            0.0
+        },
+        segments,
+    };
+    Ok(SimResult {
+        metrics,
+        trace: rows,
+    })
+}
+
+/// Writes the traces as CSV with the columns
+/// `t_s,v_mps,wheel_mps,slip,slip_hat,mu_hat,torque_nm,distance_m`.
+pub fn write_csv(rows: &[TraceRow], mut w: impl std::io::Write) -> std::io::Result<()> {
+    writeln!(
+        w,
+        "t_s,v_mps,wheel_mps,slip,slip_hat,mu_hat,torque_nm,distance_m"
+    )?;
+    for r in rows {
+        writeln!(
+            w,
+            "{:.4},{:.6},{:.6},{:.6},{:.6},{:.6},{:.3},{:.6}",
+            r.t_s, r.v_mps, r.wheel_mps, r.slip, r.slip_hat, r.mu_hat, r.torque_nm, r.distance_m
+        )?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{ConstantTorqueConfig, ControllerConfig};
+    use crate::sim::tyre::Surface;
+
+    #[test]
+    fn free_rolling_wheel_without_brake_keeps_its_speed() {
+        let mut sc = Scenario::paper(
+            Surface::DryAsphalt,
+            ControllerConfig::ConstantTorque(ConstantTorqueConfig { torque_nm: 0.0 }),
+        );
+        sc.sim.max_time_s = 0.5;
+        let r = run(&sc).unwrap();
+        assert!(!r.metrics.stopped);
+        let last = r.trace.last().unwrap();
+        assert!((last.v_mps - 10.0).abs() < 1e-9, "{last:?}");
+        assert!((last.distance_m - 10.0 * last.t_s).abs() < 1e-6, "{last:?}");
+    }
+}
