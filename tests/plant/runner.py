@@ -60,6 +60,12 @@ class Plant:
         self.driver = Driver(scn.driver, scn.vehicle.steering_ratio)
         self.rng = random.Random(scn.seed)
         self.k = 0
+        self.k0 = round(scn.preroll_s / DT)  # step index of brake onset
+        f = scn.faults
+        at = lambda s: None if s is None else self.k0 + round(s / DT)  # noqa: E731
+        self.k_sna = at(f.wheel_sna_after_s) if f.wheel_sna is not None else None
+        self.k_stop = at(f.sensors_stop_after_s)
+        self.k_crc = at(f.crc_corrupt_after_s)
         self.steer = 0.0
         self.last_cmd: list[float] | None = None
         self.last_flags = [0, 0, 0, 0]
@@ -73,7 +79,7 @@ class Plant:
     @property
     def t(self) -> float:
         """Plant time since brake onset (negative during the preroll)."""
-        return self.k * DT - self.scn.preroll_s
+        return (self.k - self.k0) * DT
 
     def done(self) -> bool:
         t = self.t
@@ -82,11 +88,11 @@ class Plant:
     def sensor_frames(self) -> list[tuple[int, bytes]]:
         """Frames to send before step k (VEHICLE_MOTION and DRIVER_BRAKE first on every 10th)."""
         t, f, c, v = self.t, self.scn.faults, self.codec, self.veh
-        if f.sensors_stop_after_s is not None and t >= f.sensors_stop_after_s:
+        if self.k_stop is not None and self.k >= self.k_stop:
             return []
         out = []
         if self.k % 10 == 0:
-            corrupt = (f.crc_corrupt_after_s is not None and t >= f.crc_corrupt_after_s
+            corrupt = (self.k_crc is not None and self.k >= self.k_crc
                        and self.crc_corrupted < f.crc_corrupt_count)
             cm = corrupt and f.crc_corrupt_message == "VEHICLE_MOTION"
             cd = corrupt and f.crc_corrupt_message == "DRIVER_BRAKE"
@@ -98,7 +104,7 @@ class Plant:
         if self.scn.noise_radps > 0.0:
             g, s = self.rng.gauss, self.scn.noise_radps
             om = [w + g(0.0, s) for w in om]
-        sna = tuple(f.wheel_sna == i and t >= f.wheel_sna_after_s for i in range(4))
+        sna = tuple(f.wheel_sna == i and self.k >= self.k_sna for i in range(4))
         out.append((cc.ID_WHEEL_SPEEDS, c.wheel_speeds(om, sna)))
         self.st["sensor_frames_sent"] += len(out)
         return out
