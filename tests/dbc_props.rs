@@ -27,7 +27,11 @@ fn reference_raw(data: &[u8], start: u64, len: u64, order: ByteOrder) -> u64 {
             let mut pos = start;
             for _ in 0..len {
                 raw = (raw << 1) | bit(pos);
-                pos = if pos.is_multiple_of(8) { pos + 15 } else { pos - 1 };
+                pos = if pos.is_multiple_of(8) {
+                    pos + 15
+                } else {
+                    pos - 1
+                };
             }
         }
     }
@@ -93,6 +97,12 @@ proptest! {
                                     data in proptest::collection::vec(any::<u8>(), PAYLOAD)) {
         let c = SignalCodec::new(start, len, order, kind, 1.0, 0.0, 0.0, 0.0).unwrap();
         prop_assert_eq!(c.decode_raw(&data), Some(reference_raw(&data, start, len, order)));
+        // The shortest payload that holds the field (byte-loop path, not the u64 word).
+        let expected = reference_raw(&data, start, len, order);
+        prop_assert_eq!(c.decode_raw(&data[..c.min_payload()]), Some(expected));
+        let mut short = data[..c.min_payload()].to_vec();
+        c.encode_raw(&mut short, !expected & c.raw_max()).unwrap();
+        prop_assert_eq!(reference_raw(&short, start, len, order), !expected & c.raw_max());
         // One byte short of the field: None, never a panic or a partial value.
         prop_assert_eq!(c.decode_raw(&data[..c.min_payload() - 1]), None);
     }

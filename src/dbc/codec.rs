@@ -5,9 +5,11 @@
 //! to 64 bits at any bit offset touches at most 9 bytes, so gathering those
 //! bytes into one `u128` (little-endian order for Intel, big-endian for
 //! Motorola) and shifting once is branch-light and allocation-free, which keeps
-//! the 1 kHz path in the tens of nanoseconds per frame. The byte range and the
-//! shift are precomputed from the DBC start bit, so the hot path does no
-//! layout arithmetic beyond an add and a shift.
+//! the 1 kHz path fast. When the field fits in 8 consecutive bytes and the
+//! payload holds them (every classic 8-byte frame), a faster path reads those
+//! 8 bytes as one `u64` and shifts once. The byte range, shifts, masks and
+//! the accepted physical and raw ranges are precomputed from the DBC, so the
+//! hot path does no layout arithmetic.
 //!
 //! DBC start-bit numbering: bit `b` is bit `b % 8` (0 = least significant) of
 //! byte `b / 8`. Intel signals start at their least significant bit and grow
@@ -104,6 +106,17 @@ pub struct SignalCodec {
     /// Right shift applied to the assembled window to bring the LSB to bit 0.
     shift: u8,
     mask: u64,
+    /// Fast path: the field lies in the 8 bytes from `base`, read as one
+    /// `u64` (little- or big-endian) and shifted right by `shift64`.
+    word: bool,
+    base: u8,
+    shift64: u8,
+    /// Accepted physical range (DBC min/max with a relative tolerance; infinite if unbounded).
+    phys_lo: f64,
+    phys_hi: f64,
+    /// Raw integer range: `raw_lo <= r < raw_hi`.
+    raw_lo: f64,
+    raw_hi: f64,
 }
 
 impl SignalCodec {
@@ -180,7 +193,37 @@ impl SignalCodec {
         } else {
             (1u64 << len) - 1
         };
+        let word = end - first <= 8;
+        let base = end.saturating_sub(8);
+        let shift64 = match order {
+            _ if !word => 0,
+            ByteOrder::Intel => start_bit - 8 * base,
+            // Bit 0 of the big-endian word is the LSB of byte base+7.
+            ByteOrder::Motorola => {
+                (base + 8) * 8 - 1 - (start_bit / 8 * 8 + 7 - start_bit % 8 + len - 1)
+            }
+        };
+        let (phys_lo, phys_hi) = if min == 0.0 && max == 0.0 {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            // A relative tolerance absorbs decimal-to-binary noise in values
+            // computed as e.g. 0.1 * 4095.
+            let tol = 1e-9 * min.abs().max(max.abs()).max(f64::MIN_POSITIVE);
+            (min - tol, max + tol)
+        };
+        // 2^len as f64 is exact for len <= 64; the upper bound is exclusive.
+        let (raw_lo, raw_hi) = match kind {
+            ValueKind::Signed => (-(2f64.powi(len as i32 - 1)), 2f64.powi(len as i32 - 1)),
+            _ => (0.0, 2f64.powi(len as i32)),
+        };
         Ok(SignalCodec {
+            word,
+            base: base as u8,
+            shift64: shift64 as u8,
+            phys_lo,
+            phys_hi,
+            raw_lo,
+            raw_hi,
             start_bit: start_bit as u16,
             len: len as u8,
             order,
@@ -268,9 +311,30 @@ impl SignalCodec {
         Some(w)
     }
 
+    /// The 8-byte word of the fast path, if the payload holds it.
+    #[inline(always)]
+    fn word_bytes(&self, data: &[u8]) -> Option<[u8; 8]> {
+        if !self.word {
+            return None;
+        }
+        let b = self.base as usize;
+        data.get(b..b + 8).map(|w| w.try_into().unwrap_or([0; 8]))
+    }
+
+    #[inline(always)]
+    fn load(&self, w: [u8; 8]) -> u64 {
+        match self.order {
+            ByteOrder::Intel => u64::from_le_bytes(w),
+            ByteOrder::Motorola => u64::from_be_bytes(w),
+        }
+    }
+
     /// Raw bits of the field, zero-extended; `None` if the payload is too short.
     #[inline]
     pub fn decode_raw(&self, data: &[u8]) -> Option<u64> {
+        if let Some(w) = self.word_bytes(data) {
+            return Some((self.load(w) >> self.shift64) & self.mask);
+        }
         Some(((self.window(data)? >> self.shift) as u64) & self.mask)
     }
 
@@ -323,6 +387,17 @@ impl SignalCodec {
         if raw & !self.mask != 0 {
             return Err(EncodeError::RawTooWide { raw, len: self.len });
         }
+        if let Some(w) = self.word_bytes(data) {
+            let m = self.mask << self.shift64;
+            let v = (self.load(w) & !m) | (raw << self.shift64);
+            let out = match self.order {
+                ByteOrder::Intel => v.to_le_bytes(),
+                ByteOrder::Motorola => v.to_be_bytes(),
+            };
+            let b = self.base as usize;
+            data[b..b + 8].copy_from_slice(&out);
+            return Ok(());
+        }
         let got = data.len();
         let bytes = data.get_mut(self.first as usize..self.end as usize).ok_or(
             EncodeError::PayloadTooShort {
@@ -352,17 +427,12 @@ impl SignalCodec {
         if !physical.is_finite() {
             return Err(EncodeError::NotFinite(physical));
         }
-        if self.has_range() {
-            // A relative tolerance absorbs decimal-to-binary noise in values
-            // computed as e.g. 0.1 * 4095.
-            let tol = 1e-9 * self.min.abs().max(self.max.abs()).max(f64::MIN_POSITIVE);
-            if physical < self.min - tol || physical > self.max + tol {
-                return Err(EncodeError::OutOfRange {
-                    value: physical,
-                    min: self.min,
-                    max: self.max,
-                });
-            }
+        if physical < self.phys_lo || physical > self.phys_hi {
+            return Err(EncodeError::OutOfRange {
+                value: physical,
+                min: self.min,
+                max: self.max,
+            });
         }
         if self.factor == 0.0 {
             return Err(EncodeError::ZeroFactor);
@@ -390,17 +460,14 @@ impl SignalCodec {
             }
             ValueKind::Unsigned => {
                 let r = scaled.round();
-                // 2^len as f64 is exact for len <= 64; the bound is exclusive.
-                let limit = 2f64.powi(self.len as i32);
-                if !(r >= 0.0 && r < limit) {
+                if !(r >= self.raw_lo && r < self.raw_hi) {
                     return Err(bad(r));
                 }
                 Ok(r as u64)
             }
             ValueKind::Signed => {
                 let r = scaled.round();
-                let half = 2f64.powi(self.len as i32 - 1);
-                if !(r >= -half && r < half) {
+                if !(r >= self.raw_lo && r < self.raw_hi) {
                     return Err(bad(r));
                 }
                 Ok((r as i64 as u64) & self.mask)
