@@ -96,12 +96,44 @@ def parse_log_line(line: str):
     return t, parts[1], int(ident, 16), len(ident) == 8, bytes.fromhex(rest)
 
 
+def cantools_decode_per_signal(msg, data: bytes) -> dict:
+    """cantools decoding one signal at a time, for messages whose signals
+    overlap: cantools' whole-message unpacking (bitstruct) refuses overlapping
+    fields ("unpacking failed"), but each signal alone goes through the same
+    cantools bit extraction and scaling. Follows the message's signal tree
+    (plain multiplexing selects by the switch's decoded value, as cantools does)."""
+    from cantools.database.utils import create_encode_decode_formats, decode_data
+
+    def one(sig):
+        fmt = create_encode_decode_formats([sig], msg.length)
+        return decode_data(data, msg.length, [sig], fmt, False, True, False, True)[sig.name]
+
+    out = {}
+
+    def walk(nodes):
+        for node in nodes:
+            if isinstance(node, dict):
+                for switch, groups in node.items():
+                    value = one(msg.get_signal_by_name(switch))
+                    out[switch] = value
+                    group = groups.get(int(value))
+                    if group is None:
+                        raise ValueError(f"multiplexer {switch}={value} selects nothing")
+                    walk(group)
+            else:
+                out[node] = one(msg.get_signal_by_name(node))
+
+    walk(msg.signal_tree)
+    return out
+
+
 @dataclass
 class Report:
     """Outcome of comparing one log."""
 
     compared: int = 0
     cantools_failed: int = 0
+    per_signal: int = 0
     cantools_errors: Counter = field(default_factory=Counter)
     unknown: int = 0
     disagreements: list[str] = field(default_factory=list)
@@ -131,9 +163,13 @@ def compare_log(db, dbc_path: Path | str, log_text: str, absd: Path | None = Non
         try:
             expected = msg.decode(data, decode_choices=False, scaling=True)
         except Exception as e:  # noqa: BLE001 - any cantools failure means: not comparable
-            rep.cantools_failed += 1
-            rep.cantools_errors[f"{type(e).__name__}: {str(e)[:60]}"] += 1
-            continue
+            try:
+                expected = cantools_decode_per_signal(msg, data)
+                rep.per_signal += 1
+            except Exception:  # noqa: BLE001
+                rep.cantools_failed += 1
+                rep.cantools_errors[f"{type(e).__name__}: {str(e)[:60]}"] += 1
+                continue
         got = by_t.get(t, [])
         if len(got) != 1:
             rep.disagreements.append(f"t={t} {msg.name}: absd gave {len(got)} decodes")

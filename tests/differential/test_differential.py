@@ -7,6 +7,8 @@ non-multiplexed and plainly multiplexed message, written as one candump -L
 log per DBC, decoded by `absd decode --format json` and by cantools
 (decode_choices=False, scaling=True), and compared (see compare.py).
 
+Messages with overlapping signals (cantools' whole-message unpacking
+refuses them) are compared against cantools decoding one signal at a time.
 Excluded, and counted, are only messages the comparison cannot express:
 extended multiplexing (cantools nested/multiple multiplexors), standard ids
 over 0x7FF (no candump spelling; absd flags them), CAN FD lengths that FD
@@ -172,6 +174,7 @@ def test_differential():
         totals["messages"] += covered
         totals["frames"] += rep.compared
         totals["cantools decode failures"] += rep.cantools_failed
+        totals["per signal"] += rep.per_signal
         cantools_errors.update(rep.cantools_errors)
         disagreements += [f"{path.name}: {d}" for d in rep.disagreements]
     elapsed = time.monotonic() - started
@@ -179,7 +182,8 @@ def test_differential():
     print(
         f"\ndifferential: {loaded} DBCs loaded ({modes['strict']} strict, {modes['strict=False']} strict=False, "
         f"{modes['cantools cannot load']} not loadable by cantools), {totals['messages']} messages covered, "
-        f"{totals['frames']} frames compared, {len(disagreements)} disagreements, "
+        f"{totals['frames']} frames compared ({totals['per signal']} of them, with overlapping signals, "
+        f"against cantools decoding signal by signal), {len(disagreements)} disagreements, "
         f"{totals['cantools decode failures']} frames cantools could not decode (skipped), {elapsed:.1f} s"
     )
     print(f"messages excluded: {dict(skipped)}")
