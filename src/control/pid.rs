@@ -38,6 +38,9 @@ fn d_ref() -> f64 {
 fn d_off() -> f64 {
     0.2
 }
+fn d_filter() -> f64 {
+    0.2
+}
 
 /// Configuration of the PID baseline (`kind = "pid"`).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -58,6 +61,9 @@ pub struct PidConfig {
     /// Below this speed (m/s) the driver's demand passes through.
     #[serde(default = "d_off")]
     pub off_below_mps: f64,
+    /// Time constant of the first-order filter on the derivative (s).
+    #[serde(default = "d_filter")]
+    pub derivative_filter_s: f64,
 }
 
 impl Default for PidConfig {
@@ -68,16 +74,36 @@ impl Default for PidConfig {
             kd: d_kd(),
             slip_ref: d_ref(),
             off_below_mps: d_off(),
+            derivative_filter_s: d_filter(),
         }
     }
 }
 
 impl PidConfig {
     /// Gains finite and >= 0 (kp > 0), slip_ref in (0, 1), off_below_mps > 0.
-    pub fn validate(&self, _period_s: f64) -> Result<(), ControlConfigError> {
+    pub fn validate(&self, period_s: f64) -> Result<(), ControlConfigError> {
         positive("kp", self.kp)?;
-        for (k, v) in [("ki", self.ki), ("kd", self.kd)] {
+        for (k, v) in [
+            ("ki", self.ki),
+            ("kd", self.kd),
+            ("derivative_filter_s", self.derivative_filter_s),
+        ] {
             super::non_negative(k, v)?;
+        }
+        if self.kp * period_s >= 2.0 {
+            return Err(invalid(
+                "kp*period_s",
+                self.kp * period_s,
+                "must be < 2: the discrete proportional loop is unstable",
+            ));
+        }
+        let d_gain = self.kd * period_s / (self.derivative_filter_s + period_s);
+        if d_gain >= 1.0 {
+            return Err(invalid(
+                "kd*period_s/(derivative_filter_s+period_s)",
+                d_gain,
+                "must be < 1: the discrete derivative loop is unstable (raise derivative_filter_s)",
+            ));
         }
         positive("off_below_mps", self.off_below_mps)?;
         if !(self.slip_ref.is_finite() && self.slip_ref > 0.0 && self.slip_ref < 1.0) {
@@ -98,6 +124,8 @@ pub struct Pid {
     cfg: PidConfig,
     integral: f64,
     prev_e: f64,
+    /// Filtered kD de/dt.
+    d_term: f64,
     active: bool,
 }
 
@@ -109,6 +137,7 @@ impl Pid {
             cfg: cfg.clone(),
             integral: 0.0,
             prev_e: 0.0,
+            d_term: 0.0,
             active: false,
         }
     }
@@ -129,13 +158,16 @@ impl WheelController for Pid {
             self.active = true;
             self.integral = 0.0;
             self.prev_e = e;
+            self.d_term = 0.0;
         }
         let gain = s.v * p.inertia_kgm2 / p.radius_m;
-        let de = (e - self.prev_e) / s.dt;
-        self.prev_e = e;
         let c = &self.cfg;
+        // Backward-Euler first-order filter on kD de/dt.
+        let tf = c.derivative_filter_s;
+        self.d_term = (tf * self.d_term + c.kd * (e - self.prev_e)) / (tf + s.dt);
+        self.prev_e = e;
         let candidate = self.integral + e * s.dt;
-        let u = c.kp * e + c.ki * candidate + c.kd * de;
+        let u = c.kp * e + c.ki * candidate + self.d_term;
         let raw = -gain * u;
         // Conditional integration: keep the new integral unless the output
         // saturates and the error drives it further out.
@@ -152,6 +184,7 @@ impl WheelController for Pid {
     fn reset(&mut self) {
         self.integral = 0.0;
         self.prev_e = 0.0;
+        self.d_term = 0.0;
         self.active = false;
     }
 }

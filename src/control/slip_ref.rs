@@ -1,21 +1,35 @@
 //! The reference slip λr: a fixed number (the paper: 0.15) or `"adaptive"`.
 //!
-//! The adaptive reference is a perturb-and-observe search for the slip of
-//! peak friction that uses only the controller's own signals (measured λ and
-//! the estimate μ̂). Why this and not a model fit: μ̂ from the two-time-scale
-//! estimator follows μ(λ) within a few control periods, so a square-wave dither
-//! of λr gives a clean two-point slope estimate every dither cycle with no
-//! model of the tyre; a Burckhardt or quadratic fit would need the same
-//! excitation and adds a least-squares state that can go ill-conditioned when
-//! the slip sits still.
+//! The adaptive reference is an extremum search for the slip of peak
+//! friction that uses only the controller's own signals (measured λ and the
+//! estimate μ̂). λr is a square wave of ±`slip_ref_dither` × centre around a
+//! centre slip; each half-cycle (`slip_ref_half_period_s`, default 4 ms) the
+//! means of λ and μ̂ over its settled last two thirds are taken, the secant
+//! slope between consecutive half-cycles gives d ln μ/dλ, and the centre moves
+//! by `slip_ref_gain` × that slope (at most `slip_ref_max_step` × centre per
+//! half-cycle), within [`slip_ref_min`, `slip_ref_max`] (0.03..0.5).
 //!
-//! The search maximises μ(λ) - κ λ (κ = `slip_ref_cost`): on curves that are
-//! flat beyond their knee (ice) the extra slip buys nothing, and without the
-//! small cost the search would drift to the upper bound and lose lateral grip.
-//! The dither amplitude is proportional to the centre slip (friction curves
-//! scale with their peak slip: a fixed ±0.03 would cost 1.4 % of μ on snow,
-//! whose peak is at 0.06), and the step adapts: halved when the slope changes
-//! sign (we straddle the peak), doubled after repeated moves the same way.
+//! Why this and not a model fit: μ̂ from the two-time-scale estimator follows
+//! μ(λ) within a few control periods (the slip loop and the estimator both
+//! act in about 1 ms with the paper's gains), so a fast dither gives a clean
+//! slope every few milliseconds with no model of the tyre; a Burckhardt or
+//! quadratic fit needs the same excitation and adds a least-squares state that
+//! goes ill-conditioned when the slip sits still.
+//!
+//! Details that matter:
+//! - the *relative* slope (dμ/dλ)/μ makes one gain fit ice (μ 0.05) and dry
+//!   asphalt (1.17) alike, and the dither is relative to the centre because
+//!   friction curves scale with their peak slip (±0.03 fixed would cost 1.4 %
+//!   of μ on snow, peak at 0.06; ±3 % costs < 0.1 %);
+//! - μ̂ contains the vehicle's own deceleration (μ̂ ≈ μ (1 + c (1 - λ)),
+//!   c = J g/(r² Fz), 2 % for the paper's wheel): uncorrected, that bias alone
+//!   drags the search down on flat curves, so it is removed from the slope;
+//! - a small cost κ (`slip_ref_cost`, per unit slip) on flat curves (ice)
+//!   prefers the lower slip, which keeps lateral grip for free.
+//!
+//! Limitation: tuned and verified on the noise-free quarter car; on the bus
+//! the wheel-speed quantisation (0.01 rad/s) adds noise to μ̂ that a longer
+//! half-period (or a smaller gain) must average out.
 
 use serde::de::{self, Deserializer, Visitor};
 use serde::Deserialize;
@@ -78,8 +92,15 @@ pub struct AdaptiveSlipConfig {
     pub dither_rel: f64,
     /// Duration of one dither half-cycle (s).
     pub half_period_s: f64,
-    /// Cost κ per unit slip in the objective μ - κ λ.
+    /// Cost κ per unit slip, relative to μ: the objective is ln μ - κ λ.
     pub cost: f64,
+    /// Gradient gain: centre move per half-cycle per unit relative slope.
+    pub gain: f64,
+    /// Largest move per half-cycle, relative to the centre.
+    pub max_step_rel: f64,
+    /// c = J g / (r² Fz): the part of μ̂ that is vehicle deceleration
+    /// (μ̂ ≈ μ (1 + c (1 - λ))); set from the wheel parameters.
+    pub decel_coupling: f64,
 }
 
 /// Running state of the reference: the fixed value or the peak search.
@@ -88,7 +109,6 @@ pub(crate) struct SlipRefState {
     fixed: Option<f64>,
     cfg: AdaptiveSlipConfig,
     centre: f64,
-    step: f64,
     /// +1 while dithering high, -1 low.
     phase: f64,
     /// Time spent in the current half-cycle.
@@ -97,10 +117,6 @@ pub(crate) struct SlipRefState {
     acc: [f64; 3],
     /// Mean (λ, μ̂) of the previous half-cycle, if complete.
     prev: Option<(f64, f64)>,
-    /// Sign of the previous slope step (0 = none yet).
-    last_dir: f64,
-    /// How many consecutive steps went the same way.
-    same_dir: u32,
 }
 
 impl SlipRefState {
@@ -112,13 +128,10 @@ impl SlipRefState {
             },
             cfg,
             centre: 0.0,
-            step: 0.0,
             phase: 1.0,
             t_in_half: 0.0,
             acc: [0.0; 3],
             prev: None,
-            last_dir: 0.0,
-            same_dir: 0,
         };
         s.reset();
         s
@@ -126,13 +139,10 @@ impl SlipRefState {
 
     pub(crate) fn reset(&mut self) {
         self.centre = self.cfg.start;
-        self.step = 0.25 * self.cfg.start;
         self.phase = 1.0;
         self.t_in_half = 0.0;
         self.acc = [0.0; 3];
         self.prev = None;
-        self.last_dir = 0.0;
-        self.same_dir = 0;
     }
 
     /// The centre of the search (the fixed value when not adaptive).
@@ -170,7 +180,9 @@ impl SlipRefState {
         (self.centre + self.phase * amp).clamp(c.min, c.max)
     }
 
-    /// One perturb-and-observe move from two consecutive half-cycle means.
+    /// One move from two consecutive half-cycle means: a gradient step on
+    /// the relative slope (dμ/dλ - κ)/μ̂, bounded to ±`max_step_rel` of the
+    /// centre per half-cycle.
     fn move_centre(&mut self, a: (f64, f64), b: (f64, f64)) {
         let dl = b.0 - a.0;
         // Too little slip difference to estimate a slope (the loop did not
@@ -178,24 +190,20 @@ impl SlipRefState {
         if dl.abs() < 0.25 * self.cfg.dither_rel * self.centre {
             return;
         }
-        let slope = (b.1 - a.1) / dl - self.cfg.cost;
+        let mu = 0.5 * (a.1 + b.1);
+        if mu <= 1e-3 {
+            return;
+        }
+        // μ̂ = μ (1 + c (1 - λ)) (the degraded model drops the vehicle
+        // deceleration term of dλ/dt), so d ln μ̂/dλ is biased by about -c.
+        let c = self.cfg.decel_coupling;
+        let lam = 0.5 * (a.0 + b.0);
+        let slope = (b.1 - a.1) / dl / mu + c / (1.0 + c * (1.0 - lam)) - self.cfg.cost;
         if !slope.is_finite() {
             return;
         }
-        let dir = if slope > 0.0 { 1.0 } else { -1.0 };
-        if self.last_dir != 0.0 && dir != self.last_dir {
-            self.step *= 0.5;
-            self.same_dir = 0;
-        } else {
-            self.same_dir += 1;
-            if self.same_dir >= 2 {
-                self.step *= 2.0;
-            }
-        }
-        let min_step = 0.01 * self.centre;
-        let max_step = 0.3 * self.centre.max(0.05);
-        self.step = self.step.clamp(min_step, max_step);
-        self.last_dir = dir;
-        self.centre = (self.centre + dir * self.step).clamp(self.cfg.min, self.cfg.max);
+        let limit = self.cfg.max_step_rel * self.centre;
+        let step = (self.cfg.gain * slope).clamp(-limit, limit);
+        self.centre = (self.centre + step).clamp(self.cfg.min, self.cfg.max);
     }
 }

@@ -59,13 +59,19 @@ fn d_start() -> f64 {
     0.15
 }
 fn d_dither() -> f64 {
-    0.1
+    0.03
 }
 fn d_half() -> f64 {
-    0.012
+    0.004
 }
 fn d_cost() -> f64 {
-    0.02
+    0.005
+}
+fn d_gain() -> f64 {
+    0.04
+}
+fn d_max_step() -> f64 {
+    0.3
 }
 
 /// Configuration of the two-time-scale law (`kind = "two-time-scale"`).
@@ -121,6 +127,13 @@ pub struct TwoTimeScaleConfig {
     /// Adaptive search: cost κ per unit slip (prefer less slip when μ is flat).
     #[serde(default = "d_cost")]
     pub slip_ref_cost: f64,
+    /// Adaptive search: centre move per half-cycle per unit relative slope
+    /// (dμ/dλ)/μ.
+    #[serde(default = "d_gain")]
+    pub slip_ref_gain: f64,
+    /// Adaptive search: largest centre move per half-cycle, relative to the centre.
+    #[serde(default = "d_max_step")]
+    pub slip_ref_max_step: f64,
 }
 
 impl Default for TwoTimeScaleConfig {
@@ -142,6 +155,8 @@ impl Default for TwoTimeScaleConfig {
             slip_ref_dither: d_dither(),
             slip_ref_half_period_s: d_half(),
             slip_ref_cost: d_cost(),
+            slip_ref_gain: d_gain(),
+            slip_ref_max_step: d_max_step(),
         }
     }
 }
@@ -159,8 +174,8 @@ impl TwoTimeScaleConfig {
         }
     }
 
-    /// The adaptive search's tuning.
-    pub fn adaptive(&self) -> AdaptiveSlipConfig {
+    /// The adaptive search's tuning for a wheel with `params`.
+    pub fn adaptive(&self, params: &WheelParams) -> AdaptiveSlipConfig {
         AdaptiveSlipConfig {
             min: self.slip_ref_min,
             max: self.slip_ref_max,
@@ -168,6 +183,10 @@ impl TwoTimeScaleConfig {
             dither_rel: self.slip_ref_dither,
             half_period_s: self.slip_ref_half_period_s,
             cost: self.slip_ref_cost,
+            gain: self.slip_ref_gain,
+            max_step_rel: self.slip_ref_max_step,
+            decel_coupling: params.inertia_kgm2 * crate::sim::G
+                / (params.radius_m * params.radius_m * params.normal_load_n),
         }
     }
 
@@ -240,6 +259,15 @@ impl TwoTimeScaleConfig {
                     ));
                 }
                 non_negative("slip_ref_cost", self.slip_ref_cost)?;
+                non_negative("slip_ref_gain", self.slip_ref_gain)?;
+                positive("slip_ref_max_step", self.slip_ref_max_step)?;
+                if self.slip_ref_max_step >= 1.0 {
+                    return Err(invalid(
+                        "slip_ref_max_step",
+                        self.slip_ref_max_step,
+                        "must be < 1",
+                    ));
+                }
                 positive("slip_ref_half_period_s", self.slip_ref_half_period_s)?;
                 if self.slip_ref_half_period_s < 3.0 * period_s {
                     return Err(invalid(
@@ -309,7 +337,7 @@ impl TwoTimeScale {
             eps: cfg.epsilon,
             off_below: cfg.off_below_mps,
             period: period_s,
-            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive()),
+            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params)),
             model,
             inv_gain,
             lambda_hat: 0.0,
