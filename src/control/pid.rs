@@ -6,7 +6,7 @@
 //!
 //! ```text
 //! e  = λ - λr
-//! u  = kP e + kI ∫e dt + kD de/dt              (slip-rate units, 1/s)
+//! u  = kP e + kI ∫e dt + kD (de/dt)_filtered   (slip-rate units, 1/s)
 //! Tb = clamp(-(v J / r) u, 0, driver)
 //! ```
 //!
@@ -15,9 +15,14 @@
 //! the integral has to build up the friction torque r Fz μ on its own, slowly
 //! (kI = 50), so the slip settles below λr while it does. Anti-windup by
 //! conditional integration: the integral is frozen while the torque is
-//! saturated and the error would push it further into saturation. The
-//! derivative uses the measured slip difference (no filter: the sim is
-//! noise-free and the daemon's slip is already quantised at 0.01 rad/s).
+//! saturated and the error would push it further into saturation.
+//!
+//! The derivative needs a filter. In this normalisation the D term feeds
+//! back -kD Δe per step onto Δe itself, so an unfiltered kD = 100 at 1 ms
+//! is a loop gain of 100 and oscillates bang-bang between 0 and the demand
+//! (the paper's continuous-time simulation hides this). With a first-order
+//! filter of time constant Tf (`derivative_filter_s`, default 0.2 s) the loop
+//! gain is kD dt/(Tf + dt) = 0.5; validation rejects >= 1.
 
 use super::{envelope, invalid, positive, sample, ControlConfigError};
 use super::{StepInput, StepOutput, WheelController, WheelParams};
@@ -212,10 +217,12 @@ mod tests {
             (out.torque_nm - expected).abs() < 1e-6,
             "{out:?} {expected}"
         );
-        // Second step at λ = 0.12: e = -0.03, ∫e = -8e-5, de/dt = 20.
+        // Second step at λ = 0.12: e = -0.03, ∫e = -8e-5, Δe = 0.02; the
+        // filtered D term is kD Δe / (Tf + dt) = 100 * 0.02 / 0.201.
         let out = c.step(&at(0.12));
-        let expected = -gain * (1000.0 * -0.03 + 50.0 * -0.08e-3 + 100.0 * 20.0);
-        let expected = expected.max(0.0);
+        let d = 100.0 * 0.02 / 0.201;
+        let expected = -gain * (1000.0 * -0.03 + 50.0 * -0.08e-3 + d);
+        assert!(expected > 0.0);
         assert!(
             (out.torque_nm - expected).abs() < 1e-6,
             "{out:?} {expected}"
