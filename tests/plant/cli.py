@@ -86,12 +86,33 @@ def main(argv=None) -> int:
     r.add_argument("--tag", help="file-name tag (default absd / noabs)")
     r.add_argument("--plot", action="store_true")
     sub.add_parser("list", help="list the scenarios")
+    sd = sub.add_parser("standin", help="the Python pass-through stand-in for absd (a test double)")
+    sd.add_argument("--interface", default="socketcan")
+    sd.add_argument("--channel", default="vcan0")
+    sd.add_argument("--mode", choices=("pass", "slip"), default="pass")
     b = sub.add_parser("bench", help="per-step cost of the plant without a bus")
     b.add_argument("--steps", type=int, default=3000)
     b.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args(argv)
     if a.cmd == "run":
         return _run(a)
+    if a.cmd == "standin":
+        import can
+
+        from .standin import StandIn
+
+        bus = can.Bus(interface=a.interface, channel=a.channel, receive_own_messages=False)
+        st = StandIn(bus, mode=a.mode)
+        st.start()
+        try:
+            while st.is_alive():
+                st.join(1.0)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            st.stop()
+            bus.shutdown()
+        return 0
     if a.cmd == "list":
         for s in scenario.all_scenarios():
             print(f"{s.name:16s} {'paper' if s.paper else '     '} {s.description}")

@@ -111,6 +111,7 @@ class Codec:
                         raise ValueError(f"{dbc_path}: CRC signal {s.name} is not one aligned byte")
                     crc_byte = s.start // 8
             self.e2e[m.frame_id] = E2e(a.value if a else None, counter, crc, crc_byte)
+        self._ws = self._packer(ID_WHEEL_SPEEDS, ("WHL_SPD_FL", "WHL_SPD_FR", "WHL_SPD_RL", "WHL_SPD_RR"))
         self.tx_counter = {ID_WHEEL_SPEEDS: 0, ID_VEHICLE_MOTION: 0, ID_DRIVER_BRAKE: 0}
         self.cmd_alive = AliveCheck()
         self.status_alive = AliveCheck()
@@ -137,11 +138,38 @@ class Codec:
             data[e.crc_byte] = e.compute(data) ^ (0x5A if corrupt_crc else 0)
         return bytes(data)
 
+    def _packer(self, frame_id: int, names: tuple[str, ...]):
+        """(start, length, scale, offset) of plain little-endian unsigned signals, from cantools.
+
+        The 1 kHz WHEEL_SPEEDS frame is packed with these (one int per frame) instead of
+        cantools' generic encoder, which costs as much as a plant step in the TCG guest; the
+        unit tests check the two agree bit for bit.
+        """
+        m = self.msgs[frame_id]
+        out = []
+        for n in names + ((self.e2e[frame_id].counter,) if self.e2e[frame_id].counter else ()):
+            sg = m.get_signal_by_name(n)
+            if sg.byte_order != "little_endian" or sg.is_signed or sg.is_float:
+                raise ValueError(f"{DBC_PATH}: {n} is not a little-endian unsigned integer signal")
+            out.append((sg.start, sg.length, float(sg.scale), float(sg.offset),
+                        sg.minimum if sg.minimum is not None else -1e300,
+                        sg.maximum if sg.maximum is not None else 1e300))
+        return m.length, out
+
     def wheel_speeds(self, omegas: list[float], sna: tuple[bool, bool, bool, bool] = (False,) * 4) -> bytes:
-        vals = {}
-        for name, w, bad in zip(("WHL_SPD_FL", "WHL_SPD_FR", "WHL_SPD_RL", "WHL_SPD_RR"), omegas, sna):
-            vals[name] = WHEEL_SNA_RADPS if bad else min(max(w, 0.0), 327.66)
-        return self._protect(ID_WHEEL_SPEEDS, vals)
+        """WHEEL_SPEEDS with each speed clamped to the DBC range and rounded to the nearest raw."""
+        length, sigs = self._ws
+        word = 0
+        for (start, n, scale, off, lo, hi), w, bad in zip(sigs, omegas, sna):
+            if bad:
+                raw = (1 << n) - 1
+            else:
+                w = lo if w < lo else (hi if w > hi else w)
+                raw = round((w - off) / scale)
+            word |= raw << start
+        start, n = sigs[4][0], sigs[4][1]
+        word |= self._next_counter(ID_WHEEL_SPEEDS) << start
+        return word.to_bytes(length, "little")
 
     def vehicle_motion(self, v: float, ax: float, ay: float, yaw: float, corrupt_crc: bool = False) -> bytes:
         vals = {

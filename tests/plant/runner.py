@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 
 from . import codec as cc
+from .bus import frame_io
 from .brakes import Brakes
 from .driver import Driver
 from .scenario import Scenario
@@ -177,11 +178,6 @@ def _result(plant: Plant, mode: str, daemon: bool) -> RunResult:
     return res
 
 
-def _send(bus, frames, can_mod) -> None:
-    for fid, data in frames:
-        bus.send(can_mod.Message(arbitration_id=fid, data=data, is_extended_id=False))
-
-
 def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
                  wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005) -> RunResult:
     """Lockstep (BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
@@ -189,16 +185,15 @@ def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
     bus may be None with daemon=False (a pure run with no frames at all). on_step(plant) is
     called before every step (fault tests use it to signal absd at a chosen plant time).
     """
-    import can
-
     plant = Plant(scn)
+    io = frame_io(bus) if bus is not None else None
     missed = False
     while not plant.done():
         if on_step is not None:
             on_step(plant)
-        frames = plant.sensor_frames()
-        if bus is not None:
-            _send(bus, frames, can)
+        if io is not None:
+            for fid, data in plant.sensor_frames():
+                io.send(fid, data)
         if daemon:
             deadline = time.monotonic() + (wait_after_miss_s if missed else wait_first_s)
             got = False
@@ -206,23 +201,26 @@ def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
                 rem = deadline - time.monotonic()
                 if rem <= 0:
                     break
-                msg = bus.recv(rem)
+                msg = io.recv(rem)
                 if msg is None:
                     break
-                if plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp):
+                if plant.on_frame(*msg):
                     got = True
                     break
             if not got:
                 missed = True
                 plant.miss()
-        elif bus is not None:
-            while (msg := bus.recv(0)) is not None:
-                plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+        elif io is not None:  # without absd: conventional braking, commands are not applied
+            while (msg := io.recv(0)) is not None:
+                if msg[0] == cc.ID_BRAKE_CMD:
+                    plant.st["ignored_commands"] = plant.st.get("ignored_commands", 0) + 1
+                else:
+                    plant.on_frame(*msg)
         plant.advance()
-    if bus is not None:  # status pages sent after the last command
-        end = time.monotonic() + (0.02 if daemon else 0.0)
-        while (msg := bus.recv(max(0.0, end - time.monotonic()))) is not None:
-            plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+    if io is not None and daemon:  # status pages sent after the last command
+        end = time.monotonic() + 0.02
+        while (msg := io.recv(max(0.0, end - time.monotonic()))) is not None:
+            plant.on_frame(*msg)
     return _result(plant, "lockstep", daemon)
 
 
@@ -232,22 +230,23 @@ def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunRe
     If Python cannot hold 1 kHz (in a TCG guest it cannot), plant time stretches behind wall
     time rather than skipping steps; use this mode for liveness, not control quality.
     """
-    import can
-
     plant = Plant(scn)
+    io = frame_io(bus, fast=False)  # python-can path: kernel receive timestamps
     nxt = time.monotonic()
     while not plant.done():
         if on_step is not None:
             on_step(plant)
-        _send(bus, plant.sensor_frames(), can)
+        for fid, data in plant.sensor_frames():
+            io.send(fid, data)
         before = plant.st["commands"] + plant.st["commands_rejected"]
         nxt += DT
         while True:
             rem = nxt - time.monotonic()
-            msg = bus.recv(rem if rem > 0 else 0.0)
+            msg = io.recv(rem if rem > 0 else 0.0)
             if msg is None:
                 break
-            plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+            if daemon or msg[0] != cc.ID_BRAKE_CMD:
+                plant.on_frame(*msg)
         if (daemon and plant.st["commands"] + plant.st["commands_rejected"] == before
                 and plant.brakes.since_valid_s > scn.brakes.fallback_after_s):
             plant.miss()  # realtime: a miss is a command gap longer than the fallback window

@@ -81,3 +81,20 @@ def test_command_verification():
     assert rx.decode_command(_cmd(tx, 42.0, alive=5)) is not None  # jump: accepted, counted
     assert rx.cmd_alive.skips == 1
     assert rx.decode_command(b"\x00" * 7) is None  # wrong length
+
+
+def test_fast_wheel_packer_matches_cantools():
+    import random
+
+    rng = random.Random(7)
+    fast = cc.Codec()
+    db = cantools.database.load_file(str(cc.DBC_PATH))
+    m = db.get_message_by_name("WHEEL_SPEEDS")
+    for i in range(500):
+        w = [rng.choice([rng.uniform(0, 327.66), rng.uniform(-5, 400), 0.005, 327.665, 12.345])
+             for _ in range(4)]
+        sna = tuple(rng.random() < 0.1 for _ in range(4))
+        vals = {n: (327.67 if bad else min(max(x, 0.0), 327.66))
+                for n, x, bad in zip(("WHL_SPD_FL", "WHL_SPD_FR", "WHL_SPD_RL", "WHL_SPD_RR"), w, sna)}
+        vals["WHL_SPD_ALIVE"] = i % 16
+        assert fast.wheel_speeds(w, sna) == m.encode(vals, strict=False), (w, sna)
