@@ -182,38 +182,47 @@ def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
                  wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005) -> RunResult:
     """Lockstep (BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
 
+    The plant counts the WHEEL_SPEEDS frames it sent and the command frames it received (valid
+    or not) and waits until the two agree, so a late answer is never taken for the next step's:
+    after a timeout it forgives the missing answer (counts a miss) and waits only
+    wait_after_miss_s per step until absd answers again, then the full wait_first_s again.
     bus may be None with daemon=False (a pure run with no frames at all). on_step(plant) is
     called before every step (fault tests use it to signal absd at a chosen plant time).
     """
     plant = Plant(scn)
     io = frame_io(bus) if bus is not None else None
-    missed = False
+    st = plant.st
+    expected = 0
+    short = False
     while not plant.done():
         if on_step is not None:
             on_step(plant)
+        sent_ws = False
         if io is not None:
             for fid, data in plant.sensor_frames():
                 io.send(fid, data)
+                sent_ws = sent_ws or fid == cc.ID_WHEEL_SPEEDS
         if daemon:
-            deadline = time.monotonic() + (wait_after_miss_s if missed else wait_first_s)
-            got = False
-            while True:
+            expected += sent_ws
+            before = st["commands"] + st["commands_rejected"]
+            deadline = time.monotonic() + (wait_after_miss_s if short or not sent_ws else wait_first_s)
+            while not sent_ws or st["commands"] + st["commands_rejected"] < expected:
                 rem = deadline - time.monotonic()
                 if rem <= 0:
                     break
                 msg = io.recv(rem)
                 if msg is None:
                     break
-                if plant.on_frame(*msg):
-                    got = True
-                    break
-            if not got:
-                missed = True
+                plant.on_frame(*msg)
+            got = st["commands"] + st["commands_rejected"]
+            expected = min(expected, got)  # forgive an answer that did not come
+            short = got == before
+            if short:
                 plant.miss()
         elif io is not None:  # without absd: conventional braking, commands are not applied
             while (msg := io.recv(0)) is not None:
                 if msg[0] == cc.ID_BRAKE_CMD:
-                    plant.st["ignored_commands"] = plant.st.get("ignored_commands", 0) + 1
+                    st["ignored_commands"] = st.get("ignored_commands", 0) + 1
                 else:
                     plant.on_frame(*msg)
         plant.advance()
