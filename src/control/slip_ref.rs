@@ -1,0 +1,209 @@
+//! The reference slip λr: a fixed number (the paper: 0.15) or `"adaptive"`.
+//!
+//! The adaptive reference is an extremum search for the slip of peak
+//! friction that uses only the controller's own signals (measured λ and the
+//! estimate μ̂). λr is a square wave of ±`slip_ref_dither` × centre around a
+//! centre slip; each half-cycle (`slip_ref_half_period_s`, default 4 ms) the
+//! means of λ and μ̂ over its settled last two thirds are taken, the secant
+//! slope between consecutive half-cycles gives d ln μ/dλ, and the centre moves
+//! by `slip_ref_gain` × that slope (at most `slip_ref_max_step` × centre per
+//! half-cycle), within [`slip_ref_min`, `slip_ref_max`] (0.03..0.5).
+//!
+//! Why this and not a model fit: μ̂ from the two-time-scale estimator follows
+//! μ(λ) within a few control periods (the slip loop and the estimator both
+//! act in about 1 ms with the paper's gains), so a fast dither gives a clean
+//! slope every few milliseconds with no model of the tyre; a Burckhardt or
+//! quadratic fit needs the same excitation and adds a least-squares state that
+//! goes ill-conditioned when the slip sits still.
+//!
+//! Details that matter:
+//! - the *relative* slope (dμ/dλ)/μ makes one gain fit ice (μ 0.05) and dry
+//!   asphalt (1.17) alike, and the dither is relative to the centre because
+//!   friction curves scale with their peak slip (±0.03 fixed would cost 1.4 %
+//!   of μ on snow, peak at 0.06; ±3 % costs < 0.1 %);
+//! - μ̂ contains the vehicle's own deceleration (μ̂ ≈ μ (1 + c (1 - λ)),
+//!   c = J g/(r² Fz), 2 % for the paper's wheel): uncorrected, that bias alone
+//!   drags the search down on flat curves, so it is removed from the slope;
+//! - a small cost κ (`slip_ref_cost`, per unit slip) on flat curves (ice)
+//!   prefers the lower slip, which keeps lateral grip for free.
+//!
+//! Limitation: tuned and verified on the noise-free quarter car; on the bus
+//! the wheel-speed quantisation (0.01 rad/s) adds noise to μ̂ that a longer
+//! half-period (or a smaller gain) must average out.
+
+use serde::de::{self, Deserializer, Visitor};
+use serde::Deserialize;
+use std::fmt;
+
+/// A fixed reference slip or the adaptive peak search.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SlipRef {
+    /// Regulate to this slip.
+    Fixed(f64),
+    /// Search for the slip of peak friction online.
+    Adaptive,
+}
+
+impl Default for SlipRef {
+    fn default() -> Self {
+        SlipRef::Fixed(0.15)
+    }
+}
+
+impl<'de> Deserialize<'de> for SlipRef {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl Visitor<'_> for V {
+            type Value = SlipRef;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a slip between 0 and 1 or the string \"adaptive\"")
+            }
+            fn visit_f64<E: de::Error>(self, v: f64) -> Result<SlipRef, E> {
+                Ok(SlipRef::Fixed(v))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<SlipRef, E> {
+                Ok(SlipRef::Fixed(v as f64))
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<SlipRef, E> {
+                Ok(SlipRef::Fixed(v as f64))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<SlipRef, E> {
+                if v == "adaptive" {
+                    Ok(SlipRef::Adaptive)
+                } else {
+                    Err(E::invalid_value(de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+/// Tuning of the adaptive search (keys of the two-time-scale `[controller]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptiveSlipConfig {
+    /// Lower bound of λr.
+    pub min: f64,
+    /// Upper bound of λr.
+    pub max: f64,
+    /// Where the search starts.
+    pub start: f64,
+    /// Dither amplitude as a fraction of the centre slip.
+    pub dither_rel: f64,
+    /// Duration of one dither half-cycle (s).
+    pub half_period_s: f64,
+    /// Cost κ per unit slip, relative to μ: the objective is ln μ - κ λ.
+    pub cost: f64,
+    /// Gradient gain: centre move per half-cycle per unit relative slope.
+    pub gain: f64,
+    /// Largest move per half-cycle, relative to the centre.
+    pub max_step_rel: f64,
+    /// c = J g / (r² Fz): the part of μ̂ that is vehicle deceleration
+    /// (μ̂ ≈ μ (1 + c (1 - λ))); set from the wheel parameters.
+    pub decel_coupling: f64,
+}
+
+/// Running state of the reference: the fixed value or the peak search.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SlipRefState {
+    fixed: Option<f64>,
+    cfg: AdaptiveSlipConfig,
+    centre: f64,
+    /// +1 while dithering high, -1 low.
+    phase: f64,
+    /// Time spent in the current half-cycle.
+    t_in_half: f64,
+    /// Sums over the settled part of the current half-cycle: λ, μ̂, count.
+    acc: [f64; 3],
+    /// Mean (λ, μ̂) of the previous half-cycle, if complete.
+    prev: Option<(f64, f64)>,
+}
+
+impl SlipRefState {
+    pub(crate) fn new(slip_ref: SlipRef, cfg: AdaptiveSlipConfig) -> Self {
+        let mut s = SlipRefState {
+            fixed: match slip_ref {
+                SlipRef::Fixed(x) => Some(x),
+                SlipRef::Adaptive => None,
+            },
+            cfg,
+            centre: 0.0,
+            phase: 1.0,
+            t_in_half: 0.0,
+            acc: [0.0; 3],
+            prev: None,
+        };
+        s.reset();
+        s
+    }
+
+    pub(crate) fn reset(&mut self) {
+        self.centre = self.cfg.start;
+        self.phase = 1.0;
+        self.t_in_half = 0.0;
+        self.acc = [0.0; 3];
+        self.prev = None;
+    }
+
+    /// The centre of the search (the fixed value when not adaptive).
+    pub(crate) fn centre(&self) -> f64 {
+        self.fixed.unwrap_or(self.centre)
+    }
+
+    /// The reference for this step, given the measured slip and the current μ̂.
+    pub(crate) fn update(&mut self, slip: f64, mu_hat: f64, dt: f64) -> f64 {
+        if let Some(x) = self.fixed {
+            return x;
+        }
+        let c = self.cfg;
+        // Skip the first third of each half-cycle: the slip loop and the
+        // estimator are still settling on the new level.
+        if self.t_in_half >= c.half_period_s / 3.0 {
+            self.acc[0] += slip;
+            self.acc[1] += mu_hat;
+            self.acc[2] += 1.0;
+        }
+        self.t_in_half += dt;
+        if self.t_in_half >= c.half_period_s {
+            if self.acc[2] > 0.0 {
+                let cur = (self.acc[0] / self.acc[2], self.acc[1] / self.acc[2]);
+                if let Some(prev) = self.prev {
+                    self.move_centre(prev, cur);
+                }
+                self.prev = Some(cur);
+            }
+            self.phase = -self.phase;
+            self.t_in_half = 0.0;
+            self.acc = [0.0; 3];
+        }
+        let amp = (c.dither_rel * self.centre).min(0.5 * (c.max - c.min));
+        (self.centre + self.phase * amp).clamp(c.min, c.max)
+    }
+
+    /// One move from two consecutive half-cycle means: a gradient step on
+    /// the relative slope (dμ/dλ - κ)/μ̂, bounded to ±`max_step_rel` of the
+    /// centre per half-cycle.
+    fn move_centre(&mut self, a: (f64, f64), b: (f64, f64)) {
+        let dl = b.0 - a.0;
+        // Too little slip difference to estimate a slope (the loop did not
+        // follow the dither, e.g. during the braking onset): no move.
+        if dl.abs() < 0.25 * self.cfg.dither_rel * self.centre {
+            return;
+        }
+        let mu = 0.5 * (a.1 + b.1);
+        if mu <= 1e-3 {
+            return;
+        }
+        // μ̂ = μ (1 + c (1 - λ)) (the degraded model drops the vehicle
+        // deceleration term of dλ/dt), so d ln μ̂/dλ is biased by about -c.
+        let c = self.cfg.decel_coupling;
+        let lam = 0.5 * (a.0 + b.0);
+        let slope = (b.1 - a.1) / dl / mu + c / (1.0 + c * (1.0 - lam)) - self.cfg.cost;
+        if !slope.is_finite() {
+            return;
+        }
+        let limit = self.cfg.max_step_rel * self.centre;
+        let step = (self.cfg.gain * slope).clamp(-limit, limit);
+        self.centre = (self.centre + step).clamp(self.cfg.min, self.cfg.max);
+    }
+}
