@@ -23,34 +23,12 @@
 //! estimator is the mean acceleration over the last control period (an ideal sensor with a
 //! box-car anti-alias filter), plus an optional bias and white noise.
 
+use super::tyre::Burckhardt;
+use super::G;
+use crate::control::{
+    ControlConfigError, Controller, ControllerConfig, StepInput, WheelController, WheelParams,
+};
 use crate::estimate::{RefSpeedConfig, RefSpeedInput, ReferenceSpeed};
-
-/// Standard gravity (m/s²).
-pub const G: f64 = 9.806_65;
-
-/// A friction curve mu(slip) for slip in [0, 1] (braking side).
-pub trait TyreCurve {
-    /// Friction coefficient at `slip` in [0, 1].
-    fn mu_at(&self, slip: f64) -> f64;
-    /// An upper bound of |d mu / d slip| over [0, 1].
-    fn max_slope(&self) -> f64;
-    /// An upper bound of |d mu / d slip| over [lo, hi] (sets the stiff-step substeps). The
-    /// default samples the curve and adds a margin, falling back to [`TyreCurve::max_slope`]
-    /// near the steep origin.
-    fn slope_bound(&self, lo: f64, hi: f64) -> f64 {
-        if lo < 0.02 {
-            return self.max_slope();
-        }
-        let n = 8;
-        let step = (hi - lo) / n as f64;
-        let mut m: f64 = 0.0;
-        for j in 0..n {
-            let a = lo + j as f64 * step;
-            m = m.max(((self.mu_at(a + step) - self.mu_at(a)) / step).abs());
-        }
-        (1.5 * m).min(self.max_slope())
-    }
-}
 
 /// Body and wheel parameters (defaults: the sheet's 1230 kg hatchback, BUS-CONTRACT.md).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -180,11 +158,11 @@ impl Default for Vehicle4Config {
 
 /// A stretch of road starting `from_m` metres ahead of the car's initial CG position.
 #[derive(Clone, Debug)]
-pub struct RoadSegment<T> {
+pub struct RoadSegment {
     /// Start of the segment (m, road coordinate; the CG starts at 0).
     pub from_m: f64,
     /// Its friction curve.
-    pub curve: T,
+    pub curve: Burckhardt,
 }
 
 /// What the brake law sees for one wheel at one control step.
@@ -267,15 +245,15 @@ impl Noise {
     }
 }
 
-struct Plant<'a, T> {
+struct Plant<'a> {
     p: VehicleParams,
-    road: &'a [RoadSegment<T>],
+    road: &'a [RoadSegment],
     lag: Option<f64>,
 }
 
-impl<T: TyreCurve> Plant<'_, T> {
+impl Plant<'_> {
     /// The curve under a point of the road.
-    fn curve_at(&self, pos: f64) -> &T {
+    fn curve_at(&self, pos: f64) -> &Burckhardt {
         let mut c = &self.road[0].curve;
         for seg in self.road {
             if pos >= seg.from_m {
@@ -286,23 +264,23 @@ impl<T: TyreCurve> Plant<'_, T> {
     }
 
     /// The curves under the four wheels for CG position `x`.
-    fn curves(&self, x: f64) -> [&T; 4] {
+    fn curves(&self, x: f64) -> [&Burckhardt; 4] {
         let front = self.curve_at(x + self.p.cg_behind_front_m);
         let rear = self.curve_at(x + self.p.cg_behind_front_m - self.p.wheelbase_m);
         [front, front, rear, rear]
     }
 
-    fn mus(&self, s: &State, curves: &[&T; 4]) -> [f64; 4] {
+    fn mus(&self, s: &State, curves: &[&Burckhardt; 4]) -> [f64; 4] {
         let r = self.p.wheel_radius_m;
         let mut mu = [0.0; 4];
         for i in 0..4 {
             let l = slip(s.v, s.omega[i] * r);
-            mu[i] = l.signum() * curves[i].mu_at(l.abs());
+            mu[i] = curves[i].mu(l);
         }
         mu
     }
 
-    fn derivative(&self, s: &State, curves: &[&T; 4], cmd: &[f64; 4]) -> State {
+    fn derivative(&self, s: &State, curves: &[&Burckhardt; 4], cmd: &[f64; 4]) -> State {
         let p = &self.p;
         let mu = self.mus(s, curves);
         let decel = p.deceleration(&mu);
@@ -338,7 +316,7 @@ impl<T: TyreCurve> Plant<'_, T> {
     /// RK4 substeps needed for step `h` from state `s`: keeps `h * |∂ω'/∂ω|` below 2, with
     /// the friction slope taken as its largest value within 0.05 of the current slip (curves
     /// are steepest at small slip, where a wheel may go during the step).
-    fn substeps(&self, s: &State, curves: &[&T; 4], h: f64) -> usize {
+    fn substeps(&self, s: &State, curves: &[&Burckhardt; 4], h: f64) -> usize {
         let p = &self.p;
         // Largest load each wheel can see: front at 1.3 g, rear at rest.
         let (hard, rest) = (p.loads_n(1.3 * G), p.loads_n(0.0));
@@ -348,12 +326,10 @@ impl<T: TyreCurve> Plant<'_, T> {
             let fz = hard[i].max(rest[i]);
             let speed = s.v.max(s.omega[i] * r).max(1e-3);
             let gain = r * r * fz / (p.wheel_inertia_kgm2 * speed);
-            let mut slope = curves[i].max_slope();
-            if h * gain * slope > 2.0 {
-                // Only worth refining where the conservative bound would cost substeps.
-                let lo = (slip(s.v, s.omega[i] * r).abs() - 0.05).max(0.0);
-                slope = curves[i].slope_bound(lo, (lo + 0.1).min(1.0));
-            }
+            // |dμ/dλ| is largest at the ends of [lo, hi] (the slope decreases with slip).
+            let lo = (slip(s.v, s.omega[i] * r).abs() - 0.05).max(0.0);
+            let hi = (lo + 0.1).min(1.0);
+            let slope = curves[i].slope(lo).abs().max(curves[i].slope(hi).abs());
             k = k.max(gain * slope);
         }
         if let Some(tau) = self.lag {
@@ -390,9 +366,9 @@ impl<T: TyreCurve> Plant<'_, T> {
 /// Runs one stop on `road` (at least one segment; the first applies from the start whatever its
 /// `from_m`), with `law` computing each wheel's commanded brake torque every control period.
 /// Returns `None` if the road is empty or a step setting is not positive.
-pub fn run<T: TyreCurve>(
+pub fn run(
     cfg: &Vehicle4Config,
-    road: &[RoadSegment<T>],
+    road: &[RoadSegment],
     mut law: impl FnMut(&LawInput) -> f64,
 ) -> Option<Vehicle4Result> {
     let valid = |x: f64| x.is_finite() && x > 0.0;
@@ -505,3 +481,45 @@ pub fn run<T: TyreCurve>(
 
 #[cfg(test)]
 mod tests;
+
+/// Brake gain (N m/bar) of the front and rear wheels (BUS-CONTRACT.md plant defaults).
+pub const TORQUE_PER_BAR: [f64; 4] = [20.0, 20.0, 12.0, 12.0];
+
+/// Four controllers of one kind, each with its wheel's parameters (static load from the
+/// geometry, brake gain per axle).
+pub fn controllers(
+    cfg: &ControllerConfig,
+    vehicle: &VehicleParams,
+    period_s: f64,
+) -> Result<[Controller; 4], ControlConfigError> {
+    let loads = vehicle.static_loads_n();
+    let build = |i: usize| {
+        let params = WheelParams {
+            radius_m: vehicle.wheel_radius_m,
+            inertia_kgm2: vehicle.wheel_inertia_kgm2,
+            normal_load_n: loads[i],
+            torque_per_bar: TORQUE_PER_BAR[i],
+        };
+        cfg.build(params, period_s)
+    };
+    Ok([build(0)?, build(1)?, build(2)?, build(3)?])
+}
+
+/// [`run`] with four controllers of `controller`'s kind as the brake law.
+pub fn run_with_controllers(
+    cfg: &Vehicle4Config,
+    road: &[RoadSegment],
+    controller: &ControllerConfig,
+) -> Result<Option<Vehicle4Result>, ControlConfigError> {
+    let mut c = controllers(controller, &cfg.vehicle, cfg.control_dt_s)?;
+    Ok(run(cfg, road, |i| {
+        c[i.wheel]
+            .step(&StepInput {
+                omega_radps: i.omega_radps,
+                v_ref_mps: i.v_ref_mps,
+                driver_torque_nm: i.driver_torque_nm,
+                dt_s: i.dt_s,
+            })
+            .torque_nm
+    }))
+}

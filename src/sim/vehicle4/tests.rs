@@ -2,37 +2,24 @@
 
 use super::*;
 
-/// Burckhardt curve, written out here so that the plant's checks do not depend on the tyre
-/// module they exercise.
-#[derive(Clone, Copy, Debug)]
-struct B(f64, f64, f64);
+use crate::sim::tyre::Surface;
 
-impl TyreCurve for B {
-    fn mu_at(&self, s: f64) -> f64 {
-        self.0 * (1.0 - (-self.1 * s).exp()) - self.2 * s
-    }
-    fn max_slope(&self) -> f64 {
-        self.0 * self.1
-    }
-}
+const WET_COBBLE: Surface = Surface::CobblestoneWet;
+const DRY_ASPHALT: Surface = Surface::DryAsphalt;
 
-const WET_COBBLE: B = B(0.4004, 33.708, 0.1204);
-const DRY_ASPHALT: B = B(1.2801, 23.99, 0.52);
-
-fn uniform(c: B) -> Vec<RoadSegment<B>> {
+fn uniform(c: Surface) -> Vec<RoadSegment> {
     vec![RoadSegment {
         from_m: 0.0,
-        curve: c,
+        curve: c.curve(),
     }]
 }
 
 #[test]
 fn static_loads_match_the_bus_contract() {
-    // BUS-CONTRACT.md: 3480 N per front wheel, 2552 N per rear wheel (with g = 9.81).
+    // BUS-CONTRACT.md: 3480 N per front wheel, 2552 N per rear wheel.
     let l = VehicleParams::default().static_loads_n();
-    let scale = 9.81 / G;
-    assert!((l[0] * scale - 3480.0).abs() < 1.0 && l[0] == l[1], "{l:?}");
-    assert!((l[2] * scale - 2552.0).abs() < 1.0 && l[2] == l[3], "{l:?}");
+    assert!((l[0] - 3480.0).abs() < 1.0 && l[0] == l[1], "{l:?}");
+    assert!((l[2] - 2552.0).abs() < 1.0 && l[2] == l[3], "{l:?}");
 }
 
 #[test]
@@ -51,7 +38,7 @@ fn load_transfer_is_consistent_with_the_deceleration() {
     }
     // Equal friction everywhere: D = g mu whatever the geometry.
     assert!((p.deceleration(&[0.5; 4]) - 0.5 * G).abs() < 1e-12);
-    // 1 g moves m g h / L = 1230 * 9.80665 * 0.55 / 2.6 = 2551.6 N to the front axle.
+    // 1 g moves m g h / L = 1230 * 9.81 * 0.55 / 2.6 = 2552.5 N to the front axle.
     let shift = p.loads_n(G)[0] - p.loads_n(0.0)[0];
     assert!((2.0 * shift - 1230.0 * G * 0.55 / 2.6).abs() < 1e-6);
 }
@@ -81,14 +68,14 @@ fn locked_wheels_stop_in_v0_squared_over_two_g_mu_of_one() {
             ..Default::default()
         };
         let r = run(&cfg, &uniform(c), |i| i.driver_torque_nm).unwrap();
-        let want = v0 * v0 / (2.0 * G * c.mu_at(1.0));
+        let want = v0 * v0 / (2.0 * G * c.curve().mu(1.0));
         assert!(r.stopped);
         assert!(
             (r.stopping_distance_m / want - 1.0).abs() < 0.01,
             "{} vs {want}",
             r.stopping_distance_m
         );
-        assert!(r.lock_time_s > 0.9 * (v0 - 15.0 / 3.6) / (G * c.mu_at(1.0)));
+        assert!(r.lock_time_s > 0.9 * (v0 - 15.0 / 3.6) / (G * c.curve().mu(1.0)));
     }
 }
 
@@ -100,11 +87,11 @@ fn mu_jump_is_crossed_by_the_front_axle_first() {
     let road = vec![
         RoadSegment {
             from_m: 0.0,
-            curve: DRY_ASPHALT,
+            curve: DRY_ASPHALT.curve(),
         },
         RoadSegment {
             from_m: 3.1,
-            curve: B(0.05, 306.39, 0.0),
+            curve: Surface::Ice.curve(),
         },
     ];
     let cfg = Vehicle4Config {
@@ -142,5 +129,5 @@ fn bad_settings_are_refused() {
         ..Default::default()
     };
     assert!(run(&cfg, &uniform(DRY_ASPHALT), |_| 0.0).is_none());
-    assert!(run::<B>(&Vehicle4Config::default(), &[], |_| 0.0).is_none());
+    assert!(run(&Vehicle4Config::default(), &[], |_| 0.0).is_none());
 }
