@@ -41,6 +41,14 @@
 //!    estimate has drifted low, or a wheel is back near free rolling in an ABS release), the
 //!    estimate is lifted towards it at up to `braking_rise_rate_mps2`. It is never pulled *down*
 //!    towards the wheels, so the common all-wheel slip of ~15 % does not drag it down.
+//!    The accelerometer may only slow the estimate down here (a braked car does not speed up;
+//!    a wheel rolling faster still lifts it). And if the low-passed deceleration is below
+//!    `coast_decel_mps2` for `coast_delay_s` the tyres carry almost no force, so the fastest wheel is free rolling
+//!    (slip below ~2 % on every surface of the sheet): the estimate is pulled down to it. This
+//!    closes the worst loop of dead reckoning: an estimate drifting high makes the controller
+//!    see slip where there is none, it releases the brakes, the car stops decelerating, and
+//!    dead reckoning alone would never bring the estimate down again (the car would roll on
+//!    unbraked).
 //!    Without `ax` the slope is the low-passed slope of the fastest wheel (the "extrapolate the
 //!    last deceleration" rule of production ABS), and the estimate is also kept within
 //!    `no_ax_max_slip` above the fastest wheel, since nothing else bounds its drift upwards.
@@ -74,6 +82,9 @@
 //! - **Two spinning driven wheels** (not braking): the second-fastest wheel spins too; the
 //!   clamp on the wheel correction bounds how fast the estimate follows it.
 //! - A ground-speed sensor with a constant offset smaller than the wheel tolerance is accepted.
+//! - The coasting rule assumes a surface where a slipping tyre decelerates the car by more
+//!   than `coast_decel_mps2` (0.25 m/s²; ice of the sheet gives 0.49). On a surface below
+//!   mu ~0.03 the estimate is pulled towards slipping wheels.
 
 use serde::Deserialize;
 
@@ -129,6 +140,16 @@ pub struct RefSpeedConfig {
     pub no_ax_max_slip: f64,
     /// While braking, rate (m/s²) at which the estimate is lifted to a faster wheel. Default 10.
     pub braking_rise_rate_mps2: f64,
+    /// While braking, a (low-passed) deceleration below this (m/s²) means the tyres carry
+    /// almost no force, so the fastest wheel is free rolling and the estimate is pulled down
+    /// to it. Default 0.25.
+    pub coast_decel_mps2: f64,
+    /// Time constant (s) of that deceleration filter and of the pull. Default 0.05.
+    pub coast_time_constant_s: f64,
+    /// How long (s) the deceleration must stay below `coast_decel_mps2` before the pull starts
+    /// (so that the onset of braking, when the deceleration is still building up, is not
+    /// mistaken for coasting). Default 0.2.
+    pub coast_delay_s: f64,
     /// Wheel speed (m/s) below which a wheel counts as stopped. Default 0.1.
     pub standstill_mps: f64,
     /// Minimum deceleration (m/s²) while every valid wheel is stopped. Default 0.3.
@@ -155,6 +176,9 @@ impl Default for RefSpeedConfig {
             ax_offset_max_mps2: 1.5,
             no_ax_max_slip: 0.2,
             braking_rise_rate_mps2: 10.0,
+            coast_decel_mps2: 0.25,
+            coast_time_constant_s: 0.05,
+            coast_delay_s: 0.2,
             standstill_mps: 0.1,
             stopped_min_decel_mps2: 0.3,
         }
@@ -173,7 +197,7 @@ pub struct RefSpeedConfigError {
 
 impl RefSpeedConfig {
     /// The keys that must be finite and positive, with their values.
-    fn positive_keys(&self) -> [(&'static str, f64); 12] {
+    fn positive_keys(&self) -> [(&'static str, f64); 13] {
         [
             ("ground_max_jump_mps", self.ground_max_jump_mps),
             (
@@ -191,14 +215,17 @@ impl RefSpeedConfig {
                 self.wheel_slope_time_constant_s,
             ),
             ("braking_rise_rate_mps2", self.braking_rise_rate_mps2),
+            ("coast_time_constant_s", self.coast_time_constant_s),
             ("standstill_mps", self.standstill_mps),
             ("stopped_min_decel_mps2", self.stopped_min_decel_mps2),
         ]
     }
 
     /// The keys that must be finite and non-negative, with their values.
-    fn non_negative_keys(&self) -> [(&'static str, f64); 3] {
+    fn non_negative_keys(&self) -> [(&'static str, f64); 5] {
         [
+            ("coast_delay_s", self.coast_delay_s),
+            ("coast_decel_mps2", self.coast_decel_mps2),
             (
                 "ground_jump_growth_mps_per_s",
                 self.ground_jump_growth_mps_per_s,
@@ -278,6 +305,9 @@ impl RefSpeedConfig {
                 d.no_ax_max_slip
             },
             braking_rise_rate_mps2: pos(self.braking_rise_rate_mps2, d.braking_rise_rate_mps2),
+            coast_decel_mps2: nonneg(self.coast_decel_mps2, d.coast_decel_mps2),
+            coast_time_constant_s: pos(self.coast_time_constant_s, d.coast_time_constant_s),
+            coast_delay_s: nonneg(self.coast_delay_s, d.coast_delay_s),
             standstill_mps: pos(self.standstill_mps, d.standstill_mps),
             stopped_min_decel_mps2: pos(self.stopped_min_decel_mps2, d.stopped_min_decel_mps2),
         }
@@ -388,6 +418,10 @@ pub struct ReferenceSpeed {
     /// Fastest wheel of the previous update and its filtered slope (m/s²).
     fastest_prev: Option<f64>,
     fastest_slope: f64,
+    /// Low-passed deceleration `-(ax - b)` (m/s²), for the coasting rule.
+    decel_filtered: f64,
+    /// Time (s) braking with the filtered deceleration below `coast_decel_mps2`.
+    coasting_s: f64,
 }
 
 impl ReferenceSpeed {
@@ -407,6 +441,8 @@ impl ReferenceSpeed {
             dead_reckoning_s: 0.0,
             fastest_prev: None,
             fastest_slope: 0.0,
+            decel_filtered: 0.0,
+            coasting_s: 0.0,
         }
     }
 
@@ -446,6 +482,15 @@ impl ReferenceSpeed {
             None => 0.0,
         };
         let accel = self.bound_slope(accel, &wheels);
+        if ax.is_some() {
+            let k = dt / (self.cfg.coast_time_constant_s + dt);
+            self.decel_filtered += k * (-accel - self.decel_filtered);
+        }
+        if input.braking && ax.is_some() && self.decel_filtered < self.cfg.coast_decel_mps2 {
+            self.coasting_s += dt;
+        } else {
+            self.coasting_s = 0.0;
+        }
 
         let cfg_no_ax_max_slip = self.cfg.no_ax_max_slip;
         let ground = self.check_ground(input, &wheels, accel, dt);
@@ -480,6 +525,8 @@ impl ReferenceSpeed {
                     self.dead_reckon(accel, &wheels, dt);
                     if ax.is_none() {
                         self.v = self.v.min(wheels.max / (1.0 - cfg_no_ax_max_slip));
+                    } else if self.coasting_s >= self.cfg.coast_delay_s {
+                        self.coast(&wheels, dt);
                     }
                     (self.v, RefSource::WheelEstimate)
                 } else {
@@ -626,13 +673,25 @@ impl ReferenceSpeed {
         };
     }
 
-    /// Braking without ground speed: dead reckoning, lower-bounded by the fastest wheel.
+    /// Braking without ground speed: dead reckoning, lower-bounded by the fastest wheel. A
+    /// braked car does not speed up on its own (a wheel rolling faster lifts the estimate).
     fn dead_reckon(&mut self, accel: f64, wheels: &WheelStats, dt: f64) {
-        self.v += accel * dt;
+        self.v += accel.min(0.0) * dt;
         if wheels.max > self.v {
             self.v += (wheels.max - self.v).min(self.cfg.braking_rise_rate_mps2 * dt);
         }
         self.dead_reckoning_s += dt;
+    }
+}
+
+impl ReferenceSpeed {
+    /// Braking but hardly decelerating: the tyres carry no force, so the fastest wheel is free
+    /// rolling; pull the estimate down to it.
+    fn coast(&mut self, wheels: &WheelStats, dt: f64) {
+        if wheels.max < self.v {
+            let k = dt / (self.cfg.coast_time_constant_s + dt);
+            self.v += k * (wheels.max - self.v);
+        }
     }
 }
 

@@ -132,6 +132,8 @@ pub struct Vehicle4Config {
     pub noise_seed: u64,
     /// Estimation errors are scored only above this true speed (m/s). Default 2.
     pub score_above_mps: f64,
+    /// Record a [`TraceRow`] every control step.
+    pub trace: bool,
 }
 
 impl Default for Vehicle4Config {
@@ -152,6 +154,7 @@ impl Default for Vehicle4Config {
             ax_noise_mps2: 0.0,
             noise_seed: 1,
             score_above_mps: 2.0,
+            trace: false,
         }
     }
 }
@@ -199,6 +202,25 @@ pub struct Vehicle4Result {
     pub lock_time_s: f64,
     /// Control steps taken.
     pub control_steps: u64,
+    /// One row per control step if [`Vehicle4Config::trace`].
+    pub trace: Vec<TraceRow>,
+}
+
+/// The state at one control step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TraceRow {
+    /// Time (s).
+    pub t_s: f64,
+    /// True speed (m/s).
+    pub v_mps: f64,
+    /// Speed given to the controllers (m/s).
+    pub v_ref_mps: f64,
+    /// Accelerometer reading given to the estimator (m/s²).
+    pub ax_mps2: f64,
+    /// Wheel speeds ω·r (m/s).
+    pub wheel_mps: [f64; 4],
+    /// Commanded brake torques (N m).
+    pub torque_nm: [f64; 4],
 }
 
 /// Plant state.
@@ -462,6 +484,16 @@ pub fn run(
             } else {
                 0.0
             };
+        }
+        if cfg.trace {
+            res.trace.push(TraceRow {
+                t_s: t,
+                v_mps: s.v,
+                v_ref_mps: v_ref,
+                ax_mps2: ax,
+                wheel_mps: s.omega.map(|w| w * r),
+                torque_nm: cmd,
+            });
         }
         if s.v > 15.0 / 3.6 && (0..4).any(|i| slip(s.v, s.omega[i] * r) > 0.95) {
             res.lock_time_s += cfg.control_dt_s;

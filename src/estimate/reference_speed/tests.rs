@@ -649,3 +649,57 @@ fn reset_forgets_everything() {
         }
     );
 }
+
+/// Braking at 8 m/s^2 from 10 to 5 m/s on an accelerometer reading 0.5 m/s^2 high (estimate
+/// 0.31 m/s high at 5 m/s), then the brakes are released while the pedal is still pressed (the
+/// controller sees slip that is not there): the wheels free-roll at the car's speed and the
+/// car no longer decelerates. Returns the estimate error after `hold_s` of that.
+fn released_with_high_estimate(cfg: &RefSpeedConfig, hold_s: f64) -> f64 {
+    let mut est = ReferenceSpeed::new(cfg);
+    let mut v = 10.0;
+    est.update(&RefSpeedInput {
+        wheel_mps: [Some(v); 4],
+        ax_mps2: Some(0.0),
+        dt_s: DT,
+        ..Default::default()
+    });
+    for _ in 0..625 {
+        v -= 8.0 * DT;
+        est.update(&RefSpeedInput {
+            wheel_mps: [Some(0.85 * v); 4],
+            ax_mps2: Some(-8.0 + 0.5),
+            braking: true,
+            dt_s: DT,
+            ground_mps: None,
+        });
+    }
+    let mut out = None;
+    for _ in 0..(hold_s / DT) as usize {
+        out = Some(est.update(&RefSpeedInput {
+            wheel_mps: [Some(v); 4],
+            ax_mps2: Some(0.5),
+            braking: true,
+            dt_s: DT,
+            ground_mps: None,
+        }));
+    }
+    out.unwrap().v_mps - v
+}
+
+#[test]
+fn braking_without_deceleration_pulls_a_high_estimate_down_to_the_wheels() {
+    // After the 0.2 s delay and ~0.05 s filter rise the pull (tau 0.05 s) runs for 0.75 s:
+    // the 0.31 m/s error is gone to well under 1 mm/s.
+    let err = released_with_high_estimate(&cfg(), 1.0);
+    assert!(err.abs() < 0.001, "{err}");
+    // Within the delay it is still there (the rule does not fire at the onset of braking).
+    let err = released_with_high_estimate(&cfg(), 0.1);
+    assert!((err - 0.5 * 0.625).abs() < 0.01, "{err}");
+    // Without the rule the error would stay for ever: dead reckoning cannot see it.
+    let off = RefSpeedConfig {
+        coast_delay_s: 1e9,
+        ..cfg()
+    };
+    let err = released_with_high_estimate(&off, 5.0);
+    assert!((err - 0.5 * 0.625).abs() < 0.01, "{err}");
+}
