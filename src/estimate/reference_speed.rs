@@ -41,8 +41,7 @@
 //!    estimate has drifted low, or a wheel is back near free rolling in an ABS release), the
 //!    estimate is lifted towards it at up to `braking_rise_rate_mps2`. It is never pulled *down*
 //!    towards the wheels, so the common all-wheel slip of ~15 % does not drag it down.
-//!    The accelerometer may only slow the estimate down here (a braked car does not speed up;
-//!    a wheel rolling faster still lifts it). And if the low-passed deceleration is below
+//!    If the low-passed deceleration is below
 //!    `coast_decel_mps2` for `coast_delay_s` the tyres carry almost no force, so the fastest wheel is free rolling
 //!    (slip below ~2 % on every surface of the sheet): the estimate is pulled down to it. This
 //!    closes the worst loop of dead reckoning: an estimate drifting high makes the controller
@@ -673,10 +672,12 @@ impl ReferenceSpeed {
         };
     }
 
-    /// Braking without ground speed: dead reckoning, lower-bounded by the fastest wheel. A
-    /// braked car does not speed up on its own (a wheel rolling faster lifts the estimate).
+    /// Braking without ground speed: dead reckoning, lower-bounded by the fastest wheel.
+    /// The slope is not clipped to <= 0 sample by sample: that would rectify accelerometer
+    /// noise into a bias (on ice, 0.3 m/s² of noise would become -0.006 m/s²); the coasting
+    /// rule bounds an estimate that rises.
     fn dead_reckon(&mut self, accel: f64, wheels: &WheelStats, dt: f64) {
-        self.v += accel.min(0.0) * dt;
+        self.v += accel * dt;
         if wheels.max > self.v {
             self.v += (wheels.max - self.v).min(self.cfg.braking_rise_rate_mps2 * dt);
         }
