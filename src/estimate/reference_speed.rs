@@ -43,7 +43,8 @@
 //!    towards the wheels, so the common all-wheel slip of ~15 % does not drag it down.
 //!    If the low-passed deceleration is below
 //!    `coast_decel_mps2` for `coast_delay_s` the tyres carry almost no force, so the fastest wheel is free rolling
-//!    (slip below ~2 % on every surface of the sheet): the estimate is pulled down to it. This
+//!    (slip below ~2 % on every surface of the sheet): the estimate follows it instead of the
+//!    accelerometer. This
 //!    closes the worst loop of dead reckoning: an estimate drifting high makes the controller
 //!    see slip where there is none, it releases the brakes, the car stops decelerating, and
 //!    dead reckoning alone would never bring the estimate down again (the car would roll on
@@ -521,11 +522,13 @@ impl ReferenceSpeed {
                     };
                     (self.v, RefSource::WheelEstimate)
                 } else if input.braking {
-                    self.dead_reckon(accel, &wheels, dt);
+                    if ax.is_some() && self.coasting_s >= self.cfg.coast_delay_s {
+                        self.coast(&wheels, dt);
+                    } else {
+                        self.dead_reckon(accel, &wheels, dt);
+                    }
                     if ax.is_none() {
                         self.v = self.v.min(wheels.max / (1.0 - cfg_no_ax_max_slip));
-                    } else if self.coasting_s >= self.cfg.coast_delay_s {
-                        self.coast(&wheels, dt);
                     }
                     (self.v, RefSource::WheelEstimate)
                 } else {
@@ -687,12 +690,12 @@ impl ReferenceSpeed {
 
 impl ReferenceSpeed {
     /// Braking but hardly decelerating: the tyres carry no force, so the fastest wheel is free
-    /// rolling; pull the estimate down to it.
+    /// rolling; the estimate follows it (not the accelerometer, whose offset may be what made
+    /// the estimate drift in the first place).
     fn coast(&mut self, wheels: &WheelStats, dt: f64) {
-        if wheels.max < self.v {
-            let k = dt / (self.cfg.coast_time_constant_s + dt);
-            self.v += k * (wheels.max - self.v);
-        }
+        let k = dt / (self.cfg.coast_time_constant_s + dt);
+        self.v += k * (wheels.max - self.v);
+        self.dead_reckoning_s = 0.0;
     }
 }
 

@@ -20,8 +20,8 @@
 //!
 //! The controllers are fed either the true speed or the *estimated* reference speed (closed
 //! loop through [`crate::estimate::ReferenceSpeed`]); the accelerometer reading given to the
-//! estimator is the mean acceleration over the last control period (an ideal sensor with a
-//! box-car anti-alias filter), plus an optional bias and white noise.
+//! estimator is the instantaneous acceleration at the sampling instant (an ideal sensor), plus
+//! an optional bias and white noise.
 
 use super::tyre::Burckhardt;
 use super::G;
@@ -422,7 +422,6 @@ pub fn run(
     let h = cfg.control_dt_s / substeps as f64;
     let mut res = Vehicle4Result::default();
     let mut cmd = [0.0; 4];
-    let mut v_prev = s.v;
     let mut x_brake = 0.0;
     let mut t: f64;
     let mut k: u64 = 0;
@@ -446,7 +445,8 @@ pub fn run(
         };
         let demand = if braking { ramp } else { 0.0 };
         // Sensors and reference speed.
-        let ax = (s.v - v_prev) / cfg.control_dt_s
+        // An ideal accelerometer: the instantaneous acceleration, sampled.
+        let ax = plant.derivative(&s, &plant.curves(s.x), &cmd).v
             + cfg.ax_bias_mps2
             + cfg.ax_noise_mps2 * noise.gaussian();
         let v_ref = match estimator.as_mut() {
@@ -499,7 +499,6 @@ pub fn run(
             res.lock_time_s += cfg.control_dt_s;
         }
         // Plant.
-        v_prev = s.v;
         for _ in 0..substeps {
             s = plant.step(&s, &cmd, h);
         }

@@ -692,14 +692,15 @@ fn braking_without_deceleration_pulls_a_high_estimate_down_to_the_wheels() {
     // the 0.31 m/s error is gone to well under 1 mm/s.
     let err = released_with_high_estimate(&cfg(), 1.0);
     assert!(err.abs() < 0.001, "{err}");
-    // Within the delay it is still there (the rule does not fire at the onset of braking).
+    // Within the delay it is still there, plus 0.1 s of the +0.5 m/s^2 offset (the rule does
+    // not fire at the onset of braking).
     let err = released_with_high_estimate(&cfg(), 0.1);
-    assert!((err - 0.5 * 0.625).abs() < 0.01, "{err}");
-    // Without the rule the error would stay for ever: dead reckoning cannot see it.
+    assert!((err - 0.5 * 0.725).abs() < 1e-6, "{err}");
+    // Without the rule the error grows for ever: dead reckoning cannot see it.
     let off = RefSpeedConfig {
         coast_delay_s: 1e9,
         ..cfg()
     };
     let err = released_with_high_estimate(&off, 5.0);
-    assert!((err - 0.5 * 0.625).abs() < 0.01, "{err}");
+    assert!((err - 0.5 * 5.625).abs() < 1e-6, "{err}");
 }
