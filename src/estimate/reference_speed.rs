@@ -63,12 +63,19 @@
 //!
 //! # Known failure modes
 //! - **Accelerometer offset during braking.** Dead reckoning integrates any offset not learnt
-//!   beforehand: the error grows as `Δb · t_brake`. A positive residual offset makes the estimate
-//!   too high (the controller then under-brakes: longer stop, no lock); a negative one makes it
-//!   too low until it meets the fastest wheel, ~λr below the truth (the controller then
-//!   over-brakes towards lock). Long, low-mu stops (ice: tens of seconds) are the worst case.
-//!   The offset learnt before the stop (sensor bias and the grade at that moment) is removed; a
-//!   grade change during the stop is not.
+//!   beforehand: the error grows as `Δb · t_brake`. Long, low-mu stops (ice: tens of seconds)
+//!   are the worst case. The offset learnt before the stop (sensor bias and the grade at that
+//!   moment) is removed; a grade change during the stop is not. A *negative* residual makes the
+//!   estimate too low; the slip controllers then brake the wheels down with it (they hold the
+//!   wheels about λr below the estimate), so the fastest-wheel bound cannot stop the drift and
+//!   on a long stop the estimate can reach zero before the car stops (then the controllers
+//!   switch off and the wheels lock). A *positive* residual makes it too high; with a fixed
+//!   λr the controller then releases the wheels to free rolling, the car stops decelerating,
+//!   and the coasting rule bounds the error at about `1/(1-λr) - 1` (17.6 %). On ice, whose
+//!   friction saturates at 1-2 % slip, the car keeps decelerating with nearly free-rolling
+//!   wheels, so a controller that may run large slip (the adaptive reference searching a flat
+//!   peak) is not rescued by that rule: the estimate drifts up unbounded. tests/refspeed.rs
+//!   prints these figures; learning the offset while rolling freely removes them.
 //! - **All four wheels locked.** The wheels only bound `v` from below by 0: the estimate is pure
 //!   dead reckoning until a wheel recovers.
 //! - **Long all-wheel slip phases** (a continuous slip controller holds all four wheels at

@@ -704,3 +704,43 @@ fn braking_without_deceleration_pulls_a_high_estimate_down_to_the_wheels() {
     let err = released_with_high_estimate(&off, 5.0);
     assert!((err - 0.5 * 5.625).abs() < 1e-6, "{err}");
 }
+
+#[test]
+fn accelerometer_noise_is_not_rectified_into_a_bias() {
+    // An ice-like stop: -0.49 m/s^2 for 50 s from 27.8 m/s, wheels at 15 % slip, ax with
+    // 0.3 m/s^2 rms white noise. Unbiased integration random-walks by 0.3 * sqrt(DT * 50 s)
+    // = 0.067 m/s (1 sigma); clipping each sample's slope to <= 0 would add a bias of
+    // about 0.0064 m/s^2, i.e. 0.32 m/s low after 50 s.
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut gaussian = move || {
+        let mut u = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    };
+    let mut est = ReferenceSpeed::new(&cfg());
+    let mut v = 27.8;
+    est.update(&RefSpeedInput {
+        wheel_mps: [Some(v); 4],
+        ax_mps2: Some(0.0),
+        dt_s: DT,
+        ..Default::default()
+    });
+    let mut out = None;
+    for _ in 0..50_000 {
+        v -= 0.49 * DT;
+        out = Some(est.update(&RefSpeedInput {
+            wheel_mps: [Some(0.85 * v); 4],
+            ax_mps2: Some(-0.49 + 0.3 * gaussian()),
+            ground_mps: None,
+            braking: true,
+            dt_s: DT,
+        }));
+    }
+    let err = out.unwrap().v_mps - v;
+    assert!(err.abs() < 0.2, "{err}");
+}
