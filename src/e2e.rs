@@ -14,6 +14,7 @@ use crate::dbc::E2eSpec;
 const CRC8: crc::Crc<u8> = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
 
 /// CRC-8 SAE J1850: polynomial 0x1D, initial value 0xFF, final XOR 0xFF, not reflected.
+#[inline]
 pub fn crc8_sae_j1850(bytes: &[u8]) -> u8 {
     CRC8.checksum(bytes)
 }
@@ -21,6 +22,7 @@ pub fn crc8_sae_j1850(bytes: &[u8]) -> u8 {
 /// The CRC of a protected payload: over the data ID byte followed by every
 /// payload byte except the byte(s) of the CRC field (all bytes if the spec
 /// has no CRC field).
+#[inline]
 pub fn compute_crc(spec: &E2eSpec, data: &[u8]) -> u8 {
     let mut d = CRC8.digest();
     d.update(&[spec.data_id]);
@@ -57,6 +59,7 @@ pub enum E2eError {
 /// short for a field (never the case for frames built at the message's DBC
 /// length) leaves that field unwritten, so the frame fails verification
 /// rather than carrying a wrong value.
+#[inline]
 pub fn protect(spec: &E2eSpec, data: &mut [u8], counter: u8) {
     if let Some(c) = spec.counter {
         let _ = c.encode_raw(data, counter as u64 & c.raw_max());
@@ -68,6 +71,7 @@ pub fn protect(spec: &E2eSpec, data: &mut [u8], counter: u8) {
 }
 
 /// Checks the CRC (if the spec has one) and returns the alive counter (if it has one).
+#[inline]
 pub fn verify(spec: &E2eSpec, data: &[u8]) -> Result<Option<u8>, E2eError> {
     if let Some(c) = spec.crc {
         let got = c.decode_raw(data).ok_or(E2eError::TooShort)? as u8;

@@ -383,6 +383,7 @@ impl SignalCodec {
     }
 
     /// Writes raw bits into the field, leaving all other bits untouched.
+    #[inline]
     pub fn encode_raw(&self, data: &mut [u8], raw: u64) -> Result<(), EncodeError> {
         if raw & !self.mask != 0 {
             return Err(EncodeError::RawTooWide { raw, len: self.len });
@@ -423,6 +424,7 @@ impl SignalCodec {
 
     /// Raw bits for a physical value: checks finiteness and the DBC range,
     /// rounds to the nearest raw step, refuses anything the field cannot hold.
+    #[inline]
     pub fn physical_to_raw(&self, physical: f64) -> Result<u64, EncodeError> {
         if !physical.is_finite() {
             return Err(EncodeError::NotFinite(physical));
@@ -459,14 +461,14 @@ impl SignalCodec {
                 Ok(scaled.to_bits())
             }
             ValueKind::Unsigned => {
-                let r = scaled.round();
+                let r = round_half_away(scaled);
                 if !(r >= self.raw_lo && r < self.raw_hi) {
                     return Err(bad(r));
                 }
                 Ok(r as u64)
             }
             ValueKind::Signed => {
-                let r = scaled.round();
+                let r = round_half_away(scaled);
                 if !(r >= self.raw_lo && r < self.raw_hi) {
                     return Err(bad(r));
                 }
@@ -477,9 +479,25 @@ impl SignalCodec {
 
     /// Encodes a physical value (see [`SignalCodec::physical_to_raw`]) into
     /// the field; on error nothing is written.
+    #[inline]
     pub fn encode(&self, data: &mut [u8], physical: f64) -> Result<(), EncodeError> {
         let raw = self.physical_to_raw(physical)?;
         self.encode_raw(data, raw)
+    }
+}
+
+/// Rounds half away from zero, like `f64::round`, but inline: without SSE4.1
+/// in the target baseline `round` is a libm call, which doubled the cost of
+/// encoding a command frame. Exact: the fraction `x - trunc(x)` is computed
+/// without rounding error, and beyond 2^52 every f64 is already an integer.
+#[inline(always)]
+fn round_half_away(x: f64) -> f64 {
+    if x.abs() < 4_503_599_627_370_496.0 {
+        let i = x as i64;
+        let frac = x - i as f64;
+        (i + (frac >= 0.5) as i64 - (frac <= -0.5) as i64) as f64
+    } else {
+        x
     }
 }
 
@@ -506,28 +524,11 @@ mod tests {
         //   byte1 = 0x80 | 0x27 = 0xA7.
         // WHL_SPD_ALIVE 60|4@1+: raw 0xA in bits 60..63 = byte7 bits 4..7: byte7 = 0xA0.
         let data = [0x10, 0xA7, 0, 0, 0, 0, 0, 0xA0];
-        let fl = SignalCodec::new(
-            0,
-            15,
-            ByteOrder::Intel,
-            ValueKind::Unsigned,
-            0.01,
-            0.0,
-            0.0,
-            327.66,
-        )
-        .unwrap();
-        let fr = SignalCodec::new(
-            15,
-            15,
-            ByteOrder::Intel,
-            ValueKind::Unsigned,
-            0.01,
-            0.0,
-            0.0,
-            327.66,
-        )
-        .unwrap();
+        let speed = |start| {
+            let (o, k) = (ByteOrder::Intel, ValueKind::Unsigned);
+            SignalCodec::new(start, 15, o, k, 0.01, 0.0, 0.0, 327.66).unwrap()
+        };
+        let (fl, fr) = (speed(0), speed(15));
         let alive = c(60, 4, ByteOrder::Intel, ValueKind::Unsigned);
         assert_eq!(fl.decode_raw(&data), Some(0x2710));
         assert!((fl.decode(&data).unwrap() - 100.0).abs() < 1e-12);
@@ -577,6 +578,18 @@ mod tests {
         s.encode(&mut out, -19.0).unwrap();
         assert_eq!(out, [0xFF, 0xF6, 0xFF]);
         assert_eq!(s.min_payload(), 3);
+        // The same vectors in 8-byte payloads take the u64-word path.
+        let mut d8 = [0u8; 8];
+        d8[..3].copy_from_slice(&data);
+        assert_eq!(s.decode(&d8), Some(-19.0));
+        let mut o8 = [0xFF, 0xE9, 0x7F, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF];
+        s.encode(&mut o8, -19.0).unwrap();
+        assert_eq!(o8, [0xFF, 0xF6, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF]);
+        let s = c(3, 12, ByteOrder::Motorola, ValueKind::Unsigned);
+        assert_eq!(s.decode_raw(&[0xAB, 0xCD, 0, 0, 0, 0, 0, 0]), Some(0xBCD));
+        // 63|8@0+: MSB byte7 bit7 -> raw is byte 7.
+        let s = c(63, 8, ByteOrder::Motorola, ValueKind::Unsigned);
+        assert_eq!(s.decode_raw(&[0, 0, 0, 0, 0, 0, 0, 0x5C]), Some(0x5C));
     }
 
     #[test]
@@ -658,6 +671,41 @@ mod tests {
             Err(EncodeError::PayloadTooShort { .. })
         ));
         assert_eq!(p.decode(&[0u8; 1]), None);
+    }
+
+    #[test]
+    fn rounding_matches_std() {
+        for x in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            123.4,
+            123.6,
+            -123.5,
+            4503599627370495.5,
+            4503599627370497.0,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ] {
+            assert_eq!(round_half_away(x), x.round(), "{x}");
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn rounding_matches_std_random(x in proptest::num::f64::NORMAL | proptest::num::f64::SUBNORMAL | proptest::num::f64::ZERO,
+                                       small in -1e6f64..1e6) {
+            proptest::prop_assert_eq!(round_half_away(x), x.round());
+            proptest::prop_assert_eq!(round_half_away(small), small.round());
+        }
     }
 
     #[test]
