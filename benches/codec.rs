@@ -5,6 +5,9 @@
 //!
 //! Run: `cargo bench --bench codec` (python: $ABSD_BENCH_PYTHON, else
 //! .venv/bin/python, else /work/main/.venv/bin/python).
+//! Instructions per frame: run the bench binary under
+//! `valgrind --tool=callgrind` with `ABSD_CODEC_COUNT=decode:100000` and
+//! `decode:0` (or `encode:`), subtract, divide by 100000.
 
 use absd::dbc::{Database, SignalCodec};
 use absd::e2e;
@@ -81,10 +84,12 @@ fn encode_one(s: &Setup, p: &[f64; 4], flags: u8, counter: u8) -> [u8; 8] {
     data
 }
 
-/// Best of 7 timed passes over all frames, ns per frame.
+/// Best of 200 timed passes of 5 x 1024 frames, ns per frame. Short passes
+/// and the minimum filter out preemption on a shared machine: the minimum is
+/// the uncontended cost.
 fn ns_per_frame(mut pass: impl FnMut()) -> f64 {
-    let reps = 200;
-    (0..7)
+    let reps = 5;
+    (0..200)
         .map(|_| {
             let t = Instant::now();
             for _ in 0..reps {
@@ -152,6 +157,26 @@ fn main() {
     // The encoder must produce what the decoder reads back.
     let f = encode_one(&s, &s.commands[0].0, 5, 7);
     assert_eq!(e2e::verify(&s.spec, &f), Ok(Some(7)));
+
+    // Instruction counts: `ABSD_CODEC_COUNT=decode:N` (or encode:N) runs only
+    // N frames and exits, for `valgrind --tool=callgrind`; the difference of
+    // two runs (N and 0) divided by N is instructions per frame.
+    if let Ok(spec) = std::env::var("ABSD_CODEC_COUNT") {
+        let (what, n) = spec
+            .split_once(':')
+            .expect("ABSD_CODEC_COUNT=decode:N|encode:N");
+        let n: usize = n.parse().expect("N");
+        for i in 0..n {
+            let k = i % FRAMES;
+            if what == "decode" {
+                black_box(decode_one(&s, black_box(&s.decode_frames[k])));
+            } else {
+                let (p, fl, c) = &s.commands[k];
+                black_box(encode_one(&s, black_box(p), *fl, *c));
+            }
+        }
+        return;
+    }
 
     let mut c = Criterion::default()
         .warm_up_time(std::time::Duration::from_millis(500))

@@ -330,11 +330,17 @@ impl SignalCodec {
     }
 
     /// Raw bits of the field, zero-extended; `None` if the payload is too short.
-    #[inline]
+    #[inline(always)]
     pub fn decode_raw(&self, data: &[u8]) -> Option<u64> {
         if let Some(w) = self.word_bytes(data) {
             return Some((self.load(w) >> self.shift64) & self.mask);
         }
+        self.decode_raw_bytes(data)
+    }
+
+    /// The byte-loop path of `decode_raw` (short payloads, 9-byte fields).
+    #[inline(never)]
+    fn decode_raw_bytes(&self, data: &[u8]) -> Option<u64> {
         Some(((self.window(data)? >> self.shift) as u64) & self.mask)
     }
 
@@ -383,22 +389,30 @@ impl SignalCodec {
     }
 
     /// Writes raw bits into the field, leaving all other bits untouched.
-    #[inline]
+    #[inline(always)]
     pub fn encode_raw(&self, data: &mut [u8], raw: u64) -> Result<(), EncodeError> {
         if raw & !self.mask != 0 {
             return Err(EncodeError::RawTooWide { raw, len: self.len });
         }
-        if let Some(w) = self.word_bytes(data) {
-            let m = self.mask << self.shift64;
-            let v = (self.load(w) & !m) | (raw << self.shift64);
-            let out = match self.order {
-                ByteOrder::Intel => v.to_le_bytes(),
-                ByteOrder::Motorola => v.to_be_bytes(),
-            };
+        if self.word {
             let b = self.base as usize;
-            data[b..b + 8].copy_from_slice(&out);
-            return Ok(());
+            if let Some(bytes) = data.get_mut(b..b + 8) {
+                let w: [u8; 8] = (&*bytes).try_into().unwrap_or([0; 8]);
+                let m = self.mask << self.shift64;
+                let v = (self.load(w) & !m) | (raw << self.shift64);
+                bytes.copy_from_slice(&match self.order {
+                    ByteOrder::Intel => v.to_le_bytes(),
+                    ByteOrder::Motorola => v.to_be_bytes(),
+                });
+                return Ok(());
+            }
         }
+        self.encode_raw_bytes(data, raw)
+    }
+
+    /// The byte-loop path of `encode_raw` (short payloads, 9-byte fields).
+    #[inline(never)]
+    fn encode_raw_bytes(&self, data: &mut [u8], raw: u64) -> Result<(), EncodeError> {
         let got = data.len();
         let bytes = data.get_mut(self.first as usize..self.end as usize).ok_or(
             EncodeError::PayloadTooShort {
