@@ -7,7 +7,8 @@ Prints JSON: ns per frame for decoding WHEEL_SPEEDS (all signals,
 decode_choices=False, scaling=True) and for encoding BRAKE_PRESSURE_CMD
 (four pressures, four flags, counter; the CRC field is passed as a
 precomputed constant, so cantools is not charged for a Python CRC: the
-ratio is a lower bound). Best of 5 repetitions.
+ratio is a lower bound). Best of 30 passes (the minimum filters out preemption
+on a shared machine, as the Rust side does).
 """
 
 import json
@@ -17,7 +18,7 @@ import time
 import cantools
 
 
-def best_ns_per_item(fn, items, reps=5):
+def best_ns_per_item(fn, items, reps=30):
     best = float("inf")
     for _ in range(reps):
         t0 = time.perf_counter_ns()
