@@ -1,50 +1,33 @@
-//! Prints the README comparison table: stopping distance as a ratio to the
+//! Prints the README comparison tables: stopping distance as a ratio to the
 //! ideal v0²/(2 g μ_peak), quarter car from 10 m/s, 2000 N m demand, 1 ms
 //! control period, plant RK4 at 10 kHz, on the seven surfaces of the sheet.
 //!
 //! `cargo run --release --example compare_controllers`
+//!
+//! Columns: "paper" is the two-time-scale law with the paper's numerical
+//! gains (k1 1000, ε 0.001, λr 0.15); "aware" is the actuator-aware variant
+//! with the sheet's k1 300, ε 0.003 and its actuator model set to the plant's
+//! actuator; "adaptive" is the paper's law with `slip_ref = "adaptive"`;
+//! "adaptive+aware" combines both. "10ms" = first-order lag of 10 ms,
+//! "20+2ms" = 20 ms lag plus 2 ms dead time, between command and wheel.
 
 use absd::control::{
-    ConstantTorqueConfig, ControllerConfig, PidConfig, RuleBasedConfig, SlipRef, TwoTimeScaleConfig,
+    ControllerConfig, PassThroughConfig, PidConfig, RuleBasedConfig, SlipRef, TwoTimeScaleConfig,
 };
 use absd::sim::actuator::ActuatorConfig;
 use absd::sim::tyre::Surface;
 use absd::sim::{run_with, Scenario};
 
-/// The actuator cases: none, 10 ms lag, 20 ms lag + 2 ms dead time.
-fn actuator(case: usize) -> Option<ActuatorConfig> {
-    match case {
-        0 => None,
-        1 => Some(ActuatorConfig::lag(0.010)),
-        _ => Some(ActuatorConfig {
-            dead_time_s: 0.002,
-            ..ActuatorConfig::lag(0.020)
-        }),
+fn lag(lag_s: f64, dead_time_s: f64) -> ActuatorConfig {
+    ActuatorConfig {
+        lag_s,
+        dead_time_s,
+        ..ActuatorConfig::default()
     }
 }
 
 fn paper() -> ControllerConfig {
     ControllerConfig::TwoTimeScale(TwoTimeScaleConfig::default())
-}
-
-/// The actuator-aware law with its model matching the plant's actuator.
-fn aware(case: usize) -> ControllerConfig {
-    let a = actuator(case).unwrap_or_default();
-    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-        actuator_aware: true,
-        actuator_lag_s: a.lag_s,
-        actuator_dead_time_s: a.dead_time_s,
-        ..aware_gains()
-    })
-}
-
-/// Gains of the actuator-aware variant (the sheet's last row: k1 300, ε 0.003).
-fn aware_gains() -> TwoTimeScaleConfig {
-    TwoTimeScaleConfig {
-        k1: 300.0,
-        epsilon: 0.003,
-        ..TwoTimeScaleConfig::default()
-    }
 }
 
 fn adaptive() -> ControllerConfig {
@@ -54,69 +37,122 @@ fn adaptive() -> ControllerConfig {
     })
 }
 
-fn ratio(surface: Surface, ctl: ControllerConfig, case: usize) -> f64 {
+/// The actuator-aware law with its model `model`.
+fn aware(model: ActuatorConfig, slip_ref: SlipRef) -> ControllerConfig {
+    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
+        k1: 300.0,
+        epsilon: 0.003,
+        slip_ref,
+        actuator_aware: true,
+        actuator_lag_s: model.lag_s,
+        actuator_dead_time_s: model.dead_time_s,
+        ..TwoTimeScaleConfig::default()
+    })
+}
+
+fn ratio(surface: Surface, ctl: ControllerConfig, plant: Option<ActuatorConfig>) -> f64 {
     let mut sc = Scenario::paper(surface, ctl);
-    sc.actuator = actuator(case);
+    sc.actuator = plant;
     let r = run_with(&sc, false).expect("valid scenario");
     r.metrics.ratio.expect("uniform road")
 }
 
-fn main() {
-    let columns: Vec<(&str, Box<dyn Fn() -> ControllerConfig>, usize)> = vec![
-        ("paper", Box::new(paper), 0),
-        (
-            "PID",
-            Box::new(|| ControllerConfig::Pid(PidConfig::default())),
-            0,
-        ),
-        (
-            "rule-based",
-            Box::new(|| ControllerConfig::RuleBased(RuleBasedConfig::default())),
-            0,
-        ),
-        ("adaptive", Box::new(adaptive), 0),
-        ("paper 10ms", Box::new(paper), 1),
-        (
-            "PID 10ms",
-            Box::new(|| ControllerConfig::Pid(PidConfig::default())),
-            1,
-        ),
-        (
-            "rule-based 10ms",
-            Box::new(|| ControllerConfig::RuleBased(RuleBasedConfig::default())),
-            1,
-        ),
-        ("aware 10ms", Box::new(|| aware(1)), 1),
-        ("adaptive 10ms", Box::new(adaptive), 1),
-        ("paper 20+2ms", Box::new(paper), 2),
-        ("aware 20+2ms", Box::new(|| aware(2)), 2),
-    ];
-    print!("| surface | ideal (m) | no ABS |");
-    for (name, _, _) in &columns {
+type Column = (String, ControllerConfig, Option<ActuatorConfig>);
+
+fn table(columns: &[Column]) {
+    print!("| surface | ideal (m) |");
+    for (name, _, _) in columns {
         print!(" {name} |");
     }
     println!();
-    print!("|---|---|---|");
-    for _ in &columns {
-        print!("---|");
+    print!("|---|---:|");
+    for _ in columns {
+        print!("---:|");
     }
     println!();
+    let mut worst = vec![0.0f64; columns.len()];
     for s in Surface::ALL {
-        let mut sc = Scenario::paper(
-            s,
-            ControllerConfig::ConstantTorque(ConstantTorqueConfig { torque_nm: 2000.0 }),
-        );
-        let ideal = sc.ideal_distance_m().unwrap_or(f64::NAN);
-        sc.actuator = None;
-        let no_abs = run_with(&sc, false)
-            .expect("valid")
-            .metrics
-            .ratio
+        let ideal = Scenario::paper(s, paper())
+            .ideal_distance_m()
             .unwrap_or(f64::NAN);
-        print!("| {s} | {ideal:.2} | {no_abs:.3} |");
-        for (_, make, case) in &columns {
-            print!(" {:.3} |", ratio(s, make(), *case));
+        print!("| {s} | {ideal:.2} |");
+        for (i, (_, ctl, plant)) in columns.iter().enumerate() {
+            let r = ratio(s, ctl.clone(), *plant);
+            worst[i] = worst[i].max(r);
+            print!(" {r:.3} |");
         }
         println!();
     }
+    print!("| worst | |");
+    for w in worst {
+        print!(" {w:.3} |");
+    }
+    println!();
+}
+
+fn main() {
+    let none = ControllerConfig::PassThrough(PassThroughConfig {});
+    let pid = ControllerConfig::Pid(PidConfig::default());
+    let rule = ControllerConfig::RuleBased(RuleBasedConfig::default());
+    let l10 = lag(0.010, 0.0);
+    let l20 = lag(0.020, 0.002);
+    let c = |n: &str, ctl: &ControllerConfig, a: Option<ActuatorConfig>| -> Column {
+        (n.to_string(), ctl.clone(), a)
+    };
+
+    println!("### Ideal actuator\n");
+    table(&[
+        c("no ABS", &none, None),
+        c("paper", &paper(), None),
+        c("PID", &pid, None),
+        c("rule-based", &rule, None),
+        c("adaptive", &adaptive(), None),
+    ]);
+
+    println!("\n### 10 ms lag, and 20 ms lag + 2 ms dead time\n");
+    table(&[
+        c("paper 10ms", &paper(), Some(l10)),
+        c("PID 10ms", &pid, Some(l10)),
+        c("rule-based 10ms", &rule, Some(l10)),
+        c("adaptive 10ms", &adaptive(), Some(l10)),
+        c("aware 10ms", &aware(l10, SlipRef::Fixed(0.15)), Some(l10)),
+        c(
+            "adaptive+aware 10ms",
+            &aware(l10, SlipRef::Adaptive),
+            Some(l10),
+        ),
+        c("paper 20+2ms", &paper(), Some(l20)),
+        c("aware 20+2ms", &aware(l20, SlipRef::Fixed(0.15)), Some(l20)),
+        c(
+            "adaptive+aware 20+2ms",
+            &aware(l20, SlipRef::Adaptive),
+            Some(l20),
+        ),
+    ]);
+
+    println!("\n### Actuator-aware with a wrong actuator model (model -> plant)\n");
+    table(&[
+        c(
+            "10ms -> 5ms",
+            &aware(l10, SlipRef::Fixed(0.15)),
+            Some(lag(0.005, 0.0)),
+        ),
+        c(
+            "10ms -> 15ms",
+            &aware(l10, SlipRef::Fixed(0.15)),
+            Some(lag(0.015, 0.0)),
+        ),
+        c(
+            "20+2 -> 10+1",
+            &aware(l20, SlipRef::Fixed(0.15)),
+            Some(lag(0.010, 0.001)),
+        ),
+        c(
+            "20+2 -> 30+3",
+            &aware(l20, SlipRef::Fixed(0.15)),
+            Some(lag(0.030, 0.003)),
+        ),
+        c("paper 15ms", &paper(), Some(lag(0.015, 0.0))),
+        c("paper 30+3ms", &paper(), Some(lag(0.030, 0.003))),
+    ]);
 }

@@ -121,7 +121,7 @@ fn locked_wheel_distance_is_v0_squared_over_2_g_mu1() {
     for (s, c1, c2, c3) in sheet {
         let mut sc = Scenario::paper(s, ControllerConfig::PassThrough(PassThroughConfig {}));
         sc.driver.torque_nm = 1.0e6; // locks within microseconds
-        let mu1: f64 = c1 * (1.0 - (-c2 as f64).exp()) - c3;
+        let mu1: f64 = c1 * (1.0 - (-c2).exp()) - c3;
         let expected = 100.0 / (2.0 * G * mu1);
         let d = run_with(&sc, false).unwrap().metrics.stopping_distance_m;
         assert!(within(d, expected, 0.001), "{s}: {d} vs {expected}");

@@ -250,6 +250,10 @@ impl ControllerConfig {
 }
 
 /// A built controller of any kind (enum dispatch, state inline).
+// The two-time-scale variant carries the actuator model's delay line inline
+// (a few KiB): boxing it would put a heap pointer chase in every step, and
+// four controllers are built once, so the size difference is the point.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum Controller {
     /// See [`TwoTimeScale`].
