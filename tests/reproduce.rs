@@ -119,6 +119,7 @@ fn locked_wheel_distance_is_v0_squared_over_2_g_mu1() {
         (Surface::Ice, 0.05, 306.39, 0.0),
     ];
     for (s, c1, c2, c3) in sheet {
+        let (c1, c2, c3): (f64, f64, f64) = (c1, c2, c3);
         let mut sc = Scenario::paper(s, ControllerConfig::PassThrough(PassThroughConfig {}));
         sc.driver.torque_nm = 1.0e6; // locks within microseconds
         let mu1: f64 = c1 * (1.0 - (-c2).exp()) - c3;
