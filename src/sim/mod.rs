@@ -12,6 +12,7 @@ pub mod actuator;
 pub mod quarter_car;
 pub mod scenario;
 pub mod tyre;
+pub mod vehicle4;
 
 pub use quarter_car::{run, run_with, Metrics, SimResult, TraceRow};
 pub use scenario::{Scenario, ScenarioError};
