@@ -11,9 +11,8 @@
 //! "adaptive+aware" combines both. "10ms" = first-order lag of 10 ms,
 //! "20+2ms" = 20 ms lag plus 2 ms dead time, between command and wheel.
 
-use absd::control::{
-    ControllerConfig, PassThroughConfig, PidConfig, RuleBasedConfig, SlipRef, TwoTimeScaleConfig,
-};
+use absd::control::presets::{self, adaptive, paper, pid, rule_based};
+use absd::control::{ControllerConfig, PassThroughConfig, SlipRef};
 use absd::sim::actuator::ActuatorConfig;
 use absd::sim::tyre::Surface;
 use absd::sim::{run_with, Scenario};
@@ -26,28 +25,8 @@ fn lag(lag_s: f64, dead_time_s: f64) -> ActuatorConfig {
     }
 }
 
-fn paper() -> ControllerConfig {
-    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig::default())
-}
-
-fn adaptive() -> ControllerConfig {
-    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-        slip_ref: SlipRef::Adaptive,
-        ..TwoTimeScaleConfig::default()
-    })
-}
-
-/// The actuator-aware law with its model `model`.
 fn aware(model: ActuatorConfig, slip_ref: SlipRef) -> ControllerConfig {
-    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-        k1: 300.0,
-        epsilon: 0.003,
-        slip_ref,
-        actuator_aware: true,
-        actuator_lag_s: model.lag_s,
-        actuator_dead_time_s: model.dead_time_s,
-        ..TwoTimeScaleConfig::default()
-    })
+    presets::actuator_aware(model.lag_s, model.dead_time_s, slip_ref)
 }
 
 fn ratio(surface: Surface, ctl: ControllerConfig, plant: Option<ActuatorConfig>) -> f64 {
@@ -92,8 +71,8 @@ fn table(columns: &[Column]) {
 
 fn main() {
     let none = ControllerConfig::PassThrough(PassThroughConfig {});
-    let pid = ControllerConfig::Pid(PidConfig::default());
-    let rule = ControllerConfig::RuleBased(RuleBasedConfig::default());
+    let pid = pid();
+    let rule = rule_based();
     let l10 = lag(0.010, 0.0);
     let l20 = lag(0.020, 0.002);
     let c = |n: &str, ctl: &ControllerConfig, a: Option<ActuatorConfig>| -> Column {

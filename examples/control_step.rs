@@ -7,12 +7,10 @@
 //! callgrind_annotate /tmp/cg.out | head   # total Ir / 100000 = instructions per 4-wheel step
 //! ```
 //!
-//! Kinds: two-time-scale, adaptive, aware, pid, rule-based.
+//! Kinds: two-time-scale, adaptive, aware-20ms+2ms, pid, rule-based
+//! (`absd::control::presets::benchmarked`).
 
-use absd::control::{
-    Controller, ControllerConfig, PidConfig, RuleBasedConfig, SlipRef, StepInput,
-    TwoTimeScaleConfig, WheelController, WheelParams,
-};
+use absd::control::{presets, Controller, StepInput, WheelController, WheelParams};
 use std::hint::black_box;
 
 #[inline(never)]
@@ -28,47 +26,15 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let kind = args.get(1).map_or("two-time-scale", |s| s.as_str());
     let n: u32 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(100_000);
-    let tts = TwoTimeScaleConfig::default();
-    let cfg = match kind {
-        "two-time-scale" => ControllerConfig::TwoTimeScale(tts),
-        "adaptive" => ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-            slip_ref: SlipRef::Adaptive,
-            ..tts
-        }),
-        "aware" => ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-            k1: 300.0,
-            epsilon: 0.003,
-            actuator_aware: true,
-            actuator_lag_s: 0.02,
-            actuator_dead_time_s: 0.002,
-            ..tts
-        }),
-        "pid" => ControllerConfig::Pid(PidConfig::default()),
-        "rule-based" => ControllerConfig::RuleBased(RuleBasedConfig::default()),
-        other => {
-            eprintln!("unknown kind {other}");
-            std::process::exit(64);
-        }
+    let Some((_, cfg)) = presets::benchmarked().into_iter().find(|(k, _)| *k == kind) else {
+        eprintln!("unknown kind {kind}");
+        std::process::exit(64);
     };
-    let p = WheelParams {
-        radius_m: 0.31,
-        inertia_kgm2: 0.6,
-        normal_load_n: 3480.0,
-        torque_per_bar: 20.0,
-    };
+    let p = WheelParams::paper();
     let mut wheels: [Controller; 4] = core::array::from_fn(|_| cfg.build(p, 0.001).expect("valid"));
     let mut sum = 0.0;
     for k in 0..n {
-        let v = 20.0;
-        let inputs: [StepInput; 4] = core::array::from_fn(|i| {
-            let slip = 0.1 + 0.02 * i as f64 + 0.001 * (k % 64) as f64;
-            StepInput {
-                omega_radps: v * (1.0 - slip) / 0.31,
-                v_ref_mps: v,
-                driver_torque_nm: 2000.0,
-                dt_s: 0.001,
-            }
-        });
+        let inputs = presets::braking_inputs(k);
         sum += step_all(&mut wheels, black_box(&inputs));
     }
     println!("{kind}: {n} four-wheel steps, torque sum {sum:.1}");

@@ -5,7 +5,8 @@
 //! computed here independently of the simulator; run with
 //! `cargo test --release --test reproduce`.
 
-use absd::control::{ControllerConfig, PassThroughConfig, SlipRef, TwoTimeScaleConfig};
+use absd::control::presets::{actuator_aware, adaptive, paper};
+use absd::control::{ControllerConfig, PassThroughConfig, SlipRef};
 use absd::sim::actuator::ActuatorConfig;
 use absd::sim::tyre::Surface;
 use absd::sim::{run, run_with, Scenario, SimResult, TraceRow};
@@ -135,10 +136,6 @@ fn ratio(s: Surface, c: ControllerConfig, act: Option<ActuatorConfig>) -> f64 {
     run_with(&sc, false).unwrap().metrics.ratio.unwrap()
 }
 
-fn paper() -> ControllerConfig {
-    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig::default())
-}
-
 /// The sheet's independent re-simulation (same equations, RK4 at 10 kHz,
 /// controller at 1 kHz): ratio to the ideal distance per surface.
 #[test]
@@ -217,14 +214,7 @@ fn slip_error_converges_on_each_uniform_surface() {
 /// The actuator-aware variant with the sheet's k1 300, ε 0.003 and the
 /// actuator model matching the plant.
 fn aware(a: ActuatorConfig) -> ControllerConfig {
-    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-        k1: 300.0,
-        epsilon: 0.003,
-        actuator_aware: true,
-        actuator_lag_s: a.lag_s,
-        actuator_dead_time_s: a.dead_time_s,
-        ..TwoTimeScaleConfig::default()
-    })
+    actuator_aware(a.lag_s, a.dead_time_s, SlipRef::Fixed(0.15))
 }
 
 /// Issue 3 targets: <= 1.02 x ideal with a 10 ms lag, <= 1.04 x with
@@ -261,10 +251,7 @@ fn actuator_aware_meets_the_targets() {
 /// worse than with λr = 0.15 (to 4 decimals of the ratio).
 #[test]
 fn adaptive_slip_reference_meets_the_targets() {
-    let adaptive = ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-        slip_ref: SlipRef::Adaptive,
-        ..TwoTimeScaleConfig::default()
-    });
+    let adaptive = adaptive();
     for s in Surface::ALL {
         let r = ratio(s, adaptive.clone(), None);
         let fixed = ratio(s, paper(), None);

@@ -21,6 +21,7 @@
 //!   gain is a configuration error, not a wheel lock.
 
 pub mod pid;
+pub mod presets;
 pub mod rule_based;
 pub mod slip_ref;
 pub mod two_time_scale;
