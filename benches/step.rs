@@ -1,1 +1,219 @@
-fn main() {}
+//! Work per control step, and the same work in Python in the same run.
+//!
+//! One step = decode the WHEEL_SPEEDS frame (length, alive counter, SNA and
+//! range checks, unit conversion), run the supervisor, update the reference
+//! speed, run the four controllers and encode the command frame with counter
+//! and CRC; every 10th step also decodes VEHICLE_MOTION and DRIVER_BRAKE and
+//! builds the three status pages, as at 1 kHz with 10 ms messages. The rear
+//! wheels run at 30 % slip so the controllers intervene (the expensive path).
+//!
+//! Then tests/bench/python_loop.py does the same work with cantools and
+//! python-can message objects (no bus) and the ratio is printed. Run with
+//! `cargo bench --bench step`; ABSD_PYTHON selects the interpreter (default:
+//! .venv/bin/python, else python3). Target: <= 2 us per step.
+
+use absd::config::{self, EnvSource};
+use absd::dbc::Database;
+use absd::frame::{make_id, Frame};
+use absd::runtime::core::{Core, StepContext};
+use absd::runtime::rx::{RxDecoder, Verdict};
+use std::path::PathBuf;
+
+/// Thread CPU time in ns: the hosts are shared, so wall time would count other
+/// processes' work; Python's side uses time.thread_time() likewise.
+fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn encode(db: &Database, msg: &str, values: &[(&str, f64)], counter: u8) -> Frame {
+    let m = db.message_by_name(msg).expect("message in abs.dbc");
+    let mut data = vec![0u8; m.size];
+    for (name, v) in values {
+        m.signal(name)
+            .expect("signal")
+            .codec
+            .encode(&mut data, *v)
+            .expect("encodable");
+    }
+    if let Some(spec) = &m.e2e {
+        absd::e2e::protect(spec, &mut data, counter);
+    }
+    Frame::data_frame(make_id(m.id, m.extended).unwrap(), &data).unwrap()
+}
+
+struct Bench {
+    core: Core,
+    dec: RxDecoder,
+    ws: Vec<Frame>,
+    slow: Vec<(Frame, Frame)>,
+    i: u64,
+}
+
+impl Bench {
+    fn new() -> Bench {
+        let mut env = std::collections::HashMap::new();
+        env.insert(
+            "ABSD__DBC__PATH".to_string(),
+            root().join("dbc/abs.dbc").display().to_string(),
+        );
+        let loaded = config::load(
+            &root().join("tests/e2e/absd-test.toml"),
+            EnvSource::Map(env),
+        )
+        .unwrap();
+        let r = config::resolve(&loaded).unwrap();
+        let db = Database::from_file(&root().join("dbc/abs.dbc")).unwrap();
+        let (v, r_m) = (25.0, 0.31);
+        let ws = (0..16u8)
+            .map(|c| {
+                let w = |slip: f64| v * (1.0 - slip) / r_m;
+                encode(
+                    &db,
+                    "WHEEL_SPEEDS",
+                    &[
+                        ("WHL_SPD_FL", w(0.02)),
+                        ("WHL_SPD_FR", w(0.03)),
+                        ("WHL_SPD_RL", w(0.30)),
+                        ("WHL_SPD_RR", w(0.31)),
+                        ("WHL_SPD_ALIVE", f64::from(c)),
+                    ],
+                    c,
+                )
+            })
+            .collect();
+        let slow = (0..16u8)
+            .map(|c| {
+                (
+                    encode(
+                        &db,
+                        "VEHICLE_MOTION",
+                        &[("VEH_SPD_REF", v), ("VEH_ACC_LONG", -6.0)],
+                        c,
+                    ),
+                    encode(
+                        &db,
+                        "DRIVER_BRAKE",
+                        &[("DRV_MC_PRESSURE", 120.0), ("DRV_BRAKE_PEDAL", 1.0)],
+                        c,
+                    ),
+                )
+            })
+            .collect();
+        Bench {
+            core: Core::new(&r).unwrap(),
+            dec: RxDecoder::new(&r.slots),
+            ws,
+            slow,
+            i: 0,
+        }
+    }
+
+    fn feed(&mut self, f: &Frame) {
+        if let Verdict::Accepted { slot, .. } = self.dec.decode(f) {
+            let v = *self.dec.values(slot);
+            self.core.set_inputs(slot, &v);
+        }
+    }
+
+    #[inline(never)]
+    fn step(&mut self) -> u64 {
+        let i = self.i;
+        self.i += 1;
+        if i.is_multiple_of(10) {
+            let (a, b) = self.slow[(i / 10 % 16) as usize];
+            self.feed(&a);
+            self.feed(&b);
+        }
+        let f = self.ws[(i % 16) as usize];
+        self.feed(&f);
+        let ctx = StepContext {
+            bus_up: true,
+            ..Default::default()
+        };
+        let out = self.core.step(i * 1_000_000, ctx, &mut |_| {});
+        let c = out.command.map_or(0, |f| u64::from(f.data()[0]));
+        out.status.iter().flatten().count() as u64 + c
+    }
+}
+
+use embedded_can::Frame as _;
+
+fn main() {
+    // `cargo bench` passes --bench; `cargo test --benches` runs this once quickly.
+    let quick = !std::env::args().any(|a| a == "--bench");
+    let mut b = Bench::new();
+    let n: u64 = if quick { 1_000 } else { 200_000 };
+    let rounds = if quick { 1 } else { 15 };
+    let mut sink = 0u64;
+    for _ in 0..n {
+        sink = sink.wrapping_add(b.step());
+    }
+    let mut per_step: Vec<f64> = (0..rounds)
+        .map(|_| {
+            let t = thread_cpu_ns();
+            for _ in 0..n {
+                sink = sink.wrapping_add(std::hint::black_box(b.step()));
+            }
+            (thread_cpu_ns() - t) as f64 / n as f64
+        })
+        .collect();
+    per_step.sort_by(f64::total_cmp);
+    let (min, med) = (per_step[0], per_step[per_step.len() / 2]);
+    assert!(
+        b.core.report[2].intervening,
+        "the rear wheels are being controlled"
+    );
+    println!("rust step (decode + supervise + ref speed + 4 controllers + encode): median {med:.0} ns, min {min:.0} ns CPU time per step ({rounds} rounds of {n}; sink {})", sink % 10);
+    if quick {
+        return; // a smoke run of a debug build: no verdict
+    }
+    println!(
+        "target <= 2000 ns: {}",
+        if med <= 2000.0 { "met" } else { "MISSED" }
+    );
+    let py = std::env::var("ABSD_PYTHON")
+        .ok()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            let venv = root().join(".venv/bin/python");
+            if venv.exists() {
+                venv
+            } else {
+                PathBuf::from("python3")
+            }
+        });
+    let out = std::process::Command::new(&py)
+        .arg(root().join("tests/bench/python_loop.py"))
+        .arg(root().join("dbc/abs.dbc"))
+        .output();
+    match out {
+        Ok(o) if o.status.success() => {
+            let text = String::from_utf8_lossy(&o.stdout);
+            print!("{text}");
+            if let Some(us) = text
+                .lines()
+                .find_map(|l| l.strip_prefix("python step median_us "))
+                .and_then(|s| s.split_whitespace().next())
+                .and_then(|s| s.parse::<f64>().ok())
+            {
+                println!("ratio python / rust (median): {:.0}x", us * 1000.0 / med);
+            }
+        }
+        Ok(o) => println!(
+            "python loop failed ({}): {}",
+            py.display(),
+            String::from_utf8_lossy(&o.stderr)
+        ),
+        Err(e) => println!("python loop not run ({}): {e}", py.display()),
+    }
+}

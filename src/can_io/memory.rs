@@ -43,13 +43,24 @@ pub fn pair() -> (MemoryBus, TestPort) {
         to_daemon_rx: Mutex::new(Some(to_daemon_rx)),
     });
     (
-        MemoryBus { shared: shared.clone(), from_daemon, name: "mem0".into() },
-        TestPort { shared, to_daemon, from_daemon: from_daemon_rx },
+        MemoryBus {
+            shared: shared.clone(),
+            from_daemon,
+            name: "mem0".into(),
+        },
+        TestPort {
+            shared,
+            to_daemon,
+            from_daemon: from_daemon_rx,
+        },
     )
 }
 
 fn down_error() -> BusError {
-    BusError::Io { iface: "mem0".into(), source: std::io::Error::from_raw_os_error(libc::ENETDOWN) }
+    BusError::Io {
+        iface: "mem0".into(),
+        source: std::io::Error::from_raw_os_error(libc::ENETDOWN),
+    }
 }
 
 /// Transmit half of the in-memory bus.
@@ -76,15 +87,26 @@ impl CanBus for MemoryBus {
                 source: std::io::Error::from_raw_os_error(libc::ENODEV),
             });
         }
-        let rx = self.shared.to_daemon_rx.lock().map_err(|_| BusError::Closed)?.take();
+        let rx = self
+            .shared
+            .to_daemon_rx
+            .lock()
+            .map_err(|_| BusError::Closed)?
+            .take();
         let rx = rx.ok_or(BusError::Open {
             iface: self.name.clone(),
             source: std::io::Error::from_raw_os_error(libc::EBUSY),
         })?;
         self.shared.opens.fetch_add(1, Ordering::AcqRel);
         Ok((
-            MemoryTx { shared: self.shared.clone(), tx: self.from_daemon.clone() },
-            MemoryRx { shared: self.shared.clone(), rx: Some(rx) },
+            MemoryTx {
+                shared: self.shared.clone(),
+                tx: self.from_daemon.clone(),
+            },
+            MemoryRx {
+                shared: self.shared.clone(),
+                rx: Some(rx),
+            },
         ))
     }
 
@@ -127,7 +149,11 @@ impl Drop for MemoryRx {
 impl TestPort {
     /// Delivers a frame to the daemon, stamped with the current monotonic time.
     pub fn send(&self, frame: Frame) {
-        let ev = RxEvent::Frame(RxFrame { frame, mono_ns: monotonic_ns(), kernel_ns: None });
+        let ev = RxEvent::Frame(RxFrame {
+            frame,
+            mono_ns: monotonic_ns(),
+            kernel_ns: None,
+        });
         let _ = self.to_daemon.send(ev);
     }
 

@@ -42,10 +42,16 @@ pub enum RxEvent {
 pub enum BusError {
     /// The interface could not be opened (missing, AF_CAN unsupported, down).
     #[error("cannot open CAN interface {iface}: {source}")]
-    Open { iface: String, source: std::io::Error },
+    Open {
+        iface: String,
+        source: std::io::Error,
+    },
     /// An I/O error on an open socket (interface went down, buffer full, ...).
     #[error("CAN I/O on {iface}: {source}")]
-    Io { iface: String, source: std::io::Error },
+    Io {
+        iface: String,
+        source: std::io::Error,
+    },
     /// The in-memory bus was closed by the test side.
     #[error("bus closed")]
     Closed,
@@ -97,7 +103,10 @@ pub trait CanBus: Send + 'static {
 
 /// CLOCK_MONOTONIC in nanoseconds.
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes into the timespec we own; CLOCK_MONOTONIC always exists.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64

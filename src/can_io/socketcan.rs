@@ -76,7 +76,10 @@ pub fn filter_for(raw_id: u32, extended: bool) -> CanFilter {
             libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG,
         )
     } else {
-        CanFilter::new(raw_id, libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG)
+        CanFilter::new(
+            raw_id,
+            libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG,
+        )
     }
 }
 
@@ -86,13 +89,19 @@ impl CanBus for SocketCanBus {
 
     fn open(&mut self, filters: &[(u32, bool)]) -> Result<(SocketCanTx, SocketCanRx), BusError> {
         let o = &self.opts;
-        let err = |source| BusError::Open { iface: o.iface.clone(), source };
+        let err = |source| BusError::Open {
+            iface: o.iface.clone(),
+            source,
+        };
         let sock = if o.fd {
             Sock::Fd(CanFdSocket::open(&o.iface).map_err(err)?)
         } else {
             Sock::Classic(CanSocket::open(&o.iface).map_err(err)?)
         };
-        let kf: Vec<CanFilter> = filters.iter().map(|&(id, ext)| filter_for(id, ext)).collect();
+        let kf: Vec<CanFilter> = filters
+            .iter()
+            .map(|&(id, ext)| filter_for(id, ext))
+            .collect();
         macro_rules! setup {
             ($s:expr) => {{
                 if kf.is_empty() {
@@ -113,8 +122,15 @@ impl CanBus for SocketCanBus {
         }
         let sock = Arc::new(sock);
         Ok((
-            SocketCanTx { sock: sock.clone(), iface: o.iface.clone() },
-            SocketCanRx { sock, iface: o.iface.clone(), timeout: None },
+            SocketCanTx {
+                sock: sock.clone(),
+                iface: o.iface.clone(),
+            },
+            SocketCanRx {
+                sock,
+                iface: o.iface.clone(),
+                timeout: None,
+            },
         ))
     }
 
@@ -125,7 +141,10 @@ impl CanBus for SocketCanBus {
 
 impl CanTx for SocketCanTx {
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        let io = |source| BusError::Io { iface: self.iface.clone(), source };
+        let io = |source| BusError::Io {
+            iface: self.iface.clone(),
+            source,
+        };
         match &*self.sock {
             Sock::Classic(s) => {
                 if frame.is_fd() {
@@ -160,14 +179,21 @@ fn convert(any: CanAnyFrame) -> Option<RxEvent> {
         CanAnyFrame::Remote(_) => return None,
         CanAnyFrame::Error(e) => return Some(RxEvent::BusError(e.error_bits())),
     };
-    Some(RxEvent::Frame(RxFrame { frame, mono_ns: 0, kernel_ns: None }))
+    Some(RxEvent::Frame(RxFrame {
+        frame,
+        mono_ns: 0,
+        kernel_ns: None,
+    }))
 }
 
 impl CanRx for SocketCanRx {
     fn recv(&mut self, timeout: Duration) -> Result<Option<RxEvent>, BusError> {
         let timeout = timeout.max(Duration::from_micros(1));
         let iface = &self.iface;
-        let io = |source| BusError::Io { iface: iface.clone(), source };
+        let io = |source| BusError::Io {
+            iface: iface.clone(),
+            source,
+        };
         if self.timeout != Some(timeout) {
             match &*self.sock {
                 Sock::Classic(s) => s.set_read_timeout(timeout).map_err(io)?,
@@ -176,7 +202,9 @@ impl CanRx for SocketCanRx {
             self.timeout = Some(timeout);
         }
         let read = match &*self.sock {
-            Sock::Classic(s) => s.read_frame_with_timestamps().map(|(f, t)| (CanAnyFrame::from(f), t)),
+            Sock::Classic(s) => s
+                .read_frame_with_timestamps()
+                .map(|(f, t)| (CanAnyFrame::from(f), t)),
             Sock::Fd(s) => s.read_frame_with_timestamps(),
         };
         match read {
@@ -187,11 +215,20 @@ impl CanRx for SocketCanRx {
                     .and_then(|t| t.duration_since(UNIX_EPOCH).ok())
                     .map(|d| d.as_nanos() as u64);
                 Ok(convert(any).map(|ev| match ev {
-                    RxEvent::Frame(f) => RxEvent::Frame(RxFrame { mono_ns, kernel_ns, ..f }),
+                    RxEvent::Frame(f) => RxEvent::Frame(RxFrame {
+                        mono_ns,
+                        kernel_ns,
+                        ..f
+                    }),
                     other => other,
                 }))
             }
-            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted) => {
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
+                ) =>
+            {
                 Ok(None)
             }
             // A malformed read (wrong MTU) is not a reason to reopen.

@@ -1,10 +1,35 @@
-//! Placeholder until this subcommand lands.
+//! `absd check-config`: loads the config (with environment overrides), loads
+//! the DBC and checks the mapping against it, exactly as `absd run` does
+//! before opening the bus. Exit 0 when valid, 78 (EX_CONFIG) otherwise.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Configuration file.
+    #[arg(long, default_value = absd::config::DEFAULT_PATH)]
+    config: PathBuf,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let r = super::run::load_resolved(&args.config)?;
+    let c = &r.config;
+    println!(
+        "{}: ok: interface {}, trigger {:?} every {} ms, {} input message(s): {}; command 0x{:X}{}",
+        args.config.display(),
+        c.can.iface,
+        c.loop_.trigger,
+        c.loop_.period_ms,
+        r.slots.len(),
+        r.slots
+            .iter()
+            .map(|s| s.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        r.command.id,
+        r.status
+            .map_or(String::new(), |s| format!(", status 0x{:X}", s.id)),
+    );
+    Ok(ExitCode::SUCCESS)
 }

@@ -1,6 +1,660 @@
-//! (module being written)
+//! Daemon configuration: a TOML file read with the `config` crate, every key
+//! overridable from the environment as `ABSD__SECTION__KEY`.
+//!
+//! Design decisions:
+//! - Typed structs with `deny_unknown_fields` everywhere: a misspelt key is an
+//!   error at start-up, never a silently ignored safety setting.
+//! - Environment values arrive as strings. They are parsed (`try_parsing`) into
+//!   bool / integer / float before deserialisation, because the `[controller]`
+//!   table is an internally tagged enum, which serde buffers, and buffered
+//!   content no longer converts "0.001" to f64 by itself. Keys that are lists
+//!   (`realtime.cpu_affinity`) take comma-separated values.
+//! - Validation happens in two steps: [`Config::validate`] checks values that
+//!   need no DBC (ranges, periods, controller gains); [`resolve`] then checks
+//!   the mapping against the DBC (named messages and signals exist, payload
+//!   lengths, units) and compiles it into the allocation-free form the loop
+//!   uses. Both report the offending key and the reason.
+
+pub mod resolve;
+
+use serde::Deserialize;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+pub use resolve::{resolve, Resolved};
+
+/// Default configuration path.
+pub const DEFAULT_PATH: &str = "/etc/absd/absd.toml";
+
+/// A configuration error, naming the key (dotted path) where known.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file or environment could not be read or deserialised.
+    #[error("{origin}: {message}")]
+    Load { origin: String, message: String },
+    /// A value is invalid.
+    #[error("{origin}: key `{key}`: {reason}")]
+    Invalid {
+        origin: String,
+        key: String,
+        reason: String,
+    },
+    /// The DBC named by `dbc.path` could not be loaded.
+    #[error("{origin}: key `dbc.path`: {message}")]
+    Dbc { origin: String, message: String },
+}
+
+/// Four per-wheel values, in the order FL, FR, RL, RR.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Wheels<T> {
+    pub fl: T,
+    pub fr: T,
+    pub rl: T,
+    pub rr: T,
+}
+
+impl<T> Wheels<T> {
+    /// The four values as an array, FL, FR, RL, RR.
+    pub fn as_array(&self) -> [&T; 4] {
+        [&self.fl, &self.fr, &self.rl, &self.rr]
+    }
+}
+
+/// Wheel names in index order, for messages and keys.
 pub const WHEEL_NAMES: [&str; 4] = ["fl", "fr", "rl", "rr"];
-pub mod resolve {
-    pub const MAX_SLOTS: usize = 8;
-    pub const MAX_VALUES: usize = 8;
+
+/// The whole configuration file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub can: CanConfig,
+    pub dbc: DbcConfig,
+    pub inputs: InputsConfig,
+    pub outputs: OutputsConfig,
+    pub wheels: Wheels<crate::control::WheelParams>,
+    pub controller: crate::control::ControllerConfig,
+    /// The reference-speed estimator (`[reference_speed]`; every key optional).
+    #[serde(default)]
+    pub reference_speed: crate::estimate::RefSpeedConfig,
+    #[serde(rename = "loop", default)]
+    pub loop_: LoopConfig,
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
+    #[serde(default)]
+    pub realtime: RealtimeConfig,
+    #[serde(default)]
+    pub telemetry: TelemetryConfig,
+}
+
+/// `[can]`: the interface.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanConfig {
+    /// Interface name.
+    pub iface: String,
+    /// Open a CAN FD socket.
+    #[serde(default)]
+    pub fd: bool,
+    /// Retry opening a missing interface (true) or exit with 69 (false).
+    #[serde(default = "yes")]
+    pub wait_for_interface: bool,
+    /// First reopen delay after a failure; doubles up to the maximum.
+    #[serde(default = "d_backoff_min")]
+    pub reopen_backoff_min_ms: u64,
+    /// Largest reopen delay.
+    #[serde(default = "d_backoff_max")]
+    pub reopen_backoff_max_ms: u64,
+    /// Ask the kernel for receive timestamps (SO_TIMESTAMPNS).
+    #[serde(default = "yes")]
+    pub kernel_timestamps: bool,
+}
+
+/// `[dbc]`: the CAN matrix.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DbcConfig {
+    /// DBC file; relative paths are relative to the config file's directory.
+    pub path: PathBuf,
+    /// Further DBC files searched for message names after `path` (e.g. the
+    /// vehicle's DBC for wheel speeds plus abs.dbc for the brake interface).
+    #[serde(default)]
+    pub extra: Vec<PathBuf>,
+}
+
+/// A signal in a message.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SignalRef {
+    pub message: String,
+    pub signal: String,
+    /// Multiplies the decoded physical value (after unit conversion); a
+    /// negative value flips the sign.
+    #[serde(default = "one")]
+    pub scale: f64,
+    /// Cycle time of the message in ms when the DBC gives none.
+    #[serde(default)]
+    pub cycle_ms: Option<f64>,
+}
+
+/// A wheel-speed signal.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WheelSpeedInput {
+    pub message: String,
+    pub signal: String,
+    /// Speed unit, used when the DBC leaves the unit blank (or to confirm it).
+    #[serde(default)]
+    pub unit: Option<String>,
+    #[serde(default = "one")]
+    pub scale: f64,
+    #[serde(default)]
+    pub cycle_ms: Option<f64>,
+    /// Treat the all-ones raw value as "signal not available".
+    #[serde(default = "yes")]
+    pub sna_all_ones: bool,
+}
+
+/// `[inputs]`: what feeds the controller.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputsConfig {
+    pub wheel_speed: Wheels<WheelSpeedInput>,
+    /// Ground speed in m/s (optional; without it the wheel-speed estimate is used).
+    #[serde(default)]
+    pub reference_speed: Option<SignalRef>,
+    /// Longitudinal acceleration in m/s^2, positive forwards (optional).
+    #[serde(default)]
+    pub ax: Option<SignalRef>,
+    pub driver: DriverInput,
+}
+
+/// The driver's demand.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriverInput {
+    /// Master-cylinder pressure in bar.
+    pub pressure: SignalRef,
+    /// Brake-pedal switch (optional): 1 = pressed.
+    #[serde(default)]
+    pub pedal: Option<SignalRef>,
+}
+
+/// `[outputs]`: what absd sends.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputsConfig {
+    pub command: CommandOutput,
+    #[serde(default)]
+    pub status: Option<StatusOutput>,
+}
+
+/// The brake-pressure command message.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CommandOutput {
+    pub message: String,
+    /// Per-wheel pressure signals (bar).
+    pub pressure: Wheels<String>,
+    /// Per-wheel "ABS intervening" flag signals (optional).
+    #[serde(default)]
+    pub abs_flag: Option<Wheels<String>>,
+}
+
+/// The status message (pages as in dbc/abs.dbc).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StatusOutput {
+    pub message: String,
+    /// Interval between status bursts (all pages back to back).
+    #[serde(default = "d_status_ms")]
+    pub interval_ms: f64,
+}
+
+/// How control steps are triggered.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Trigger {
+    /// Periodic, absolute deadlines on CLOCK_MONOTONIC.
+    Timer,
+    /// One step per new sample of the trigger message (wheel speeds).
+    Frame,
+}
+
+/// `[loop]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopConfig {
+    #[serde(default = "d_period_ms")]
+    pub period_ms: f64,
+    #[serde(default = "d_trigger")]
+    pub trigger: Trigger,
+    /// Frame mode: the message whose arrival triggers a step (default: the
+    /// front-left wheel speed's message).
+    #[serde(default)]
+    pub trigger_message: Option<String>,
+    /// Frame mode: with no trigger frame for this many periods, run a step
+    /// anyway so that timeouts are detected and the watchdog is fed.
+    #[serde(default = "d_idle_periods")]
+    pub idle_timeout_periods: u32,
+    /// Periods of driver-demand commands sent after SIGTERM before exiting.
+    #[serde(default = "d_handback")]
+    pub shutdown_handback_periods: u32,
+}
+
+/// `[supervisor]`: timeouts, plausibility, recovery.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// Timeouts in cycle periods of each input.
+    #[serde(default = "d_wheel_timeout")]
+    pub wheel_speed_timeout_periods: u32,
+    #[serde(default = "d_slow_timeout")]
+    pub reference_speed_timeout_periods: u32,
+    #[serde(default = "d_slow_timeout")]
+    pub ax_timeout_periods: u32,
+    #[serde(default = "d_slow_timeout")]
+    pub driver_timeout_periods: u32,
+    /// Consecutive good samples before a faulted input is used again.
+    #[serde(default = "d_recovery")]
+    pub recovery_samples: u32,
+    /// Largest plausible wheel circumferential speed (m/s).
+    #[serde(default = "d_max_speed")]
+    pub max_wheel_speed_mps: f64,
+    /// Largest plausible wheel circumferential acceleration (m/s^2).
+    #[serde(default = "d_max_wheel_acc")]
+    pub max_wheel_accel_mps2: f64,
+    #[serde(default = "d_max_speed")]
+    pub max_reference_speed_mps: f64,
+    #[serde(default = "d_max_ax")]
+    pub max_abs_ax_mps2: f64,
+    #[serde(default = "d_max_pressure")]
+    pub max_driver_pressure_bar: f64,
+}
+
+/// `[realtime]`.
+#[derive(Clone, Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeConfig {
+    /// SCHED_FIFO priority of the control thread (1-99); absent = normal scheduling.
+    #[serde(default)]
+    pub sched_fifo_priority: Option<u8>,
+    /// CPUs the control thread may run on.
+    #[serde(default)]
+    pub cpu_affinity: Option<Vec<usize>>,
+    /// Lock all memory (mlockall) so the loop never page-faults.
+    #[serde(default)]
+    pub mlockall: bool,
+    /// Refuse to start when any of the above cannot be had (otherwise a warning).
+    #[serde(default)]
+    pub require_realtime: bool,
+}
+
+/// Log output format.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum LogFormat {
+    /// journald under systemd (JOURNAL_STREAM set), else text.
+    Auto,
+    Journald,
+    Text,
+    Json,
+}
+
+/// `[telemetry]`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TelemetryConfig {
+    /// Seconds between statistics log lines (0 = only at exit).
+    #[serde(default = "d_telemetry_s")]
+    pub interval_s: f64,
+    #[serde(default = "d_log_format")]
+    pub log_format: LogFormat,
+    /// Minimum seconds between two log lines about the same fault.
+    #[serde(default = "d_rate_limit")]
+    pub fault_log_interval_s: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+fn one() -> f64 {
+    1.0
+}
+fn d_backoff_min() -> u64 {
+    100
+}
+fn d_backoff_max() -> u64 {
+    5000
+}
+fn d_status_ms() -> f64 {
+    10.0
+}
+fn d_period_ms() -> f64 {
+    1.0
+}
+fn d_trigger() -> Trigger {
+    Trigger::Timer
+}
+fn d_idle_periods() -> u32 {
+    50
+}
+fn d_handback() -> u32 {
+    10
+}
+fn d_wheel_timeout() -> u32 {
+    5
+}
+fn d_slow_timeout() -> u32 {
+    3
+}
+fn d_recovery() -> u32 {
+    10
+}
+fn d_max_speed() -> f64 {
+    100.0
+}
+fn d_max_wheel_acc() -> f64 {
+    2500.0
+}
+fn d_max_ax() -> f64 {
+    20.0
+}
+fn d_max_pressure() -> f64 {
+    300.0
+}
+fn d_telemetry_s() -> f64 {
+    10.0
+}
+fn d_log_format() -> LogFormat {
+    LogFormat::Auto
+}
+fn d_rate_limit() -> f64 {
+    1.0
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        LoopConfig {
+            period_ms: d_period_ms(),
+            trigger: d_trigger(),
+            trigger_message: None,
+            idle_timeout_periods: d_idle_periods(),
+            shutdown_handback_periods: d_handback(),
+        }
+    }
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        SupervisorConfig {
+            wheel_speed_timeout_periods: d_wheel_timeout(),
+            reference_speed_timeout_periods: d_slow_timeout(),
+            ax_timeout_periods: d_slow_timeout(),
+            driver_timeout_periods: d_slow_timeout(),
+            recovery_samples: d_recovery(),
+            max_wheel_speed_mps: d_max_speed(),
+            max_wheel_accel_mps2: d_max_wheel_acc(),
+            max_reference_speed_mps: d_max_speed(),
+            max_abs_ax_mps2: d_max_ax(),
+            max_driver_pressure_bar: d_max_pressure(),
+        }
+    }
+}
+
+impl Default for TelemetryConfig {
+    fn default() -> Self {
+        TelemetryConfig {
+            interval_s: d_telemetry_s(),
+            log_format: d_log_format(),
+            fault_log_interval_s: d_rate_limit(),
+        }
+    }
+}
+
+/// A loaded configuration and where it came from.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    pub config: Config,
+    /// The file it was read from (for messages).
+    pub origin: String,
+    /// `dbc.path` then `dbc.extra`, resolved against the file's directory.
+    pub dbc_paths: Vec<PathBuf>,
+}
+
+/// Where environment overrides come from: the process environment, or an
+/// explicit map (tests; avoids racing on the process-wide environment).
+pub enum EnvSource {
+    Process,
+    Map(HashMap<String, String>),
+    None,
+}
+
+/// Reads `path`, applies `ABSD__SECTION__KEY` overrides and validates the values.
+pub fn load(path: &Path, env: EnvSource) -> Result<Loaded, ConfigError> {
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Load {
+        origin: origin.clone(),
+        message: e.to_string(),
+    })?;
+    let config = parse(&text, &origin, env)?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let dbc_paths = std::iter::once(&config.dbc.path)
+        .chain(&config.dbc.extra)
+        .map(|p| dir.join(p))
+        .collect();
+    Ok(Loaded {
+        config,
+        origin,
+        dbc_paths,
+    })
+}
+
+/// Parses TOML text plus environment overrides into a validated [`Config`].
+pub fn parse(text: &str, origin: &str, env: EnvSource) -> Result<Config, ConfigError> {
+    let mut b = config::Config::builder()
+        .add_source(config::File::from_str(text, config::FileFormat::Toml));
+    let envsrc = config::Environment::with_prefix("ABSD")
+        .separator("__")
+        .try_parsing(true)
+        .list_separator(",")
+        .with_list_parse_key("realtime.cpu_affinity")
+        .with_list_parse_key("dbc.extra");
+    match env {
+        EnvSource::Process => b = b.add_source(envsrc),
+        EnvSource::Map(m) => b = b.add_source(envsrc.source(Some(m.into_iter().collect()))),
+        EnvSource::None => {}
+    }
+    let load_err = |e: config::ConfigError| ConfigError::Load {
+        origin: origin.to_string(),
+        message: describe(&e),
+    };
+    let raw = b.build().map_err(load_err)?;
+    let config: Config = raw.try_deserialize().map_err(load_err)?;
+    config.validate(origin)?;
+    Ok(config)
+}
+
+/// The config crate's messages, with the key up front where it has one.
+fn describe(e: &config::ConfigError) -> String {
+    match e {
+        config::ConfigError::Type { key: Some(k), .. } => format!("key `{k}`: {e}"),
+        config::ConfigError::At {
+            key: Some(k),
+            error,
+            ..
+        } => {
+            format!("key `{k}`: {}", describe(error))
+        }
+        other => other.to_string(),
+    }
+}
+
+impl Config {
+    /// Checks values that need no DBC; the error names the key.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let bad = |key: &str, reason: String| {
+            Err(ConfigError::Invalid {
+                origin: origin.into(),
+                key: key.into(),
+                reason,
+            })
+        };
+        let l = &self.loop_;
+        if !(l.period_ms.is_finite() && l.period_ms >= 0.05 && l.period_ms <= 100.0) {
+            return bad(
+                "loop.period_ms",
+                format!("{} is outside 0.05..=100 ms", l.period_ms),
+            );
+        }
+        if l.idle_timeout_periods == 0 {
+            return bad("loop.idle_timeout_periods", "must be at least 1".into());
+        }
+        if self.can.iface.is_empty() || self.can.iface.len() >= libc::IFNAMSIZ {
+            return bad(
+                "can.iface",
+                format!("`{}` is not a valid interface name", self.can.iface),
+            );
+        }
+        if self.can.reopen_backoff_min_ms == 0
+            || self.can.reopen_backoff_max_ms < self.can.reopen_backoff_min_ms
+        {
+            return bad(
+                "can.reopen_backoff_max_ms",
+                "backoff must satisfy 0 < min <= max".into(),
+            );
+        }
+        let s = &self.supervisor;
+        for (k, v) in [
+            (
+                "supervisor.wheel_speed_timeout_periods",
+                s.wheel_speed_timeout_periods,
+            ),
+            (
+                "supervisor.reference_speed_timeout_periods",
+                s.reference_speed_timeout_periods,
+            ),
+            ("supervisor.ax_timeout_periods", s.ax_timeout_periods),
+            (
+                "supervisor.driver_timeout_periods",
+                s.driver_timeout_periods,
+            ),
+            ("supervisor.recovery_samples", s.recovery_samples),
+        ] {
+            if v == 0 {
+                return bad(k, "must be at least 1".into());
+            }
+        }
+        for (k, v) in [
+            ("supervisor.max_wheel_speed_mps", s.max_wheel_speed_mps),
+            ("supervisor.max_wheel_accel_mps2", s.max_wheel_accel_mps2),
+            (
+                "supervisor.max_reference_speed_mps",
+                s.max_reference_speed_mps,
+            ),
+            ("supervisor.max_abs_ax_mps2", s.max_abs_ax_mps2),
+            (
+                "supervisor.max_driver_pressure_bar",
+                s.max_driver_pressure_bar,
+            ),
+            (
+                "telemetry.fault_log_interval_s",
+                self.telemetry.fault_log_interval_s,
+            ),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(k, format!("{v} must be a positive number"));
+            }
+        }
+        if !(self.telemetry.interval_s.is_finite() && self.telemetry.interval_s >= 0.0) {
+            return bad("telemetry.interval_s", "must be >= 0".into());
+        }
+        if let Some(st) = &self.outputs.status {
+            if !(st.interval_ms.is_finite() && st.interval_ms >= l.period_ms) {
+                return bad(
+                    "outputs.status.interval_ms",
+                    format!("{} must be at least one loop period", st.interval_ms),
+                );
+            }
+        }
+        if let Some(p) = self.realtime.sched_fifo_priority {
+            if !(1..=99).contains(&p) {
+                return bad(
+                    "realtime.sched_fifo_priority",
+                    format!("{p} is outside 1..=99"),
+                );
+            }
+        }
+        if let Some(cpus) = &self.realtime.cpu_affinity {
+            if cpus.is_empty() || cpus.iter().any(|&c| c >= libc::CPU_SETSIZE as usize) {
+                return bad(
+                    "realtime.cpu_affinity",
+                    "needs 1+ CPU numbers below 1024".into(),
+                );
+            }
+        }
+        for (i, w) in self.wheels.as_array().into_iter().enumerate() {
+            let key = |f: &str| format!("wheels.{}.{f}", WHEEL_NAMES[i]);
+            for (f, v) in [
+                ("radius_m", w.radius_m),
+                ("inertia_kgm2", w.inertia_kgm2),
+                ("normal_load_n", w.normal_load_n),
+                ("torque_per_bar", w.torque_per_bar),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return bad(&key(f), format!("{v} must be a positive number"));
+                }
+            }
+        }
+        let scales = self
+            .inputs
+            .wheel_speed
+            .as_array()
+            .into_iter()
+            .enumerate()
+            .map(|(i, w)| {
+                (
+                    format!("inputs.wheel_speed.{}.scale", WHEEL_NAMES[i]),
+                    w.scale,
+                )
+            })
+            .chain(
+                self.signal_refs()
+                    .into_iter()
+                    .map(|(k, s)| (format!("{k}.scale"), s.scale)),
+            );
+        for (k, v) in scales {
+            if !(v.is_finite() && v != 0.0) {
+                return bad(&k, format!("{v} must be a finite non-zero number"));
+            }
+        }
+        self.controller
+            .validate(self.period_s())
+            .or_else(|e| bad("controller", e.to_string()))?;
+        if let Err(e) = self.reference_speed.validate() {
+            return bad(&format!("reference_speed.{}", e.key), e.reason.to_string());
+        }
+        Ok(())
+    }
+
+    /// The optional and required plain signal inputs with their keys.
+    pub fn signal_refs(&self) -> Vec<(&'static str, &SignalRef)> {
+        let i = &self.inputs;
+        let mut v = vec![("inputs.driver.pressure", &i.driver.pressure)];
+        if let Some(s) = &i.driver.pedal {
+            v.push(("inputs.driver.pedal", s));
+        }
+        if let Some(s) = &i.reference_speed {
+            v.push(("inputs.reference_speed", s));
+        }
+        if let Some(s) = &i.ax {
+            v.push(("inputs.ax", s));
+        }
+        v
+    }
+
+    /// The loop period in seconds.
+    pub fn period_s(&self) -> f64 {
+        self.loop_.period_ms * 1e-3
+    }
 }

@@ -1,6 +1,9 @@
 //! The daemon runtime: the control loop on its own thread, the receive thread,
 //! and the hand-over structures between them.
 
+pub mod core;
+pub mod daemon;
+pub mod rx;
 pub mod snapshot;
 pub mod telemetry;
 pub mod timing;

@@ -96,7 +96,9 @@ pub struct Snapshot {
 
 impl Default for Snapshot {
     fn default() -> Self {
-        Snapshot { slots: std::array::from_fn(|_| Slot::default()) }
+        Snapshot {
+            slots: std::array::from_fn(|_| Slot::default()),
+        }
     }
 }
 
@@ -121,7 +123,11 @@ mod tests {
         while !writer.is_finished() || reads == 0 {
             if let Some(r) = snap.slots[0].read(8) {
                 if r.samples > 0 {
-                    assert!(r.values.iter().all(|&v| v == r.values[0]), "torn: {:?}", r.values);
+                    assert!(
+                        r.values.iter().all(|&v| v == r.values[0]),
+                        "torn: {:?}",
+                        r.values
+                    );
                     assert!(r.values[0] >= last, "went backwards");
                     assert_eq!(r.values[0] as u64, r.samples, "count matches values");
                     assert_eq!(r.stamp_ns, r.samples, "stamp matches values");

@@ -20,17 +20,17 @@ pub struct SlotCounters {
     pub rejected_crc: AtomicU64,
     pub rejected_counter: AtomicU64,
     pub rejected_length: AtomicU64,
-    /// Frames with at least one value out of range or SNA.
+    /// Frames passed on with at least one value out of range or SNA (the
+    /// supervisor counts the rejected samples themselves in `implausible`).
     pub rejected_value: AtomicU64,
 }
 
 impl SlotCounters {
-    /// All rejections of this message.
+    /// Frames of this message dropped (length, CRC, counter).
     pub fn rejected(&self) -> u64 {
         self.rejected_crc.load(Relaxed)
             + self.rejected_counter.load(Relaxed)
             + self.rejected_length.load(Relaxed)
-            + self.rejected_value.load(Relaxed)
     }
 }
 
@@ -39,6 +39,8 @@ impl SlotCounters {
 pub struct Counters {
     /// Loop iterations (control steps and frame-mode idle steps): watchdog progress.
     pub steps: AtomicU64,
+    /// Frame mode: wake-ups of the waiting loop without a step (watchdog progress).
+    pub heartbeats: AtomicU64,
     pub overruns: AtomicU64,
     /// Frame mode: trigger samples that arrived while a step was running.
     pub trigger_skipped: AtomicU64,
@@ -48,6 +50,8 @@ pub struct Counters {
     pub status_sent: AtomicU64,
     pub tx_errors: AtomicU64,
     pub slots: [SlotCounters; MAX_SLOTS],
+    /// Input samples the loop's supervisor rejected (range, SNA, wheel acceleration).
+    pub implausible: AtomicU64,
     pub bus_errors: AtomicU64,
     pub reopens: AtomicU64,
     pub events_dropped: AtomicU64,
@@ -60,9 +64,9 @@ pub struct Counters {
 }
 
 impl Counters {
-    /// All rejected frames of all input messages.
+    /// All rejected frames of all input messages plus implausible samples.
     pub fn rx_rejected(&self) -> u64 {
-        self.slots.iter().map(SlotCounters::rejected).sum()
+        self.slots.iter().map(SlotCounters::rejected).sum::<u64>() + self.implausible.load(Relaxed)
     }
 }
 
@@ -79,7 +83,11 @@ pub enum InputId {
 impl std::fmt::Display for InputId {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            InputId::Wheel(i) => write!(f, "wheel speed {}", crate::config::WHEEL_NAMES[*i as usize % 4]),
+            InputId::Wheel(i) => write!(
+                f,
+                "wheel speed {}",
+                crate::config::WHEEL_NAMES[*i as usize % 4]
+            ),
             InputId::ReferenceSpeed => f.write_str("reference speed"),
             InputId::Ax => f.write_str("longitudinal acceleration"),
             InputId::Driver => f.write_str("driver demand"),
@@ -91,9 +99,15 @@ impl std::fmt::Display for InputId {
 /// A fixed-size event from the loop or the receive thread.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Event {
-    Input { input: InputId, transition: Transition, at_step: u64 },
+    Input {
+        input: InputId,
+        transition: Transition,
+        at_step: u64,
+    },
     BusDown,
-    BusUp { reopens: u64 },
+    BusUp {
+        reopens: u64,
+    },
     BusErrorFrame(u32),
     ShutdownStarted,
 }
@@ -109,8 +123,12 @@ pub struct LoopHistograms {
 impl LoopHistograms {
     /// Empty histograms covering 1 ns .. 10 s with 2 significant digits (about 40 kB each).
     pub fn new() -> Self {
-        let h = || Histogram::new_with_bounds(1, 10_000_000_000, 2).expect("static bounds are valid");
-        LoopHistograms { lateness: h(), compute: h() }
+        let h =
+            || Histogram::new_with_bounds(1, 10_000_000_000, 2).expect("static bounds are valid");
+        LoopHistograms {
+            lateness: h(),
+            compute: h(),
+        }
     }
 
     /// Clears both for reuse.
@@ -162,7 +180,10 @@ pub struct RateLimiter {
 impl RateLimiter {
     /// At most one line per input per `interval_ns`.
     pub fn new(interval_ns: u64) -> Self {
-        RateLimiter { interval_ns, last: Vec::new() }
+        RateLimiter {
+            interval_ns,
+            last: Vec::new(),
+        }
     }
 
     /// `Some(suppressed since last)` if a line about `key` may be logged now.
@@ -189,7 +210,7 @@ impl RateLimiter {
 /// Per-message counter line, e.g. `WHEEL_SPEEDS rx 1000 rej 3 (crc 0 cnt 3 len 0 val 0)`.
 pub fn slot_summary(name: &str, c: &SlotCounters) -> String {
     format!(
-        "{name} rx {} rejected {} (crc {} counter {} length {} value {})",
+        "{name} rx {} dropped {} (crc {} counter {} length {}), with SNA/out-of-range values {}",
         c.received.load(Relaxed),
         c.rejected(),
         c.rejected_crc.load(Relaxed),
@@ -210,7 +231,11 @@ mod tests {
         assert_eq!(r.allow(k, 0), Some(0));
         assert_eq!(r.allow(k, 10), None);
         assert_eq!(r.allow(k, 999), None);
-        assert_eq!(r.allow(InputId::Driver, 999), Some(0), "other keys independent");
+        assert_eq!(
+            r.allow(InputId::Driver, 999),
+            Some(0),
+            "other keys independent"
+        );
         assert_eq!(r.allow(k, 1000), Some(2));
         assert_eq!(r.allow(k, 1500), None);
     }

@@ -26,13 +26,19 @@ pub struct Tick {
 }
 
 fn to_timespec(ns: u64) -> libc::timespec {
-    libc::timespec { tv_sec: (ns / 1_000_000_000) as libc::time_t, tv_nsec: (ns % 1_000_000_000) as _ }
+    libc::timespec {
+        tv_sec: (ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (ns % 1_000_000_000) as _,
+    }
 }
 
 impl PeriodicTimer {
     /// A timer whose first deadline is one period from now.
     pub fn new(period_ns: u64) -> Self {
-        PeriodicTimer { period_ns, next_ns: monotonic_ns() + period_ns }
+        PeriodicTimer {
+            period_ns,
+            next_ns: monotonic_ns() + period_ns,
+        }
     }
 
     /// Sleeps until the next deadline; see [`Tick`].
@@ -41,7 +47,12 @@ impl PeriodicTimer {
         loop {
             // SAFETY: plain syscall with a valid timespec; the remainder is unused with TIMER_ABSTIME.
             let r = unsafe {
-                libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut())
+                libc::clock_nanosleep(
+                    libc::CLOCK_MONOTONIC,
+                    libc::TIMER_ABSTIME,
+                    &ts,
+                    std::ptr::null_mut(),
+                )
             };
             if r != libc::EINTR {
                 break;
@@ -58,7 +69,11 @@ impl PeriodicTimer {
         let missed = late / self.period_ns;
         let deadline_ns = deadline + missed * self.period_ns;
         self.next_ns = deadline_ns + self.period_ns;
-        Tick { deadline_ns, lateness_ns: now.saturating_sub(deadline_ns), missed }
+        Tick {
+            deadline_ns,
+            lateness_ns: now.saturating_sub(deadline_ns),
+            missed,
+        }
     }
 }
 
@@ -87,16 +102,25 @@ pub fn apply_realtime(o: &RealtimeOptions) -> Vec<String> {
                 libc::CPU_SET(c, &mut set);
             }
             if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-                failed.push(format!("cpu affinity {cpus:?}: {}", std::io::Error::last_os_error()));
+                failed.push(format!(
+                    "cpu affinity {cpus:?}: {}",
+                    std::io::Error::last_os_error()
+                ));
             }
         }
     }
     if let Some(p) = o.sched_fifo_priority {
-        let param = libc::sched_param { sched_priority: p as i32 };
+        let param = libc::sched_param {
+            sched_priority: p as i32,
+        };
         // SAFETY: pthread_self is always valid; param lives across the call.
-        let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        let r =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if r != 0 {
-            failed.push(format!("SCHED_FIFO priority {p}: {}", std::io::Error::from_raw_os_error(r)));
+            failed.push(format!(
+                "SCHED_FIFO priority {p}: {}",
+                std::io::Error::from_raw_os_error(r)
+            ));
         }
     }
     failed
@@ -108,14 +132,38 @@ mod tests {
 
     #[test]
     fn late_wakeups_skip_missed_deadlines() {
-        let mut t = PeriodicTimer { period_ns: 1000, next_ns: 10_000 };
-        assert_eq!(t.advance(10_050), Tick { deadline_ns: 10_000, lateness_ns: 50, missed: 0 });
+        let mut t = PeriodicTimer {
+            period_ns: 1000,
+            next_ns: 10_000,
+        };
+        assert_eq!(
+            t.advance(10_050),
+            Tick {
+                deadline_ns: 10_000,
+                lateness_ns: 50,
+                missed: 0
+            }
+        );
         // Next deadline 11_000; wake at 13_400: deadlines 11_000 and 12_000 are missed,
         // this step is the 13_000 one, 400 ns late.
-        assert_eq!(t.advance(13_400), Tick { deadline_ns: 13_000, lateness_ns: 400, missed: 2 });
+        assert_eq!(
+            t.advance(13_400),
+            Tick {
+                deadline_ns: 13_000,
+                lateness_ns: 400,
+                missed: 2
+            }
+        );
         assert_eq!(t.next_ns, 14_000);
         // Early (spurious) wake-up: no lateness, no skip.
-        assert_eq!(t.advance(13_990), Tick { deadline_ns: 14_000, lateness_ns: 0, missed: 0 });
+        assert_eq!(
+            t.advance(13_990),
+            Tick {
+                deadline_ns: 14_000,
+                lateness_ns: 0,
+                missed: 0
+            }
+        );
     }
 
     #[test]

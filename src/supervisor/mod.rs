@@ -115,7 +115,10 @@ impl InputMonitor {
                     self.state = InputState::Ok;
                     Transition::Recovered
                 } else {
-                    self.state = InputState::Faulted { reason, good: good + 1 };
+                    self.state = InputState::Faulted {
+                        reason,
+                        good: good + 1,
+                    };
                     Transition::None
                 }
             }
@@ -151,7 +154,12 @@ pub struct WheelPlausibility {
 impl WheelPlausibility {
     /// Bounds in circumferential m/s and m/s^2 for a wheel of `radius_m`.
     pub fn new(max_speed_mps: f64, max_accel_mps2: f64, radius_m: f64) -> Self {
-        WheelPlausibility { max_speed_mps, max_accel_mps2, radius_m, last: None }
+        WheelPlausibility {
+            max_speed_mps,
+            max_accel_mps2,
+            radius_m,
+            last: None,
+        }
     }
 
     /// Checks a new sample `omega_radps` (NaN = rejected by the decoder) taken at `t_ns`.
@@ -202,19 +210,33 @@ mod tests {
         assert!(m.usable());
         // 5 ms after the last good sample: still within the timeout (> is required).
         assert_eq!(m.update(Sample::Nothing, 6 * MS), Transition::None);
-        assert_eq!(m.update(Sample::Nothing, 6 * MS + 1), Transition::Fault(FaultReason::Timeout));
+        assert_eq!(
+            m.update(Sample::Nothing, 6 * MS + 1),
+            Transition::Fault(FaultReason::Timeout)
+        );
         assert!(!m.usable());
-        assert_eq!(m.update(Sample::Nothing, 7 * MS), Transition::None, "fault logged once");
+        assert_eq!(
+            m.update(Sample::Nothing, 7 * MS),
+            Transition::None,
+            "fault logged once"
+        );
     }
 
     #[test]
     fn recovery_needs_consecutive_good_samples() {
         let mut m = InputMonitor::new(5 * MS, 3);
         m.update(Sample::Good, 0);
-        assert_eq!(m.update(Sample::Bad, MS), Transition::Fault(FaultReason::Implausible));
+        assert_eq!(
+            m.update(Sample::Bad, MS),
+            Transition::Fault(FaultReason::Implausible)
+        );
         assert_eq!(m.update(Sample::Good, 2 * MS), Transition::None);
         assert_eq!(m.update(Sample::Good, 3 * MS), Transition::None);
-        assert_eq!(m.update(Sample::Bad, 4 * MS), Transition::None, "run broken");
+        assert_eq!(
+            m.update(Sample::Bad, 4 * MS),
+            Transition::None,
+            "run broken"
+        );
         assert_eq!(m.update(Sample::Good, 5 * MS), Transition::None);
         assert_eq!(m.update(Sample::Good, 6 * MS), Transition::None);
         assert!(!m.usable());
@@ -232,6 +254,10 @@ mod tests {
         assert_eq!(p.check(22.0, 3 * MS), Sample::Bad); // back down: -2 m/s
         assert_eq!(p.check(22.5, 4 * MS), Sample::Good);
         assert_eq!(p.check(f64::NAN, 5 * MS), Sample::Bad);
-        assert_eq!(p.check(250.0, 6 * MS), Sample::Bad, "125 m/s above the 100 m/s bound");
+        assert_eq!(
+            p.check(250.0, 6 * MS),
+            Sample::Bad,
+            "125 m/s above the 100 m/s bound"
+        );
     }
 }

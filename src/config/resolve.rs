@@ -1,0 +1,551 @@
+//! Compiles a [`Config`] against the DBC into the fixed tables the receive
+//! thread and the control loop use: message slots, signal codecs, unit
+//! conversions, timeouts in nanoseconds. Everything is checked here, once, so
+//! that nothing on the 1 kHz path can meet a missing signal or a bad length.
+
+use super::{Config, ConfigError, Loaded, Trigger, WHEEL_NAMES};
+use crate::dbc::units::SpeedUnit;
+use crate::dbc::{Database, E2eSpec, Message, MuxRole, SignalCodec};
+
+/// Most distinct input messages absd listens to.
+pub const MAX_SLOTS: usize = 8;
+/// Most values decoded from one input message.
+pub const MAX_VALUES: usize = 8;
+
+/// How a decoded physical value becomes the SI value the loop uses.
+#[derive(Clone, Copy, Debug)]
+pub enum Conversion {
+    /// A wheel speed: unit to rad/s on this radius, then scale.
+    WheelSpeed {
+        unit: SpeedUnit,
+        radius_m: f64,
+        scale: f64,
+    },
+    /// Anything else: physical value times scale.
+    Linear { scale: f64 },
+}
+
+/// One value decoded from an input message.
+#[derive(Clone, Copy, Debug)]
+pub struct ValueSpec {
+    pub codec: SignalCodec,
+    pub conv: Conversion,
+    /// The all-ones raw value means "signal not available".
+    pub sna_all_ones: bool,
+    /// Multiplexor value this signal needs, with the multiplexor's codec.
+    pub mux: Option<(SignalCodec, u64)>,
+}
+
+/// An input message: what the receive thread decodes into one snapshot slot.
+#[derive(Clone, Debug)]
+pub struct RxMessage {
+    pub name: String,
+    pub id: u32,
+    pub extended: bool,
+    /// Payload bytes the DBC declares; shorter frames are rejected.
+    pub size: usize,
+    pub e2e: Option<E2eSpec>,
+    pub values: Vec<ValueSpec>,
+}
+
+/// Where the loop finds one input.
+#[derive(Clone, Copy, Debug)]
+pub struct InputRef {
+    pub slot: usize,
+    pub value: usize,
+    /// Timeout: configured periods times the message's cycle time.
+    pub timeout_ns: u64,
+}
+
+/// The brake-pressure command message.
+#[derive(Clone, Copy, Debug)]
+pub struct CommandSpec {
+    pub id: u32,
+    pub extended: bool,
+    pub size: usize,
+    pub fd: bool,
+    pub e2e: Option<E2eSpec>,
+    pub pressure: [SignalCodec; 4],
+    pub abs_flag: Option<[SignalCodec; 4]>,
+}
+
+/// The status message (signal names as in dbc/abs.dbc; missing ones are skipped).
+#[derive(Clone, Copy, Debug)]
+pub struct StatusSpec {
+    pub id: u32,
+    pub extended: bool,
+    pub size: usize,
+    pub fd: bool,
+    pub e2e: Option<E2eSpec>,
+    pub interval_ns: u64,
+    pub page: SignalCodec,
+    pub mode: Option<SignalCodec>,
+    pub wheel_state: [Option<SignalCodec>; 4],
+    pub flt_wss: [Option<SignalCodec>; 4],
+    pub flt_ref_speed: Option<SignalCodec>,
+    pub flt_driver: Option<SignalCodec>,
+    pub flt_bus: Option<SignalCodec>,
+    pub flt_overrun: Option<SignalCodec>,
+    pub flt_rx_reject: Option<SignalCodec>,
+    pub flt_shutdown: Option<SignalCodec>,
+    pub cnt_overrun: Option<SignalCodec>,
+    pub cnt_rx_rejected: Option<SignalCodec>,
+    pub slip: [Option<SignalCodec>; 4],
+    pub mu: [Option<SignalCodec>; 4],
+}
+
+/// The configuration compiled against the DBC.
+#[derive(Clone, Debug)]
+pub struct Resolved {
+    pub config: Config,
+    pub slots: Vec<RxMessage>,
+    pub wheels: [InputRef; 4],
+    pub reference_speed: Option<InputRef>,
+    pub ax: Option<InputRef>,
+    pub driver_pressure: InputRef,
+    pub pedal: Option<InputRef>,
+    /// Frame mode: the slot whose new samples trigger a step.
+    pub trigger_slot: usize,
+    pub command: CommandSpec,
+    pub status: Option<StatusSpec>,
+    pub period_ns: u64,
+}
+
+impl Resolved {
+    /// Identifiers to pass through the kernel filter.
+    pub fn filters(&self) -> Vec<(u32, bool)> {
+        self.slots.iter().map(|s| (s.id, s.extended)).collect()
+    }
+}
+
+struct Ctx<'a> {
+    origin: &'a str,
+    dbs: &'a [Database],
+    fd: bool,
+    slots: Vec<RxMessage>,
+    cycles: Vec<Option<f64>>,
+}
+
+impl Ctx<'_> {
+    fn err(&self, key: &str, reason: impl Into<String>) -> ConfigError {
+        ConfigError::Invalid {
+            origin: self.origin.into(),
+            key: key.into(),
+            reason: reason.into(),
+        }
+    }
+
+    fn message(&self, key: &str, name: &str) -> Result<&Message, ConfigError> {
+        // Files are searched in order: the first that defines the name wins.
+        let m = self
+            .dbs
+            .iter()
+            .find_map(|db| db.message_by_name(name))
+            .ok_or_else(|| {
+                self.err(
+                    &format!("{key}.message"),
+                    format!("message `{name}` is not in the DBC file(s)"),
+                )
+            })?;
+        if m.size > 64 || (m.size > 8 && !self.fd) {
+            return Err(self.err(
+                &format!("{key}.message"),
+                format!(
+                    "`{name}` has {} bytes; frames over 8 bytes need can.fd = true",
+                    m.size
+                ),
+            ));
+        }
+        Ok(m)
+    }
+
+    /// Adds (or reuses) a slot for `msg` and a value for `signal` in it.
+    fn input(
+        &mut self,
+        key: &str,
+        msg_name: &str,
+        signal: &str,
+        cycle_ms: Option<f64>,
+        conv: impl FnOnce(&Self, &crate::dbc::Signal) -> Result<Conversion, ConfigError>,
+        sna_all_ones: bool,
+    ) -> Result<(usize, usize), ConfigError> {
+        let m = self.message(key, msg_name)?;
+        let sig = m.signal(signal).ok_or_else(|| {
+            self.err(
+                &format!("{key}.signal"),
+                format!("message `{msg_name}` has no signal `{signal}`"),
+            )
+        })?;
+        let mux = match sig.mux {
+            MuxRole::Plain | MuxRole::Multiplexor => None,
+            MuxRole::Multiplexed(v) => {
+                let mx = m.multiplexor().ok_or_else(|| {
+                    self.err(
+                        &format!("{key}.signal"),
+                        "multiplexed signal without multiplexor",
+                    )
+                })?;
+                Some((mx.codec, v))
+            }
+        };
+        let spec = ValueSpec {
+            codec: sig.codec,
+            conv: conv(self, sig)?,
+            sna_all_ones,
+            mux,
+        };
+        let cycle = cycle_ms.or(m.cycle_time_ms.filter(|&c| c > 0).map(f64::from));
+        let (id, ext, size, e2e, name) = (m.id, m.extended, m.size, m.e2e, m.name.clone());
+        let slot = match self
+            .slots
+            .iter()
+            .position(|s| s.id == id && s.extended == ext)
+        {
+            Some(i) if self.slots[i].name != name => {
+                return Err(self.err(
+                    &format!("{key}.message"),
+                    format!(
+                        "`{name}` and `{}` share identifier 0x{id:X}",
+                        self.slots[i].name
+                    ),
+                ))
+            }
+            Some(i) => i,
+            None => {
+                if self.slots.len() == super::resolve::MAX_SLOTS {
+                    return Err(self.err(key, format!("more than {MAX_SLOTS} input messages")));
+                }
+                self.slots.push(RxMessage {
+                    name,
+                    id,
+                    extended: ext,
+                    size,
+                    e2e,
+                    values: vec![],
+                });
+                self.cycles.push(None);
+                self.slots.len() - 1
+            }
+        };
+        if let Some(c) = cycle {
+            self.cycles[slot] = Some(c);
+        }
+        let values = &mut self.slots[slot].values;
+        if values.len() == MAX_VALUES {
+            return Err(self.err(
+                key,
+                format!("more than {MAX_VALUES} inputs from `{msg_name}`"),
+            ));
+        }
+        values.push(spec);
+        Ok((slot, values.len() - 1))
+    }
+
+    fn timeout(&self, key: &str, slot: usize, periods: u32) -> Result<u64, ConfigError> {
+        let cycle = self.cycles[slot].ok_or_else(|| {
+            self.err(
+                &format!("{key}.cycle_ms"),
+                format!(
+                    "the DBC gives `{}` no cycle time; set it here",
+                    self.slots[slot].name
+                ),
+            )
+        })?;
+        if !(cycle.is_finite() && cycle > 0.0) {
+            return Err(self.err(&format!("{key}.cycle_ms"), "must be a positive number"));
+        }
+        Ok((cycle * 1e6 * periods as f64) as u64)
+    }
+
+    fn out_signal(&self, key: &str, m: &Message, name: &str) -> Result<SignalCodec, ConfigError> {
+        m.signal(name)
+            .map(|s| s.codec)
+            .ok_or_else(|| self.err(key, format!("message `{}` has no signal `{name}`", m.name)))
+    }
+}
+
+fn is_unit(u: &str, allowed: &[&str]) -> bool {
+    u.is_empty() || allowed.iter().any(|a| a.eq_ignore_ascii_case(u.trim()))
+}
+
+/// Loads the DBC files named by the config and compiles the mapping.
+pub fn resolve(loaded: &Loaded) -> Result<Resolved, ConfigError> {
+    let mut dbs = Vec::with_capacity(loaded.dbc_paths.len());
+    for p in &loaded.dbc_paths {
+        dbs.push(Database::from_file(p).map_err(|e| ConfigError::Dbc {
+            origin: loaded.origin.clone(),
+            message: e.to_string(),
+        })?);
+    }
+    resolve_with(&loaded.config, &dbs, &loaded.origin)
+}
+
+/// Compiles the mapping against already loaded DBCs (searched in order).
+pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Resolved, ConfigError> {
+    let mut cx = Ctx {
+        origin,
+        dbs,
+        fd: cfg.can.fd,
+        slots: vec![],
+        cycles: vec![],
+    };
+    let sup = &cfg.supervisor;
+    let params = cfg.wheels.as_array();
+    let mut wheel_slots = [(0usize, 0usize); 4];
+    for (i, w) in cfg.inputs.wheel_speed.as_array().into_iter().enumerate() {
+        let key = format!("inputs.wheel_speed.{}", WHEEL_NAMES[i]);
+        let radius_m = params[i].radius_m;
+        let (scale, cfg_unit) = (w.scale, w.unit.clone());
+        wheel_slots[i] = cx.input(
+            &key,
+            &w.message,
+            &w.signal,
+            w.cycle_ms,
+            |cx, sig| {
+                let dbc_unit = sig.unit.trim();
+                let unit = match (dbc_unit.is_empty(), &cfg_unit) {
+                    (true, None) => {
+                        return Err(cx.err(
+                            &format!("{key}.unit"),
+                            format!("signal `{}` has no unit in the DBC; set one", sig.name),
+                        ))
+                    }
+                    (true, Some(u)) => (u.as_str(), format!("{key}.unit")),
+                    (false, Some(u)) => {
+                        let (a, b) = (SpeedUnit::parse(u), SpeedUnit::parse(dbc_unit));
+                        if a.is_some() && b.is_some() && a != b {
+                            return Err(cx.err(
+                                &format!("{key}.unit"),
+                                format!("`{u}` contradicts the DBC unit `{dbc_unit}`"),
+                            ));
+                        }
+                        (u.as_str(), format!("{key}.unit"))
+                    }
+                    (false, None) => (dbc_unit, format!("{key}.signal")),
+                };
+                let parsed = SpeedUnit::parse(unit.0)
+                    .ok_or_else(|| cx.err(&unit.1, format!("`{}` is not a speed unit", unit.0)))?;
+                Ok(Conversion::WheelSpeed {
+                    unit: parsed,
+                    radius_m,
+                    scale,
+                })
+            },
+            w.sna_all_ones,
+        )?;
+    }
+    let linear = |allowed: &'static [&'static str], scale: f64, key: String| {
+        move |cx: &Ctx, sig: &crate::dbc::Signal| {
+            if !is_unit(&sig.unit, allowed) {
+                return Err(cx.err(
+                    &format!("{key}.signal"),
+                    format!(
+                        "unit `{}` of `{}` is not one of {allowed:?}",
+                        sig.unit, sig.name
+                    ),
+                ));
+            }
+            Ok(Conversion::Linear { scale })
+        }
+    };
+    let plain = |cx: &mut Ctx,
+                 key: &str,
+                 s: &super::SignalRef,
+                 units: &'static [&'static str],
+                 periods: u32| {
+        let (slot, value) = cx.input(
+            key,
+            &s.message,
+            &s.signal,
+            s.cycle_ms,
+            linear(units, s.scale, key.into()),
+            false,
+        )?;
+        Ok::<_, ConfigError>(InputRef {
+            slot,
+            value,
+            timeout_ns: cx.timeout(key, slot, periods)?,
+        })
+    };
+    let i = &cfg.inputs;
+    let driver_pressure = plain(
+        &mut cx,
+        "inputs.driver.pressure",
+        &i.driver.pressure,
+        &["bar"],
+        sup.driver_timeout_periods,
+    )?;
+    let pedal = match &i.driver.pedal {
+        Some(s) => Some(plain(
+            &mut cx,
+            "inputs.driver.pedal",
+            s,
+            &[],
+            sup.driver_timeout_periods,
+        )?),
+        None => None,
+    };
+    let reference_speed = match &i.reference_speed {
+        Some(s) => Some(plain(
+            &mut cx,
+            "inputs.reference_speed",
+            s,
+            &["m/s"],
+            sup.reference_speed_timeout_periods,
+        )?),
+        None => None,
+    };
+    let ax = match &i.ax {
+        Some(s) => Some(plain(
+            &mut cx,
+            "inputs.ax",
+            s,
+            &["m/s^2", "m/s2", "m/s²"],
+            sup.ax_timeout_periods,
+        )?),
+        None => None,
+    };
+    let mut wheels = [InputRef {
+        slot: 0,
+        value: 0,
+        timeout_ns: 0,
+    }; 4];
+    for (k, &(slot, value)) in wheel_slots.iter().enumerate() {
+        let key = format!("inputs.wheel_speed.{}", WHEEL_NAMES[k]);
+        wheels[k] = InputRef {
+            slot,
+            value,
+            timeout_ns: cx.timeout(&key, slot, sup.wheel_speed_timeout_periods)?,
+        };
+    }
+    let trigger_slot = match &cfg.loop_.trigger_message {
+        None => wheels[0].slot,
+        Some(name) => cx
+            .slots
+            .iter()
+            .position(|s| &s.name == name)
+            .ok_or_else(|| {
+                cx.err(
+                    "loop.trigger_message",
+                    format!("`{name}` is not an input message"),
+                )
+            })?,
+    };
+    if cfg.loop_.trigger == Trigger::Frame && !wheels.iter().any(|w| w.slot == trigger_slot) {
+        return Err(cx.err("loop.trigger_message", "must carry a wheel speed"));
+    }
+
+    // Outputs.
+    let c = &cfg.outputs.command;
+    let cm = cx.message("outputs.command", &c.message)?;
+    let mut pressure =
+        [cm.signals
+            .first()
+            .map(|s| s.codec)
+            .ok_or_else(|| cx.err("outputs.command.message", "has no signals"))?; 4];
+    for (k, name) in c.pressure.as_array().into_iter().enumerate() {
+        let key = format!("outputs.command.pressure.{}", WHEEL_NAMES[k]);
+        let sig = cm
+            .signal(name)
+            .ok_or_else(|| cx.err(&key, format!("`{}` has no signal `{name}`", cm.name)))?;
+        if !is_unit(&sig.unit, &["bar"]) {
+            return Err(cx.err(&key, format!("unit `{}` is not bar", sig.unit)));
+        }
+        // A command that cannot reach the driver's pressure would brake less
+        // than no ABS at all.
+        let top = if sig.codec.min() < sig.codec.max() {
+            sig.codec.max()
+        } else {
+            sig.codec.raw_value(sig.codec.raw_max())
+        };
+        if top < sup.max_driver_pressure_bar {
+            return Err(cx.err(
+                &key,
+                format!(
+                    "`{name}` reaches only {top} bar, below supervisor.max_driver_pressure_bar = {}",
+                    sup.max_driver_pressure_bar
+                ),
+            ));
+        }
+        pressure[k] = sig.codec;
+    }
+    let abs_flag = match &c.abs_flag {
+        None => None,
+        Some(f) => {
+            let mut out = pressure;
+            for (k, name) in f.as_array().into_iter().enumerate() {
+                out[k] = cx.out_signal(
+                    &format!("outputs.command.abs_flag.{}", WHEEL_NAMES[k]),
+                    cm,
+                    name,
+                )?;
+            }
+            Some(out)
+        }
+    };
+    let command = CommandSpec {
+        id: cm.id,
+        extended: cm.extended,
+        size: cm.size,
+        fd: cm.size > 8,
+        e2e: cm.e2e,
+        pressure,
+        abs_flag,
+    };
+    let status = match &cfg.outputs.status {
+        None => None,
+        Some(st) => {
+            let m = cx.message("outputs.status", &st.message)?;
+            let page = m.multiplexor().map(|s| s.codec).ok_or_else(|| {
+                cx.err(
+                    "outputs.status.message",
+                    format!("`{}` has no page multiplexor", m.name),
+                )
+            })?;
+            let g = |n: &str| m.signal(n).map(|s| s.codec);
+            let w = |p: &str| {
+                [
+                    g(&format!("{p}_FL")),
+                    g(&format!("{p}_FR")),
+                    g(&format!("{p}_RL")),
+                    g(&format!("{p}_RR")),
+                ]
+            };
+            Some(StatusSpec {
+                id: m.id,
+                extended: m.extended,
+                size: m.size,
+                fd: m.size > 8,
+                e2e: m.e2e,
+                interval_ns: (st.interval_ms * 1e6) as u64,
+                page,
+                mode: g("ABS_MODE"),
+                wheel_state: w("WHL_STATE"),
+                flt_wss: w("FLT_WSS"),
+                flt_ref_speed: g("FLT_REF_SPEED"),
+                flt_driver: g("FLT_DRIVER_DEMAND"),
+                flt_bus: g("FLT_BUS"),
+                flt_overrun: g("FLT_OVERRUN"),
+                flt_rx_reject: g("FLT_RX_REJECT"),
+                flt_shutdown: g("FLT_SHUTDOWN"),
+                cnt_overrun: g("CNT_OVERRUN"),
+                cnt_rx_rejected: g("CNT_RX_REJECTED"),
+                slip: w("SLIP"),
+                mu: w("MU_EST"),
+            })
+        }
+    };
+    Ok(Resolved {
+        config: cfg.clone(),
+        slots: cx.slots,
+        wheels,
+        reference_speed,
+        ax,
+        driver_pressure,
+        pedal,
+        trigger_slot,
+        command,
+        status,
+        period_ns: (cfg.loop_.period_ms * 1e6).round() as u64,
+    })
+}

@@ -1,0 +1,568 @@
+//! One control step, as a plain struct the loop thread, the tests and the
+//! benchmark all drive the same way: read the snapshot, supervise, estimate
+//! the reference speed, run the four controllers, build the command frame
+//! (and every status interval the status pages).
+//!
+//! The safety rules live here and nowhere else:
+//! - a wheel's command is min(controller, driver): the controller already
+//!   guarantees torque <= driver torque, and the pressure is clamped again
+//!   after conversion, so no rounding or unit error can brake harder than
+//!   the driver;
+//! - a wheel whose speed is not usable gets the driver's pressure, flag 0;
+//! - without a usable driver demand no command is built at all, so the brake
+//!   system falls back to conventional braking by its own timeout; the
+//!   status frames keep going out and report why;
+//! - during shutdown hand-back, commands equal the driver's demand.
+//!
+//! Time is an argument (`now_ns`): the loop passes CLOCK_MONOTONIC in timer
+//! mode and step count x period in frame mode, which makes lockstep runs
+//! independent of machine speed.
+
+use super::snapshot::Snapshot;
+use super::telemetry::{Event, InputId};
+use crate::config::resolve::{CommandSpec, InputRef, Resolved, StatusSpec, MAX_SLOTS, MAX_VALUES};
+use crate::control::{Controller, StepInput, StepOutput, WheelController, WheelParams};
+use crate::dbc::SignalCodec;
+use crate::estimate::{RefSpeedInput, ReferenceSpeed};
+use crate::frame::{make_id, Frame};
+use crate::supervisor::{in_range, InputMonitor, Sample, Transition, WheelPlausibility};
+
+/// ABS_MODE values.
+pub const MODE_STANDBY: u8 = 0;
+pub const MODE_ACTIVE: u8 = 1;
+pub const MODE_DEGRADED: u8 = 2;
+pub const MODE_PASSIVE: u8 = 3;
+
+/// Per-step context from the loop.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepContext {
+    /// A transmit half is available and the bus is believed up.
+    pub bus_up: bool,
+    /// Bus errors / reopen since the last status (latched by the receive side).
+    pub bus_fault: bool,
+    /// Hand the brakes back to the driver (shutdown).
+    pub handback: bool,
+    /// Missed periods so far (for status).
+    pub overruns_total: u64,
+    /// Rejected input frames so far (for status).
+    pub rx_rejected_total: u64,
+}
+
+/// What a step produced.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StepOutputs {
+    /// The command frame (None: withheld because the driver demand is unknown).
+    pub command: Option<Frame>,
+    /// Status pages to send after the command, in order.
+    pub status: [Option<Frame>; 3],
+    /// Whether the status pages were due (they were built) this step.
+    pub status_due: bool,
+}
+
+/// The decision per wheel, kept for status and tests.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct WheelReport {
+    pub usable: bool,
+    pub pressure_bar: f64,
+    pub intervening: bool,
+    pub slip: f64,
+    pub mu_hat: f64,
+}
+
+/// Plausibility bounds for the plain inputs.
+#[derive(Clone, Copy, Debug)]
+struct Bounds {
+    ref_max: f64,
+    ax_max: f64,
+    pressure_max: f64,
+}
+
+/// The control step state.
+pub struct Core {
+    slots_used: usize,
+    seen: [u64; MAX_SLOTS],
+    fresh: [bool; MAX_SLOTS],
+    vals: [[f64; MAX_VALUES]; MAX_SLOTS],
+    stamp: [u64; MAX_SLOTS],
+    wheels: [InputRef; 4],
+    reference: Option<InputRef>,
+    ax: Option<InputRef>,
+    driver: InputRef,
+    pedal: Option<InputRef>,
+    params: [WheelParams; 4],
+    wheel_mon: [InputMonitor; 4],
+    wheel_plaus: [WheelPlausibility; 4],
+    ref_mon: InputMonitor,
+    ax_mon: InputMonitor,
+    driver_mon: InputMonitor,
+    pedal_mon: InputMonitor,
+    bounds: Bounds,
+    controllers: [Controller; 4],
+    refspeed: ReferenceSpeed,
+    command: CommandSpec,
+    status: Option<StatusSpec>,
+    period_s: f64,
+    cmd_counter: u8,
+    status_counter: u8,
+    next_status_ns: Option<u64>,
+    steps: u64,
+    latched_overrun: bool,
+    latched_reject: bool,
+    latched_bus: bool,
+    status_overruns: u64,
+    status_rejects: u64,
+    /// Latest decisions (status, tests).
+    pub report: [WheelReport; 4],
+    /// Latest reference speed (m/s).
+    pub v_ref: f64,
+    /// Latest driver pressure (bar; NaN when unknown).
+    pub driver_bar: f64,
+    /// Latest ABS_MODE.
+    pub mode: u8,
+    /// Samples the supervisor rejected as implausible (range, SNA, acceleration).
+    pub rejected_samples: u64,
+}
+
+/// Errors building the core (controller construction).
+#[derive(Debug, thiserror::Error)]
+#[error("controller for wheel {wheel}: {message}")]
+pub struct CoreError {
+    pub wheel: &'static str,
+    pub message: String,
+}
+
+impl Core {
+    /// Builds controllers, estimator and monitors from the resolved configuration.
+    pub fn new(r: &Resolved) -> Result<Core, CoreError> {
+        let cfg = &r.config;
+        let sup = &cfg.supervisor;
+        let period_s = cfg.period_s();
+        let params: [WheelParams; 4] = {
+            let w = cfg.wheels.as_array();
+            [*w[0], *w[1], *w[2], *w[3]]
+        };
+        let mut built = Vec::with_capacity(4);
+        for (i, p) in params.iter().enumerate() {
+            built.push(cfg.controller.build(*p, period_s).map_err(|e| CoreError {
+                wheel: crate::config::WHEEL_NAMES[i],
+                message: e.to_string(),
+            })?);
+        }
+        let controllers: [Controller; 4] = built.try_into().map_err(|_| CoreError {
+            wheel: "all",
+            message: "four controllers expected".into(),
+        })?;
+        let rec = sup.recovery_samples;
+        let mon =
+            |ir: Option<InputRef>| InputMonitor::new(ir.map_or(u64::MAX, |i| i.timeout_ns), rec);
+        Ok(Core {
+            slots_used: r.slots.len(),
+            seen: [0; MAX_SLOTS],
+            fresh: [false; MAX_SLOTS],
+            vals: [[f64::NAN; MAX_VALUES]; MAX_SLOTS],
+            stamp: [0; MAX_SLOTS],
+            wheels: r.wheels,
+            reference: r.reference_speed,
+            ax: r.ax,
+            driver: r.driver_pressure,
+            pedal: r.pedal,
+            params,
+            wheel_mon: std::array::from_fn(|i| InputMonitor::new(r.wheels[i].timeout_ns, rec)),
+            wheel_plaus: std::array::from_fn(|i| {
+                WheelPlausibility::new(
+                    sup.max_wheel_speed_mps,
+                    sup.max_wheel_accel_mps2,
+                    params[i].radius_m,
+                )
+            }),
+            ref_mon: mon(r.reference_speed),
+            ax_mon: mon(r.ax),
+            driver_mon: mon(Some(r.driver_pressure)),
+            pedal_mon: mon(r.pedal),
+            bounds: Bounds {
+                ref_max: sup.max_reference_speed_mps,
+                ax_max: sup.max_abs_ax_mps2,
+                pressure_max: sup.max_driver_pressure_bar,
+            },
+            controllers,
+            refspeed: ReferenceSpeed::new(&cfg.reference_speed),
+            command: r.command,
+            status: r.status,
+            period_s,
+            cmd_counter: 0,
+            status_counter: 0,
+            next_status_ns: None,
+            steps: 0,
+            latched_overrun: false,
+            latched_reject: false,
+            latched_bus: false,
+            status_overruns: 0,
+            status_rejects: 0,
+            report: [WheelReport::default(); 4],
+            v_ref: 0.0,
+            driver_bar: f64::NAN,
+            mode: MODE_PASSIVE,
+            rejected_samples: 0,
+        })
+    }
+
+    /// Receive time of the latest sample in `slot` (frame-mode lateness).
+    pub fn stamp(&self, slot: usize) -> u64 {
+        self.stamp[slot]
+    }
+
+    /// Takes this step's copy of the inputs. A torn read counts as "nothing new".
+    pub fn read_inputs(&mut self, snap: &Snapshot) {
+        for s in 0..self.slots_used {
+            self.fresh[s] = false;
+            if let Some(r) = snap.slots[s].read(4) {
+                if r.samples != self.seen[s] {
+                    self.seen[s] = r.samples;
+                    self.fresh[s] = true;
+                    self.vals[s] = r.values;
+                    self.stamp[s] = r.stamp_ns;
+                }
+            }
+        }
+    }
+
+    /// Feeds decoded values directly (benchmark, no snapshot): marks `slot` fresh.
+    pub fn set_inputs(&mut self, slot: usize, values: &[f64; MAX_VALUES]) {
+        self.vals[slot] = *values;
+        self.fresh[slot] = true;
+    }
+
+    fn value(&self, ir: InputRef) -> f64 {
+        self.vals[ir.slot][ir.value]
+    }
+
+    fn observe(
+        mon: &mut InputMonitor,
+        sample: Sample,
+        now: u64,
+        id: InputId,
+        step: u64,
+        events: &mut impl FnMut(Event),
+    ) {
+        let t = mon.update(sample, now);
+        if t != Transition::None {
+            events(Event::Input {
+                input: id,
+                transition: t,
+                at_step: step,
+            });
+        }
+    }
+
+    /// Runs one step at `now_ns` on the inputs read last (see [`Core::read_inputs`]).
+    pub fn step(
+        &mut self,
+        now_ns: u64,
+        ctx: StepContext,
+        events: &mut impl FnMut(Event),
+    ) -> StepOutputs {
+        let step = self.steps;
+        self.steps += 1;
+        // Supervision of every input.
+        for k in 0..4 {
+            let ir = self.wheels[k];
+            let sample = if self.fresh[ir.slot] {
+                self.wheel_plaus[k].check(self.value(ir), now_ns)
+            } else {
+                Sample::Nothing
+            };
+            self.rejected_samples += u64::from(sample == Sample::Bad);
+            let t = self.wheel_mon[k].update(sample, now_ns);
+            if t == Transition::Fault(crate::supervisor::FaultReason::Timeout) {
+                self.wheel_plaus[k].reset();
+            }
+            if t != Transition::None {
+                events(Event::Input {
+                    input: InputId::Wheel(k as u8),
+                    transition: t,
+                    at_step: step,
+                });
+            }
+        }
+        let b = self.bounds;
+        let plain = [
+            (self.reference, InputId::ReferenceSpeed, 0.0, b.ref_max),
+            (self.ax, InputId::Ax, -b.ax_max, b.ax_max),
+            (Some(self.driver), InputId::Driver, 0.0, b.pressure_max),
+            (self.pedal, InputId::Pedal, 0.0, 1.0),
+        ];
+        for (ir, id, lo, hi) in plain {
+            let Some(ir) = ir else { continue };
+            let sample = if self.fresh[ir.slot] {
+                in_range(self.value(ir), lo, hi)
+            } else {
+                Sample::Nothing
+            };
+            self.rejected_samples += u64::from(sample == Sample::Bad);
+            let mon = match id {
+                InputId::ReferenceSpeed => &mut self.ref_mon,
+                InputId::Ax => &mut self.ax_mon,
+                InputId::Driver => &mut self.driver_mon,
+                _ => &mut self.pedal_mon,
+            };
+            Self::observe(mon, sample, now_ns, id, step, events);
+        }
+
+        let driver_ok = self.driver_mon.usable();
+        let driver_bar = if driver_ok {
+            self.value(self.driver)
+        } else {
+            f64::NAN
+        };
+        self.driver_bar = driver_bar;
+        let pedal = self
+            .pedal
+            .filter(|_| self.pedal_mon.usable())
+            .map(|p| self.value(p) >= 0.5);
+        let braking = pedal.unwrap_or(false) || (driver_ok && driver_bar > 0.5);
+
+        // Reference speed.
+        let mut wheel_mps = [None; 4];
+        for (k, w) in wheel_mps.iter_mut().enumerate() {
+            if self.wheel_mon[k].usable() {
+                *w = Some(self.value(self.wheels[k]) * self.params[k].radius_m);
+            }
+        }
+        let ground = self
+            .reference
+            .filter(|_| self.ref_mon.usable())
+            .map(|r| self.value(r));
+        let ax = self
+            .ax
+            .filter(|_| self.ax_mon.usable())
+            .map(|r| self.value(r));
+        let rs = self.refspeed.update(&RefSpeedInput {
+            wheel_mps,
+            ax_mps2: ax,
+            ground_mps: ground,
+            braking,
+            dt_s: self.period_s,
+        });
+        self.v_ref = if rs.v_mps.is_finite() {
+            rs.v_mps.max(0.0)
+        } else {
+            0.0
+        };
+
+        // Four wheels.
+        for k in 0..4 {
+            let p = self.params[k];
+            let usable = self.wheel_mon[k].usable();
+            let omega = self.value(self.wheels[k]);
+            let rep = &mut self.report[k];
+            rep.usable = usable;
+            if !driver_ok {
+                self.controllers[k].reset();
+                *rep = WheelReport {
+                    usable,
+                    pressure_bar: f64::NAN,
+                    ..Default::default()
+                };
+                continue;
+            }
+            if !usable || ctx.handback {
+                self.controllers[k].reset();
+                *rep = WheelReport {
+                    usable,
+                    pressure_bar: driver_bar,
+                    ..Default::default()
+                };
+                continue;
+            }
+            let out: StepOutput = self.controllers[k].step(&StepInput {
+                omega_radps: omega,
+                v_ref_mps: self.v_ref,
+                driver_torque_nm: driver_bar * p.torque_per_bar,
+                dt_s: self.period_s,
+            });
+            let ctrl_bar = out.torque_nm / p.torque_per_bar;
+            let pressure = if ctrl_bar.is_finite() {
+                ctrl_bar.clamp(0.0, driver_bar)
+            } else {
+                driver_bar
+            };
+            rep.pressure_bar = pressure;
+            rep.intervening = out.intervening && pressure < driver_bar;
+            rep.slip = out.slip;
+            rep.mu_hat = out.mu_hat;
+        }
+
+        let any_wheel_bad = self.report.iter().any(|r| !r.usable);
+        let ref_bad = self.reference.is_some() && !self.ref_mon.usable();
+        self.mode = if !driver_ok || !ctx.bus_up || ctx.handback {
+            MODE_PASSIVE
+        } else if any_wheel_bad || ref_bad {
+            MODE_DEGRADED
+        } else if self.report.iter().any(|r| r.intervening) {
+            MODE_ACTIVE
+        } else {
+            MODE_STANDBY
+        };
+
+        let mut out = StepOutputs::default();
+        if driver_ok {
+            out.command = self.build_command();
+        }
+        // Status.
+        self.latched_bus |= ctx.bus_fault || !ctx.bus_up;
+        self.latched_overrun |= ctx.overruns_total != self.status_overruns;
+        self.latched_reject |= ctx.rx_rejected_total != self.status_rejects;
+        if let Some(st) = self.status {
+            let due = self.next_status_ns.is_none_or(|t| now_ns >= t);
+            if due {
+                let next = self.next_status_ns.unwrap_or(now_ns) + st.interval_ns.max(1);
+                // After a long gap, restart the schedule instead of bursting.
+                self.next_status_ns = Some(if next <= now_ns {
+                    now_ns + st.interval_ns
+                } else {
+                    next
+                });
+                out.status = self.build_status(&st, ctx, driver_ok, ref_bad);
+                out.status_due = true;
+                self.latched_bus = false;
+                self.latched_overrun = false;
+                self.latched_reject = false;
+                self.status_overruns = ctx.overruns_total;
+                self.status_rejects = ctx.rx_rejected_total;
+            }
+        }
+        out
+    }
+
+    fn build_command(&mut self) -> Option<Frame> {
+        let c = self.command;
+        let mut f = Frame::data_frame(make_id(c.id, c.extended)?, &[0u8; 64][..c.size])?;
+        if c.fd && !f.is_fd() {
+            f = Frame::fd_frame(make_id(c.id, c.extended)?, &[0u8; 64][..c.size])?;
+        }
+        let data = f.data_mut();
+        for k in 0..4 {
+            put(&c.pressure[k], data, self.report[k].pressure_bar, true);
+            if let Some(flags) = &c.abs_flag {
+                put(
+                    &flags[k],
+                    data,
+                    f64::from(u8::from(self.report[k].intervening)),
+                    false,
+                );
+            }
+        }
+        if let Some(spec) = &c.e2e {
+            crate::e2e::protect(spec, data, self.cmd_counter);
+        }
+        self.cmd_counter = (self.cmd_counter + 1) & 0x0F;
+        Some(f)
+    }
+
+    fn build_status(
+        &mut self,
+        st: &StatusSpec,
+        ctx: StepContext,
+        driver_ok: bool,
+        ref_bad: bool,
+    ) -> [Option<Frame>; 3] {
+        let mut pages = [None; 3];
+        for (page, slot) in pages.iter_mut().enumerate() {
+            let Some(id) = make_id(st.id, st.extended) else {
+                return pages;
+            };
+            let Some(mut f) = (if st.fd {
+                Frame::fd_frame(id, &[0u8; 64][..st.size])
+            } else {
+                Frame::data_frame(id, &[0u8; 64][..st.size])
+            }) else {
+                return pages;
+            };
+            let d = f.data_mut();
+            put(&st.page, d, page as f64, false);
+            let opt = |c: &Option<SignalCodec>, d: &mut [u8], v: f64| {
+                if let Some(c) = c {
+                    put(c, d, v, false);
+                }
+            };
+            let b = |x: bool| f64::from(u8::from(x));
+            match page {
+                0 => {
+                    opt(&st.mode, d, f64::from(self.mode));
+                    for k in 0..4 {
+                        let r = self.report[k];
+                        let state = if !r.usable {
+                            2.0
+                        } else if r.intervening {
+                            1.0
+                        } else {
+                            0.0
+                        };
+                        opt(&st.wheel_state[k], d, state);
+                        opt(&st.flt_wss[k], d, b(!r.usable));
+                    }
+                    opt(&st.flt_ref_speed, d, b(ref_bad));
+                    opt(&st.flt_driver, d, b(!driver_ok));
+                    opt(&st.flt_bus, d, b(self.latched_bus));
+                    opt(&st.flt_overrun, d, b(self.latched_overrun));
+                    opt(&st.flt_rx_reject, d, b(self.latched_reject));
+                    opt(&st.flt_shutdown, d, b(ctx.handback));
+                    opt(&st.cnt_overrun, d, (ctx.overruns_total % 4096) as f64);
+                    opt(
+                        &st.cnt_rx_rejected,
+                        d,
+                        (ctx.rx_rejected_total % 4096) as f64,
+                    );
+                }
+                1 => (0..4).for_each(|k| opt(&st.slip[k], d, self.report[k].slip)),
+                _ => (0..4).for_each(|k| opt(&st.mu[k], d, self.report[k].mu_hat)),
+            }
+            if let Some(spec) = &st.e2e {
+                crate::e2e::protect(spec, d, self.status_counter);
+            }
+            self.status_counter = (self.status_counter + 1) & 0x0F;
+            *slot = Some(f);
+        }
+        pages
+    }
+
+    /// Steps run so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Fault bits for STATUS= lines: bit k = wheel k unusable, 4 ref, 5 driver.
+    pub fn fault_bits(&self) -> u64 {
+        let mut bits = 0;
+        for (k, r) in self.report.iter().enumerate() {
+            bits |= u64::from(!r.usable) << k;
+        }
+        bits |= u64::from(self.reference.is_some() && !self.ref_mon.usable()) << 4;
+        bits |= u64::from(!self.driver_mon.usable()) << 5;
+        bits
+    }
+}
+
+/// Encodes `v` clamped into the codec's range. With `round_down` the raw
+/// value is stepped down when rounding to nearest raised it, so quantisation
+/// never raises a pressure above what was decided. Never fails: an
+/// unencodable value (NaN) is written as the lowest value of the range.
+fn put(codec: &SignalCodec, data: &mut [u8], v: f64, round_down: bool) {
+    let (lo, hi) = (codec.min(), codec.max());
+    let floor = if lo < hi { lo } else { 0.0 };
+    let mut x = if v.is_finite() { v } else { floor };
+    if lo < hi {
+        x = x.clamp(lo, hi);
+    }
+    if codec.encode(data, x).is_err() {
+        let _ = codec.encode(data, floor);
+        return;
+    }
+    if round_down {
+        if let (Some(y), Some(raw)) = (codec.decode(data), codec.decode_raw(data)) {
+            if y > x + 1e-9 && raw > 0 {
+                let _ = codec.encode_raw(data, raw - 1);
+            }
+        }
+    }
+}

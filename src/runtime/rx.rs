@@ -1,0 +1,188 @@
+//! Receive side: turns frames into published input samples.
+//!
+//! Everything a single frame can be judged by is judged here, before the loop
+//! sees it: payload length, CRC and alive counter (where the DBC declares
+//! them), SNA and the DBC's value range. A frame failing a message-level check
+//! (length, CRC, counter) is dropped and counted; a signal failing a value
+//! check is published as NaN so that the other signals of the frame (the other
+//! wheels) stay usable and the loop's supervisor counts the bad sample for
+//! that one input. The decoder allocates nothing per frame.
+
+use super::snapshot::Snapshot;
+use super::telemetry::Counters;
+use crate::config::resolve::{Conversion, RxMessage, ValueSpec, MAX_VALUES};
+use crate::e2e::{self, AliveCheck, AliveVerdict};
+use crate::frame::Frame;
+use embedded_can::Frame as _;
+use std::sync::atomic::Ordering::Relaxed;
+
+/// Why a frame was dropped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reject {
+    Length,
+    Crc,
+    Counter,
+}
+
+/// Result of decoding one frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Verdict {
+    /// Values decoded into the output buffer for this slot; `bad_values` of them NaN.
+    Accepted { slot: usize, bad_values: usize },
+    /// Dropped.
+    Rejected { slot: usize, reason: Reject },
+    /// Not an input message (filtered out normally).
+    Unknown,
+}
+
+struct MsgState {
+    spec: RxMessage,
+    alive: AliveCheck,
+    last: [f64; MAX_VALUES],
+}
+
+/// Decoder for all input messages (one per receive thread).
+pub struct RxDecoder {
+    msgs: Vec<MsgState>,
+}
+
+/// Decodes and checks one value; NaN when SNA or out of the DBC range.
+pub fn decode_value(v: &ValueSpec, data: &[u8]) -> f64 {
+    let (Some(raw), Some(phys)) = (v.codec.decode_raw(data), v.codec.decode(data)) else {
+        return f64::NAN;
+    };
+    if v.sna_all_ones && raw == v.codec.raw_max() {
+        return f64::NAN;
+    }
+    let (lo, hi) = (v.codec.min(), v.codec.max());
+    if lo < hi {
+        let tol = 1e-9 * lo.abs().max(hi.abs()).max(1.0);
+        if phys < lo - tol || phys > hi + tol {
+            return f64::NAN;
+        }
+    }
+    match v.conv {
+        Conversion::WheelSpeed {
+            unit,
+            radius_m,
+            scale,
+        } => unit.to_rad_per_s(phys, radius_m) * scale,
+        Conversion::Linear { scale } => phys * scale,
+    }
+}
+
+impl RxDecoder {
+    /// A decoder for the resolved input messages (slot i = `slots[i]`).
+    pub fn new(slots: &[RxMessage]) -> Self {
+        RxDecoder {
+            msgs: slots
+                .iter()
+                .map(|s| MsgState {
+                    spec: s.clone(),
+                    alive: AliveCheck::new(),
+                    last: [f64::NAN; MAX_VALUES],
+                })
+                .collect(),
+        }
+    }
+
+    /// Forgets alive-counter history (after a reopen the sequence restarts).
+    pub fn reset(&mut self) {
+        for m in &mut self.msgs {
+            m.alive.reset();
+        }
+    }
+
+    /// Checks and decodes `frame`; on acceptance the values are in `values(slot)`.
+    pub fn decode(&mut self, frame: &Frame) -> Verdict {
+        let (id, ext) = (frame.raw_id(), frame.is_extended());
+        let Some(slot) = self
+            .msgs
+            .iter()
+            .position(|m| m.spec.id == id && m.spec.extended == ext)
+        else {
+            return Verdict::Unknown;
+        };
+        let m = &mut self.msgs[slot];
+        let data = frame.data();
+        if data.len() < m.spec.size || frame.is_remote_frame() {
+            return Verdict::Rejected {
+                slot,
+                reason: Reject::Length,
+            };
+        }
+        if let Some(spec) = &m.spec.e2e {
+            match e2e::verify(spec, data) {
+                Err(_) => {
+                    return Verdict::Rejected {
+                        slot,
+                        reason: Reject::Crc,
+                    }
+                }
+                Ok(Some(counter)) => match m.alive.check(counter) {
+                    AliveVerdict::First | AliveVerdict::Ok => {}
+                    AliveVerdict::Repeated | AliveVerdict::Skipped(_) => {
+                        return Verdict::Rejected {
+                            slot,
+                            reason: Reject::Counter,
+                        }
+                    }
+                },
+                Ok(None) => {}
+            }
+        }
+        let mut bad = 0;
+        for (i, v) in m.spec.values.iter().enumerate() {
+            if let Some((mx, sel)) = v.mux {
+                if mx.decode_raw(data) != Some(sel) {
+                    continue; // another page: keep the previous value
+                }
+            }
+            let x = decode_value(v, data);
+            bad += usize::from(x.is_nan());
+            m.last[i] = x;
+        }
+        Verdict::Accepted {
+            slot,
+            bad_values: bad,
+        }
+    }
+
+    /// The latest accepted values of a slot.
+    pub fn values(&self, slot: usize) -> &[f64; MAX_VALUES] {
+        &self.msgs[slot].last
+    }
+
+    /// Decodes, counts and publishes one received frame; returns the slot published.
+    pub fn handle(
+        &mut self,
+        frame: &Frame,
+        stamp_ns: u64,
+        snap: &Snapshot,
+        counters: &Counters,
+    ) -> Option<usize> {
+        match self.decode(frame) {
+            Verdict::Unknown => None,
+            Verdict::Rejected { slot, reason } => {
+                let c = &counters.slots[slot];
+                c.received.fetch_add(1, Relaxed);
+                match reason {
+                    Reject::Length => &c.rejected_length,
+                    Reject::Crc => &c.rejected_crc,
+                    Reject::Counter => &c.rejected_counter,
+                }
+                .fetch_add(1, Relaxed);
+                None
+            }
+            Verdict::Accepted { slot, bad_values } => {
+                let c = &counters.slots[slot];
+                c.received.fetch_add(1, Relaxed);
+                if bad_values > 0 {
+                    c.rejected_value.fetch_add(1, Relaxed);
+                }
+                snap.slots[slot].publish(self.values(slot), stamp_ns);
+                Some(slot)
+            }
+        }
+    }
+}

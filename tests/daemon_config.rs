@@ -1,0 +1,291 @@
+//! Configuration: unknown keys and invalid values stop start-up with the key
+//! and the reason; environment overrides are typed; the mapping is checked
+//! against the DBC; `absd check-config` exits 0 / 78; the shipped example
+//! configs (systemd/absd.toml, systemd/examples/*) validate.
+
+mod daemon_support;
+
+use absd::config::{self, EnvSource, Trigger};
+use daemon_support::root;
+use std::collections::HashMap;
+use std::process::Command;
+
+fn base_text() -> String {
+    std::fs::read_to_string(root().join("tests/e2e/absd-test.toml")).unwrap()
+}
+
+fn parse_err(text: &str, env: &[(&str, &str)]) -> String {
+    let m: HashMap<String, String> = env
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    match config::parse(text, "test.toml", EnvSource::Map(m)) {
+        Ok(_) => panic!("expected an error"),
+        Err(e) => e.to_string(),
+    }
+}
+
+#[test]
+fn unknown_keys_are_rejected_with_their_name() {
+    let t = base_text().replace("[can]\n", "[can]\nifname = \"can0\"\n");
+    let e = parse_err(&t, &[]);
+    assert!(e.contains("ifname") && e.contains("unknown field"), "{e}");
+    let t = base_text().replace("[wheels.fl]\n", "[wheels.fl]\nradius_mm = 310\n");
+    let e = parse_err(&t, &[]);
+    assert!(e.contains("radius_mm"), "{e}");
+    let t = base_text() + "\n[bogus]\nx = 1\n";
+    let e = parse_err(&t, &[]);
+    assert!(e.contains("bogus"), "{e}");
+    let e = parse_err(&base_text(), &[("ABSD__SUPERVISOR__RECOVERY", "3")]);
+    assert!(
+        e.contains("recovery"),
+        "unknown key from the environment: {e}"
+    );
+}
+
+#[test]
+fn invalid_values_name_key_and_reason() {
+    let e = parse_err(&base_text(), &[("ABSD__LOOP__PERIOD_MS", "0")]);
+    assert!(e.contains("loop.period_ms") && e.contains("outside"), "{e}");
+    let e = parse_err(&base_text(), &[("ABSD__LOOP__PERIOD_MS", "fast")]);
+    assert!(e.contains("period_ms"), "{e}");
+    let e = parse_err(&base_text(), &[("ABSD__LOOP__TRIGGER", "sometimes")]);
+    assert!(e.contains("trigger") || e.contains("sometimes"), "{e}");
+    let e = parse_err(&base_text(), &[("ABSD__WHEELS__RR__TORQUE_PER_BAR", "-12")]);
+    assert!(e.contains("wheels.rr.torque_per_bar"), "{e}");
+    let e = parse_err(&base_text(), &[("ABSD__SUPERVISOR__RECOVERY_SAMPLES", "0")]);
+    assert!(e.contains("supervisor.recovery_samples"), "{e}");
+    let e = parse_err(
+        &base_text(),
+        &[("ABSD__REALTIME__SCHED_FIFO_PRIORITY", "120")],
+    );
+    assert!(e.contains("sched_fifo_priority"), "{e}");
+}
+
+#[test]
+fn environment_overrides_are_typed() {
+    let m: HashMap<String, String> = [
+        ("ABSD__LOOP__PERIOD_MS", "2"),
+        ("ABSD__LOOP__TRIGGER", "timer"),
+        ("ABSD__CAN__IFACE", "can1"),
+        ("ABSD__CAN__FD", "true"),
+        ("ABSD__REALTIME__CPU_AFFINITY", "0,1"),
+        ("ABSD__WHEELS__FL__RADIUS_M", "0.3"),
+        ("ABSD__TELEMETRY__LOG_FORMAT", "json"),
+    ]
+    .iter()
+    .map(|(k, v)| (k.to_string(), v.to_string()))
+    .collect();
+    let c = config::parse(&base_text(), "t", EnvSource::Map(m)).unwrap();
+    assert_eq!(c.loop_.period_ms, 2.0);
+    assert_eq!(c.loop_.trigger, Trigger::Timer);
+    assert_eq!(c.can.iface, "can1");
+    assert!(c.can.fd);
+    assert_eq!(c.realtime.cpu_affinity, Some(vec![0, 1]));
+    assert_eq!(c.wheels.fl.radius_m, 0.3);
+    assert_eq!(c.telemetry.log_format, config::LogFormat::Json);
+}
+
+#[test]
+fn mapping_is_checked_against_the_dbc() {
+    let dbc = root().join("dbc/abs.dbc");
+    let check = |text: &str| {
+        let c = config::parse(text, "t", EnvSource::None).unwrap();
+        let db = absd::dbc::Database::from_file(&dbc).unwrap();
+        config::resolve::resolve_with(&c, &[db], "t")
+            .map(|_| ())
+            .unwrap_err()
+            .to_string()
+    };
+    let e = check(&base_text().replacen("signal = \"WHL_SPD_FL\"", "signal = \"WHL_SPD_XX\"", 1));
+    assert!(
+        e.contains("inputs.wheel_speed.fl.signal") && e.contains("WHL_SPD_XX"),
+        "{e}"
+    );
+    let e = check(&base_text().replacen("message = \"DRIVER_BRAKE\"", "message = \"NO_SUCH\"", 1));
+    assert!(
+        e.contains("inputs.driver.pressure.message") && e.contains("NO_SUCH"),
+        "{e}"
+    );
+    let e = check(&base_text().replacen("fl = \"CMD_P_FL\"", "fl = \"CMD_ABS_FL\"", 1));
+    assert!(
+        e.contains("outputs.command.pressure.fl"),
+        "a flag is not a pressure: {e}"
+    );
+    // A wheel speed in rad/s configured as km/h contradicts the DBC.
+    let e = check(&base_text().replacen(
+        "signal = \"WHL_SPD_RR\"",
+        "signal = \"WHL_SPD_RR\"\nunit = \"km/h\"",
+        1,
+    ));
+    assert!(e.contains("inputs.wheel_speed.rr.unit"), "{e}");
+}
+
+fn check_config(path: &std::path::Path, env: &[(&str, String)]) -> std::process::Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_absd"));
+    cmd.arg("check-config").arg("--config").arg(path);
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    cmd.output().unwrap()
+}
+
+#[test]
+fn check_config_exit_codes() {
+    let ok = check_config(&root().join("tests/e2e/absd-test.toml"), &[]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        base_text().replace("[loop]\n", "[loop]\nperiod = 1\n"),
+    )
+    .unwrap();
+    let out = check_config(&bad, &[]);
+    assert_eq!(out.status.code(), Some(78));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("period"));
+    let out = check_config(
+        &root().join("tests/e2e/absd-test.toml"),
+        &[("ABSD__LOOP__PERIOD_MS", "-1".into())],
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(78),
+        "environment errors are config errors too"
+    );
+}
+
+#[test]
+fn shipped_example_config_validates() {
+    let abs = root().join("dbc/abs.dbc").display().to_string();
+    let out = check_config(
+        &root().join("systemd/absd.toml"),
+        &[("ABSD__DBC__PATH", abs)],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// opendbc's DBC directory: $ABSD_OPENDBC_DIR or the repo's .venv (tests/setup-venv.sh).
+fn opendbc_dir() -> Option<std::path::PathBuf> {
+    if let Some(d) = std::env::var_os("ABSD_OPENDBC_DIR") {
+        return Some(d.into());
+    }
+    let lib = root().join(".venv/lib");
+    std::fs::read_dir(lib)
+        .ok()?
+        .flatten()
+        .map(|e| e.path().join("site-packages/opendbc/dbc"))
+        .find(|p| p.is_dir())
+}
+
+#[test]
+fn vehicle_examples_validate_against_opendbc() {
+    let Some(dir) = opendbc_dir() else {
+        eprintln!("skipped: no opendbc (run tests/setup-venv.sh or set ABSD_OPENDBC_DIR)");
+        return;
+    };
+    let abs = root().join("dbc/abs.dbc").display().to_string();
+    for (file, dbc) in [
+        ("toyota_prius_2010.toml", "toyota_prius_2010_pt.dbc"),
+        ("volvo_v60_2015.toml", "volvo_v60_2015_pt.dbc"),
+        ("vw_mqb.toml", "vw_mqb.dbc"),
+    ] {
+        let out = check_config(
+            &root().join("systemd/examples").join(file),
+            &[
+                ("ABSD__DBC__PATH", dir.join(dbc).display().to_string()),
+                ("ABSD__DBC__EXTRA", abs.clone()),
+            ],
+        );
+        assert!(
+            out.status.success(),
+            "{file}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
+
+fn example(file: &str, dbc: &std::path::Path) -> absd::config::Resolved {
+    let abs = root().join("dbc/abs.dbc").display().to_string();
+    let env: HashMap<String, String> = [
+        ("ABSD__DBC__PATH".to_string(), dbc.display().to_string()),
+        ("ABSD__DBC__EXTRA".to_string(), abs),
+    ]
+    .into_iter()
+    .collect();
+    let loaded = config::load(
+        &root().join("systemd/examples").join(file),
+        EnvSource::Map(env),
+    )
+    .unwrap();
+    config::resolve(&loaded).unwrap()
+}
+
+/// Decodes one frame and returns the four wheel values of this frame (rad/s;
+/// None for wheels carried by another message).
+fn wheels_of(r: &absd::config::Resolved, id: u32, data: &[u8]) -> [Option<f64>; 4] {
+    use absd::runtime::rx::{RxDecoder, Verdict};
+    let mut dec = RxDecoder::new(&r.slots);
+    let f = absd::frame::Frame::data_frame(absd::frame::make_id(id, false).unwrap(), data).unwrap();
+    let Verdict::Accepted { slot, .. } = dec.decode(&f) else {
+        panic!("frame 0x{id:X} not accepted")
+    };
+    std::array::from_fn(|k| (r.wheels[k].slot == slot).then(|| dec.values(slot)[r.wheels[k].value]))
+}
+
+#[test]
+fn vehicle_frames_decode_to_rad_per_s() {
+    let Some(dir) = opendbc_dir() else {
+        eprintln!("skipped: no opendbc (run tests/setup-venv.sh or set ABSD_OPENDBC_DIR)");
+        return;
+    };
+    let close = |a: Option<f64>, b: f64| a.is_some_and(|a| (a - b).abs() < 1e-9 * b.abs().max(1.0));
+    const MPH: f64 = 0.44704; // m/s, exact
+                              // Toyota WHEEL_SPEEDS 0x0AA, big-endian 16-bit raw, 0.0062 mph, offset -67.67:
+                              // bytes 0-1 FR, 2-3 FL, 4-5 RR, 6-7 RL.
+    let r = example(
+        "toyota_prius_2010.toml",
+        &dir.join("toyota_prius_2010_pt.dbc"),
+    );
+    let w = wheels_of(&r, 0x0AA, &[0x41, 0x51, 0x2A, 0xA3, 0x4E, 0x20, 0xFF, 0xFF]);
+    let mph = |raw: f64| (raw * 0.0062 - 67.67) * MPH / 0.31;
+    assert!(close(w[1], mph(16721.0)), "FR {:?}", w[1]); // 36.0002 mph
+    assert!(close(w[0], mph(10915.0)), "FL {:?}", w[0]); // 0.003 mph
+    assert!(close(w[3], mph(20000.0)), "RR {:?}", w[3]);
+    assert!(
+        w[2].unwrap().is_nan(),
+        "RL raw 0xFFFF = 338.6 mph is above the DBC's 250 mph"
+    );
+    // Volvo wheelspeed0 0x235, big-endian, 0.01 km/h offset -327.68, unit from the config:
+    // bytes 6-7 LF, 4-5 RF. Rear wheels are in wheelspeed1.
+    let r = example("volvo_v60_2015.toml", &dir.join("volvo_v60_2015_pt.dbc"));
+    let w = wheels_of(&r, 0x235, &[0, 0, 0, 0, 0x00, 0x00, 0x93, 0x88]);
+    assert!(close(w[0], 50.0 / 3.6 / 0.31), "LF 50 km/h: {:?}", w[0]);
+    assert!(
+        w[1].unwrap().is_nan(),
+        "RF raw 0 = -327.68 km/h is below the range"
+    );
+    assert!(w[2].is_none() && w[3].is_none());
+    // VW ESP_19 0x0B2, little-endian, 0.0075 km/h: bytes 0-1 HL (RL), 2-3 HR, 4-5 VL (FL), 6-7 VR.
+    let r = example("vw_mqb.toml", &dir.join("vw_mqb.dbc"));
+    let w = wheels_of(&r, 0x0B2, &[0xA0, 0x0F, 0, 0, 0x40, 0x1F, 0, 0]);
+    assert!(
+        close(w[2], 30.0 / 3.6 / 0.31),
+        "RL raw 4000 = 30 km/h: {:?}",
+        w[2]
+    );
+    assert!(
+        close(w[0], 60.0 / 3.6 / 0.31),
+        "FL raw 8000 = 60 km/h: {:?}",
+        w[0]
+    );
+    assert!(close(w[3], 0.0));
+}

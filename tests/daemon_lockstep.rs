@@ -1,0 +1,472 @@
+//! The whole control path (receive thread, supervisor, controllers, command
+//! and status encoding) against the in-memory bus, stepped like the lockstep
+//! plant: expected step numbers follow from the timeouts (3 x 10 ms, 5 x 1 ms)
+//! and the recovery count (10) of tests/e2e/absd-test.toml.
+
+mod daemon_support;
+
+use absd::control::{StepInput, WheelController};
+use absd::estimate::{RefSpeedInput, ReferenceSpeed};
+use absd::runtime::telemetry::{Event, InputId};
+use absd::supervisor::{FaultReason, Transition};
+use daemon_support::*;
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::Duration;
+
+const R: f64 = 0.31;
+const V: f64 = 20.0;
+
+fn free() -> f64 {
+    V / R
+}
+fn locked() -> f64 {
+    0.5 * V / R
+}
+
+fn frame_config() -> absd::config::Resolved {
+    test_config(&[("loop.idle_timeout_periods", "5000")])
+}
+
+fn events(h: &Harness) -> Vec<Event> {
+    h.run().events.try_iter().collect()
+}
+
+#[test]
+fn commands_are_min_of_controller_and_driver() {
+    let r = frame_config();
+    let mut h = Harness::start(&r);
+    // An independent replica of the per-wheel computation, fed the values the
+    // daemon decodes (the frames quantise to 0.01 rad/s, 0.002 m/s, 0.1 bar).
+    let cfg = &r.config;
+    let params = cfg.wheels.as_array();
+    let mut ctrls: Vec<_> = params
+        .iter()
+        .map(|p| cfg.controller.build(**p, 0.001).unwrap())
+        .collect();
+    let mut est = ReferenceSpeed::new(&cfg.reference_speed);
+    let driver = 80.0;
+    let omega = [free(), free(), locked(), locked()];
+    let q = |x: f64, lsb: f64| (x / lsb).round() * lsb;
+    let mut last_counter = None;
+    let mut intervened = [false; 4];
+    for k in 0..60 {
+        let out = h.step(omega.map(Some), Some(V), Some(driver));
+        let cmd = out.command.expect("driver known: a command every step");
+        // Alive counter +1 mod 16 per command.
+        if let Some(c) = last_counter {
+            assert_eq!(cmd.counter, (c + 1) % 16, "step {k}");
+        }
+        last_counter = Some(cmd.counter);
+        let wheel_mps = std::array::from_fn(|i| Some(q(omega[i], 0.01) * params[i].radius_m));
+        let v = est
+            .update(&RefSpeedInput {
+                wheel_mps,
+                ax_mps2: Some(-5.0),
+                ground_mps: Some(q(V, 0.002)),
+                braking: true,
+                dt_s: 0.001,
+            })
+            .v_mps;
+        for i in 0..4 {
+            let o = ctrls[i].step(&StepInput {
+                omega_radps: q(omega[i], 0.01),
+                v_ref_mps: v,
+                driver_torque_nm: driver * params[i].torque_per_bar,
+                dt_s: 0.001,
+            });
+            let expect = (o.torque_nm / params[i].torque_per_bar)
+                .min(driver)
+                .max(0.0);
+            assert!(
+                cmd.bar[i] <= driver + 1e-9,
+                "step {k} wheel {i}: {} above driver",
+                cmd.bar[i]
+            );
+            assert!(
+                cmd.bar[i] <= expect + 1e-9 && cmd.bar[i] > expect - 0.1 - 1e-9,
+                "step {k} wheel {i}: command {} vs min(controller, driver) {expect}",
+                cmd.bar[i]
+            );
+            intervened[i] |= cmd.abs[i];
+            assert_eq!(
+                cmd.abs[i],
+                cmd.bar[i] < driver,
+                "flag iff below the driver, step {k} wheel {i}"
+            );
+        }
+        // Free-rolling wheels (slip 0, below the 0.15 target) get the driver's pressure.
+        assert_eq!(cmd.bar[0], driver);
+        assert_eq!(cmd.bar[1], driver);
+    }
+    assert_eq!(
+        intervened,
+        [false, false, true, true],
+        "the locked rear wheels are controlled"
+    );
+}
+
+#[test]
+fn status_every_tenth_step_three_pages_after_the_command() {
+    let mut h = Harness::start(&frame_config());
+    let mut status_counter = None;
+    for k in 0..35u64 {
+        let out = h.step([Some(free()); 4], Some(V), Some(50.0));
+        if k % 10 == 0 {
+            let pages: Vec<u8> = out.status.iter().map(|f| decode_status(f).0).collect();
+            assert_eq!(pages, [0, 1, 2], "step {k}");
+            for f in &out.status {
+                let c = absd_counter(f);
+                if let Some(p) = status_counter {
+                    assert_eq!(c, (p + 1) % 16, "status alive counts frames, not pages");
+                }
+                status_counter = Some(c);
+            }
+            let p0 = out.page0().unwrap();
+            assert_eq!(p0.mode, 0, "STANDBY: all inputs fine, no intervention");
+            assert_eq!(p0.flt_wss, [false; 4]);
+        } else {
+            assert!(out.status.is_empty(), "step {k}");
+        }
+    }
+}
+
+fn absd_counter(f: &absd::frame::Frame) -> u8 {
+    use embedded_can::Frame as _;
+    unpack(f.data(), 52, 4) as u8
+}
+
+#[test]
+fn sna_wheel_gets_driver_pressure_and_fault_bit_others_keep_control() {
+    let mut h = Harness::start(&frame_config());
+    let driver = 100.0;
+    let all_locked = [Some(locked()); 4];
+    for _ in 0..10 {
+        h.step(all_locked, Some(V), Some(driver));
+    }
+    // Steps 10..19: front-left SNA.
+    for k in 10..20 {
+        let out = h.step(
+            [None, Some(locked()), Some(locked()), Some(locked())],
+            Some(V),
+            Some(driver),
+        );
+        let cmd = out.command.unwrap();
+        assert_eq!(
+            (cmd.bar[0], cmd.abs[0]),
+            (driver, false),
+            "step {k}: degraded wheel follows the driver"
+        );
+        assert!(
+            cmd.abs[1] && cmd.abs[2] && cmd.abs[3],
+            "step {k}: the others keep control"
+        );
+        if k == 10 {
+            let p0 = out.page0().unwrap();
+            assert_eq!(p0.flt_wss, [true, false, false, false]);
+            assert_eq!(p0.wheel_state, [2, 1, 1, 1], "DEGRADED, CONTROLLING x3");
+            assert_eq!(p0.mode, 2, "DEGRADED");
+        }
+    }
+    // Good again from step 20: the 10th good sample (step 29) recovers the wheel.
+    for k in 20..29 {
+        let cmd = h.step(all_locked, Some(V), Some(driver)).command.unwrap();
+        assert_eq!(
+            (cmd.bar[0], cmd.abs[0]),
+            (driver, false),
+            "step {k}: still recovering"
+        );
+    }
+    let mut back = false;
+    for _ in 29..32 {
+        back |= h
+            .step(all_locked, Some(V), Some(driver))
+            .command
+            .unwrap()
+            .abs[0];
+    }
+    assert!(back, "front-left controlled again after 10 good samples");
+    let p0 = loop {
+        let out = h.step(all_locked, Some(V), Some(driver));
+        if let Some(p) = out.page0() {
+            break p;
+        }
+    };
+    assert_eq!(p0.flt_wss, [false; 4]);
+    let ev = events(&h);
+    let fl: Vec<_> = ev
+        .iter()
+        .filter_map(|e| match e {
+            Event::Input {
+                input: InputId::Wheel(0),
+                transition,
+                ..
+            } => Some(*transition),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        fl,
+        [
+            Transition::Acquired,
+            Transition::Fault(FaultReason::Implausible),
+            Transition::Recovered
+        ],
+        "each fault and recovery reported once"
+    );
+    assert!(
+        h.run().counters.implausible.load(Relaxed) >= 10,
+        "SNA samples counted"
+    );
+}
+
+#[test]
+fn wheel_acceleration_spike_is_rejected() {
+    let mut h = Harness::start(&frame_config());
+    for _ in 0..5 {
+        h.step([Some(free()); 4], Some(V), Some(40.0));
+    }
+    // +30 rad/s in 1 ms on a 0.31 m wheel is 9300 m/s^2, far above the 2500 m/s^2 bound.
+    let before = h.run().counters.implausible.load(Relaxed);
+    h.step(
+        [
+            Some(free() + 30.0),
+            Some(free()),
+            Some(free()),
+            Some(free()),
+        ],
+        Some(V),
+        Some(40.0),
+    );
+    h.step([Some(free()); 4], Some(V), Some(40.0)); // the jump back is rejected too
+    assert_eq!(h.run().counters.implausible.load(Relaxed) - before, 2);
+    let p0 = loop {
+        if let Some(p) = h.step([Some(free()); 4], Some(V), Some(40.0)).page0() {
+            break p;
+        }
+    };
+    assert_eq!(p0.flt_wss, [true, false, false, false]);
+    assert!(p0.flt_rx_reject);
+}
+
+#[test]
+fn lost_driver_demand_stops_commands_until_recovered() {
+    let mut h = Harness::start(&frame_config());
+    let mut first_missing = None;
+    let mut first_back = None;
+    for k in 0..170u64 {
+        // Driver frames at steps 0, 10, 20, then none until step 60, then again.
+        let driver = if !(30..60).contains(&k) {
+            Some(60.0)
+        } else {
+            None
+        };
+        let out = h.step([Some(free()); 4], Some(V), driver);
+        match (&out.command, first_missing, first_back) {
+            (None, None, _) => first_missing = Some(k),
+            (Some(_), Some(_), None) => first_back = Some(k),
+            _ => {}
+        }
+        if k == 60 {
+            let p0 = out.page0().unwrap();
+            assert!(p0.flt_driver, "fault reported while commands are withheld");
+            assert_eq!(p0.mode, 3, "PASSIVE");
+        }
+    }
+    // Last good sample at 20 ms; timeout 30 ms; faulted at the first step with age > 30 ms.
+    assert_eq!(first_missing, Some(51));
+    // Samples again at 60, 70, ...: the 10th is at 150.
+    assert_eq!(first_back, Some(150));
+    let drv: Vec<_> = events(&h)
+        .into_iter()
+        .filter(|e| {
+            matches!(
+                e,
+                Event::Input {
+                    input: InputId::Driver,
+                    ..
+                }
+            )
+        })
+        .collect();
+    assert_eq!(drv.len(), 3, "acquired, timeout, recovered: {drv:?}");
+}
+
+#[test]
+fn reference_speed_timeout_falls_back_to_estimate() {
+    let mut h = Harness::start(&frame_config());
+    let mut cmds = 0;
+    for k in 0..45u64 {
+        // VEHICLE_MOTION only at step 0.
+        if k % 10 == 0 {
+            h.send_slow(if k == 0 { Some(V) } else { None }, Some(70.0));
+        }
+        let c = h.next_ws_counter();
+        h.port.send(wheel_speeds([Some(free()); 4], c));
+        h.k += 1;
+        h.wait_steps(k + 1);
+        let out = h.collect();
+        cmds += usize::from(out.command.is_some());
+        if k == 30 {
+            assert!(
+                !out.page0().unwrap().flt_ref,
+                "30 ms old: still within the timeout"
+            );
+        }
+        if k == 40 {
+            let p0 = out.page0().unwrap();
+            assert!(p0.flt_ref);
+            assert_eq!(p0.mode, 2, "DEGRADED");
+        }
+    }
+    assert_eq!(cmds, 45, "control continues on the wheel-speed estimate");
+}
+
+#[test]
+fn crc_and_counter_errors_are_rejected_and_counted() {
+    let r = frame_config();
+    let drv_slot = r
+        .slots
+        .iter()
+        .position(|s| s.name == "DRIVER_BRAKE")
+        .unwrap();
+    let mut h = Harness::start(&r);
+    for _ in 0..5 {
+        h.step([Some(free()); 4], Some(V), Some(90.0));
+    }
+    // A DRIVER_BRAKE claiming 0 bar with a broken CRC, and one repeating the last counter.
+    h.port.send(corrupt(driver_brake(0.0, false, 1), 3));
+    h.port.send(driver_brake(0.0, false, 0));
+    let mut status = vec![];
+    for k in 5..25 {
+        let out = h.step([Some(free()); 4], Some(V), Some(90.0));
+        assert_eq!(
+            out.command.unwrap().bar,
+            [90.0; 4],
+            "step {k}: rejected frames change nothing"
+        );
+        status.extend(out.page0());
+    }
+    let c = &h.run().counters.slots[drv_slot];
+    assert_eq!(c.rejected_crc.load(Relaxed), 1);
+    assert_eq!(c.rejected_counter.load(Relaxed), 1);
+    // Status at step 10 reports the rejections; at step 20 the flag is clear again
+    // (it means "since the last status"), the counter stays.
+    assert_eq!(status.len(), 2);
+    assert!(status[0].flt_rx_reject);
+    assert_eq!(status[0].cnt_rx_rejected, 2);
+    assert!(!status[1].flt_rx_reject);
+    assert_eq!(status[1].cnt_rx_rejected, 2);
+}
+
+#[test]
+fn shutdown_hands_back_to_the_driver_then_exits() {
+    let mut h = Harness::start(&frame_config());
+    let mut abs_seen = false;
+    for _ in 0..25 {
+        abs_seen |= h
+            .step([Some(locked()); 4], Some(V), Some(120.0))
+            .command
+            .unwrap()
+            .abs
+            .iter()
+            .any(|&a| a);
+    }
+    assert!(abs_seen, "ABS was intervening before shutdown");
+    let handle = h.run().shutdown_handle();
+    handle.shutdown();
+    // The loop is parked waiting for a frame; give it a moment to see the flag.
+    std::thread::sleep(Duration::from_millis(20));
+    let mut shutdown_status = false;
+    for k in 0..10 {
+        let out = h.step([Some(locked()); 4], Some(V), Some(120.0));
+        let cmd = out
+            .command
+            .unwrap_or_else(|| panic!("hand-back step {k} sends a command"));
+        assert_eq!(cmd.bar, [120.0; 4], "hand-back step {k}: driver's demand");
+        assert_eq!(cmd.abs, [false; 4]);
+        if let Some(p0) = out.page0() {
+            assert!(p0.flt_shutdown);
+            assert_eq!(p0.mode, 3);
+            shutdown_status = true;
+        }
+    }
+    assert!(shutdown_status);
+    let t = std::time::Instant::now();
+    while !h.run().finished() {
+        assert!(
+            t.elapsed() < Duration::from_secs(2),
+            "loop ends after the hand-back"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    h.port.send(wheel_speeds([Some(locked()); 4], 0));
+    std::thread::sleep(Duration::from_millis(20));
+    assert!(
+        h.port.drain().is_empty(),
+        "nothing sent after the hand-back"
+    );
+    assert!(events(&h).contains(&Event::ShutdownStarted));
+    let _ = h.run.take().unwrap().join();
+}
+
+#[test]
+fn interface_down_stops_sending_and_reopens() {
+    let r = test_config(&[
+        ("loop.idle_timeout_periods", "20"),
+        ("can.reopen_backoff_min_ms", "10"),
+        ("can.reopen_backoff_max_ms", "20"),
+    ]);
+    let mut h = Harness::start(&r);
+    for _ in 0..20 {
+        assert!(h
+            .step([Some(free()); 4], Some(V), Some(30.0))
+            .command
+            .is_some());
+    }
+    h.port.set_down(true);
+    let t = std::time::Instant::now();
+    while h.run().counters.bus_up.load(Relaxed) {
+        assert!(
+            t.elapsed() < Duration::from_secs(2),
+            "receive thread notices the loss"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    // Idle steps while down: nothing reaches the bus.
+    std::thread::sleep(Duration::from_millis(100));
+    assert!(h.port.drain().is_empty());
+    assert!(
+        h.run().counters.tx_errors.load(Relaxed) >= 1,
+        "idle steps tried and counted the failure"
+    );
+    h.port.set_down(false);
+    while h.port.opens() < 2 {
+        assert!(
+            t.elapsed() < Duration::from_secs(3),
+            "reopened with backoff"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    std::thread::sleep(Duration::from_millis(5));
+    let n = h.run().steps();
+    h.wait_steps(n);
+    let mut bus_flag = false;
+    let mut back = None;
+    for k in 0..150 {
+        let out = h.step([Some(free()); 4], Some(V), Some(30.0));
+        bus_flag |= out.page0().is_some_and(|p| p.flt_bus);
+        if out.command.is_some() && back.is_none() {
+            back = Some(k);
+        }
+    }
+    assert!(
+        bus_flag,
+        "the bus fault is reported once status can be sent again"
+    );
+    assert!(
+        back.is_some(),
+        "commands resume after the driver demand recovers"
+    );
+    let ev = events(&h);
+    assert!(ev.contains(&Event::BusDown) && ev.iter().any(|e| matches!(e, Event::BusUp { .. })));
+}
