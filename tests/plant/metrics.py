@@ -6,7 +6,8 @@ Definitions (all times since brake onset, speeds are the car's ground speed):
 - ideal_distance_m: v0^2 / (2 g mu_peak), only for uniform roads (the physical limit of this
   car, which has no drag); ratio_to_ideal = stop_distance_m / ideal_distance_m.
 - lock_time_s[wheel]: time with longitudinal slip > 0.95 while the car is faster than 15 km/h
-  (UN R13-H: no lock of a directly controlled wheel above 15 km/h).
+  (UN R13-H: no lock of a directly controlled wheel above 15 km/h); longest_lock_s[wheel]: the
+  longest uninterrupted such episode.
 - mfdd_mps2: mean fully developed deceleration (UN R13-H Annex 6 form): (vb^2 - ve^2) /
   (2 (se - sb)) between vb = 0.8 v0 and ve = 0.1 v0.
 - max_yaw_deg, max_lateral_m: maximum |heading change| and |lateral offset from the lane centre|.
@@ -70,12 +71,23 @@ def compute(res) -> dict:
     m["mu_peak"] = peak
     m["ideal_distance_m"] = v0 * v0 / (2 * G * peak) if peak else None
     m["ratio_to_ideal"] = m["stop_distance_m"] / m["ideal_distance_m"] if peak else None
-    lock = {}
+    lock, longest = {}, {}
     for w in WHEELS:
         s = ci(f"slip_{w}")
-        lock[w] = round(sum(DT for r, sp in zip(after, speed) if sp > LOCK_MIN_SPEED and r[s] > LOCK_SLIP), 4)
+        total = run = best = 0
+        for r, sp in zip(after, speed):
+            if sp > LOCK_MIN_SPEED and r[s] > LOCK_SLIP:
+                total += 1
+                run += 1
+                best = max(best, run)
+            else:
+                run = 0
+        lock[w] = round(total * DT, 4)
+        longest[w] = round(best * DT, 4)
     m["lock_time_s"] = lock
     m["lock_time_max_s"] = max(lock.values())
+    m["longest_lock_s"] = longest
+    m["longest_lock_max_s"] = max(longest.values())
     dists = [r[ci("distance")] - d_onset for r in after]
     sb = _interp_distance_at_speed(None, speed, dists, 0.8 * v0)
     se = _interp_distance_at_speed(None, speed, dists, 0.1 * v0)

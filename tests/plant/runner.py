@@ -86,13 +86,14 @@ class Plant:
         t = self.t
         return t > self.scn.t_max_s or (t > 0.0 and self.veh.speed() < V_STOP)
 
-    def sensor_frames(self) -> list[tuple[int, bytes]]:
-        """Frames to send before step k (VEHICLE_MOTION and DRIVER_BRAKE first on every 10th)."""
+    def sensor_frames(self, slow: bool | None = None) -> list[tuple[int, bytes]]:
+        """Frames to send before step k: VEHICLE_MOTION and DRIVER_BRAKE first when slow
+        (default: every 10th step), then WHEEL_SPEEDS."""
         t, f, c, v = self.t, self.scn.faults, self.codec, self.veh
         if self.k_stop is not None and self.k >= self.k_stop:
             return []
         out = []
-        if self.k % 10 == 0:
+        if slow if slow is not None else self.k % 10 == 0:
             corrupt = (self.k_crc is not None and self.k >= self.k_crc
                        and self.crc_corrupted < f.crc_corrupt_count)
             cm = corrupt and f.crc_corrupt_message == "VEHICLE_MOTION"
@@ -237,15 +238,22 @@ def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunRe
     """Realtime: sensor frames on a wall-clock 1 ms schedule, latest valid command applied.
 
     If Python cannot hold 1 kHz (in a TCG guest it cannot), plant time stretches behind wall
-    time rather than skipping steps; use this mode for liveness, not control quality.
+    time rather than skipping steps, and the 10 ms frames go out by wall time (whenever 10 ms
+    have passed since the last ones) so that absd's wall-clock freshness checks of the driver's
+    demand still pass; use this mode for liveness, not control quality.
     """
     plant = Plant(scn)
-    io = frame_io(bus, fast=False)  # python-can path: kernel receive timestamps
+    io = frame_io(bus)  # receive timestamps are read times; the e2e suite times absd with candump
     nxt = time.monotonic()
+    last_slow = -1.0
     while not plant.done():
         if on_step is not None:
             on_step(plant)
-        for fid, data in plant.sensor_frames():
+        now = time.monotonic()
+        slow = now - last_slow >= 0.010 - 1e-4
+        if slow:
+            last_slow = now
+        for fid, data in plant.sensor_frames(slow):
             io.send(fid, data)
         before = plant.st["commands"] + plant.st["commands_rejected"]
         nxt += DT

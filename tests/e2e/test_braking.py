@@ -1,0 +1,192 @@
+"""Every scenario end to end on vcan0: the real absd (lockstep) against no ABS.
+
+Assertions (issue 5, item 4), each failure message carries the measured figure:
+- with absd no wheel locks above 15 km/h: no sample with slip > 0.95 above 15 km/h on uniform
+  and split roads; on roads whose friction jumps under the wheels (time/position jumps,
+  checkerboard) no lock episode longer than 0.1 s (UN R13-H tolerates brief locking there);
+- shorter than without ABS wherever a surface of the road has locked-wheel friction below its
+  peak (not on ice, whose curve is flat);
+- uniform roads: stopping distance <= 1.05 x ideal (project goal 1.02: reported);
+- split mu (lane-keeping driver): within 1 m of the lane centre and 10 deg of heading with absd;
+  without ABS only reported;
+- status frames: all decode (cantools, CRC checked), three pages per 10 steps, and on uniform
+  and split roads each wheel's mean mu estimate while absd reports it CONTROLLING is within 10 %
+  of the surface's friction at the wheel's actual slip.
+Plus a candump -L capture decoded by `absd decode` and by cantools, and a realtime liveness run.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+
+import pytest
+
+from tests.plant import metrics, runner
+from tests.plant.scenario import all_scenarios, load
+
+SLOW = {"ice", "snow"}
+JUMPY = {"time_jumps", "position_jumps", "checkerboard"}
+NAMES = [s.name for s in all_scenarios()]
+
+
+def _curves(scn):
+    r = scn.road
+    return [r.base] + ([r.other] if r.other else []) + [c for _, c in r.jumps]
+
+
+def _keep(res, out_dir, tag):
+    metrics.write(res, out_dir, tag)
+    if os.environ.get("ABSD_E2E_PLOTS") == "1":
+        from tests.plant import plot
+
+        plot.figure(res, out_dir / f"{res.scenario.name}-{tag}.png")
+
+
+def run_pair(name, start_absd, out_dir):
+    """(with absd, without): the no-ABS run with no absd process at all."""
+    scn = load(name)
+    without = runner.run(scn, "lockstep", channel="vcan0", daemon=False)
+    _keep(without, out_dir, "noabs")
+    d = start_absd("frame")
+    res = runner.run(load(name), "lockstep", channel="vcan0", daemon=True)
+    rc = d.stop()
+    _keep(res, out_dir, "absd")
+    return res, without, rc, d
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in NAMES])
+def test_scenario(name, start_absd, out_dir, results):
+    res, without, rc, d = run_pair(name, start_absd, out_dir)
+    m, n = res.metrics, without.metrics
+    scn = res.scenario
+    kind = scn.road.kind
+    mu_err = max((abs(v["rel_err"]) for v in m["mu_check"].values() if v["rel_err"] is not None), default=None)
+    keys = ("stop_distance_m", "ratio_to_ideal", "ideal_distance_m", "lock_time_max_s", "longest_lock_max_s",
+            "max_yaw_deg", "max_lateral_m", "steering_correction_deg", "mfdd_mps2", "mean_slip_error",
+            "stop_time_s")
+    results[name] = {"absd": {k: m.get(k) for k in keys}, "noabs": {k: n.get(k) for k in keys},
+                     "mu_check": m["mu_check"], "mu_max_rel_err": mu_err}
+    bad = []
+    if m["daemon_silent"]:
+        bad.append(f"absd missed {m['missed_steps']} steps, first at t={m['first_miss_t_s']} s\n{d.log_text()[-2000:]}")
+    if not m["stopped"]:
+        bad.append("the stop did not end within t_max_s")
+    if rc != 0:
+        bad.append(f"absd exited with {rc} on SIGTERM")
+    if kind in JUMPY:
+        if m["longest_lock_max_s"] > 0.1:
+            bad.append(f"lock episode of {m['longest_lock_s']} s above 15 km/h (> 0.1 s)")
+    elif m["lock_time_max_s"] > 0.0:
+        bad.append(f"wheel lock above 15 km/h: {m['lock_time_s']} s")
+    if any(c.mu(1.0) < 0.98 * c.peak()[1] for c in _curves(scn)):
+        if not m["stop_distance_m"] < n["stop_distance_m"]:
+            bad.append(f"absd {m['stop_distance_m']:.2f} m not shorter than no ABS {n['stop_distance_m']:.2f} m")
+    if kind == "uniform" and m["ratio_to_ideal"] > 1.05:
+        bad.append(f"{m['stop_distance_m']:.2f} m = {m['ratio_to_ideal']:.3f} x ideal {m['ideal_distance_m']:.2f} m (> 1.05)")
+    if kind == "split" and (m["max_lateral_m"] > 1.0 or m["max_yaw_deg"] > 10.0):
+        bad.append(f"split mu: lateral {m['max_lateral_m']:.2f} m, yaw {m['max_yaw_deg']:.1f} deg (limits 1 m, 10 deg)")
+    steps = len(res.rows)
+    if m["status_rejected"] or m["status_frames"] < 3 * (steps // 10) - 3:
+        bad.append(f"status: {m['status_frames']} decoded, {m['status_rejected']} rejected over {steps} steps")
+    if kind in ("uniform", "split"):
+        for w in ("FL", "FR", "RL", "RR"):
+            v = m["mu_check"].get(w)
+            if v is None:
+                bad.append(f"{w}: absd never reported CONTROLLING above 15 km/h after the ramp")
+            elif abs(v["rel_err"]) > 0.10:
+                bad.append(f"{w}: mu estimate {v['mu_est']:.3f} vs road {v['mu_true']:.3f} at the actual slip "
+                           f"({100 * v['rel_err']:+.1f} %; referred to static load {v['mu_static_load']:.3f})")
+    print(f"\n{name}: absd {m['stop_distance_m']:.2f} m (ratio {m['ratio_to_ideal']}), no ABS "
+          f"{n['stop_distance_m']:.2f} m; lock {m['lock_time_s']}; yaw {m['max_yaw_deg']:.1f} / {n['max_yaw_deg']:.1f} deg;"
+          f" lateral {m['max_lateral_m']:.2f} / {n['max_lateral_m']:.2f} m; mu err {mu_err}")
+    assert not bad, f"{name}:\n  " + "\n  ".join(bad)
+
+
+def test_candump_capture_decodes_the_same(start_absd, out_dir):
+    """One run captured with candump -L decodes identically with absd decode and cantools."""
+    if shutil.which("candump") is None:
+        pytest.skip("candump (can-utils) not installed")
+    try:
+        from tests.differential.compare import compare_log
+    except ImportError as e:
+        pytest.skip(f"tests/differential/compare.py not available: {e}")
+    import cantools
+
+    from tests.plant import absd as absd_mod
+    from tests.plant.codec import DBC_PATH
+
+    log = out_dir / "capture-wet_cobblestone.log"
+    with open(log, "w") as f:
+        dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=f, stderr=subprocess.PIPE)
+        time.sleep(0.5)
+        try:
+            start_absd("frame")
+            scn = load("wet_cobblestone")
+            scn.t_max_s = 0.6
+            res = runner.run(scn, "lockstep", channel="vcan0", daemon=True)
+            time.sleep(0.3)
+        finally:
+            dump.send_signal(signal.SIGINT)
+            dump.wait(10)
+    lines = [ln for ln in log.read_text().splitlines() if ln.strip()]
+    ids = {ln.split()[2].split("#")[0] for ln in lines}
+    assert {"0A0", "0B0", "0C0", "100", "110"} <= ids, f"capture lacks frames: {sorted(ids)}"
+    # compare_log pairs outputs by timestamp: renumber so that frames sharing a microsecond stay apart
+    text = "\n".join(f"({i * 0.001:.6f}) {ln.split(' ', 1)[1]}" for i, ln in enumerate(lines)) + "\n"
+    db = cantools.database.load_file(str(DBC_PATH))
+    rep = compare_log(db, DBC_PATH, text, absd_mod.absd_bin())
+    print(f"\ncapture: {len(lines)} frames, compared {rep.compared}, disagreements {len(rep.disagreements)}")
+    assert rep.compared == len(lines) and rep.cantools_failed == 0 and rep.unknown == 0
+    assert not rep.disagreements, "\n".join(rep.disagreements[:20])
+    assert res.metrics["commands"] > 0
+
+
+def _capture(path):
+    f = open(path, "w")
+    return f, subprocess.Popen(["candump", "-L", "vcan0"], stdout=f, stderr=subprocess.PIPE)
+
+
+def test_realtime_liveness(start_absd, results, out_dir):
+    """Timer trigger: a command every period on average and no gap over 50 ms.
+
+    Command times come from a candump -L capture (kernel timestamps, read by C at full speed):
+    the Python plant itself cannot keep 1 kHz inside a TCG guest, which is why this mode is only
+    used for liveness.
+    """
+    if shutil.which("candump") is None:
+        pytest.skip("candump (can-utils) not installed")
+    log = out_dir / "capture-realtime.log"
+    f, dump = _capture(log)
+    try:
+        time.sleep(0.5)
+        start_absd("timer")
+        scn = load("wet_cobblestone")
+        scn.t_max_s = 1.0
+        res = runner.run(scn, "realtime", channel="vcan0", daemon=True)
+    finally:
+        dump.send_signal(signal.SIGINT)
+        dump.wait(10)
+        f.close()
+    times = [float(ln.split()[0].strip("()")) for ln in log.read_text().splitlines()
+             if len(ln.split()) == 3 and ln.split()[2].startswith("100#")]
+    sensors = [float(ln.split()[0].strip("()")) for ln in log.read_text().splitlines()
+               if len(ln.split()) == 3 and ln.split()[2].startswith("0A0#")]
+    assert len(times) > 100, f"only {len(times)} commands captured"
+    # the window in which the plant was feeding absd
+    t0, t1 = sensors[0], sensors[-1]
+    win = [t for t in times if t0 <= t <= t1]
+    gaps = [b - a for a, b in zip(win, win[1:])]
+    mean_ms = 1000.0 * (win[-1] - win[0]) / (len(win) - 1)
+    max_ms = 1000.0 * max(gaps)
+    m = res.metrics
+    results["realtime_liveness"] = {"commands": len(win), "cmd_mean_period_ms": mean_ms, "cmd_max_gap_ms": max_ms,
+                                    "plant_steps": len(res.rows), "wall_s": t1 - t0,
+                                    "plant_daemon_silent": m["daemon_silent"]}
+    print(f"\nrealtime: {len(win)} commands in {t1 - t0:.2f} s, mean period {mean_ms:.3f} ms, "
+          f"max gap {max_ms:.1f} ms (plant: {len(res.rows)} steps)")
+    assert mean_ms <= 1.05, f"mean command period {mean_ms:.3f} ms"
+    assert max_ms <= 50.0, f"longest command gap {max_ms:.1f} ms"

@@ -1,0 +1,144 @@
+"""Fault tests on vcan0 against the real absd, lockstep, wet cobblestone from 10 m/s (a ~2.7 s
+stop: short in a TCG guest). Each injects one fault at 1.0 s after brake onset (0.5 s for the
+CRC test) and checks what the plant and absd's status pages show.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import tomllib
+
+import pytest
+
+from tests.plant import runner
+from tests.plant.absd import DEFAULT_CONFIG
+from tests.plant.scenario import load
+from tests.plant.vehicle import WHEELS
+
+T_FAULT = 1.0
+CONTROLLING, DEGRADED = 1, 2
+
+
+def _col(res, name):
+    return res.column(name)
+
+
+def _after(res, name, t):
+    return [(tt, x) for tt, x in zip(_col(res, "t"), _col(res, name)) if tt >= t]
+
+
+def _wheel_timeout_s() -> float:
+    """The wheel-speed timeout of the test config if it names one, else 5 control periods."""
+    try:
+        cfg = tomllib.loads(DEFAULT_CONFIG.read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return 0.005
+
+    def find(d):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                r = find(v)
+                if r is not None:
+                    return r
+            elif "wheel" in k and "timeout" in k and isinstance(v, (int, float)):
+                return v / 1000.0 if k.endswith("_ms") else float(v)
+        return None
+
+    return find(cfg) or 0.005
+
+
+def test_one_wheel_speed_lost(start_absd):
+    scn = load("wet_cobblestone")
+    scn.faults.wheel_sna, scn.faults.wheel_sna_after_s = 0, T_FAULT  # FL becomes SNA
+    start_absd("frame")
+    res = runner.run(scn, "lockstep", daemon=True)
+    m = res.metrics
+    assert not m["daemon_silent"] and m["stopped"]
+    limit = T_FAULT + _wheel_timeout_s() + 0.010 + 0.002  # + one status period + a step
+    deg = [t for t, s in _after(res, "state_FL", T_FAULT) if s == DEGRADED]
+    assert deg, "FL never reported DEGRADED"
+    assert deg[0] <= limit, f"FL degraded at {deg[0]:.3f} s, limit {limit:.3f} s"
+    flt = [t for t, s in _after(res, "flt_wss_FL", T_FAULT) if s == 1]
+    assert flt and flt[0] <= limit
+    # the degraded wheel gets the driver's pressure; the others stay under control
+    late = [r for r in res.rows if deg[0] + 0.02 <= r[0] and math.hypot(r[4], r[5]) > 15 / 3.6]
+    ci = {c: i for i, c in enumerate(res.columns)}
+    assert late, "no samples above 15 km/h after the fault"
+    for r in late:
+        assert r[ci["p_cmd_FL"]] == pytest.approx(r[ci["mc_bar"]], abs=0.11)
+        for w in WHEELS[1:]:
+            assert r[ci[f"state_{w}"]] == CONTROLLING, f"{w} left CONTROLLING at {r[0]:.3f} s"
+    for w in WHEELS[1:]:
+        assert m["lock_time_s"][w] == 0.0, f"{w} locked {m['lock_time_s'][w]} s above 15 km/h"
+
+
+def test_all_sensor_frames_stop(start_absd):
+    scn = load("wet_cobblestone")
+    scn.faults.sensors_stop_after_s = T_FAULT
+    start_absd("frame")
+    res = runner.run(scn, "lockstep", daemon=True)
+    m = res.metrics
+    assert m["daemon_silent"] is True
+    assert m["first_miss_t_s"] == pytest.approx(T_FAULT, abs=0.0015)
+    lc = m["last_commands"][-1]
+    assert lc[0] <= T_FAULT + 0.001, f"absd still commanded at {lc[0]} s after the sensors stopped"
+    fb = _after(res, "fallback", T_FAULT + 0.022)
+    assert fb and all(x == 1 for _, x in fb), "plant did not fall back to conventional braking"
+    p = _after(res, "p_FL", T_FAULT + 0.2)
+    mc = _after(res, "mc_bar", T_FAULT + 0.2)
+    assert all(abs(a[1] - b[1]) < 0.5 for a, b in zip(p, mc)), "wheel pressure is not the driver's"
+    assert m["stopped"]
+
+
+def test_corrupted_crc_rejected_and_counted(start_absd):
+    scn = load("wet_cobblestone")
+    scn.faults.crc_corrupt_after_s, scn.faults.crc_corrupt_count = 0.5, 5
+    start_absd("frame")
+    res = runner.run(scn, "lockstep", daemon=True)
+    m = res.metrics
+    assert m["crc_corrupted_sent"] == 5
+    assert m["status_cnt_rx_rejected"] == 5, f"absd counted {m.get('status_cnt_rx_rejected')} rejections"
+    rej = [x for t, x in _after(res, "flt_rx_reject", 0.5) if x == 1]
+    assert rej, "FLT_RX_REJECT never set"
+    assert not m["daemon_silent"] and m["lock_time_max_s"] == 0.0
+
+
+def _signal_at(d, sig, t_sig):
+    sent = []
+
+    def hook(plant):
+        if not sent and plant.t >= t_sig:
+            d.signal(sig)
+            sent.append(plant.t)
+
+    return hook, sent
+
+
+def test_sigterm_hands_back_to_driver(start_absd):
+    scn = load("wet_cobblestone")
+    d = start_absd("frame")
+    hook, sent = _signal_at(d, signal.SIGTERM, T_FAULT)
+    res = runner.run(scn, "lockstep", daemon=True, on_step=hook)
+    rc = d.wait(10)
+    m = res.metrics
+    assert sent and m["stopped"]
+    assert rc == 0, f"absd exit status {rc} after SIGTERM\n{d.log_text()[-2000:]}"
+    t, p, flags, mc = m["last_commands"][-1]
+    assert t >= T_FAULT
+    assert p == pytest.approx([mc] * 4, abs=0.11), f"last command {p} vs driver {mc} bar"
+    assert flags == [0, 0, 0, 0]
+    assert m["daemon_silent"] is True  # gone afterwards: the plant's fallback brakes
+
+
+def test_sigkill_plant_falls_back(start_absd):
+    scn = load("wet_cobblestone")
+    d = start_absd("frame")
+    hook, sent = _signal_at(d, signal.SIGKILL, T_FAULT)
+    res = runner.run(scn, "lockstep", daemon=True, on_step=hook)
+    m = res.metrics
+    assert sent and m["daemon_silent"] is True
+    assert m["first_miss_t_s"] >= T_FAULT
+    fb = _after(res, "fallback", m["first_miss_t_s"] + 0.022)
+    assert fb and all(x == 1 for _, x in fb)
+    assert m["stopped"], "the stop did not end after absd was killed"
