@@ -73,7 +73,9 @@ class Absd:
         self.binary = binary or absd_bin()
         self.config = config
         self.log = tempfile.NamedTemporaryFile(prefix="absd-", suffix=".log", delete=False)
-        tmp = tempfile.mkdtemp(prefix="absd-notify-")
+        # /dev/shm: in the QEMU guest /tmp is the host's over 9p, where AF_UNIX bind fails
+        shm = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None
+        tmp = tempfile.mkdtemp(prefix="absd-notify-", dir=shm)
         self.notify_path = os.path.join(tmp, "notify")
         self.notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self.notify.bind(self.notify_path)
