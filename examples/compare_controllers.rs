@@ -1,0 +1,137 @@
+//! Prints the README comparison tables: stopping distance as a ratio to the
+//! ideal v0²/(2 g μ_peak), quarter car from 10 m/s, 2000 N m demand, 1 ms
+//! control period, plant RK4 at 10 kHz, on the seven surfaces of the sheet.
+//!
+//! `cargo run --release --example compare_controllers`
+//!
+//! Columns: "paper" is the two-time-scale law with the paper's numerical
+//! gains (k1 1000, ε 0.001, λr 0.15); "aware" is the actuator-aware variant
+//! with the sheet's k1 300, ε 0.003 and its actuator model set to the plant's
+//! actuator; "adaptive" is the paper's law with `slip_ref = "adaptive"`;
+//! "adaptive+aware" combines both. "10ms" = first-order lag of 10 ms,
+//! "20+2ms" = 20 ms lag plus 2 ms dead time, between command and wheel.
+
+use absd::control::presets::{self, adaptive, paper, pid, rule_based};
+use absd::control::{ControllerConfig, PassThroughConfig, SlipRef};
+use absd::sim::actuator::ActuatorConfig;
+use absd::sim::tyre::Surface;
+use absd::sim::{run_with, Scenario};
+
+fn lag(lag_s: f64, dead_time_s: f64) -> ActuatorConfig {
+    ActuatorConfig {
+        lag_s,
+        dead_time_s,
+        ..ActuatorConfig::default()
+    }
+}
+
+fn aware(model: ActuatorConfig, slip_ref: SlipRef) -> ControllerConfig {
+    presets::actuator_aware(model.lag_s, model.dead_time_s, slip_ref)
+}
+
+fn ratio(surface: Surface, ctl: ControllerConfig, plant: Option<ActuatorConfig>) -> f64 {
+    let mut sc = Scenario::paper(surface, ctl);
+    sc.actuator = plant;
+    let r = run_with(&sc, false).expect("valid scenario");
+    r.metrics.ratio.expect("uniform road")
+}
+
+type Column = (String, ControllerConfig, Option<ActuatorConfig>);
+
+fn table(columns: &[Column]) {
+    print!("| surface | ideal (m) |");
+    for (name, _, _) in columns {
+        print!(" {name} |");
+    }
+    println!();
+    print!("|---|---:|");
+    for _ in columns {
+        print!("---:|");
+    }
+    println!();
+    let mut worst = vec![0.0f64; columns.len()];
+    for s in Surface::ALL {
+        let ideal = Scenario::paper(s, paper())
+            .ideal_distance_m()
+            .unwrap_or(f64::NAN);
+        print!("| {s} | {ideal:.2} |");
+        for (i, (_, ctl, plant)) in columns.iter().enumerate() {
+            let r = ratio(s, ctl.clone(), *plant);
+            worst[i] = worst[i].max(r);
+            print!(" {r:.3} |");
+        }
+        println!();
+    }
+    print!("| worst | |");
+    for w in worst {
+        print!(" {w:.3} |");
+    }
+    println!();
+}
+
+fn main() {
+    let none = ControllerConfig::PassThrough(PassThroughConfig {});
+    let pid = pid();
+    let rule = rule_based();
+    let l10 = lag(0.010, 0.0);
+    let l20 = lag(0.020, 0.002);
+    let c = |n: &str, ctl: &ControllerConfig, a: Option<ActuatorConfig>| -> Column {
+        (n.to_string(), ctl.clone(), a)
+    };
+
+    println!("### Ideal actuator\n");
+    table(&[
+        c("no ABS", &none, None),
+        c("paper", &paper(), None),
+        c("PID", &pid, None),
+        c("rule-based", &rule, None),
+        c("adaptive", &adaptive(), None),
+    ]);
+
+    println!("\n### 10 ms lag, and 20 ms lag + 2 ms dead time\n");
+    table(&[
+        c("paper 10ms", &paper(), Some(l10)),
+        c("PID 10ms", &pid, Some(l10)),
+        c("rule-based 10ms", &rule, Some(l10)),
+        c("adaptive 10ms", &adaptive(), Some(l10)),
+        c("aware 10ms", &aware(l10, SlipRef::Fixed(0.15)), Some(l10)),
+        c(
+            "adaptive+aware 10ms",
+            &aware(l10, SlipRef::Adaptive),
+            Some(l10),
+        ),
+        c("paper 20+2ms", &paper(), Some(l20)),
+        c("aware 20+2ms", &aware(l20, SlipRef::Fixed(0.15)), Some(l20)),
+        c(
+            "adaptive+aware 20+2ms",
+            &aware(l20, SlipRef::Adaptive),
+            Some(l20),
+        ),
+    ]);
+
+    println!("\n### Actuator-aware with a wrong actuator model (model -> plant)\n");
+    table(&[
+        c(
+            "10ms -> 5ms",
+            &aware(l10, SlipRef::Fixed(0.15)),
+            Some(lag(0.005, 0.0)),
+        ),
+        c(
+            "10ms -> 15ms",
+            &aware(l10, SlipRef::Fixed(0.15)),
+            Some(lag(0.015, 0.0)),
+        ),
+        c(
+            "20+2 -> 10+1",
+            &aware(l20, SlipRef::Fixed(0.15)),
+            Some(lag(0.010, 0.001)),
+        ),
+        c(
+            "20+2 -> 30+3",
+            &aware(l20, SlipRef::Fixed(0.15)),
+            Some(lag(0.030, 0.003)),
+        ),
+        c("paper 15ms", &paper(), Some(lag(0.015, 0.0))),
+        c("paper 30+3ms", &paper(), Some(lag(0.030, 0.003))),
+    ]);
+}
