@@ -325,3 +325,30 @@ fn cli_prints_json_and_writes_csv() {
     assert_eq!(out.status.code(), Some(65));
     assert!(String::from_utf8_lossy(&out.stderr).contains("k3"));
 }
+
+/// Every shipped scenario parses, runs and stops; only the no-ABS ones lock.
+#[test]
+fn shipped_scenarios_run() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/sim");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        n += 1;
+        let sc = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+        let m = run_with(&sc, false).unwrap().metrics;
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        assert!(m.stopped, "{name}");
+        let no_abs = name.contains("no-abs");
+        let rule = name.contains("rule-based");
+        assert_eq!(
+            m.lock_time_s > 0.0,
+            no_abs || rule,
+            "{name}: lock {}",
+            m.lock_time_s
+        );
+    }
+    assert!(n >= 4, "{n} scenarios");
+}

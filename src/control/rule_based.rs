@@ -16,9 +16,12 @@
 //! Defaults: decel threshold 20 m/s^2 (about 2 g: above any vehicle
 //! deceleration, so only a wheel running into the unstable side of the
 //! friction curve trips it), slip threshold 0.18, release 0.08,
-//! re-acceleration threshold 10 m/s^2, dump 1500 bar/s, build 300 bar/s
-//! (slow re-apply, the plant's hydraulics dump at 1500 bar/s). The rates are
-//! pressures, converted with the wheel's `torque_per_bar`. The fixed slip
+//! re-acceleration threshold 10 m/s^2, dump 6000 bar/s (an open outlet valve
+//! empties 100 bar in about 20 ms; at 1500 bar/s the quarter-car wheel, whose
+//! slip runs from 0 to 1 in about 20 ms under a 2000 N m step, locks before the
+//! dump catches it: 1.07-1.24 x ideal instead of 1.03-1.07), build 600 bar/s
+//! (slow re-apply). The rates are pressures, converted with the wheel's
+//! `torque_per_bar`; an actuator with lower rate limits caps them. The fixed slip
 //! thresholds are what production systems tune per vehicle; they are also why
 //! this baseline loses on surfaces whose peak slip is far from them.
 
@@ -39,10 +42,10 @@ fn d_release() -> f64 {
     0.08
 }
 fn d_dump() -> f64 {
-    1500.0
+    6000.0
 }
 fn d_build() -> f64 {
-    300.0
+    600.0
 }
 fn d_off() -> f64 {
     0.2
