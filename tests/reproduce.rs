@@ -342,10 +342,9 @@ fn shipped_scenarios_run() {
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         assert!(m.stopped, "{name}");
         let no_abs = name.contains("no-abs");
-        let rule = name.contains("rule-based");
         assert_eq!(
             m.lock_time_s > 0.0,
-            no_abs || rule,
+            no_abs,
             "{name}: lock {}",
             m.lock_time_s
         );
