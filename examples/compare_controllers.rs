@@ -1,8 +1,10 @@
 //! Prints the README comparison tables: stopping distance as a ratio to the
-//! ideal v0²/(2 g μ_peak), quarter car from 10 m/s, 2000 N m demand, 1 ms
+//! ideal v0²/(2 g μ_peak), quarter car from 10 m/s (last table 30 m/s), 2000 N m demand, 1 ms
 //! control period, plant RK4 at 10 kHz, on the seven surfaces of the sheet.
 //!
 //! `cargo run --release --example compare_controllers`
+//!
+//! The last table repeats the main cases from 30 m/s, where nothing was tuned.
 //!
 //! Columns: "paper" is the two-time-scale law with the paper's numerical
 //! gains (k1 1000, ε 0.001, λr 0.15); "aware" is the actuator-aware variant
@@ -29,16 +31,17 @@ fn aware(model: ActuatorConfig, slip_ref: SlipRef) -> ControllerConfig {
     presets::actuator_aware(model.lag_s, model.dead_time_s, slip_ref)
 }
 
-fn ratio(surface: Surface, ctl: ControllerConfig, plant: Option<ActuatorConfig>) -> f64 {
+fn ratio(surface: Surface, ctl: ControllerConfig, plant: Option<ActuatorConfig>, v0: f64) -> f64 {
     let mut sc = Scenario::paper(surface, ctl);
     sc.actuator = plant;
+    sc.initial_speed_mps = v0;
     let r = run_with(&sc, false).expect("valid scenario");
     r.metrics.ratio.expect("uniform road")
 }
 
 type Column = (String, ControllerConfig, Option<ActuatorConfig>);
 
-fn table(columns: &[Column]) {
+fn table(columns: &[Column], v0: f64) {
     print!("| surface | ideal (m) |");
     for (name, _, _) in columns {
         print!(" {name} |");
@@ -51,12 +54,12 @@ fn table(columns: &[Column]) {
     println!();
     let mut worst = vec![0.0f64; columns.len()];
     for s in Surface::ALL {
-        let ideal = Scenario::paper(s, paper())
-            .ideal_distance_m()
-            .unwrap_or(f64::NAN);
+        let mut sc = Scenario::paper(s, paper());
+        sc.initial_speed_mps = v0;
+        let ideal = sc.ideal_distance_m().unwrap_or(f64::NAN);
         print!("| {s} | {ideal:.2} |");
         for (i, (_, ctl, plant)) in columns.iter().enumerate() {
-            let r = ratio(s, ctl.clone(), *plant);
+            let r = ratio(s, ctl.clone(), *plant, v0);
             worst[i] = worst[i].max(r);
             print!(" {r:.3} |");
         }
@@ -80,58 +83,80 @@ fn main() {
     };
 
     println!("### Ideal actuator\n");
-    table(&[
-        c("no ABS", &none, None),
-        c("paper", &paper(), None),
-        c("PID", &pid, None),
-        c("rule-based", &rule, None),
-        c("adaptive", &adaptive(), None),
-    ]);
+    table(
+        &[
+            c("no ABS", &none, None),
+            c("paper", &paper(), None),
+            c("PID", &pid, None),
+            c("rule-based", &rule, None),
+            c("adaptive", &adaptive(), None),
+        ],
+        10.0,
+    );
 
     println!("\n### 10 ms lag, and 20 ms lag + 2 ms dead time\n");
-    table(&[
-        c("paper 10ms", &paper(), Some(l10)),
-        c("PID 10ms", &pid, Some(l10)),
-        c("rule-based 10ms", &rule, Some(l10)),
-        c("adaptive 10ms", &adaptive(), Some(l10)),
-        c("aware 10ms", &aware(l10, SlipRef::Fixed(0.15)), Some(l10)),
-        c(
-            "adaptive+aware 10ms",
-            &aware(l10, SlipRef::Adaptive),
-            Some(l10),
-        ),
-        c("paper 20+2ms", &paper(), Some(l20)),
-        c("aware 20+2ms", &aware(l20, SlipRef::Fixed(0.15)), Some(l20)),
-        c(
-            "adaptive+aware 20+2ms",
-            &aware(l20, SlipRef::Adaptive),
-            Some(l20),
-        ),
-    ]);
+    table(
+        &[
+            c("paper 10ms", &paper(), Some(l10)),
+            c("PID 10ms", &pid, Some(l10)),
+            c("rule-based 10ms", &rule, Some(l10)),
+            c("adaptive 10ms", &adaptive(), Some(l10)),
+            c("aware 10ms", &aware(l10, SlipRef::Fixed(0.15)), Some(l10)),
+            c(
+                "adaptive+aware 10ms",
+                &aware(l10, SlipRef::Adaptive),
+                Some(l10),
+            ),
+            c("paper 20+2ms", &paper(), Some(l20)),
+            c("aware 20+2ms", &aware(l20, SlipRef::Fixed(0.15)), Some(l20)),
+            c(
+                "adaptive+aware 20+2ms",
+                &aware(l20, SlipRef::Adaptive),
+                Some(l20),
+            ),
+        ],
+        10.0,
+    );
 
     println!("\n### Actuator-aware with a wrong actuator model (model -> plant)\n");
-    table(&[
-        c(
-            "10ms -> 5ms",
-            &aware(l10, SlipRef::Fixed(0.15)),
-            Some(lag(0.005, 0.0)),
-        ),
-        c(
-            "10ms -> 15ms",
-            &aware(l10, SlipRef::Fixed(0.15)),
-            Some(lag(0.015, 0.0)),
-        ),
-        c(
-            "20+2 -> 10+1",
-            &aware(l20, SlipRef::Fixed(0.15)),
-            Some(lag(0.010, 0.001)),
-        ),
-        c(
-            "20+2 -> 30+3",
-            &aware(l20, SlipRef::Fixed(0.15)),
-            Some(lag(0.030, 0.003)),
-        ),
-        c("paper 15ms", &paper(), Some(lag(0.015, 0.0))),
-        c("paper 30+3ms", &paper(), Some(lag(0.030, 0.003))),
-    ]);
+    table(
+        &[
+            c(
+                "10ms -> 5ms",
+                &aware(l10, SlipRef::Fixed(0.15)),
+                Some(lag(0.005, 0.0)),
+            ),
+            c(
+                "10ms -> 15ms",
+                &aware(l10, SlipRef::Fixed(0.15)),
+                Some(lag(0.015, 0.0)),
+            ),
+            c(
+                "20+2 -> 10+1",
+                &aware(l20, SlipRef::Fixed(0.15)),
+                Some(lag(0.010, 0.001)),
+            ),
+            c(
+                "20+2 -> 30+3",
+                &aware(l20, SlipRef::Fixed(0.15)),
+                Some(lag(0.030, 0.003)),
+            ),
+            c("paper 15ms", &paper(), Some(lag(0.015, 0.0))),
+            c("paper 30+3ms", &paper(), Some(lag(0.030, 0.003))),
+        ],
+        10.0,
+    );
+
+    println!("\n### From 30 m/s (nothing was tuned at this speed)\n");
+    table(
+        &[
+            c("paper", &paper(), None),
+            c("adaptive", &adaptive(), None),
+            c("paper 10ms", &paper(), Some(l10)),
+            c("aware 10ms", &aware(l10, SlipRef::Fixed(0.15)), Some(l10)),
+            c("paper 20+2ms", &paper(), Some(l20)),
+            c("aware 20+2ms", &aware(l20, SlipRef::Fixed(0.15)), Some(l20)),
+        ],
+        30.0,
+    );
 }
