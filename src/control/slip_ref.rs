@@ -3,11 +3,14 @@
 //! The adaptive reference is an extremum search for the slip of peak
 //! friction that uses only the controller's own signals (measured λ and the
 //! estimate μ̂). λr is a square wave of ±`slip_ref_dither` × centre around a
-//! centre slip; each half-cycle (`slip_ref_half_period_s`, default 4 ms) the
+//! centre slip; each half-cycle (`slip_ref_half_period_s`, by default
+//! 4 max(1/k1, ε) + modelled dead time: 4 ms with the paper's gains) the
 //! means of λ and μ̂ over its settled last two thirds are taken, the secant
 //! slope between consecutive half-cycles gives d ln μ/dλ, and the centre moves
 //! by `slip_ref_gain` × that slope (at most `slip_ref_max_step` × centre per
-//! half-cycle), within [`slip_ref_min`, `slip_ref_max`] (0.03..0.5).
+//! half-cycle), within [`slip_ref_min`, `slip_ref_max`] (0.03..0.5). The
+//! gain is per half-cycle, so a slower loop (longer half-cycles) also moves
+//! the centre more slowly (deliberately: its slope estimates are slower too).
 //!
 //! Why this and not a model fit: μ̂ from the two-time-scale estimator follows
 //! μ(λ) within a few control periods (the slip loop and the estimator both

@@ -61,9 +61,6 @@ fn d_start() -> f64 {
 fn d_dither() -> f64 {
     0.03
 }
-fn d_half() -> f64 {
-    0.004
-}
 fn d_cost() -> f64 {
     0.005
 }
@@ -121,9 +118,12 @@ pub struct TwoTimeScaleConfig {
     /// Adaptive search: dither amplitude relative to the centre slip.
     #[serde(default = "d_dither")]
     pub slip_ref_dither: f64,
-    /// Adaptive search: dither half-period (s).
-    #[serde(default = "d_half")]
-    pub slip_ref_half_period_s: f64,
+    /// Adaptive search: dither half-period (s). Absent: 4 time constants of
+    /// the slower of the two loops plus the modelled dead time,
+    /// 4 max(1/k1, ε) + dead time (4 ms with the paper's gains), so the
+    /// slip has settled on each dither level before it is measured.
+    #[serde(default)]
+    pub slip_ref_half_period_s: Option<f64>,
     /// Adaptive search: cost κ per unit slip (prefer less slip when μ is flat).
     #[serde(default = "d_cost")]
     pub slip_ref_cost: f64,
@@ -153,7 +153,7 @@ impl Default for TwoTimeScaleConfig {
             slip_ref_max: d_max(),
             slip_ref_start: d_start(),
             slip_ref_dither: d_dither(),
-            slip_ref_half_period_s: d_half(),
+            slip_ref_half_period_s: None,
             slip_ref_cost: d_cost(),
             slip_ref_gain: d_gain(),
             slip_ref_max_step: d_max_step(),
@@ -174,6 +174,18 @@ impl TwoTimeScaleConfig {
         }
     }
 
+    /// The dither half-period in use (explicit or derived from the gains).
+    pub fn half_period(&self) -> f64 {
+        self.slip_ref_half_period_s.unwrap_or_else(|| {
+            let dead = if self.actuator_aware {
+                self.actuator_dead_time_s
+            } else {
+                0.0
+            };
+            4.0 * (1.0 / self.k1).max(self.epsilon) + dead
+        })
+    }
+
     /// The adaptive search's tuning for a wheel with `params`.
     pub fn adaptive(&self, params: &WheelParams) -> AdaptiveSlipConfig {
         AdaptiveSlipConfig {
@@ -181,7 +193,7 @@ impl TwoTimeScaleConfig {
             max: self.slip_ref_max,
             start: self.slip_ref_start,
             dither_rel: self.slip_ref_dither,
-            half_period_s: self.slip_ref_half_period_s,
+            half_period_s: self.half_period(),
             cost: self.slip_ref_cost,
             gain: self.slip_ref_gain,
             max_step_rel: self.slip_ref_max_step,
@@ -268,11 +280,12 @@ impl TwoTimeScaleConfig {
                         "must be < 1",
                     ));
                 }
-                positive("slip_ref_half_period_s", self.slip_ref_half_period_s)?;
-                if self.slip_ref_half_period_s < 3.0 * period_s {
+                let half = self.half_period();
+                positive("slip_ref_half_period_s", half)?;
+                if half < 3.0 * period_s {
                     return Err(invalid(
                         "slip_ref_half_period_s",
-                        self.slip_ref_half_period_s,
+                        half,
                         "must span at least 3 control periods",
                     ));
                 }
