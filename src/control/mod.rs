@@ -434,6 +434,15 @@ mod tests {
             other => panic!("wrong kind {other:?}"),
         }
         assert!(parse("kind = \"two-time-scale\"\nslip_ref = \"best\"\n").is_err());
+        // Integers and numeric strings (environment overrides) are numbers.
+        let c = parse("kind = \"two-time-scale\"\nk1 = 500\nslip_ref = \"0.12\"\n").unwrap();
+        match c {
+            ControllerConfig::TwoTimeScale(t) => {
+                assert_eq!(t.k1, 500.0);
+                assert_eq!(t.slip_ref, SlipRef::Fixed(0.12));
+            }
+            other => panic!("wrong kind {other:?}"),
+        }
     }
 
     #[test]

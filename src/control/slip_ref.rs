@@ -73,6 +73,9 @@ impl<'de> Deserialize<'de> for SlipRef {
             fn visit_str<E: de::Error>(self, v: &str) -> Result<SlipRef, E> {
                 if v == "adaptive" {
                     Ok(SlipRef::Adaptive)
+                } else if let Ok(x) = v.trim().parse::<f64>() {
+                    // Environment overrides arrive as strings.
+                    Ok(SlipRef::Fixed(x))
                 } else {
                     Err(E::invalid_value(de::Unexpected::Str(v), &self))
                 }

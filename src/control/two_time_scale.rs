@@ -326,7 +326,6 @@ pub struct TwoTimeScale {
     inv_gain: f64,
     lambda_hat: f64,
     prev_ref: f64,
-    prev_mu_hat: f64,
     active: bool,
 }
 
@@ -355,7 +354,6 @@ impl TwoTimeScale {
             inv_gain,
             lambda_hat: 0.0,
             prev_ref: 0.0,
-            prev_mu_hat: 0.0,
             active: false,
         }
     }
@@ -393,7 +391,6 @@ impl WheelController for TwoTimeScale {
             self.active = true;
             self.lambda_hat = s.slip;
             self.prev_ref = self.slip_ref.centre();
-            self.prev_mu_hat = 0.0;
         }
         let dt = s.dt;
         let delta_hat = -(self.lambda_hat - s.slip) / (b * self.eps);
@@ -429,7 +426,6 @@ impl WheelController for TwoTimeScale {
         } else {
             s.slip
         };
-        self.prev_mu_hat = mu_hat;
 
         StepOutput {
             slip_hat: self.lambda_hat,
@@ -447,7 +443,6 @@ impl WheelController for TwoTimeScale {
         }
         self.lambda_hat = 0.0;
         self.prev_ref = 0.0;
-        self.prev_mu_hat = 0.0;
         self.active = false;
     }
 }
