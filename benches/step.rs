@@ -148,6 +148,57 @@ impl Bench {
 
 use embedded_can::Frame as _;
 
+/// Process CPU time (user + system) in ns.
+fn process_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// The daemon's threads (timer-mode loop at 1 kHz and receive thread) on the
+/// in-memory bus with no traffic: CPU share of one core over 5 s. This is the
+/// host-side companion of tests/bench/daemon_vm.sh, which measures `absd run`
+/// on vcan0 in the VM (where TCG inflates CPU use).
+fn idle_timer_cpu() {
+    let mut env = std::collections::HashMap::new();
+    env.insert(
+        "ABSD__DBC__PATH".to_string(),
+        root().join("dbc/abs.dbc").display().to_string(),
+    );
+    env.insert("ABSD__LOOP__TRIGGER".to_string(), "timer".to_string());
+    let loaded = config::load(
+        &root().join("tests/e2e/absd-test.toml"),
+        EnvSource::Map(env),
+    )
+    .unwrap();
+    let r = config::resolve(&loaded).unwrap();
+    let (mut bus, port) = absd::can_io::memory::pair();
+    let (tx, rx) = absd::can_io::CanBus::open(&mut bus, &r.filters()).unwrap();
+    let run = absd::runtime::daemon::start(&r, bus, tx, rx, Default::default()).unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let (c0, t0, s0) = (process_cpu_ns(), std::time::Instant::now(), run.steps());
+    std::thread::sleep(std::time::Duration::from_secs(5));
+    let (c1, wall, s1) = (process_cpu_ns(), t0.elapsed(), run.steps());
+    run.shutdown_handle().shutdown();
+    let overruns = run
+        .counters
+        .overruns
+        .load(std::sync::atomic::Ordering::Relaxed);
+    let _ = run.join();
+    let frames = port.drain().len();
+    println!(
+        "idle timer mode (in-memory bus, no traffic): CPU {:.2} % of one core over {:.1} s, {} steps ({:.0} per s), {overruns} overruns, {frames} status frames",
+        (c1 - c0) as f64 / wall.as_nanos() as f64 * 100.0,
+        wall.as_secs_f64(),
+        s1 - s0,
+        (s1 - s0) as f64 / wall.as_secs_f64()
+    );
+}
+
 fn main() {
     // `cargo bench` passes --bench; `cargo test --benches` runs this once quickly.
     let quick = !std::env::args().any(|a| a == "--bench");
@@ -181,6 +232,7 @@ fn main() {
         "target <= 2000 ns: {}",
         if med <= 2000.0 { "met" } else { "MISSED" }
     );
+    idle_timer_cpu();
     let py = std::env::var("ABSD_PYTHON")
         .ok()
         .map(PathBuf::from)
