@@ -22,17 +22,29 @@ use std::path::PathBuf;
 /// Thread CPU time in ns: the hosts are shared, so wall time would count other
 /// processes' work; Python's side uses time.thread_time() likewise.
 fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    absd::can_io::clock_ns(libc::CLOCK_THREAD_CPUTIME_ID)
 }
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// tests/e2e/absd-test.toml with dbc/abs.dbc and the given ABSD__ overrides.
+fn resolved(overrides: &[(&str, &str)]) -> absd::config::Resolved {
+    let mut env: std::collections::HashMap<String, String> = overrides
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    env.insert(
+        "ABSD__DBC__PATH".into(),
+        root().join("dbc/abs.dbc").display().to_string(),
+    );
+    let loaded = config::load(
+        &root().join("tests/e2e/absd-test.toml"),
+        EnvSource::Map(env),
+    )
+    .unwrap();
+    config::resolve(&loaded).unwrap()
 }
 
 fn encode(db: &Database, msg: &str, values: &[(&str, f64)], counter: u8) -> Frame {
@@ -61,17 +73,7 @@ struct Bench {
 
 impl Bench {
     fn new() -> Bench {
-        let mut env = std::collections::HashMap::new();
-        env.insert(
-            "ABSD__DBC__PATH".to_string(),
-            root().join("dbc/abs.dbc").display().to_string(),
-        );
-        let loaded = config::load(
-            &root().join("tests/e2e/absd-test.toml"),
-            EnvSource::Map(env),
-        )
-        .unwrap();
-        let r = config::resolve(&loaded).unwrap();
+        let r = resolved(&[]);
         let db = Database::from_file(&root().join("dbc/abs.dbc")).unwrap();
         let (v, r_m) = (25.0, 0.31);
         let ws = (0..16u8)
@@ -150,13 +152,7 @@ use embedded_can::Frame as _;
 
 /// Process CPU time (user + system) in ns.
 fn process_cpu_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    absd::can_io::clock_ns(libc::CLOCK_PROCESS_CPUTIME_ID)
 }
 
 /// The daemon's threads (timer-mode loop at 1 kHz and receive thread) on the
@@ -164,18 +160,7 @@ fn process_cpu_ns() -> u64 {
 /// host-side companion of tests/bench/daemon_vm.sh, which measures `absd run`
 /// on vcan0 in the VM (where TCG inflates CPU use).
 fn idle_timer_cpu() {
-    let mut env = std::collections::HashMap::new();
-    env.insert(
-        "ABSD__DBC__PATH".to_string(),
-        root().join("dbc/abs.dbc").display().to_string(),
-    );
-    env.insert("ABSD__LOOP__TRIGGER".to_string(), "timer".to_string());
-    let loaded = config::load(
-        &root().join("tests/e2e/absd-test.toml"),
-        EnvSource::Map(env),
-    )
-    .unwrap();
-    let r = config::resolve(&loaded).unwrap();
+    let r = resolved(&[("ABSD__LOOP__TRIGGER", "timer")]);
     let (mut bus, port) = absd::can_io::memory::pair();
     let (tx, rx) = absd::can_io::CanBus::open(&mut bus, &r.filters()).unwrap();
     let run = absd::runtime::daemon::start(&r, bus, tx, rx, Default::default()).unwrap();
