@@ -114,7 +114,8 @@ pub struct CanConfig {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DbcConfig {
-    /// DBC file; relative paths are relative to the config file's directory.
+    /// DBC file; a relative path is looked up beside the config file, then in
+    /// the working directory.
     pub path: PathBuf,
     /// Further DBC files searched for message names after `path` (e.g. the
     /// vehicle's DBC for wheel speeds plus abs.dbc for the brake interface).
@@ -439,9 +440,20 @@ pub fn load(path: &Path, env: EnvSource) -> Result<Loaded, ConfigError> {
     })?;
     let config = parse(&text, &origin, env)?;
     let dir = path.parent().unwrap_or(Path::new("."));
+    // Relative DBC paths: beside the config file first, else the working
+    // directory (so a copy of a config in /tmp still finds the repo's DBC
+    // when run from the repo root). Absolute paths are used as they are.
+    let locate = |p: &PathBuf| {
+        let beside = dir.join(p);
+        if p.is_relative() && !beside.exists() && p.exists() {
+            p.clone()
+        } else {
+            beside
+        }
+    };
     let dbc_paths = std::iter::once(&config.dbc.path)
         .chain(&config.dbc.extra)
-        .map(|p| dir.join(p))
+        .map(locate)
         .collect();
     Ok(Loaded {
         config,
