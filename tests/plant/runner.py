@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 
 from . import codec as cc
+from .bus import frame_io
 from .brakes import Brakes
 from .driver import Driver
 from .scenario import Scenario
@@ -85,13 +86,14 @@ class Plant:
         t = self.t
         return t > self.scn.t_max_s or (t > 0.0 and self.veh.speed() < V_STOP)
 
-    def sensor_frames(self) -> list[tuple[int, bytes]]:
-        """Frames to send before step k (VEHICLE_MOTION and DRIVER_BRAKE first on every 10th)."""
+    def sensor_frames(self, slow: bool | None = None) -> list[tuple[int, bytes]]:
+        """Frames to send before step k: VEHICLE_MOTION and DRIVER_BRAKE first when slow
+        (default: every 10th step), then WHEEL_SPEEDS."""
         t, f, c, v = self.t, self.scn.faults, self.codec, self.veh
         if self.k_stop is not None and self.k >= self.k_stop:
             return []
         out = []
-        if self.k % 10 == 0:
+        if slow if slow is not None else self.k % 10 == 0:
             corrupt = (self.k_crc is not None and self.k >= self.k_crc
                        and self.crc_corrupted < f.crc_corrupt_count)
             cm = corrupt and f.crc_corrupt_message == "VEHICLE_MOTION"
@@ -177,52 +179,58 @@ def _result(plant: Plant, mode: str, daemon: bool) -> RunResult:
     return res
 
 
-def _send(bus, frames, can_mod) -> None:
-    for fid, data in frames:
-        bus.send(can_mod.Message(arbitration_id=fid, data=data, is_extended_id=False))
-
-
 def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
                  wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005) -> RunResult:
     """Lockstep (BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
 
+    The plant counts the WHEEL_SPEEDS frames it sent and the command frames it received (valid
+    or not) and waits until the two agree, so a late answer is never taken for the next step's:
+    after a timeout it forgives the missing answer (counts a miss) and waits only
+    wait_after_miss_s per step until absd answers again, then the full wait_first_s again.
     bus may be None with daemon=False (a pure run with no frames at all). on_step(plant) is
     called before every step (fault tests use it to signal absd at a chosen plant time).
     """
-    import can
-
     plant = Plant(scn)
-    missed = False
+    io = frame_io(bus) if bus is not None else None
+    st = plant.st
+    expected = 0
+    short = False
     while not plant.done():
         if on_step is not None:
             on_step(plant)
-        frames = plant.sensor_frames()
-        if bus is not None:
-            _send(bus, frames, can)
+        sent_ws = False
+        if io is not None:
+            for fid, data in plant.sensor_frames():
+                io.send(fid, data)
+                sent_ws = sent_ws or fid == cc.ID_WHEEL_SPEEDS
         if daemon:
-            deadline = time.monotonic() + (wait_after_miss_s if missed else wait_first_s)
-            got = False
-            while True:
+            expected += sent_ws
+            before = st["commands"] + st["commands_rejected"]
+            deadline = time.monotonic() + (wait_after_miss_s if short or not sent_ws else wait_first_s)
+            while not sent_ws or st["commands"] + st["commands_rejected"] < expected:
                 rem = deadline - time.monotonic()
                 if rem <= 0:
                     break
-                msg = bus.recv(rem)
+                msg = io.recv(rem)
                 if msg is None:
                     break
-                if plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp):
-                    got = True
-                    break
-            if not got:
-                missed = True
+                plant.on_frame(*msg)
+            got = st["commands"] + st["commands_rejected"]
+            expected = min(expected, got)  # forgive an answer that did not come
+            short = got == before
+            if short:
                 plant.miss()
-        elif bus is not None:
-            while (msg := bus.recv(0)) is not None:
-                plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+        elif io is not None:  # without absd: conventional braking, commands are not applied
+            while (msg := io.recv(0)) is not None:
+                if msg[0] == cc.ID_BRAKE_CMD:
+                    st["ignored_commands"] = st.get("ignored_commands", 0) + 1
+                else:
+                    plant.on_frame(*msg)
         plant.advance()
-    if bus is not None:  # status pages sent after the last command
-        end = time.monotonic() + (0.02 if daemon else 0.0)
-        while (msg := bus.recv(max(0.0, end - time.monotonic()))) is not None:
-            plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+    if io is not None and daemon:  # status pages sent after the last command
+        end = time.monotonic() + 0.02
+        while (msg := io.recv(max(0.0, end - time.monotonic()))) is not None:
+            plant.on_frame(*msg)
     return _result(plant, "lockstep", daemon)
 
 
@@ -230,24 +238,32 @@ def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunRe
     """Realtime: sensor frames on a wall-clock 1 ms schedule, latest valid command applied.
 
     If Python cannot hold 1 kHz (in a TCG guest it cannot), plant time stretches behind wall
-    time rather than skipping steps; use this mode for liveness, not control quality.
+    time rather than skipping steps, and the 10 ms frames go out by wall time (whenever 10 ms
+    have passed since the last ones) so that absd's wall-clock freshness checks of the driver's
+    demand still pass; use this mode for liveness, not control quality.
     """
-    import can
-
     plant = Plant(scn)
+    io = frame_io(bus)  # receive timestamps are read times; the e2e suite times absd with candump
     nxt = time.monotonic()
+    last_slow = -1.0
     while not plant.done():
         if on_step is not None:
             on_step(plant)
-        _send(bus, plant.sensor_frames(), can)
+        now = time.monotonic()
+        slow = now - last_slow >= 0.010 - 1e-4
+        if slow:
+            last_slow = now
+        for fid, data in plant.sensor_frames(slow):
+            io.send(fid, data)
         before = plant.st["commands"] + plant.st["commands_rejected"]
         nxt += DT
         while True:
             rem = nxt - time.monotonic()
-            msg = bus.recv(rem if rem > 0 else 0.0)
+            msg = io.recv(rem if rem > 0 else 0.0)
             if msg is None:
                 break
-            plant.on_frame(msg.arbitration_id, msg.data, msg.timestamp)
+            if daemon or msg[0] != cc.ID_BRAKE_CMD:
+                plant.on_frame(*msg)
         if (daemon and plant.st["commands"] + plant.st["commands_rejected"] == before
                 and plant.brakes.since_valid_s > scn.brakes.fallback_after_s):
             plant.miss()  # realtime: a miss is a command gap longer than the fallback window
