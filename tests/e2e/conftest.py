@@ -58,8 +58,7 @@ def start_absd(absd_binary):
     procs = []
 
     def start(trigger: str = "frame"):
-        cfg = absd_mod.DEFAULT_CONFIG if trigger == "frame" else absd_mod.config_with_trigger(trigger)
-        p = absd_mod.Absd(cfg, absd_binary)
+        p = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger=trigger)
         procs.append(p)
         return p
 

@@ -29,23 +29,10 @@ def _after(res, name, t):
 
 
 def _wheel_timeout_s() -> float:
-    """The wheel-speed timeout of the test config if it names one, else 5 control periods."""
-    try:
-        cfg = tomllib.loads(DEFAULT_CONFIG.read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return 0.005
-
-    def find(d):
-        for k, v in d.items():
-            if isinstance(v, dict):
-                r = find(v)
-                if r is not None:
-                    return r
-            elif "wheel" in k and "timeout" in k and isinstance(v, (int, float)):
-                return v / 1000.0 if k.endswith("_ms") else float(v)
-        return None
-
-    return find(cfg) or 0.005
+    """[supervisor] wheel_speed_timeout_periods x [loop] period_ms of the test config."""
+    cfg = tomllib.loads(DEFAULT_CONFIG.read_text())
+    periods = cfg["supervisor"]["wheel_speed_timeout_periods"]
+    return periods * cfg["loop"].get("period_ms", 1.0) / 1000.0
 
 
 def test_one_wheel_speed_lost(start_absd):

@@ -9,7 +9,6 @@ time but the process is alive, the run goes ahead (the plant's 0.5 s first wait 
 from __future__ import annotations
 
 import os
-import re
 import shutil
 import signal
 import socket
@@ -53,23 +52,12 @@ def run_is_implemented(binary: Path) -> str | None:
     return None
 
 
-def config_with_trigger(trigger: str, base: Path = DEFAULT_CONFIG) -> Path:
-    """A copy of the test config with `trigger = "<trigger>"` (frame or timer)."""
-    text = base.read_text()
-    new, n = re.subn(r'(?m)^(\s*trigger\s*=\s*)"[a-z]+"', rf'\1"{trigger}"', text)
-    if n != 1:
-        raise ValueError(f"{base}: expected exactly one 'trigger = \"...\"' line, found {n}")
-    fd, path = tempfile.mkstemp(prefix=f"absd-{trigger}-", suffix=".toml")
-    with os.fdopen(fd, "w") as f:
-        f.write(new)
-    return Path(path)
-
-
 class Absd:
     """One absd process: `absd run --config CONFIG`, its log in a temporary file."""
 
     def __init__(self, config: Path = DEFAULT_CONFIG, binary: Path | None = None,
-                 ready_timeout_s: float = 60.0, extra_args: tuple[str, ...] = ()):
+                 ready_timeout_s: float = 60.0, extra_args: tuple[str, ...] = (),
+                 trigger: str | None = None):
         self.binary = binary or absd_bin()
         self.config = config
         self.log = tempfile.NamedTemporaryFile(prefix="absd-", suffix=".log", delete=False)
@@ -80,6 +68,8 @@ class Absd:
         self.notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self.notify.bind(self.notify_path)
         env = dict(os.environ, NOTIFY_SOCKET=self.notify_path)
+        if trigger is not None:  # the config's [loop] trigger, overridden the documented way
+            env["ABSD__LOOP__TRIGGER"] = trigger
         self.proc = subprocess.Popen([str(self.binary), "run", "--config", str(config), *extra_args],
                                      stdout=self.log, stderr=subprocess.STDOUT, env=env)
         self.ready = self._wait_ready(ready_timeout_s)
