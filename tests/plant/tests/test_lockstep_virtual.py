@@ -30,11 +30,11 @@ def buses():
         b.shutdown()
 
 
-def _with_standin(buses, scn, **kw):
+def _with_standin(buses, scn, wait_after_miss_s=0.005, **kw):
     sd = StandIn(buses(), **kw)
     sd.start()
     try:
-        return runner.run_lockstep(scn, buses(), daemon=True), sd
+        return runner.run_lockstep(scn, buses(), daemon=True, wait_after_miss_s=wait_after_miss_s), sd
     finally:
         sd.stop()
 
@@ -77,7 +77,7 @@ def test_frame_order_and_sensor_values(buses):
 
 def test_silent_daemon_detected_and_fallback(buses):
     scn = load("wet_cobblestone")
-    res, _ = _with_standin(buses, scn, silent_after=150)  # answers 150 steps, then nothing
+    res, _ = _with_standin(buses, scn, silent_after=150, wait_after_miss_s=0.0005)  # 150 answers, then none
     m = res.metrics
     assert m["daemon_silent"] is True
     assert m["commands"] == 150
