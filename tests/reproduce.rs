@@ -5,7 +5,8 @@
 //! computed here independently of the simulator; run with
 //! `cargo test --release --test reproduce`.
 
-use absd::control::{ControllerConfig, PassThroughConfig, SlipRef, TwoTimeScaleConfig};
+use absd::control::presets::{actuator_aware, adaptive, paper};
+use absd::control::{ControllerConfig, PassThroughConfig, SlipRef};
 use absd::sim::actuator::ActuatorConfig;
 use absd::sim::tyre::Surface;
 use absd::sim::{run, run_with, Scenario, SimResult, TraceRow};
@@ -119,9 +120,10 @@ fn locked_wheel_distance_is_v0_squared_over_2_g_mu1() {
         (Surface::Ice, 0.05, 306.39, 0.0),
     ];
     for (s, c1, c2, c3) in sheet {
+        let (c1, c2, c3): (f64, f64, f64) = (c1, c2, c3);
         let mut sc = Scenario::paper(s, ControllerConfig::PassThrough(PassThroughConfig {}));
         sc.driver.torque_nm = 1.0e6; // locks within microseconds
-        let mu1: f64 = c1 * (1.0 - (-c2 as f64).exp()) - c3;
+        let mu1: f64 = c1 * (1.0 - (-c2).exp()) - c3;
         let expected = 100.0 / (2.0 * G * mu1);
         let d = run_with(&sc, false).unwrap().metrics.stopping_distance_m;
         assert!(within(d, expected, 0.001), "{s}: {d} vs {expected}");
@@ -132,10 +134,6 @@ fn ratio(s: Surface, c: ControllerConfig, act: Option<ActuatorConfig>) -> f64 {
     let mut sc = Scenario::paper(s, c);
     sc.actuator = act;
     run_with(&sc, false).unwrap().metrics.ratio.unwrap()
-}
-
-fn paper() -> ControllerConfig {
-    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig::default())
 }
 
 /// The sheet's independent re-simulation (same equations, RK4 at 10 kHz,
@@ -216,14 +214,7 @@ fn slip_error_converges_on_each_uniform_surface() {
 /// The actuator-aware variant with the sheet's k1 300, ε 0.003 and the
 /// actuator model matching the plant.
 fn aware(a: ActuatorConfig) -> ControllerConfig {
-    ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-        k1: 300.0,
-        epsilon: 0.003,
-        actuator_aware: true,
-        actuator_lag_s: a.lag_s,
-        actuator_dead_time_s: a.dead_time_s,
-        ..TwoTimeScaleConfig::default()
-    })
+    actuator_aware(a.lag_s, a.dead_time_s, SlipRef::Fixed(0.15))
 }
 
 /// Issue 3 targets: <= 1.02 x ideal with a 10 ms lag, <= 1.04 x with
@@ -260,10 +251,7 @@ fn actuator_aware_meets_the_targets() {
 /// worse than with λr = 0.15 (to 4 decimals of the ratio).
 #[test]
 fn adaptive_slip_reference_meets_the_targets() {
-    let adaptive = ControllerConfig::TwoTimeScale(TwoTimeScaleConfig {
-        slip_ref: SlipRef::Adaptive,
-        ..TwoTimeScaleConfig::default()
-    });
+    let adaptive = adaptive();
     for s in Surface::ALL {
         let r = ratio(s, adaptive.clone(), None);
         let fixed = ratio(s, paper(), None);
@@ -336,4 +324,30 @@ fn cli_prints_json_and_writes_csv() {
         .unwrap();
     assert_eq!(out.status.code(), Some(65));
     assert!(String::from_utf8_lossy(&out.stderr).contains("k3"));
+}
+
+/// Every shipped scenario parses, runs and stops; only the no-ABS ones lock.
+#[test]
+fn shipped_scenarios_run() {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/scenarios/sim");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        n += 1;
+        let sc = Scenario::from_file(&path).unwrap_or_else(|e| panic!("{e}"));
+        let m = run_with(&sc, false).unwrap().metrics;
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        assert!(m.stopped, "{name}");
+        let no_abs = name.contains("no-abs");
+        assert_eq!(
+            m.lock_time_s > 0.0,
+            no_abs,
+            "{name}: lock {}",
+            m.lock_time_s
+        );
+    }
+    assert!(n >= 4, "{n} scenarios");
 }
