@@ -244,20 +244,15 @@ impl RefSpeedConfig {
 
     /// Checks every key; the error names the first bad one.
     pub fn validate(&self) -> Result<(), RefSpeedConfigError> {
-        for (key, value) in self.positive_keys() {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(RefSpeedConfigError {
-                    key,
-                    reason: "must be a finite number > 0",
-                });
-            }
-        }
-        for (key, value) in self.non_negative_keys() {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(RefSpeedConfigError {
-                    key,
-                    reason: "must be a finite number >= 0",
-                });
+        let positive = self
+            .positive_keys()
+            .map(|(k, v)| (k, v, v > 0.0, "must be a finite number > 0"));
+        let non_negative = self
+            .non_negative_keys()
+            .map(|(k, v)| (k, v, v >= 0.0, "must be a finite number >= 0"));
+        for (key, value, ok, reason) in positive.into_iter().chain(non_negative) {
+            if !(value.is_finite() && ok) {
+                return Err(RefSpeedConfigError { key, reason });
             }
         }
         if !(0.0..0.9).contains(&self.no_ax_max_slip) {

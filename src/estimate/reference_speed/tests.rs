@@ -84,6 +84,20 @@ fn run(
     (worst_abs, worst_rel)
 }
 
+/// An update with no valid input at all.
+fn nothing() -> RefSpeedInput {
+    RefSpeedInput {
+        dt_s: DT,
+        ..Default::default()
+    }
+}
+
+/// What a fresh estimator says without any input.
+const NOTHING_YET: RefSpeedOutput = RefSpeedOutput {
+    v_mps: 0.0,
+    source: RefSource::Hold,
+};
+
 fn cfg() -> RefSpeedConfig {
     RefSpeedConfig::default()
 }
@@ -303,25 +317,20 @@ fn ground_speed_below_the_fastest_braked_wheel_is_rejected() {
 #[test]
 fn ground_speed_far_above_free_rolling_wheels_is_rejected() {
     let mut est = ReferenceSpeed::new(&cfg());
-    let out = est.update(&RefSpeedInput {
+    let rolling_at_10 = |ground: f64| RefSpeedInput {
         wheel_mps: [Some(10.0); 4],
         ax_mps2: Some(0.0),
-        ground_mps: Some(14.0),
+        ground_mps: Some(ground),
         braking: false,
         dt_s: DT,
-    });
+    };
+    let out = est.update(&rolling_at_10(14.0));
     assert_eq!(out.source, RefSource::WheelEstimate);
     assert_eq!(out.v_mps, 10.0);
-    // 10.5 is within 10 % + 1 m/s of the wheels: accepted.
-    let out = est.update(&RefSpeedInput {
-        wheel_mps: [Some(10.0); 4],
-        ax_mps2: Some(0.0),
-        ground_mps: Some(10.5),
-        braking: false,
-        dt_s: DT,
-    });
+    // 10.5 is within 10 % + 1 m/s of the wheels: plausible, but the estimate is initialised,
+    // so recovery takes ground_recover_updates updates.
+    let out = est.update(&rolling_at_10(10.5));
     assert_eq!(est.ground_rejections(), 1);
-    // The estimate is initialised, so recovery takes ground_recover_updates updates.
     assert_eq!(out.source, RefSource::WheelEstimate);
 }
 
@@ -469,17 +478,7 @@ fn standstill_settles_at_exactly_zero() {
 #[test]
 fn nothing_valid_holds_or_coasts_on_ax() {
     let mut est = ReferenceSpeed::new(&cfg());
-    let out = est.update(&RefSpeedInput {
-        dt_s: DT,
-        ..Default::default()
-    });
-    assert_eq!(
-        out,
-        RefSpeedOutput {
-            v_mps: 0.0,
-            source: RefSource::Hold
-        }
-    );
+    assert_eq!(est.update(&nothing()), NOTHING_YET);
     est.update(&RefSpeedInput {
         wheel_mps: [Some(10.0); 4],
         dt_s: DT,
@@ -637,17 +636,7 @@ fn reset_forgets_everything() {
     assert!(est.ax_offset_mps2() > 0.1);
     est.reset();
     assert_eq!(est.ax_offset_mps2(), 0.0);
-    let out = est.update(&RefSpeedInput {
-        dt_s: DT,
-        ..Default::default()
-    });
-    assert_eq!(
-        out,
-        RefSpeedOutput {
-            v_mps: 0.0,
-            source: RefSource::Hold
-        }
-    );
+    assert_eq!(est.update(&nothing()), NOTHING_YET);
 }
 
 /// Braking at 8 m/s^2 from 10 to 5 m/s on an accelerometer reading 0.5 m/s^2 high (estimate
