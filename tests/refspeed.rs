@@ -4,8 +4,8 @@
 //! Asserted (issue 3, item 5): with an exact accelerometer the estimate stays within 3 % of the
 //! true speed above 2 m/s in every stop. Reported (printed, so the figures can be quoted): the
 //! worst error with an accelerometer bias of +-0.1 m/s^2 (not learnt: braking from the start;
-//! and learnt: 5 s of free rolling first) and with accelerometer noise, and the stopping distance
-//! with the estimated speed over that with the true speed.
+//! and learnt: 5 s of free rolling first), with accelerometer noise and without accelerometer,
+//! and the stopping distance with the estimated speed over that with the true speed.
 //!
 //! `cargo test --release --test refspeed -- --nocapture --test-threads=1` prints the tables.
 
@@ -87,6 +87,17 @@ fn sim(
     ctrl: &ControllerConfig,
     tweak: impl FnOnce(&mut Vehicle4Config),
 ) -> Vehicle4Result {
+    let r = sim_may_roll(sc, ctrl, tweak);
+    assert!(r.stopped, "{}: did not stop: {r:?}", sc.name);
+    r
+}
+
+/// As [`sim`], for report-only runs where the car may not stop within the time limit.
+fn sim_may_roll(
+    sc: &Scenario,
+    ctrl: &ControllerConfig,
+    tweak: impl FnOnce(&mut Vehicle4Config),
+) -> Vehicle4Result {
     let mut cfg = Vehicle4Config {
         v0_mps: sc.v0,
         feed: SpeedFeed::Estimated(RefSpeedConfig::default()),
@@ -108,11 +119,9 @@ fn sim(
             curve: seg.curve,
         })
         .collect();
-    let r = run_with_controllers(&cfg, &road, ctrl)
+    run_with_controllers(&cfg, &road, ctrl)
         .expect("valid controller")
-        .expect("valid run");
-    assert!(r.stopped, "{}: did not stop: {r:?}", sc.name);
-    r
+        .expect("valid run")
 }
 
 fn pct(r: &Vehicle4Result) -> String {
@@ -144,7 +153,7 @@ fn check(label: &str, ctrl: &ControllerConfig, with_learnt_bias: bool) {
         "scenario", "exact ax", "ax+0.1", "ax-0.1", "noise"
     );
     if with_learnt_bias {
-        head += &format!(" {:>16} {:>16}", "ax+0.1 lrn", "ax-0.1 lrn");
+        head += &format!(" {:>16} {:>16} {:>16}", "ax+0.1 lrn", "ax-0.1 lrn", "no ax");
     }
     writeln!(out, "{head} {:>9}", "d_true m").unwrap();
     let mut failures = Vec::new();
@@ -171,6 +180,8 @@ fn check(label: &str, ctrl: &ControllerConfig, with_learnt_bias: bool) {
                 });
                 row += &format!(" {:>16}", cell(&r, &truth));
             }
+            let r = sim_may_roll(&sc, ctrl, |c| c.no_ax = true);
+            row += &format!(" {:>16}", cell(&r, &truth));
         }
         writeln!(out, "{row} {:>9.2}", truth.stopping_distance_m).unwrap();
         worst = worst.max(exact.worst_rel_error);

@@ -50,8 +50,9 @@
 //!    dead reckoning alone would never bring the estimate down again (the car would roll on
 //!    unbraked).
 //!    Without `ax` the slope is the low-passed slope of the fastest wheel (the "extrapolate the
-//!    last deceleration" rule of production ABS), and the estimate is also kept within
-//!    `no_ax_max_slip` above the fastest wheel, since nothing else bounds its drift upwards.
+//!    last deceleration" rule of production ABS), the coasting rule uses that slope as the
+//!    deceleration, and the estimate is also kept within `no_ax_max_slip` above the fastest
+//!    wheel.
 //! 4. **Nothing valid** ([`RefSource::Hold`]): coast on `ax - b` if present, otherwise hold.
 //!
 //! In every branch the slope of the estimate is bounded to `[-max_decel_mps2, +max_accel_mps2]`
@@ -484,11 +485,11 @@ impl ReferenceSpeed {
             None => 0.0,
         };
         let accel = self.bound_slope(accel, &wheels);
-        if ax.is_some() {
-            let k = dt / (self.cfg.coast_time_constant_s + dt);
-            self.decel_filtered += k * (-accel - self.decel_filtered);
-        }
-        if input.braking && ax.is_some() && self.decel_filtered < self.cfg.coast_decel_mps2 {
+        // Without an accelerometer `accel` is the fastest wheel's slope while braking: at a
+        // steady slip λ it decelerates (1 - λ) times as fast as the car, enough for the rule.
+        let k = dt / (self.cfg.coast_time_constant_s + dt);
+        self.decel_filtered += k * (-accel - self.decel_filtered);
+        if input.braking && self.decel_filtered < self.cfg.coast_decel_mps2 {
             self.coasting_s += dt;
         } else {
             self.coasting_s = 0.0;
@@ -524,7 +525,7 @@ impl ReferenceSpeed {
                     };
                     (self.v, RefSource::WheelEstimate)
                 } else if input.braking {
-                    if ax.is_some() && self.coasting_s >= self.cfg.coast_delay_s {
+                    if self.coasting_s >= self.cfg.coast_delay_s {
                         self.coast(&wheels, dt);
                     } else {
                         self.dead_reckon(accel, &wheels, dt);

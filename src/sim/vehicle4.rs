@@ -130,6 +130,8 @@ pub struct Vehicle4Config {
     pub ax_noise_mps2: f64,
     /// Seed of the noise generator.
     pub noise_seed: u64,
+    /// Give the estimator no accelerometer at all.
+    pub no_ax: bool,
     /// Estimation errors are scored only above this true speed (m/s). Default 2.
     pub score_above_mps: f64,
     /// Record a [`TraceRow`] every control step.
@@ -153,6 +155,7 @@ impl Default for Vehicle4Config {
             ax_bias_mps2: 0.0,
             ax_noise_mps2: 0.0,
             noise_seed: 1,
+            no_ax: false,
             score_above_mps: 2.0,
             trace: false,
         }
@@ -454,7 +457,7 @@ pub fn run(
             Some(e) => {
                 let out = e.update(&RefSpeedInput {
                     wheel_mps: s.omega.map(|w| Some(w * r)),
-                    ax_mps2: Some(ax),
+                    ax_mps2: (!cfg.no_ax).then_some(ax),
                     ground_mps: None,
                     braking: demand > 0.0,
                     dt_s: if k == 0 { 0.0 } else { cfg.control_dt_s },
