@@ -86,7 +86,10 @@
 //!   all-wheel slip decelerates like the car only if its slip is constant (at slip λ it
 //!   decelerates `(1 - λ)` times as fast, so the estimate drifts high), and the estimate is only
 //!   kept within the band `[w_max, w_max / (1 - no_ax_max_slip)]`: errors of the order of λr,
-//!   either way. A continuous slip controller needs the accelerometer.
+//!   either way. A continuous slip controller needs the accelerometer: in closed loop with
+//!   the paper's controller the estimate sits ~1/(1-λr) high, the controller keeps releasing,
+//!   and the stops are 1.8-8.7 times longer than with the true speed (tests/refspeed.rs, column
+//!   "no ax"); on ice the estimate instead collapses with the wheels.
 //! - **Two spinning driven wheels** (not braking): the second-fastest wheel spins too; the
 //!   clamp on the wheel correction bounds how fast the estimate follows it.
 //! - A ground-speed sensor with a constant offset smaller than the wheel tolerance is accepted.
