@@ -259,3 +259,41 @@ fn dbc_bus_load_matches_hand_computation() {
         "{s}"
     );
 }
+
+#[test]
+fn extended_fd_motorola_and_float_signals() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = dir.path().join("fd.dbc");
+    // 2566844926 = 0x98FEF1FE: bit 31 marks the extended id 0x18FEF1FE.
+    std::fs::write(
+        &dbc,
+        "VERSION \"\"\nNS_ :\nBS_:\nBU_: A B\nBO_ 2566844926 EXT_FD: 12 A\n \
+         SG_ BE : 7|16@0+ (0.5,-10) [0|0] \"km/h\" B\n SG_ F32 : 32|32@1- (1,0) [0|0] \"\" B\n \
+         SG_ U64 : 64|32@1+ (1,0) [0|0] \"\" B\nSIG_VALTYPE_ 2566844926 F32 : 1;\n",
+    )
+    .unwrap();
+    // BE 7|16@0+: bytes 0..1 big-endian 0x0078 = 120 -> 120 * 0.5 - 10 = 50.
+    // F32 32|32@1: bytes 4..7 little-endian 00 00 C0 3F = 1.5f32.
+    // U64 64|32@1+: bytes 8..11 little-endian 0xFFFFFFFF = 4294967295 (exact integer).
+    let input = "(1.0) can0 18FEF1FE##1007800000000C03FFFFFFFFF\n\
+                 (2.0) can0 18FEF1FE#0078000000000000\n";
+    let out = absd(
+        &["decode", "--dbc", dbc.to_str().unwrap(), "--format", "json"],
+        input,
+    );
+    assert!(out.status.success());
+    let v = json_lines(&out);
+    assert_eq!(v.len(), 1, "the 8-byte frame is reported, not decoded");
+    assert_eq!(v[0]["id"], 0x18FE_F1FE);
+    assert_eq!(v[0]["extended"], true);
+    assert_eq!(v[0]["iface"], "can0");
+    let s = &v[0]["signals"];
+    assert!((s["BE"].as_f64().unwrap() - 50.0).abs() < 1e-12);
+    assert_eq!(s["F32"].as_f64(), Some(1.5));
+    assert_eq!(s["U64"].as_u64(), Some(4_294_967_295));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("line 2:") && err.contains("8 bytes") && err.contains("12"),
+        "{err}"
+    );
+}
