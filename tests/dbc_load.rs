@@ -1,6 +1,6 @@
 //! Loading real DBC files: the project matrix and, when the venv is present,
 //! every DBC of the opendbc package (the differential test compares values;
-//! this only checks that absd loads them and reports what it cannot decode).
+//! this checks that absd loads all of them and counts what it cannot decode).
 
 use absd::dbc::Database;
 use std::path::{Path, PathBuf};
@@ -66,4 +66,12 @@ fn opendbc_files_load() {
     for e in &failed {
         eprintln!("  {e}");
     }
+    // absd loads every opendbc file, including those cantools refuses (ids
+    // over 11 bits are flagged per message, not fatal for the file).
+    assert!(failed.is_empty(), "{failed:#?}");
+    assert!(
+        files.len() >= 50,
+        "only {} opendbc files found",
+        files.len()
+    );
 }
