@@ -59,7 +59,7 @@ fn opendbc_files_load() {
         }
     }
     eprintln!(
-        "{} opendbc files, {} failed, {unsupported} messages with extended multiplexing",
+        "{} opendbc files, {} failed, {unsupported} messages absd does not decode (extended multiplexing, standard ids over 11 bits)",
         files.len(),
         failed.len()
     );
