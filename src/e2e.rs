@@ -32,7 +32,9 @@ pub fn compute_crc(spec: &E2eSpec, data: &[u8]) -> u8 {
             let start = r.start.min(data.len());
             let end = r.end.min(data.len());
             d.update(&data[..start]);
-            d.update(&data[end..]);
+            if end < data.len() {
+                d.update(&data[end..]);
+            }
         }
         None => d.update(data),
     }

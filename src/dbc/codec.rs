@@ -394,6 +394,12 @@ impl SignalCodec {
         if raw & !self.mask != 0 {
             return Err(EncodeError::RawTooWide { raw, len: self.len });
         }
+        self.write_field(data, raw)
+    }
+
+    /// `encode_raw` for a raw value known to fit the field.
+    #[inline(always)]
+    fn write_field(&self, data: &mut [u8], raw: u64) -> Result<(), EncodeError> {
         if self.word {
             let b = self.base as usize;
             if let Some(bytes) = data.get_mut(b..b + 8) {
@@ -496,7 +502,8 @@ impl SignalCodec {
     #[inline]
     pub fn encode(&self, data: &mut [u8], physical: f64) -> Result<(), EncodeError> {
         let raw = self.physical_to_raw(physical)?;
-        self.encode_raw(data, raw)
+        // physical_to_raw only returns values within the field's width.
+        self.write_field(data, raw)
     }
 }
 
