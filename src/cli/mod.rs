@@ -18,26 +18,33 @@ pub const EXIT_UNAVAILABLE: u8 = 69; // EX_UNAVAILABLE: CAN interface missing
 pub const EXIT_SOFTWARE: u8 = 70; // EX_SOFTWARE
 pub const EXIT_CONFIG: u8 = 78; // EX_CONFIG
 
-/// Picks the exit code for an error by looking for a typed library error in
-/// its chain; anything unrecognised is a generic failure (1).
+/// Picks the exit code for an error by looking for a [`CodedError`] in its
+/// chain; anything unrecognised is a generic failure (1).
 pub fn exit_code_for(e: &anyhow::Error) -> ExitCode {
     for cause in e.chain() {
-        if let Some(code) = cause.downcast_ref::<CodedError>() {
-            return ExitCode::from(code.0);
+        if let Some(coded) = cause.downcast_ref::<CodedError>() {
+            return ExitCode::from(coded.code);
         }
     }
     ExitCode::from(1)
 }
 
-/// Wraps an error with the exit code it should produce.
+/// An error message together with the exit code it should produce. Displays
+/// as the message alone, so the code does not leak into what the user reads.
 #[derive(Debug, thiserror::Error)]
-#[error("exit code {0}")]
-pub struct CodedError(pub u8);
+#[error("{message}")]
+pub struct CodedError {
+    pub code: u8,
+    pub message: String,
+}
 
-/// `Err(anyhow)` carrying `code`, with `e` as the message.
+/// `anyhow::Error` carrying `code`, with `e` as the message.
 pub fn coded<E>(code: u8, e: E) -> anyhow::Error
 where
-    E: std::fmt::Display + std::fmt::Debug + Send + Sync + 'static,
+    E: std::fmt::Display,
 {
-    anyhow::Error::new(CodedError(code)).context(e.to_string())
+    anyhow::Error::new(CodedError {
+        code,
+        message: e.to_string(),
+    })
 }
