@@ -301,6 +301,8 @@ pub(crate) struct Sample {
     pub v: f64,
     /// Slip clamped to [-1, 1] (0 when `active` is false).
     pub slip: f64,
+    /// 1/v when `active` (one division per step, shared by the laws), else 0.
+    pub inv_v: f64,
     /// Wheel circumferential speed ω r.
     pub wheel_mps: f64,
     /// Period, finite and > 0.
@@ -334,24 +336,23 @@ pub(crate) fn sample(input: &StepInput, radius: f64, off_below: f64, period: f64
         period
     };
     let active = finite && v >= off_below && v > 0.0;
-    let slip = if active {
-        ((v - wheel_mps) / v).clamp(-1.0, 1.0)
-    } else {
-        0.0
-    };
+    let inv_v = if active { 1.0 / v } else { 0.0 };
+    let slip = ((v - wheel_mps) * inv_v).clamp(-1.0, 1.0);
     Sample {
         driver,
         v,
         slip,
+        inv_v,
         wheel_mps,
         dt,
         active,
     }
 }
 
-/// Clamps a law's torque into the safety envelope and fills the common outputs.
+/// Clamps a law's torque into the safety envelope and fills the common
+/// outputs; `inv_tpb` is 1 / torque_per_bar.
 #[inline]
-pub(crate) fn envelope(torque: f64, s: &Sample, params: &WheelParams) -> StepOutput {
+pub(crate) fn envelope(torque: f64, s: &Sample, inv_tpb: f64) -> StepOutput {
     let torque = if torque.is_finite() {
         torque.clamp(0.0, s.driver)
     } else {
@@ -359,7 +360,7 @@ pub(crate) fn envelope(torque: f64, s: &Sample, params: &WheelParams) -> StepOut
     };
     StepOutput {
         torque_nm: torque,
-        pressure_bar: torque / params.torque_per_bar,
+        pressure_bar: torque * inv_tpb,
         slip: s.slip,
         slip_hat: s.slip,
         delta_hat: 0.0,
@@ -378,7 +379,7 @@ pub struct PassThrough {
 impl WheelController for PassThrough {
     fn step(&mut self, input: &StepInput) -> StepOutput {
         let s = sample(input, self.params.radius_m, 0.0, 1.0);
-        envelope(s.driver, &s, &self.params)
+        envelope(s.driver, &s, 1.0 / self.params.torque_per_bar)
     }
     fn reset(&mut self) {}
 }
@@ -393,7 +394,7 @@ pub struct ConstantTorque {
 impl WheelController for ConstantTorque {
     fn step(&mut self, input: &StepInput) -> StepOutput {
         let s = sample(input, self.params.radius_m, 0.0, 1.0);
-        envelope(self.torque_nm, &s, &self.params)
+        envelope(self.torque_nm, &s, 1.0 / self.params.torque_per_bar)
     }
     fn reset(&mut self) {}
 }

@@ -154,7 +154,7 @@ impl WheelController for Pid {
         let s = sample(input, p.radius_m, self.cfg.off_below_mps, 1e-3);
         if !s.active {
             self.active = false;
-            let mut out = envelope(s.driver, &s, &p);
+            let mut out = envelope(s.driver, &s, 1.0 / p.torque_per_bar);
             out.slip_ref = self.cfg.slip_ref;
             return out;
         }
@@ -181,7 +181,7 @@ impl WheelController for Pid {
         if !(saturated_high || saturated_low) && candidate.is_finite() {
             self.integral = candidate.clamp(-100.0, 100.0);
         }
-        let mut out = envelope(raw, &s, &p);
+        let mut out = envelope(raw, &s, 1.0 / p.torque_per_bar);
         out.slip_ref = c.slip_ref;
         out
     }

@@ -184,7 +184,7 @@ impl WheelController for RuleBased {
         if !s.active {
             self.phase = Phase::Follow;
             self.torque = s.driver;
-            return envelope(s.driver, &s, &p);
+            return envelope(s.driver, &s, 1.0 / p.torque_per_bar);
         }
         let per_bar = p.torque_per_bar;
         self.phase = match self.phase {
@@ -209,7 +209,7 @@ impl WheelController for RuleBased {
             Phase::Build => self.torque + c.build_rate_bar_per_s * per_bar * s.dt,
         }
         .clamp(0.0, s.driver);
-        envelope(self.torque, &s, &p)
+        envelope(self.torque, &s, 1.0 / p.torque_per_bar)
     }
 
     fn reset(&mut self) {

@@ -324,6 +324,14 @@ pub struct TwoTimeScale {
     model: Option<Actuator>,
     /// Lag-inversion gain: 1 / (fraction of a step closed per control period).
     inv_gain: f64,
+    /// Reciprocals and ratios precomputed at build (the step divides once,
+    /// by v, in `sample`): r/J, J/r, 1/ε, 1/period, 1/(r Fz), 1/torque_per_bar.
+    r_over_j: f64,
+    j_over_r: f64,
+    inv_eps: f64,
+    inv_period: f64,
+    inv_r_fz: f64,
+    inv_tpb: f64,
     lambda_hat: f64,
     prev_ref: f64,
     active: bool,
@@ -352,6 +360,12 @@ impl TwoTimeScale {
             slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params)),
             model,
             inv_gain,
+            r_over_j: params.radius_m / params.inertia_kgm2,
+            j_over_r: params.inertia_kgm2 / params.radius_m,
+            inv_eps: 1.0 / cfg.epsilon,
+            inv_period: 1.0 / period_s,
+            inv_r_fz: 1.0 / (params.radius_m * params.normal_load_n),
+            inv_tpb: 1.0 / params.torque_per_bar,
             lambda_hat: 0.0,
             prev_ref: 0.0,
             active: false,
@@ -379,44 +393,51 @@ impl WheelController for TwoTimeScale {
         let s = sample(input, p.radius_m, self.off_below, self.period);
         if !s.active {
             self.active = false;
-            let mut out = envelope(s.driver, &s, &p);
+            let mut out = envelope(s.driver, &s, self.inv_tpb);
             if let Some(m) = self.model.as_mut() {
                 m.step(out.torque_nm);
             }
             out.slip_ref = self.slip_ref.centre();
             return out;
         }
-        let b = p.radius_m / (s.v * p.inertia_kgm2);
+        // b = r/(v J), the input gain of the slip model, and g = 1/b.
+        let b = self.r_over_j * s.inv_v;
+        let g = s.v * self.j_over_r;
         if !self.active {
             self.active = true;
             self.lambda_hat = s.slip;
             self.prev_ref = self.slip_ref.centre();
         }
         let dt = s.dt;
-        let delta_hat = -(self.lambda_hat - s.slip) / (b * self.eps);
-        let mu_hat = -delta_hat / (p.radius_m * p.normal_load_n);
+        let inv_dt = if dt == self.period {
+            self.inv_period
+        } else {
+            1.0 / dt
+        };
+        let delta_hat = -(self.lambda_hat - s.slip) * g * self.inv_eps;
+        let mu_hat = -delta_hat * self.inv_r_fz;
         let lr = self.slip_ref.update(s.slip, mu_hat, dt);
-        let dlr = (lr - self.prev_ref) / dt;
+        let dlr = (lr - self.prev_ref) * inv_dt;
         self.prev_ref = lr;
 
         let (out, applied) = match self.model.as_mut() {
             None => {
-                let tb = (dlr - self.k1 * (s.slip - lr)) / b - delta_hat;
-                let out = envelope(tb, &s, &p);
+                let tb = (dlr - self.k1 * (s.slip - lr)) * g - delta_hat;
+                let out = envelope(tb, &s, self.inv_tpb);
                 (out, out.torque_nm)
             }
             Some(m) => {
                 let (lam_pred, t_pred) = Self::predict(m, s.slip, b, delta_hat, dt);
-                let want = (dlr - self.k1 * (lam_pred - lr)) / b - delta_hat;
+                let want = (dlr - self.k1 * (lam_pred - lr)) * g - delta_hat;
                 let cmd = t_pred + (want - t_pred) * self.inv_gain;
-                let out = envelope(cmd, &s, &p);
+                let out = envelope(cmd, &s, self.inv_tpb);
                 let before = m.applied();
                 let after = m.step(out.torque_nm);
                 (out, 0.5 * (before + after))
             }
         };
 
-        let ratio = dt / self.eps;
+        let ratio = dt * self.inv_eps;
         let alpha = if ratio < 1.9 { ratio } else { 1.0 };
         let lh = self.lambda_hat + alpha * (-(self.lambda_hat - s.slip) + self.eps * b * applied);
         // Bounded state: a slip estimate beyond ±10 is meaningless and would
