@@ -11,6 +11,10 @@
 //! low speed (its eigenvalue is about -r² Fz μ'(λ)/(v J)), so each plant step
 //! is split further whenever that bound times the step exceeds 1; without
 //! this the free-rolling wheel goes unstable below about 0.5 m/s at 10 kHz.
+//! The controller gets the true vehicle speed as v_ref ("full state", as in
+//! the paper); estimating it from wheel speeds is the 4-wheel simulator's job.
+//! The actuator, when configured, runs at the plant step between the held
+//! command and the wheel.
 //! The brake is a friction brake: it cannot turn the wheel backwards, so
 //! ω stays >= 0 and a locked wheel stays locked while Tb exceeds r Fz μ(1).
 //!
