@@ -337,7 +337,7 @@ pub(crate) fn sample(input: &StepInput, radius: f64, off_below: f64, period: f64
     };
     let active = finite && v >= off_below && v > 0.0;
     let inv_v = if active { 1.0 / v } else { 0.0 };
-    let slip = ((v - wheel_mps) * inv_v).clamp(-1.0, 1.0);
+    let slip = clampf((v - wheel_mps) * inv_v, -1.0, 1.0);
     Sample {
         driver,
         v,
@@ -349,12 +349,25 @@ pub(crate) fn sample(input: &StepInput, radius: f64, off_below: f64, period: f64
     }
 }
 
+/// `x` limited to [lo, hi] for finite x and lo <= hi; cheaper than
+/// `f64::clamp` (no NaN handling, no bounds assertion) on the step path.
+#[inline]
+pub(crate) fn clampf(x: f64, lo: f64, hi: f64) -> f64 {
+    if x < lo {
+        lo
+    } else if x > hi {
+        hi
+    } else {
+        x
+    }
+}
+
 /// Clamps a law's torque into the safety envelope and fills the common
 /// outputs; `inv_tpb` is 1 / torque_per_bar.
 #[inline]
 pub(crate) fn envelope(torque: f64, s: &Sample, inv_tpb: f64) -> StepOutput {
     let torque = if torque.is_finite() {
-        torque.clamp(0.0, s.driver)
+        clampf(torque, 0.0, s.driver)
     } else {
         s.driver
     };

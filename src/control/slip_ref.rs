@@ -183,7 +183,7 @@ impl SlipRefState {
             self.acc = [0.0; 3];
         }
         let amp = (c.dither_rel * self.centre).min(0.5 * (c.max - c.min));
-        (self.centre + self.phase * amp).clamp(c.min, c.max)
+        super::clampf(self.centre + self.phase * amp, c.min, c.max)
     }
 
     /// One move from two consecutive half-cycle means: a gradient step on

@@ -378,7 +378,11 @@ impl TwoTimeScale {
     fn predict(model: &Actuator, slip: f64, b: f64, delta_hat: f64, dt: f64) -> (f64, f64) {
         let mut t = model.applied();
         let mut lam = slip;
-        for k in 0..model.delay_steps().min(MAX_DELAY_STEPS) {
+        let n = model.delay_steps().min(MAX_DELAY_STEPS);
+        if n == 0 {
+            return (lam, t);
+        }
+        for k in 0..n {
             let next = model.lag_step(t, model.queued(k));
             lam += dt * b * (0.5 * (t + next) + delta_hat);
             t = next;
@@ -443,7 +447,7 @@ impl WheelController for TwoTimeScale {
         // Bounded state: a slip estimate beyond ±10 is meaningless and would
         // only arise from inputs outside the guarantees (keeps μ̂ finite).
         self.lambda_hat = if lh.is_finite() {
-            lh.clamp(-10.0, 10.0)
+            super::clampf(lh, -10.0, 10.0)
         } else {
             s.slip
         };

@@ -208,13 +208,26 @@ impl Actuator {
 
     #[inline]
     fn limit(&self, t: f64) -> f64 {
-        t.min(self.max).max(self.cfg.min_torque_nm)
+        // Plain comparisons rather than f64::min/max/clamp: the inputs are
+        // finite here and this runs several times per control step.
+        if t > self.max {
+            self.max
+        } else if t < self.cfg.min_torque_nm {
+            self.cfg.min_torque_nm
+        } else {
+            t
+        }
     }
 
     /// The torque after one step from `from` towards the lag input `input`.
     #[inline]
     pub fn lag_step(&self, from: f64, input: f64) -> f64 {
-        let d = (self.a * (input - from)).clamp(-self.fall, self.rise);
+        let mut d = self.a * (input - from);
+        if d > self.rise {
+            d = self.rise;
+        } else if d < -self.fall {
+            d = -self.fall;
+        }
         self.limit(from + d)
     }
 
