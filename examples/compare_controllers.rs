@@ -159,4 +159,13 @@ fn main() {
         ],
         30.0,
     );
+
+    println!("\n### Adaptive against fixed λr = 0.15, four decimals (ideal actuator, 10 m/s)\n");
+    println!("| surface | fixed 0.15 | adaptive | difference |");
+    println!("|---|---:|---:|---:|");
+    for s in Surface::ALL {
+        let f = ratio(s, paper(), None, 10.0);
+        let a = ratio(s, adaptive(), None, 10.0);
+        println!("| {s} | {f:.4} | {a:.4} | {:+.4} |", a - f);
+    }
 }
