@@ -356,6 +356,31 @@ fn crc_and_counter_errors_are_rejected_and_counted() {
     assert_eq!(status[0].cnt_rx_rejected, 2);
     assert!(!status[1].flt_rx_reject);
     assert_eq!(status[1].cnt_rx_rejected, 2);
+    // Three corrupted frames that use up counters 3, 4, 5 (the harness sent 1 and 2 at
+    // steps 10 and 20), then counter 6 from the harness at step 30: the gap is the
+    // three CRC rejections, so 6 is accepted and nothing more is counted.
+    for c in 3..6 {
+        h.port.send(corrupt(driver_brake(0.0, false, c), 5));
+    }
+    h.db_counter = 6;
+    for _ in 25..35 {
+        assert!(h
+            .step([Some(free()); 4], Some(V), Some(90.0))
+            .command
+            .is_some());
+    }
+    let c = &h.run().counters.slots[drv_slot];
+    assert_eq!(c.rejected_crc.load(Relaxed), 4);
+    assert_eq!(
+        c.rejected_counter.load(Relaxed),
+        1,
+        "no counter rejection for the CRC gap"
+    );
+    assert_eq!(
+        c.received.load(Relaxed),
+        9,
+        "frames at 0, 10, 20, 30 and five bad ones"
+    );
 }
 
 #[test]

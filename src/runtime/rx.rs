@@ -7,6 +7,11 @@
 //! check is published as NaN so that the other signals of the frame (the other
 //! wheels) stay usable and the loop's supervisor counts the bad sample for
 //! that one input. The decoder allocates nothing per frame.
+//!
+//! Alive counter: a repeated or skipped counter rejects the frame, except
+//! that frames rejected for their CRC are taken to have used their counter
+//! values: after k CRC failures a jump of k + 1 is in sequence, so a burst of
+//! corrupted frames is counted once per frame, not once more for the gap.
 
 use super::snapshot::Snapshot;
 use super::telemetry::Counters;
@@ -38,7 +43,17 @@ pub enum Verdict {
 struct MsgState {
     spec: RxMessage,
     alive: AliveCheck,
+    /// Frames rejected for their CRC since the last CRC-valid one.
+    crc_gap: u8,
     last: [f64; MAX_VALUES],
+}
+
+/// An alive-counter checker for the counter's width (4 bits in abs.dbc).
+fn alive_for(spec: &RxMessage) -> AliveCheck {
+    match spec.e2e.and_then(|e| e.counter).map(|c| c.len()) {
+        Some(n @ 1..=7) => AliveCheck::with_modulus(1 << n),
+        _ => AliveCheck::new(),
+    }
 }
 
 /// Decoder for all input messages (one per receive thread).
@@ -79,7 +94,8 @@ impl RxDecoder {
                 .iter()
                 .map(|s| MsgState {
                     spec: s.clone(),
-                    alive: AliveCheck::new(),
+                    alive: alive_for(s),
+                    crc_gap: 0,
                     last: [f64::NAN; MAX_VALUES],
                 })
                 .collect(),
@@ -90,6 +106,7 @@ impl RxDecoder {
     pub fn reset(&mut self) {
         for m in &mut self.msgs {
             m.alive.reset();
+            m.crc_gap = 0;
         }
     }
 
@@ -114,20 +131,27 @@ impl RxDecoder {
         if let Some(spec) = &m.spec.e2e {
             match e2e::verify(spec, data) {
                 Err(_) => {
+                    // The frame still took its counter value: the skip it leaves
+                    // in the sequence is this rejection, not a second one.
+                    m.crc_gap = m.crc_gap.wrapping_add(1);
                     return Verdict::Rejected {
                         slot,
                         reason: Reject::Crc,
-                    }
+                    };
                 }
-                Ok(Some(counter)) => match m.alive.check(counter) {
-                    AliveVerdict::First | AliveVerdict::Ok => {}
-                    AliveVerdict::Repeated | AliveVerdict::Skipped(_) => {
-                        return Verdict::Rejected {
-                            slot,
-                            reason: Reject::Counter,
+                Ok(Some(counter)) => {
+                    let gap = std::mem::take(&mut m.crc_gap);
+                    match m.alive.check(counter) {
+                        AliveVerdict::First | AliveVerdict::Ok => {}
+                        AliveVerdict::Skipped(n) if n == gap => {}
+                        AliveVerdict::Repeated | AliveVerdict::Skipped(_) => {
+                            return Verdict::Rejected {
+                                slot,
+                                reason: Reject::Counter,
+                            };
                         }
                     }
-                },
+                }
                 Ok(None) => {}
             }
         }

@@ -197,7 +197,7 @@ pub struct Harness {
     steps_seen: u64,
     ws_counter: u8,
     vm_counter: u8,
-    db_counter: u8,
+    pub db_counter: u8,
 }
 
 impl Harness {
