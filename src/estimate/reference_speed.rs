@@ -43,7 +43,8 @@
 //!    towards the wheels, so the common all-wheel slip of ~15 % does not drag it down.
 //!    If the low-passed deceleration is below
 //!    `coast_decel_mps2` for `coast_delay_s` the tyres carry almost no force, so the fastest wheel is free rolling
-//!    (slip below ~2 % on every surface of the sheet): the estimate is pulled down to it. This
+//!    (slip below ~2 % on every surface of the sheet): the estimate follows it instead of the
+//!    accelerometer. This
 //!    closes the worst loop of dead reckoning: an estimate drifting high makes the controller
 //!    see slip where there is none, it releases the brakes, the car stops decelerating, and
 //!    dead reckoning alone would never bring the estimate down again (the car would roll on
@@ -62,12 +63,19 @@
 //!
 //! # Known failure modes
 //! - **Accelerometer offset during braking.** Dead reckoning integrates any offset not learnt
-//!   beforehand: the error grows as `Δb · t_brake`. A positive residual offset makes the estimate
-//!   too high (the controller then under-brakes: longer stop, no lock); a negative one makes it
-//!   too low until it meets the fastest wheel, ~λr below the truth (the controller then
-//!   over-brakes towards lock). Long, low-mu stops (ice: tens of seconds) are the worst case.
-//!   The offset learnt before the stop (sensor bias and the grade at that moment) is removed; a
-//!   grade change during the stop is not.
+//!   beforehand: the error grows as `Δb · t_brake`. Long, low-mu stops (ice: tens of seconds)
+//!   are the worst case. The offset learnt before the stop (sensor bias and the grade at that
+//!   moment) is removed; a grade change during the stop is not. A *negative* residual makes the
+//!   estimate too low; the slip controllers then brake the wheels down with it (they hold the
+//!   wheels about λr below the estimate), so the fastest-wheel bound cannot stop the drift and
+//!   on a long stop the estimate can reach zero before the car stops (then the controllers
+//!   switch off and the wheels lock). A *positive* residual makes it too high; with a fixed
+//!   λr the controller then releases the wheels to free rolling, the car stops decelerating,
+//!   and the coasting rule bounds the error at about `1/(1-λr) - 1` (17.6 %). On ice, whose
+//!   friction saturates at 1-2 % slip, the car keeps decelerating with nearly free-rolling
+//!   wheels, so a controller that may run large slip (the adaptive reference searching a flat
+//!   peak) is not rescued by that rule: the estimate drifts up unbounded. tests/refspeed.rs
+//!   prints these figures; learning the offset while rolling freely removes them.
 //! - **All four wheels locked.** The wheels only bound `v` from below by 0: the estimate is pure
 //!   dead reckoning until a wheel recovers.
 //! - **Long all-wheel slip phases** (a continuous slip controller holds all four wheels at
@@ -236,20 +244,15 @@ impl RefSpeedConfig {
 
     /// Checks every key; the error names the first bad one.
     pub fn validate(&self) -> Result<(), RefSpeedConfigError> {
-        for (key, value) in self.positive_keys() {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(RefSpeedConfigError {
-                    key,
-                    reason: "must be a finite number > 0",
-                });
-            }
-        }
-        for (key, value) in self.non_negative_keys() {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(RefSpeedConfigError {
-                    key,
-                    reason: "must be a finite number >= 0",
-                });
+        let positive = self
+            .positive_keys()
+            .map(|(k, v)| (k, v, v > 0.0, "must be a finite number > 0"));
+        let non_negative = self
+            .non_negative_keys()
+            .map(|(k, v)| (k, v, v >= 0.0, "must be a finite number >= 0"));
+        for (key, value, ok, reason) in positive.into_iter().chain(non_negative) {
+            if !(value.is_finite() && ok) {
+                return Err(RefSpeedConfigError { key, reason });
             }
         }
         if !(0.0..0.9).contains(&self.no_ax_max_slip) {
@@ -521,11 +524,13 @@ impl ReferenceSpeed {
                     };
                     (self.v, RefSource::WheelEstimate)
                 } else if input.braking {
-                    self.dead_reckon(accel, &wheels, dt);
+                    if ax.is_some() && self.coasting_s >= self.cfg.coast_delay_s {
+                        self.coast(&wheels, dt);
+                    } else {
+                        self.dead_reckon(accel, &wheels, dt);
+                    }
                     if ax.is_none() {
                         self.v = self.v.min(wheels.max / (1.0 - cfg_no_ax_max_slip));
-                    } else if self.coasting_s >= self.cfg.coast_delay_s {
-                        self.coast(&wheels, dt);
                     }
                     (self.v, RefSource::WheelEstimate)
                 } else {
@@ -687,12 +692,12 @@ impl ReferenceSpeed {
 
 impl ReferenceSpeed {
     /// Braking but hardly decelerating: the tyres carry no force, so the fastest wheel is free
-    /// rolling; pull the estimate down to it.
+    /// rolling; the estimate follows it (not the accelerometer, whose offset may be what made
+    /// the estimate drift in the first place).
     fn coast(&mut self, wheels: &WheelStats, dt: f64) {
-        if wheels.max < self.v {
-            let k = dt / (self.cfg.coast_time_constant_s + dt);
-            self.v += k * (wheels.max - self.v);
-        }
+        let k = dt / (self.cfg.coast_time_constant_s + dt);
+        self.v += k * (wheels.max - self.v);
+        self.dead_reckoning_s = 0.0;
     }
 }
 
