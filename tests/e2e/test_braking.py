@@ -46,8 +46,13 @@ def _keep(res, out_dir, tag):
         plot.figure(res, out_dir / f"{res.scenario.name}-{tag}.png")
 
 
+_PAIRS: dict[str, tuple] = {}
+
+
 def run_pair(name, start_absd, out_dir):
-    """(with absd, without): the no-ABS run with no absd process at all."""
+    """(with absd, without): the no-ABS run with no absd process at all. Cached per session."""
+    if name in _PAIRS:
+        return _PAIRS[name]
     scn = load(name)
     without = runner.run(scn, "lockstep", channel="vcan0", daemon=False)
     _keep(without, out_dir, "noabs")
@@ -55,7 +60,8 @@ def run_pair(name, start_absd, out_dir):
     res = runner.run(load(name), "lockstep", channel="vcan0", daemon=True)
     rc = d.stop()
     _keep(res, out_dir, "absd")
-    return res, without, rc, d
+    _PAIRS[name] = (res, without, rc, d)
+    return _PAIRS[name]
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in NAMES])
@@ -92,17 +98,31 @@ def test_scenario(name, start_absd, out_dir, results):
     steps = len(res.rows)
     if m["status_rejected"] or m["status_frames"] < 3 * (steps // 10) - 3:
         bad.append(f"status: {m['status_frames']} decoded, {m['status_rejected']} rejected over {steps} steps")
-    if kind in ("uniform", "split"):
-        for w in ("FL", "FR", "RL", "RR"):
-            v = m["mu_check"].get(w)
-            if v is None:
-                bad.append(f"{w}: absd never reported CONTROLLING above 15 km/h after the ramp")
-            elif abs(v["rel_err"]) > 0.10:
-                bad.append(f"{w}: mu estimate {v['mu_est']:.3f} vs road {v['mu_true']:.3f} at the actual slip "
-                           f"({100 * v['rel_err']:+.1f} %; referred to static load {v['mu_static_load']:.3f})")
     print(f"\n{name}: absd {m['stop_distance_m']:.2f} m (ratio {m['ratio_to_ideal']}), no ABS "
           f"{n['stop_distance_m']:.2f} m; lock {m['lock_time_s']}; yaw {m['max_yaw_deg']:.1f} / {n['max_yaw_deg']:.1f} deg;"
           f" lateral {m['max_lateral_m']:.2f} / {n['max_lateral_m']:.2f} m; mu err {mu_err}")
+    assert not bad, f"{name}:\n  " + "\n  ".join(bad)
+
+
+MU_NAMES = [s.name for s in all_scenarios() if s.road.kind in ("uniform", "split")]
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in MU_NAMES])
+def test_mu_estimate(name, start_absd, out_dir):
+    """Each wheel's mean mu estimate (status page 2) while absd reports it CONTROLLING above
+    15 km/h is within 10 % of the road's friction at the wheel's actual slip. The message also
+    gives that friction referred to the wheel's static load (what eq. 20 of the paper measures
+    when it is given the nominal load): a match there and a miss against the true friction
+    means load transfer is not compensated."""
+    res = run_pair(name, start_absd, out_dir)[0]
+    bad = []
+    for w in ("FL", "FR", "RL", "RR"):
+        v = res.metrics["mu_check"].get(w)
+        if v is None:
+            bad.append(f"{w}: absd never reported CONTROLLING above 15 km/h after the ramp")
+        elif abs(v["rel_err"]) > 0.10:
+            bad.append(f"{w}: mu estimate {v['mu_est']:.3f} vs road {v['mu_true']:.3f} at the actual slip "
+                       f"({100 * v['rel_err']:+.1f} %); referred to static load {v['mu_static_load']:.3f}")
     assert not bad, f"{name}:\n  " + "\n  ".join(bad)
 
 
