@@ -257,13 +257,16 @@ def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunRe
             io.send(fid, data)
         before = plant.st["commands"] + plant.st["commands_rejected"]
         nxt += DT
-        while True:
+        drained = 0
+        while drained < 64:  # bounded: absd's frames must not starve the 1 ms schedule
             rem = nxt - time.monotonic()
             msg = io.recv(rem if rem > 0 else 0.0)
             if msg is None:
                 break
             if daemon or msg[0] != cc.ID_BRAKE_CMD:
                 plant.on_frame(*msg)
+            if rem <= 0:
+                drained += 1
         if (daemon and plant.st["commands"] + plant.st["commands_rejected"] == before
                 and plant.brakes.since_valid_s > scn.brakes.fallback_after_s):
             plant.miss()  # realtime: a miss is a command gap longer than the fallback window
