@@ -90,8 +90,29 @@ fn hint(e: &absd::can_io::BusError) -> &'static str {
     }
 }
 
+/// Sends sd_notify states without ever blocking: the sd-notify crate sends on
+/// a blocking datagram socket, and a receiver that stops reading (a test
+/// harness that only waits for READY=1, a stalled manager) would then block
+/// this thread in sendto once its queue is full, and with it SIGTERM
+/// handling. A notification that does not fit is dropped; the next STATUS=
+/// or WATCHDOG=1 follows within a second.
 fn notify(states: &[sd_notify::NotifyState]) {
-    let _ = sd_notify::notify(states);
+    use std::os::linux::net::SocketAddrExt;
+    use std::os::unix::net::{SocketAddr, UnixDatagram};
+    let Some(path) = std::env::var_os("NOTIFY_SOCKET") else {
+        return;
+    };
+    let msg: String = states.iter().map(|s| format!("{s}\n")).collect();
+    let bytes = std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str());
+    let addr = match bytes.strip_prefix(b"@") {
+        Some(name) => SocketAddr::from_abstract_name(name),
+        None => SocketAddr::from_pathname(&path),
+    };
+    if let (Ok(sock), Ok(addr)) = (UnixDatagram::unbound(), addr) {
+        if sock.set_nonblocking(true).is_ok() {
+            let _ = sock.send_to_addr(msg.as_bytes(), &addr);
+        }
+    }
 }
 
 const MODES: [&str; 4] = ["STANDBY", "ACTIVE", "DEGRADED", "PASSIVE"];

@@ -83,7 +83,6 @@ pub struct Core {
     seen: [u64; MAX_SLOTS],
     fresh: [bool; MAX_SLOTS],
     vals: [[f64; MAX_VALUES]; MAX_SLOTS],
-    stamp: [u64; MAX_SLOTS],
     wheels: [InputRef; 4],
     reference: Option<InputRef>,
     ax: Option<InputRef>,
@@ -160,7 +159,6 @@ impl Core {
             seen: [0; MAX_SLOTS],
             fresh: [false; MAX_SLOTS],
             vals: [[f64::NAN; MAX_VALUES]; MAX_SLOTS],
-            stamp: [0; MAX_SLOTS],
             wheels: r.wheels,
             reference: r.reference_speed,
             ax: r.ax,
@@ -206,10 +204,6 @@ impl Core {
         })
     }
 
-    /// Receive time of the latest sample in `slot` (frame-mode lateness).
-    pub fn stamp(&self, slot: usize) -> u64 {
-        self.stamp[slot]
-    }
 
     /// Takes this step's copy of the inputs. A torn read counts as "nothing new".
     pub fn read_inputs(&mut self, snap: &Snapshot) {
@@ -220,7 +214,6 @@ impl Core {
                     self.seen[s] = r.samples;
                     self.fresh[s] = true;
                     self.vals[s] = r.values;
-                    self.stamp[s] = r.stamp_ns;
                 }
             }
         }

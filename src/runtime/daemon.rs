@@ -317,7 +317,11 @@ pub fn start<B: CanBus>(
                         }
                         first = false;
                         now_ns = vnow;
-                        lateness = None;
+                        // Frame mode: from the trigger frame's reception to the step;
+                        // idle steps have no trigger frame and are not recorded.
+                        lateness = triggered.then(|| {
+                            monotonic_ns().saturating_sub(l_snap.slots[trigger_slot].stamp())
+                        });
                     }
                 }
                 let t0 = monotonic_ns();
@@ -358,8 +362,9 @@ pub fn start<B: CanBus>(
                 }
                 let t1 = monotonic_ns();
                 hist.compute.saturating_record((t1 - t0).max(1));
-                let late = lateness.unwrap_or_else(|| t0.saturating_sub(core.stamp(trigger_slot)));
-                hist.lateness.saturating_record(late.max(1));
+                if let Some(late) = lateness {
+                    hist.lateness.saturating_record(late.max(1));
+                }
                 c.mode.store(u64::from(core.mode), Relaxed);
                 c.implausible.store(core.rejected_samples, Relaxed);
                 c.fault_bits.store(core.fault_bits(), Relaxed);

@@ -83,6 +83,11 @@ impl Slot {
         None
     }
 
+    /// Receive time of the latest sample (may be torn against the values; for telemetry only).
+    pub fn stamp(&self) -> u64 {
+        self.stamp_ns.load(Ordering::Acquire)
+    }
+
     /// Samples published so far (a cheap check for "anything new?").
     pub fn samples(&self) -> u64 {
         self.samples.load(Ordering::Acquire)

@@ -19,7 +19,8 @@ pub struct PeriodicTimer {
 pub struct Tick {
     /// The deadline this step belongs to.
     pub deadline_ns: u64,
-    /// How late the thread woke (ns).
+    /// How late the thread woke after the deadline it slept for (ns); can
+    /// exceed the period, in which case `missed` deadlines were skipped.
     pub lateness_ns: u64,
     /// Deadlines skipped before this one.
     pub missed: u64,
@@ -71,7 +72,7 @@ impl PeriodicTimer {
         self.next_ns = deadline_ns + self.period_ns;
         Tick {
             deadline_ns,
-            lateness_ns: now.saturating_sub(deadline_ns),
+            lateness_ns: late,
             missed,
         }
     }
@@ -145,12 +146,12 @@ mod tests {
             }
         );
         // Next deadline 11_000; wake at 13_400: deadlines 11_000 and 12_000 are missed,
-        // this step is the 13_000 one, 400 ns late.
+        // this step is the 13_000 one; the wake-up was 2400 ns after the 11_000 deadline.
         assert_eq!(
             t.advance(13_400),
             Tick {
                 deadline_ns: 13_000,
-                lateness_ns: 400,
+                lateness_ns: 2400,
                 missed: 2
             }
         );
