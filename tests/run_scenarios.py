@@ -83,7 +83,7 @@ def main(argv=None) -> int:
         if not a.no_absd:
             with absd_mod.Absd() as d:
                 res = runner.run(scenario.load(scn.source), "lockstep", channel=a.channel, daemon=True)
-                rc = d.stop()
+                rc = d.stop(timeout=2.0)  # frame mode with no frames: handback would wait ~10 s
             res.metrics["absd_exit_status"] = rc
             metrics.write(res, out, "absd")
         if a.plot:

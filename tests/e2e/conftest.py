@@ -64,7 +64,7 @@ def start_absd(absd_binary):
 
     yield start
     for p in procs:
-        p.stop()
+        p.stop(timeout=2.0)
 
 
 @pytest.fixture(scope="session")
