@@ -61,9 +61,6 @@ fn d_start() -> f64 {
 fn d_dither() -> f64 {
     0.03
 }
-fn d_half() -> f64 {
-    0.004
-}
 fn d_cost() -> f64 {
     0.005
 }
@@ -121,9 +118,12 @@ pub struct TwoTimeScaleConfig {
     /// Adaptive search: dither amplitude relative to the centre slip.
     #[serde(default = "d_dither")]
     pub slip_ref_dither: f64,
-    /// Adaptive search: dither half-period (s).
-    #[serde(default = "d_half")]
-    pub slip_ref_half_period_s: f64,
+    /// Adaptive search: dither half-period (s). Absent: 4 time constants of
+    /// the slower of the two loops plus the modelled dead time,
+    /// 4 max(1/k1, ε) + dead time (4 ms with the paper's gains), so the
+    /// slip has settled on each dither level before it is measured.
+    #[serde(default)]
+    pub slip_ref_half_period_s: Option<f64>,
     /// Adaptive search: cost κ per unit slip (prefer less slip when μ is flat).
     #[serde(default = "d_cost")]
     pub slip_ref_cost: f64,
@@ -153,7 +153,7 @@ impl Default for TwoTimeScaleConfig {
             slip_ref_max: d_max(),
             slip_ref_start: d_start(),
             slip_ref_dither: d_dither(),
-            slip_ref_half_period_s: d_half(),
+            slip_ref_half_period_s: None,
             slip_ref_cost: d_cost(),
             slip_ref_gain: d_gain(),
             slip_ref_max_step: d_max_step(),
@@ -174,6 +174,18 @@ impl TwoTimeScaleConfig {
         }
     }
 
+    /// The dither half-period in use (explicit or derived from the gains).
+    pub fn half_period(&self) -> f64 {
+        self.slip_ref_half_period_s.unwrap_or_else(|| {
+            let dead = if self.actuator_aware {
+                self.actuator_dead_time_s
+            } else {
+                0.0
+            };
+            4.0 * (1.0 / self.k1).max(self.epsilon) + dead
+        })
+    }
+
     /// The adaptive search's tuning for a wheel with `params`.
     pub fn adaptive(&self, params: &WheelParams) -> AdaptiveSlipConfig {
         AdaptiveSlipConfig {
@@ -181,7 +193,7 @@ impl TwoTimeScaleConfig {
             max: self.slip_ref_max,
             start: self.slip_ref_start,
             dither_rel: self.slip_ref_dither,
-            half_period_s: self.slip_ref_half_period_s,
+            half_period_s: self.half_period(),
             cost: self.slip_ref_cost,
             gain: self.slip_ref_gain,
             max_step_rel: self.slip_ref_max_step,
@@ -268,11 +280,12 @@ impl TwoTimeScaleConfig {
                         "must be < 1",
                     ));
                 }
-                positive("slip_ref_half_period_s", self.slip_ref_half_period_s)?;
-                if self.slip_ref_half_period_s < 3.0 * period_s {
+                let half = self.half_period();
+                positive("slip_ref_half_period_s", half)?;
+                if half < 3.0 * period_s {
                     return Err(invalid(
                         "slip_ref_half_period_s",
-                        self.slip_ref_half_period_s,
+                        half,
                         "must span at least 3 control periods",
                     ));
                 }
@@ -311,9 +324,16 @@ pub struct TwoTimeScale {
     model: Option<Actuator>,
     /// Lag-inversion gain: 1 / (fraction of a step closed per control period).
     inv_gain: f64,
+    /// Reciprocals and ratios precomputed at build (the step divides once,
+    /// by v, in `sample`): r/J, J/r, 1/ε, 1/period, 1/(r Fz), 1/torque_per_bar.
+    r_over_j: f64,
+    j_over_r: f64,
+    inv_eps: f64,
+    inv_period: f64,
+    inv_r_fz: f64,
+    inv_tpb: f64,
     lambda_hat: f64,
     prev_ref: f64,
-    prev_mu_hat: f64,
     active: bool,
 }
 
@@ -340,9 +360,14 @@ impl TwoTimeScale {
             slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params)),
             model,
             inv_gain,
+            r_over_j: params.radius_m / params.inertia_kgm2,
+            j_over_r: params.inertia_kgm2 / params.radius_m,
+            inv_eps: 1.0 / cfg.epsilon,
+            inv_period: 1.0 / period_s,
+            inv_r_fz: 1.0 / (params.radius_m * params.normal_load_n),
+            inv_tpb: 1.0 / params.torque_per_bar,
             lambda_hat: 0.0,
             prev_ref: 0.0,
-            prev_mu_hat: 0.0,
             active: false,
         }
     }
@@ -353,7 +378,11 @@ impl TwoTimeScale {
     fn predict(model: &Actuator, slip: f64, b: f64, delta_hat: f64, dt: f64) -> (f64, f64) {
         let mut t = model.applied();
         let mut lam = slip;
-        for k in 0..model.delay_steps().min(MAX_DELAY_STEPS) {
+        let n = model.delay_steps().min(MAX_DELAY_STEPS);
+        if n == 0 {
+            return (lam, t);
+        }
+        for k in 0..n {
             let next = model.lag_step(t, model.queued(k));
             lam += dt * b * (0.5 * (t + next) + delta_hat);
             t = next;
@@ -368,55 +397,60 @@ impl WheelController for TwoTimeScale {
         let s = sample(input, p.radius_m, self.off_below, self.period);
         if !s.active {
             self.active = false;
-            let mut out = envelope(s.driver, &s, &p);
+            let mut out = envelope(s.driver, &s, self.inv_tpb);
             if let Some(m) = self.model.as_mut() {
                 m.step(out.torque_nm);
             }
             out.slip_ref = self.slip_ref.centre();
             return out;
         }
-        let b = p.radius_m / (s.v * p.inertia_kgm2);
+        // b = r/(v J), the input gain of the slip model, and g = 1/b.
+        let b = self.r_over_j * s.inv_v;
+        let g = s.v * self.j_over_r;
         if !self.active {
             self.active = true;
             self.lambda_hat = s.slip;
             self.prev_ref = self.slip_ref.centre();
-            self.prev_mu_hat = 0.0;
         }
         let dt = s.dt;
-        let delta_hat = -(self.lambda_hat - s.slip) / (b * self.eps);
-        let mu_hat = -delta_hat / (p.radius_m * p.normal_load_n);
+        let inv_dt = if dt == self.period {
+            self.inv_period
+        } else {
+            1.0 / dt
+        };
+        let delta_hat = -(self.lambda_hat - s.slip) * g * self.inv_eps;
+        let mu_hat = -delta_hat * self.inv_r_fz;
         let lr = self.slip_ref.update(s.slip, mu_hat, dt);
-        let dlr = (lr - self.prev_ref) / dt;
+        let dlr = (lr - self.prev_ref) * inv_dt;
         self.prev_ref = lr;
 
         let (out, applied) = match self.model.as_mut() {
             None => {
-                let tb = (dlr - self.k1 * (s.slip - lr)) / b - delta_hat;
-                let out = envelope(tb, &s, &p);
+                let tb = (dlr - self.k1 * (s.slip - lr)) * g - delta_hat;
+                let out = envelope(tb, &s, self.inv_tpb);
                 (out, out.torque_nm)
             }
             Some(m) => {
                 let (lam_pred, t_pred) = Self::predict(m, s.slip, b, delta_hat, dt);
-                let want = (dlr - self.k1 * (lam_pred - lr)) / b - delta_hat;
+                let want = (dlr - self.k1 * (lam_pred - lr)) * g - delta_hat;
                 let cmd = t_pred + (want - t_pred) * self.inv_gain;
-                let out = envelope(cmd, &s, &p);
+                let out = envelope(cmd, &s, self.inv_tpb);
                 let before = m.applied();
                 let after = m.step(out.torque_nm);
                 (out, 0.5 * (before + after))
             }
         };
 
-        let ratio = dt / self.eps;
+        let ratio = dt * self.inv_eps;
         let alpha = if ratio < 1.9 { ratio } else { 1.0 };
         let lh = self.lambda_hat + alpha * (-(self.lambda_hat - s.slip) + self.eps * b * applied);
         // Bounded state: a slip estimate beyond ±10 is meaningless and would
         // only arise from inputs outside the guarantees (keeps μ̂ finite).
         self.lambda_hat = if lh.is_finite() {
-            lh.clamp(-10.0, 10.0)
+            super::clampf(lh, -10.0, 10.0)
         } else {
             s.slip
         };
-        self.prev_mu_hat = mu_hat;
 
         StepOutput {
             slip_hat: self.lambda_hat,
@@ -434,7 +468,6 @@ impl WheelController for TwoTimeScale {
         }
         self.lambda_hat = 0.0;
         self.prev_ref = 0.0;
-        self.prev_mu_hat = 0.0;
         self.active = false;
     }
 }

@@ -41,6 +41,14 @@
 //!    estimate has drifted low, or a wheel is back near free rolling in an ABS release), the
 //!    estimate is lifted towards it at up to `braking_rise_rate_mps2`. It is never pulled *down*
 //!    towards the wheels, so the common all-wheel slip of ~15 % does not drag it down.
+//!    If the low-passed deceleration is below
+//!    `coast_decel_mps2` for `coast_delay_s` the tyres carry almost no force, so the fastest wheel is free rolling
+//!    (slip below ~2 % on every surface of the sheet): the estimate follows it instead of the
+//!    accelerometer. This
+//!    closes the worst loop of dead reckoning: an estimate drifting high makes the controller
+//!    see slip where there is none, it releases the brakes, the car stops decelerating, and
+//!    dead reckoning alone would never bring the estimate down again (the car would roll on
+//!    unbraked).
 //!    Without `ax` the slope is the low-passed slope of the fastest wheel (the "extrapolate the
 //!    last deceleration" rule of production ABS), and the estimate is also kept within
 //!    `no_ax_max_slip` above the fastest wheel, since nothing else bounds its drift upwards.
@@ -55,12 +63,19 @@
 //!
 //! # Known failure modes
 //! - **Accelerometer offset during braking.** Dead reckoning integrates any offset not learnt
-//!   beforehand: the error grows as `Δb · t_brake`. A positive residual offset makes the estimate
-//!   too high (the controller then under-brakes: longer stop, no lock); a negative one makes it
-//!   too low until it meets the fastest wheel, ~λr below the truth (the controller then
-//!   over-brakes towards lock). Long, low-mu stops (ice: tens of seconds) are the worst case.
-//!   The offset learnt before the stop (sensor bias and the grade at that moment) is removed; a
-//!   grade change during the stop is not.
+//!   beforehand: the error grows as `Δb · t_brake`. Long, low-mu stops (ice: tens of seconds)
+//!   are the worst case. The offset learnt before the stop (sensor bias and the grade at that
+//!   moment) is removed; a grade change during the stop is not. A *negative* residual makes the
+//!   estimate too low; the slip controllers then brake the wheels down with it (they hold the
+//!   wheels about λr below the estimate), so the fastest-wheel bound cannot stop the drift and
+//!   on a long stop the estimate can reach zero before the car stops (then the controllers
+//!   switch off and the wheels lock). A *positive* residual makes it too high; with a fixed
+//!   λr the controller then releases the wheels to free rolling, the car stops decelerating,
+//!   and the coasting rule bounds the error at about `1/(1-λr) - 1` (17.6 %). On ice, whose
+//!   friction saturates at 1-2 % slip, the car keeps decelerating with nearly free-rolling
+//!   wheels, so a controller that may run large slip (the adaptive reference searching a flat
+//!   peak) is not rescued by that rule: the estimate drifts up unbounded. tests/refspeed.rs
+//!   prints these figures; learning the offset while rolling freely removes them.
 //! - **All four wheels locked.** The wheels only bound `v` from below by 0: the estimate is pure
 //!   dead reckoning until a wheel recovers.
 //! - **Long all-wheel slip phases** (a continuous slip controller holds all four wheels at
@@ -74,6 +89,9 @@
 //! - **Two spinning driven wheels** (not braking): the second-fastest wheel spins too; the
 //!   clamp on the wheel correction bounds how fast the estimate follows it.
 //! - A ground-speed sensor with a constant offset smaller than the wheel tolerance is accepted.
+//! - The coasting rule assumes a surface where a slipping tyre decelerates the car by more
+//!   than `coast_decel_mps2` (0.25 m/s²; ice of the sheet gives 0.49). On a surface below
+//!   mu ~0.03 the estimate is pulled towards slipping wheels.
 
 use serde::Deserialize;
 
@@ -129,6 +147,16 @@ pub struct RefSpeedConfig {
     pub no_ax_max_slip: f64,
     /// While braking, rate (m/s²) at which the estimate is lifted to a faster wheel. Default 10.
     pub braking_rise_rate_mps2: f64,
+    /// While braking, a (low-passed) deceleration below this (m/s²) means the tyres carry
+    /// almost no force, so the fastest wheel is free rolling and the estimate is pulled down
+    /// to it. Default 0.25.
+    pub coast_decel_mps2: f64,
+    /// Time constant (s) of that deceleration filter and of the pull. Default 0.05.
+    pub coast_time_constant_s: f64,
+    /// How long (s) the deceleration must stay below `coast_decel_mps2` before the pull starts
+    /// (so that the onset of braking, when the deceleration is still building up, is not
+    /// mistaken for coasting). Default 0.2.
+    pub coast_delay_s: f64,
     /// Wheel speed (m/s) below which a wheel counts as stopped. Default 0.1.
     pub standstill_mps: f64,
     /// Minimum deceleration (m/s²) while every valid wheel is stopped. Default 0.3.
@@ -155,6 +183,9 @@ impl Default for RefSpeedConfig {
             ax_offset_max_mps2: 1.5,
             no_ax_max_slip: 0.2,
             braking_rise_rate_mps2: 10.0,
+            coast_decel_mps2: 0.25,
+            coast_time_constant_s: 0.05,
+            coast_delay_s: 0.2,
             standstill_mps: 0.1,
             stopped_min_decel_mps2: 0.3,
         }
@@ -173,7 +204,7 @@ pub struct RefSpeedConfigError {
 
 impl RefSpeedConfig {
     /// The keys that must be finite and positive, with their values.
-    fn positive_keys(&self) -> [(&'static str, f64); 12] {
+    fn positive_keys(&self) -> [(&'static str, f64); 13] {
         [
             ("ground_max_jump_mps", self.ground_max_jump_mps),
             (
@@ -191,14 +222,17 @@ impl RefSpeedConfig {
                 self.wheel_slope_time_constant_s,
             ),
             ("braking_rise_rate_mps2", self.braking_rise_rate_mps2),
+            ("coast_time_constant_s", self.coast_time_constant_s),
             ("standstill_mps", self.standstill_mps),
             ("stopped_min_decel_mps2", self.stopped_min_decel_mps2),
         ]
     }
 
     /// The keys that must be finite and non-negative, with their values.
-    fn non_negative_keys(&self) -> [(&'static str, f64); 3] {
+    fn non_negative_keys(&self) -> [(&'static str, f64); 5] {
         [
+            ("coast_delay_s", self.coast_delay_s),
+            ("coast_decel_mps2", self.coast_decel_mps2),
             (
                 "ground_jump_growth_mps_per_s",
                 self.ground_jump_growth_mps_per_s,
@@ -210,20 +244,15 @@ impl RefSpeedConfig {
 
     /// Checks every key; the error names the first bad one.
     pub fn validate(&self) -> Result<(), RefSpeedConfigError> {
-        for (key, value) in self.positive_keys() {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(RefSpeedConfigError {
-                    key,
-                    reason: "must be a finite number > 0",
-                });
-            }
-        }
-        for (key, value) in self.non_negative_keys() {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(RefSpeedConfigError {
-                    key,
-                    reason: "must be a finite number >= 0",
-                });
+        let positive = self
+            .positive_keys()
+            .map(|(k, v)| (k, v, v > 0.0, "must be a finite number > 0"));
+        let non_negative = self
+            .non_negative_keys()
+            .map(|(k, v)| (k, v, v >= 0.0, "must be a finite number >= 0"));
+        for (key, value, ok, reason) in positive.into_iter().chain(non_negative) {
+            if !(value.is_finite() && ok) {
+                return Err(RefSpeedConfigError { key, reason });
             }
         }
         if !(0.0..0.9).contains(&self.no_ax_max_slip) {
@@ -278,6 +307,9 @@ impl RefSpeedConfig {
                 d.no_ax_max_slip
             },
             braking_rise_rate_mps2: pos(self.braking_rise_rate_mps2, d.braking_rise_rate_mps2),
+            coast_decel_mps2: nonneg(self.coast_decel_mps2, d.coast_decel_mps2),
+            coast_time_constant_s: pos(self.coast_time_constant_s, d.coast_time_constant_s),
+            coast_delay_s: nonneg(self.coast_delay_s, d.coast_delay_s),
             standstill_mps: pos(self.standstill_mps, d.standstill_mps),
             stopped_min_decel_mps2: pos(self.stopped_min_decel_mps2, d.stopped_min_decel_mps2),
         }
@@ -388,6 +420,10 @@ pub struct ReferenceSpeed {
     /// Fastest wheel of the previous update and its filtered slope (m/s²).
     fastest_prev: Option<f64>,
     fastest_slope: f64,
+    /// Low-passed deceleration `-(ax - b)` (m/s²), for the coasting rule.
+    decel_filtered: f64,
+    /// Time (s) braking with the filtered deceleration below `coast_decel_mps2`.
+    coasting_s: f64,
 }
 
 impl ReferenceSpeed {
@@ -407,6 +443,8 @@ impl ReferenceSpeed {
             dead_reckoning_s: 0.0,
             fastest_prev: None,
             fastest_slope: 0.0,
+            decel_filtered: 0.0,
+            coasting_s: 0.0,
         }
     }
 
@@ -446,6 +484,15 @@ impl ReferenceSpeed {
             None => 0.0,
         };
         let accel = self.bound_slope(accel, &wheels);
+        if ax.is_some() {
+            let k = dt / (self.cfg.coast_time_constant_s + dt);
+            self.decel_filtered += k * (-accel - self.decel_filtered);
+        }
+        if input.braking && ax.is_some() && self.decel_filtered < self.cfg.coast_decel_mps2 {
+            self.coasting_s += dt;
+        } else {
+            self.coasting_s = 0.0;
+        }
 
         let cfg_no_ax_max_slip = self.cfg.no_ax_max_slip;
         let ground = self.check_ground(input, &wheels, accel, dt);
@@ -477,7 +524,11 @@ impl ReferenceSpeed {
                     };
                     (self.v, RefSource::WheelEstimate)
                 } else if input.braking {
-                    self.dead_reckon(accel, &wheels, dt);
+                    if ax.is_some() && self.coasting_s >= self.cfg.coast_delay_s {
+                        self.coast(&wheels, dt);
+                    } else {
+                        self.dead_reckon(accel, &wheels, dt);
+                    }
                     if ax.is_none() {
                         self.v = self.v.min(wheels.max / (1.0 - cfg_no_ax_max_slip));
                     }
@@ -627,12 +678,26 @@ impl ReferenceSpeed {
     }
 
     /// Braking without ground speed: dead reckoning, lower-bounded by the fastest wheel.
+    /// The slope is not clipped to <= 0 sample by sample: that would rectify accelerometer
+    /// noise into a bias (on ice, 0.3 m/s² of noise would become -0.006 m/s²); the coasting
+    /// rule bounds an estimate that rises.
     fn dead_reckon(&mut self, accel: f64, wheels: &WheelStats, dt: f64) {
         self.v += accel * dt;
         if wheels.max > self.v {
             self.v += (wheels.max - self.v).min(self.cfg.braking_rise_rate_mps2 * dt);
         }
         self.dead_reckoning_s += dt;
+    }
+}
+
+impl ReferenceSpeed {
+    /// Braking but hardly decelerating: the tyres carry no force, so the fastest wheel is free
+    /// rolling; the estimate follows it (not the accelerometer, whose offset may be what made
+    /// the estimate drift in the first place).
+    fn coast(&mut self, wheels: &WheelStats, dt: f64) {
+        let k = dt / (self.cfg.coast_time_constant_s + dt);
+        self.v += k * (wheels.max - self.v);
+        self.dead_reckoning_s = 0.0;
     }
 }
 

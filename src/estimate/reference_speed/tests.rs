@@ -84,6 +84,20 @@ fn run(
     (worst_abs, worst_rel)
 }
 
+/// An update with no valid input at all.
+fn nothing() -> RefSpeedInput {
+    RefSpeedInput {
+        dt_s: DT,
+        ..Default::default()
+    }
+}
+
+/// What a fresh estimator says without any input.
+const NOTHING_YET: RefSpeedOutput = RefSpeedOutput {
+    v_mps: 0.0,
+    source: RefSource::Hold,
+};
+
 fn cfg() -> RefSpeedConfig {
     RefSpeedConfig::default()
 }
@@ -303,25 +317,20 @@ fn ground_speed_below_the_fastest_braked_wheel_is_rejected() {
 #[test]
 fn ground_speed_far_above_free_rolling_wheels_is_rejected() {
     let mut est = ReferenceSpeed::new(&cfg());
-    let out = est.update(&RefSpeedInput {
+    let rolling_at_10 = |ground: f64| RefSpeedInput {
         wheel_mps: [Some(10.0); 4],
         ax_mps2: Some(0.0),
-        ground_mps: Some(14.0),
+        ground_mps: Some(ground),
         braking: false,
         dt_s: DT,
-    });
+    };
+    let out = est.update(&rolling_at_10(14.0));
     assert_eq!(out.source, RefSource::WheelEstimate);
     assert_eq!(out.v_mps, 10.0);
-    // 10.5 is within 10 % + 1 m/s of the wheels: accepted.
-    let out = est.update(&RefSpeedInput {
-        wheel_mps: [Some(10.0); 4],
-        ax_mps2: Some(0.0),
-        ground_mps: Some(10.5),
-        braking: false,
-        dt_s: DT,
-    });
+    // 10.5 is within 10 % + 1 m/s of the wheels: plausible, but the estimate is initialised,
+    // so recovery takes ground_recover_updates updates.
+    let out = est.update(&rolling_at_10(10.5));
     assert_eq!(est.ground_rejections(), 1);
-    // The estimate is initialised, so recovery takes ground_recover_updates updates.
     assert_eq!(out.source, RefSource::WheelEstimate);
 }
 
@@ -469,17 +478,7 @@ fn standstill_settles_at_exactly_zero() {
 #[test]
 fn nothing_valid_holds_or_coasts_on_ax() {
     let mut est = ReferenceSpeed::new(&cfg());
-    let out = est.update(&RefSpeedInput {
-        dt_s: DT,
-        ..Default::default()
-    });
-    assert_eq!(
-        out,
-        RefSpeedOutput {
-            v_mps: 0.0,
-            source: RefSource::Hold
-        }
-    );
+    assert_eq!(est.update(&nothing()), NOTHING_YET);
     est.update(&RefSpeedInput {
         wheel_mps: [Some(10.0); 4],
         dt_s: DT,
@@ -637,15 +636,100 @@ fn reset_forgets_everything() {
     assert!(est.ax_offset_mps2() > 0.1);
     est.reset();
     assert_eq!(est.ax_offset_mps2(), 0.0);
-    let out = est.update(&RefSpeedInput {
+    assert_eq!(est.update(&nothing()), NOTHING_YET);
+}
+
+/// Braking at 8 m/s^2 from 10 to 5 m/s on an accelerometer reading 0.5 m/s^2 high (estimate
+/// 0.31 m/s high at 5 m/s), then the brakes are released while the pedal is still pressed (the
+/// controller sees slip that is not there): the wheels free-roll at the car's speed and the
+/// car no longer decelerates. Returns the estimate error after `hold_s` of that.
+fn released_with_high_estimate(cfg: &RefSpeedConfig, hold_s: f64) -> f64 {
+    let mut est = ReferenceSpeed::new(cfg);
+    let mut v = 10.0;
+    est.update(&RefSpeedInput {
+        wheel_mps: [Some(v); 4],
+        ax_mps2: Some(0.0),
         dt_s: DT,
         ..Default::default()
     });
-    assert_eq!(
-        out,
-        RefSpeedOutput {
-            v_mps: 0.0,
-            source: RefSource::Hold
-        }
-    );
+    for _ in 0..625 {
+        v -= 8.0 * DT;
+        est.update(&RefSpeedInput {
+            wheel_mps: [Some(0.85 * v); 4],
+            ax_mps2: Some(-8.0 + 0.5),
+            braking: true,
+            dt_s: DT,
+            ground_mps: None,
+        });
+    }
+    let mut out = None;
+    for _ in 0..(hold_s / DT) as usize {
+        out = Some(est.update(&RefSpeedInput {
+            wheel_mps: [Some(v); 4],
+            ax_mps2: Some(0.5),
+            braking: true,
+            dt_s: DT,
+            ground_mps: None,
+        }));
+    }
+    out.unwrap().v_mps - v
+}
+
+#[test]
+fn braking_without_deceleration_pulls_a_high_estimate_down_to_the_wheels() {
+    // After the 0.2 s delay and ~0.05 s filter rise the pull (tau 0.05 s) runs for 0.75 s:
+    // the 0.31 m/s error is gone to well under 1 mm/s.
+    let err = released_with_high_estimate(&cfg(), 1.0);
+    assert!(err.abs() < 0.001, "{err}");
+    // Within the delay it is still there, plus 0.1 s of the +0.5 m/s^2 offset (the rule does
+    // not fire at the onset of braking).
+    let err = released_with_high_estimate(&cfg(), 0.1);
+    assert!((err - 0.5 * 0.725).abs() < 1e-6, "{err}");
+    // Without the rule the error grows for ever: dead reckoning cannot see it.
+    let off = RefSpeedConfig {
+        coast_delay_s: 1e9,
+        ..cfg()
+    };
+    let err = released_with_high_estimate(&off, 5.0);
+    assert!((err - 0.5 * 5.625).abs() < 1e-6, "{err}");
+}
+
+#[test]
+fn accelerometer_noise_is_not_rectified_into_a_bias() {
+    // An ice-like stop: -0.49 m/s^2 for 50 s from 27.8 m/s, wheels at 15 % slip, ax with
+    // 0.3 m/s^2 rms white noise. Unbiased integration random-walks by 0.3 * sqrt(DT * 50 s)
+    // = 0.067 m/s (1 sigma); clipping each sample's slope to <= 0 would add a bias of
+    // about 0.0064 m/s^2, i.e. 0.32 m/s low after 50 s.
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut gaussian = move || {
+        let mut u = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (a, b) = (u(), u());
+        (-2.0 * a.ln()).sqrt() * (std::f64::consts::TAU * b).cos()
+    };
+    let mut est = ReferenceSpeed::new(&cfg());
+    let mut v = 27.8;
+    est.update(&RefSpeedInput {
+        wheel_mps: [Some(v); 4],
+        ax_mps2: Some(0.0),
+        dt_s: DT,
+        ..Default::default()
+    });
+    let mut out = None;
+    for _ in 0..50_000 {
+        v -= 0.49 * DT;
+        out = Some(est.update(&RefSpeedInput {
+            wheel_mps: [Some(0.85 * v); 4],
+            ax_mps2: Some(-0.49 + 0.3 * gaussian()),
+            ground_mps: None,
+            braking: true,
+            dt_s: DT,
+        }));
+    }
+    let err = out.unwrap().v_mps - v;
+    assert!(err.abs() < 0.2, "{err}");
 }
