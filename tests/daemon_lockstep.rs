@@ -495,3 +495,52 @@ fn interface_down_stops_sending_and_reopens() {
     let ev = events(&h);
     assert!(ev.contains(&Event::BusDown) && ev.iter().any(|e| matches!(e, Event::BusUp { .. })));
 }
+
+/// MU_EST_* of status page 2, decoded by hand (12 bits at 4, 16, 28, 40; 0.001).
+fn mu_page(out: &StepFrames) -> Option<[f64; 4]> {
+    use embedded_can::Frame as _;
+    out.status
+        .iter()
+        .find(|f| decode_status(f).0 == 2)
+        .map(|f| {
+            let d = f.data();
+            [4, 16, 28, 40].map(|b| unpack(d, b, 12) as f64 * 0.001)
+        })
+}
+
+#[test]
+fn mu_estimate_is_referred_to_the_dynamic_load() {
+    // The same run with and without [vehicle]: the harness sends ax = -5 m/s^2, so
+    // 1230 kg * 5 * 0.55 m / 2.6 m / 2 = 650.5 N moves to each front wheel from each rear one.
+    let run = |with_vehicle: bool| {
+        let mut r = frame_config();
+        if !with_vehicle {
+            r.config.vehicle = None;
+        }
+        let mut h = Harness::start(&r);
+        let mut last = None;
+        for _ in 0..41 {
+            // Slip 0.1, below the 0.15 target: the wheels get the driver's 30 bar,
+            // and the estimate is that torque over r * Fz (about 0.5 front, 0.45 rear).
+            let out = h.step([Some(0.9 * V / R); 4], Some(V), Some(30.0));
+            last = mu_page(&out).or(last);
+        }
+        last.unwrap()
+    };
+    let (dynamic, nominal) = (run(true), run(false));
+    let shift = 1230.0 * 5.0 * 0.55 / 2.6 / 2.0;
+    for k in 0..4 {
+        let fz0 = if k < 2 { 3480.0 } else { 2552.0 };
+        let fz = if k < 2 { fz0 + shift } else { fz0 - shift };
+        let want = nominal[k] * fz0 / fz;
+        assert!(
+            nominal[k] > 0.05,
+            "wheel {k}: the controller estimates some friction"
+        );
+        assert!(
+            (dynamic[k] - want).abs() <= 0.0015,
+            "wheel {k}: {} vs {want}",
+            dynamic[k]
+        );
+    }
+}

@@ -85,6 +85,22 @@ pub struct Config {
     pub realtime: RealtimeConfig,
     #[serde(default)]
     pub telemetry: TelemetryConfig,
+    /// Whole-vehicle data for the friction estimate's load transfer (optional).
+    #[serde(default)]
+    pub vehicle: Option<VehicleConfig>,
+}
+
+/// `[vehicle]`: refers the reported friction estimate to the dynamic vertical
+/// load. The paper's estimate (eq. 20) divides by the nominal load of
+/// `[wheels.*]`; under braking the front wheels carry more and the rear less
+/// (m * ax * h / L per axle), so without this the status page reports a
+/// front mu too high and a rear mu too low by that ratio. Control is unaffected.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleConfig {
+    pub mass_kg: f64,
+    pub cg_height_m: f64,
+    pub wheelbase_m: f64,
 }
 
 /// `[can]`: the interface.
@@ -576,6 +592,17 @@ impl Config {
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(k, format!("{v} must be a positive number"));
+            }
+        }
+        if let Some(v) = &self.vehicle {
+            for (k, x) in [
+                ("vehicle.mass_kg", v.mass_kg),
+                ("vehicle.cg_height_m", v.cg_height_m),
+                ("vehicle.wheelbase_m", v.wheelbase_m),
+            ] {
+                if !(x.is_finite() && x > 0.0) {
+                    return bad(k, format!("{x} must be a positive number"));
+                }
             }
         }
         if !(self.telemetry.interval_s.is_finite() && self.telemetry.interval_s >= 0.0) {

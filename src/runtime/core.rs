@@ -96,6 +96,8 @@ pub struct Core {
     driver_mon: InputMonitor,
     pedal_mon: InputMonitor,
     bounds: Bounds,
+    /// Load moved to each front wheel (from each rear wheel) per m/s^2 of deceleration.
+    load_shift_per_mps2: Option<f64>,
     controllers: [Controller; 4],
     refspeed: ReferenceSpeed,
     command: CommandSpec,
@@ -177,6 +179,10 @@ impl Core {
             ax_mon: mon(r.ax),
             driver_mon: mon(Some(r.driver_pressure)),
             pedal_mon: mon(r.pedal),
+            load_shift_per_mps2: cfg
+                .vehicle
+                .as_ref()
+                .map(|v| v.mass_kg * v.cg_height_m / (2.0 * v.wheelbase_m)),
             bounds: Bounds {
                 ref_max: sup.max_reference_speed_mps,
                 ax_max: sup.max_abs_ax_mps2,
@@ -203,7 +209,6 @@ impl Core {
             rejected_samples: 0,
         })
     }
-
 
     /// Takes this step's copy of the inputs. A torn read counts as "nothing new".
     pub fn read_inputs(&mut self, snap: &Snapshot) {
@@ -382,7 +387,14 @@ impl Core {
             rep.pressure_bar = pressure;
             rep.intervening = out.intervening && pressure < driver_bar;
             rep.slip = out.slip;
-            rep.mu_hat = out.mu_hat;
+            rep.mu_hat = match (self.load_shift_per_mps2, ax) {
+                (Some(per), Some(ax)) => {
+                    let fz0 = p.normal_load_n;
+                    let shift = per * -ax * if k < 2 { 1.0 } else { -1.0 };
+                    out.mu_hat * fz0 / (fz0 + shift).max(0.1 * fz0)
+                }
+                _ => out.mu_hat,
+            };
         }
 
         let any_wheel_bad = self.report.iter().any(|r| !r.usable);
