@@ -85,9 +85,9 @@ def test_corrupted_crc_rejected_and_counted(start_absd):
     res = runner.run(scn, "lockstep", daemon=True)
     m = res.metrics
     assert m["crc_corrupted_sent"] == 5
-    # five CRC rejections, plus the first good frame after them: its alive counter has skipped
-    # five values and absd rejects any counter jump (src/runtime/rx.rs)
-    assert m["status_cnt_rx_rejected"] == 5 + 1, f"absd counted {m.get('status_cnt_rx_rejected')} rejections"
+    # exactly the five corrupted frames: a frame rejected for its CRC still uses up its alive-counter
+    # value (src/runtime/rx.rs), so the good frame after the burst is not a counter jump
+    assert m["status_cnt_rx_rejected"] == 5, f"absd counted {m.get('status_cnt_rx_rejected')} rejections"
     rej = [x for t, x in _after(res, "flt_rx_reject", 0.5) if x == 1]
     assert rej, "FLT_RX_REJECT never set"
     assert not m["daemon_silent"] and m["lock_time_max_s"] == 0.0
