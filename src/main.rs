@@ -28,7 +28,20 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    // clap exits with 2 on a usage error; absd uses sysexits' EX_USAGE (64) like
+    // its other codes, so scripts and systemd see one convention.
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            let usage_error = e.use_stderr();
+            let _ = e.print();
+            return if usage_error {
+                ExitCode::from(cli::EXIT_USAGE)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
     let result = match cli.command {
         Command::Decode(a) => cli::decode::run(a),
         Command::Dbc(a) => cli::dbc::run(a),

@@ -45,12 +45,18 @@ pub fn init_logging(format: LogFormat) {
         LogFormat::Auto => std::env::var_os("JOURNAL_STREAM").is_some(),
         _ => false,
     };
+    // colours only for a person at a terminal, never in files, pipes or the journal
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let reg = tracing_subscriber::registry().with(filter);
     let res = if journald {
         match tracing_journald::layer() {
             Ok(l) => reg.with(l).try_init(),
             Err(_) => reg
-                .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
+                .with(
+                    tracing_subscriber::fmt::layer()
+                        .with_ansi(ansi)
+                        .with_writer(std::io::stderr),
+                )
                 .try_init(),
         }
     } else if format == LogFormat::Json {
@@ -61,8 +67,12 @@ pub fn init_logging(format: LogFormat) {
         )
         .try_init()
     } else {
-        reg.with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
-            .try_init()
+        reg.with(
+            tracing_subscriber::fmt::layer()
+                .with_ansi(ansi)
+                .with_writer(std::io::stderr),
+        )
+        .try_init()
     };
     let _ = res;
 }
