@@ -34,7 +34,13 @@ impl Frame {
         }
         let mut data = [0u8; MAX_PAYLOAD];
         data[..len].copy_from_slice(payload);
-        Some(Frame { id: id.into(), len: len as u8, fd: len > 8, remote: false, data })
+        Some(Frame {
+            id: id.into(),
+            len: len as u8,
+            fd: len > 8,
+            remote: false,
+            data,
+        })
     }
 
     /// An FD frame even when the payload is 8 bytes or less.
@@ -76,7 +82,10 @@ pub fn make_id(raw: u32, extended: bool) -> Option<Id> {
     if extended {
         ExtendedId::new(raw).map(Id::Extended)
     } else {
-        u16::try_from(raw).ok().and_then(StandardId::new).map(Id::Standard)
+        u16::try_from(raw)
+            .ok()
+            .and_then(StandardId::new)
+            .map(Id::Standard)
     }
 }
 
@@ -89,7 +98,13 @@ impl embedded_can::Frame for Frame {
         if dlc > 8 {
             return None;
         }
-        Some(Frame { id: id.into(), len: dlc as u8, fd: false, remote: true, data: [0; MAX_PAYLOAD] })
+        Some(Frame {
+            id: id.into(),
+            len: dlc as u8,
+            fd: false,
+            remote: true,
+            data: [0; MAX_PAYLOAD],
+        })
     }
 
     fn is_extended(&self) -> bool {
@@ -121,7 +136,12 @@ impl core::fmt::Debug for Frame {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         use embedded_can::Frame as _;
         let width = if self.is_extended() { 8 } else { 3 };
-        write!(f, "{:0width$X}{}", self.raw_id(), if self.fd { "##" } else { "#" })?;
+        write!(
+            f,
+            "{:0width$X}{}",
+            self.raw_id(),
+            if self.fd { "##" } else { "#" }
+        )?;
         for b in self.data() {
             write!(f, "{b:02X}")?;
         }
@@ -141,7 +161,10 @@ mod tests {
         assert!(Frame::data_frame(id, &[1; 12]).unwrap().is_fd());
         assert!(Frame::data_frame(id, &[1; 9]).is_none());
         assert!(Frame::data_frame(id, &[1; 65]).is_none());
-        assert_eq!(Frame::data_frame(id, &[1, 2, 3]).unwrap().data(), &[1, 2, 3]);
+        assert_eq!(
+            Frame::data_frame(id, &[1, 2, 3]).unwrap().data(),
+            &[1, 2, 3]
+        );
     }
 
     #[test]

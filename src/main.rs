@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "absd", version, about = "Anti-lock braking service daemon for SocketCAN")]
+#[command(
+    name = "absd",
+    version,
+    about = "Anti-lock braking service daemon for SocketCAN"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
