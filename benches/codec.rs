@@ -4,7 +4,7 @@
 //! tests/bench/cantools_codec.py, and the ratio.
 //!
 //! Run: `cargo bench --bench codec` (python: $ABSD_BENCH_PYTHON, else
-//! .venv/bin/python, else /work/main/.venv/bin/python).
+//! .venv/bin/python, else python3).
 //! Instructions per frame: run the bench binary under
 //! `valgrind --tool=callgrind` with `ABSD_CODEC_COUNT=decode:100000` and
 //! `decode:0` (or `encode:`), subtract, divide by 100000.
@@ -108,7 +108,7 @@ fn python() -> PathBuf {
     if local.exists() {
         local
     } else {
-        "/work/main/.venv/bin/python".into()
+        "python3".into()
     }
 }
 

@@ -1,4 +1,4 @@
-//! Alive counters and CRC-8 of protected messages (see BUS-CONTRACT.md).
+//! Alive counters and CRC-8 of protected messages (see tests/BUS-CONTRACT.md).
 //!
 //! Why CRC-8 SAE J1850 over `[data ID] ++ payload without the CRC byte`:
 //! the data ID makes a frame that ended up under the wrong identifier (a

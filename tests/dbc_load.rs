@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 fn opendbc_files() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut out = Vec::new();
-    for venv in [root.join(".venv"), PathBuf::from("/work/main/.venv")] {
+    // The project venv (tests/setup-venv.sh, run by the test command before cargo test).
+    for venv in [root.join(".venv")] {
         let Ok(lib) = std::fs::read_dir(venv.join("lib")) else {
             continue;
         };

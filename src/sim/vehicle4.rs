@@ -30,7 +30,7 @@ use crate::control::{
 };
 use crate::estimate::{RefSpeedConfig, RefSpeedInput, ReferenceSpeed};
 
-/// Body and wheel parameters (defaults: the sheet's 1230 kg hatchback, BUS-CONTRACT.md).
+/// Body and wheel parameters (defaults: the sheet's 1230 kg hatchback, tests/BUS-CONTRACT.md).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct VehicleParams {
     /// Total mass (kg).
@@ -516,7 +516,7 @@ pub fn run(
 #[cfg(test)]
 mod tests;
 
-/// Brake gain (N m/bar) of the front and rear wheels (BUS-CONTRACT.md plant defaults).
+/// Brake gain (N m/bar) of the front and rear wheels (tests/BUS-CONTRACT.md plant defaults).
 pub const TORQUE_PER_BAR: [f64; 4] = [20.0, 20.0, 12.0, 12.0];
 
 /// Four controllers of one kind, each with its wheel's parameters (static load from the

@@ -15,7 +15,7 @@ over 0x7FF (no candump spelling; absd flags them), CAN FD lengths that FD
 cannot carry, identifiers defined twice in one file, and frames cantools
 itself fails to decode.
 
-Run: /work/main/.venv/bin/python -m pytest tests/differential -s
+Run: .venv/bin/python -m pytest tests/differential -s
 """
 
 from __future__ import annotations

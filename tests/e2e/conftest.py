@@ -48,7 +48,7 @@ def absd_binary(vcan):
     if why:
         pytest.skip(why)
     if not absd_mod.DEFAULT_CONFIG.exists():
-        pytest.skip(f"{absd_mod.DEFAULT_CONFIG} missing (written by the daemon helper)")
+        pytest.skip(f"{absd_mod.DEFAULT_CONFIG} missing")
     return b
 
 

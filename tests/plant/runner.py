@@ -3,7 +3,7 @@
 Why the split between ``Plant`` and the loops: everything that decides what goes on the bus and
 what a received frame does lives in ``Plant`` (pure, no I/O), so unit tests drive it frame by
 frame without a bus; ``run_lockstep`` / ``run_realtime`` only move frames between a python-can
-bus and ``Plant`` and keep the waiting rules of BUS-CONTRACT.md. Any python-can interface
+bus and ``Plant`` and keep the waiting rules of tests/BUS-CONTRACT.md. Any python-can interface
 works: socketcan on vcan0 in the e2e suite, ``virtual`` (in-process) in the unit tests.
 """
 
@@ -181,7 +181,7 @@ def _result(plant: Plant, mode: str, daemon: bool) -> RunResult:
 
 def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
                  wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005) -> RunResult:
-    """Lockstep (BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
+    """Lockstep (tests/BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
 
     The plant counts the WHEEL_SPEEDS frames it sent and the command frames it received (valid
     or not) and waits until the two agree, so a late answer is never taken for the next step's:

@@ -35,7 +35,7 @@ WHEELS = ("FL", "FR", "RL", "RR")
 
 @dataclass
 class VehicleParams:
-    """Defaults: the sheet's 1230 kg hatchback (BUS-CONTRACT "Plant defaults")."""
+    """Defaults: the sheet's 1230 kg hatchback (tests/BUS-CONTRACT.md "Plant defaults")."""
 
     mass_kg: float = 1230.0
     wheel_radius_m: float = 0.31

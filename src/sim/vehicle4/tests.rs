@@ -16,7 +16,7 @@ fn uniform(c: Surface) -> Vec<RoadSegment> {
 
 #[test]
 fn static_loads_match_the_bus_contract() {
-    // BUS-CONTRACT.md: 3480 N per front wheel, 2552 N per rear wheel.
+    // tests/BUS-CONTRACT.md: 3480 N per front wheel, 2552 N per rear wheel.
     let l = VehicleParams::default().static_loads_n();
     assert!((l[0] - 3480.0).abs() < 1.0 && l[0] == l[1], "{l:?}");
     assert!((l[2] - 2552.0).abs() < 1.0 && l[2] == l[3], "{l:?}");

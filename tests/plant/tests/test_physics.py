@@ -76,7 +76,7 @@ def test_longitudinal_stiffness_matches_finite_difference():
 def test_static_and_dynamic_loads():
     p = VehicleParams()
     s = p.static_loads()
-    assert s[0] == pytest.approx(1230 * 9.81 * 1.5 / 2.6 / 2)  # 3480 N (BUS-CONTRACT)
+    assert s[0] == pytest.approx(1230 * 9.81 * 1.5 / 2.6 / 2)  # 3480 N (tests/BUS-CONTRACT.md)
     assert s[2] == pytest.approx(1230 * 9.81 * 1.1 / 2.6 / 2)  # 2552 N
     v = Vehicle(p, Road("uniform", surface("dry_asphalt")), 10.0)
     v.ax_f, v.ay_f = -8.0, 2.0
