@@ -16,10 +16,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let r = super::run::load_resolved(&args.config)?;
     let c = &r.config;
     println!(
-        "{}: ok: interface {}, trigger {:?} every {} ms, {} input message(s): {}; command 0x{:X}{}",
+        "{}: ok: interface {}, trigger \"{}\" every {} ms, {} input message(s): {}; command 0x{:X}{}",
         args.config.display(),
         c.can.iface,
-        c.loop_.trigger,
+        match c.loop_.trigger {
+            absd::config::Trigger::Timer => "timer",
+            absd::config::Trigger::Frame => "frame",
+        },
         c.loop_.period_ms,
         r.slots.len(),
         r.slots
