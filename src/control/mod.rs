@@ -130,6 +130,18 @@ pub enum ControlConfigError {
     },
 }
 
+/// The paper's reference slip λr: the default wherever a fixed λr is configured.
+pub const PAPER_SLIP_REF: f64 = 0.15;
+
+/// The paper's switch-off speed (m/s): below it every controller passes the
+/// driver's demand through (slip is singular as v -> 0).
+pub const PAPER_OFF_BELOW_MPS: f64 = 0.2;
+
+/// serde default of `off_below_mps`, shared by every controller kind.
+pub(crate) fn default_off_below_mps() -> f64 {
+    PAPER_OFF_BELOW_MPS
+}
+
 pub(crate) fn invalid(
     key: &'static str,
     value: f64,

@@ -38,10 +38,7 @@ fn d_kd() -> f64 {
     100.0
 }
 fn d_ref() -> f64 {
-    0.15
-}
-fn d_off() -> f64 {
-    0.2
+    super::PAPER_SLIP_REF
 }
 fn d_filter() -> f64 {
     0.2
@@ -64,7 +61,7 @@ pub struct PidConfig {
     #[serde(default = "d_ref")]
     pub slip_ref: f64,
     /// Below this speed (m/s) the driver's demand passes through.
-    #[serde(default = "d_off")]
+    #[serde(default = "super::default_off_below_mps")]
     pub off_below_mps: f64,
     /// Time constant of the first-order filter on the derivative (s).
     #[serde(default = "d_filter")]
@@ -78,7 +75,7 @@ impl Default for PidConfig {
             ki: d_ki(),
             kd: d_kd(),
             slip_ref: d_ref(),
-            off_below_mps: d_off(),
+            off_below_mps: super::PAPER_OFF_BELOW_MPS,
             derivative_filter_s: d_filter(),
         }
     }

@@ -47,9 +47,6 @@ fn d_dump() -> f64 {
 fn d_build() -> f64 {
     600.0
 }
-fn d_off() -> f64 {
-    0.2
-}
 
 /// Configuration of the threshold ABS (`kind = "rule-based"`).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -74,7 +71,7 @@ pub struct RuleBasedConfig {
     #[serde(default = "d_build")]
     pub build_rate_bar_per_s: f64,
     /// Below this speed (m/s) the driver's demand passes through.
-    #[serde(default = "d_off")]
+    #[serde(default = "super::default_off_below_mps")]
     pub off_below_mps: f64,
 }
 
@@ -87,7 +84,7 @@ impl Default for RuleBasedConfig {
             slip_release: d_release(),
             dump_rate_bar_per_s: d_dump(),
             build_rate_bar_per_s: d_build(),
-            off_below_mps: d_off(),
+            off_below_mps: super::PAPER_OFF_BELOW_MPS,
         }
     }
 }

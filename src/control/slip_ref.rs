@@ -49,7 +49,7 @@ pub enum SlipRef {
 
 impl Default for SlipRef {
     fn default() -> Self {
-        SlipRef::Fixed(0.15)
+        SlipRef::Fixed(super::PAPER_SLIP_REF)
     }
 }
 

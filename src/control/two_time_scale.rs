@@ -46,9 +46,6 @@ fn d_k1() -> f64 {
 fn d_eps() -> f64 {
     0.001
 }
-fn d_off() -> f64 {
-    0.2
-}
 fn d_min() -> f64 {
     0.03
 }
@@ -56,7 +53,7 @@ fn d_max() -> f64 {
     0.5
 }
 fn d_start() -> f64 {
-    0.15
+    super::PAPER_SLIP_REF
 }
 fn d_dither() -> f64 {
     0.03
@@ -85,7 +82,7 @@ pub struct TwoTimeScaleConfig {
     #[serde(default)]
     pub slip_ref: SlipRef,
     /// Below this speed (m/s) the driver's demand passes through.
-    #[serde(default = "d_off")]
+    #[serde(default = "super::default_off_below_mps")]
     pub off_below_mps: f64,
     /// Model the actuator inside the estimator and compensate it.
     #[serde(default)]
@@ -142,7 +139,7 @@ impl Default for TwoTimeScaleConfig {
             k1: d_k1(),
             epsilon: d_eps(),
             slip_ref: SlipRef::default(),
-            off_below_mps: d_off(),
+            off_below_mps: super::PAPER_OFF_BELOW_MPS,
             actuator_aware: false,
             actuator_lag_s: 0.0,
             actuator_dead_time_s: 0.0,
