@@ -12,6 +12,8 @@ pub mod dbc;
 pub mod e2e;
 // Parsing candump output (log and human formats).
 pub mod candump;
+// Whole captures (candump, Vector ASC) for replay, report and monitor.
+pub mod capture;
 
 // Per-wheel slip controllers behind one interface; no I/O.
 pub mod control;
