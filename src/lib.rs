@@ -30,3 +30,6 @@ pub mod can_io;
 pub mod supervisor;
 // The 1 kHz control loop, trigger modes, status, telemetry, lifecycle.
 pub mod runtime;
+
+// `absd monitor`: decoded bus state -> the text of a terminal view.
+pub mod monitor;

@@ -29,6 +29,8 @@ enum Command {
     Run(cli::run::Args),
     /// Validate a daemon configuration file without running.
     CheckConfig(cli::check_config::Args),
+    /// Watch absd on a bus or in a capture: a read-only terminal view at 10 Hz.
+    Monitor(cli::monitor::Args),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
         Command::Sim(a) => cli::sim::run(a),
         Command::Run(a) => cli::run::run(a),
         Command::CheckConfig(a) => cli::check_config::run(a),
+        Command::Monitor(a) => cli::monitor::run(a),
     };
     match result {
         Ok(code) => code,

@@ -48,7 +48,10 @@ impl State {
         }
         if !second.bytes().all(|b| b.is_ascii_digit()) {
             // An event: `Start of measurement`, `Statistic: ...`, `SV: ...`, ...
-            return Ok(Parsed::Skip(format!("ASC event `{}`", l[first.len()..].trim())));
+            return Ok(Parsed::Skip(format!(
+                "ASC event `{}`",
+                l[first.len()..].trim()
+            )));
         }
         let channel = second;
         let rest: Vec<&str> = toks.collect();
@@ -64,7 +67,11 @@ impl State {
         match rest[2] {
             "d" | "D" => {}
             "r" | "R" => return Ok(Parsed::Skip(format!("remote frame {id_tok}"))),
-            other => return Err(format!("expected `d` or `r` after the direction, found `{other}`")),
+            other => {
+                return Err(format!(
+                    "expected `d` or `r` after the direction, found `{other}`"
+                ))
+            }
         }
         let dlc_tok = rest.get(3).ok_or("no DLC")?;
         let dlc = u8::from_str_radix(dlc_tok, 16)
@@ -216,16 +223,30 @@ End TriggerBlock
         let c = parse_text("base dec\n 0.1 1 160 Rx d 1 FF\n", "a", Some(Format::Asc)).unwrap();
         assert_eq!(c.frames[0].frame.raw_id(), 160);
         for (bad, what) in [
-            ("base hex\n 0.1 1 0A0 Rx d 8 01 02\n", "line 2: DLC 8 needs 8 data bytes"),
-            ("base hex\n 0.1 1 0A0 Xx d 1 01\n", "line 2: expected Rx or Tx"),
+            (
+                "base hex\n 0.1 1 0A0 Rx d 8 01 02\n",
+                "line 2: DLC 8 needs 8 data bytes",
+            ),
+            (
+                "base hex\n 0.1 1 0A0 Xx d 1 01\n",
+                "line 2: expected Rx or Tx",
+            ),
             ("base hex\n 0.1 1 0A0 Rx d 1 0G\n", "bad data byte"),
             ("base hex\n 0.1 1 ZZZ Rx d 1 01\n", "bad identifier"),
             ("base hex\n abc 1 0A0 Rx d 1 01\n", "expected a timestamp"),
-            ("base hex\n 0.1 CANFD 1 Rx 123 0 0 9 11 01 02 03 04 05 06 07 08 09 0A 0B\n", "11 bytes is not a CAN FD length"),
-            ("base hex\n 0.1 CANFD 1 Rx 123 0 0 9 12 01\n", "data length 12, the line has 1 bytes"),
+            (
+                "base hex\n 0.1 CANFD 1 Rx 123 0 0 9 11 01 02 03 04 05 06 07 08 09 0A 0B\n",
+                "11 bytes is not a CAN FD length",
+            ),
+            (
+                "base hex\n 0.1 CANFD 1 Rx 123 0 0 9 12 01\n",
+                "data length 12, the line has 1 bytes",
+            ),
             ("base oct\n", "line 1: `base` must be hex or dec"),
         ] {
-            let e = parse_text(bad, "a.asc", Some(Format::Asc)).unwrap_err().to_string();
+            let e = parse_text(bad, "a.asc", Some(Format::Asc))
+                .unwrap_err()
+                .to_string();
             assert!(e.contains(what), "{bad:?}: {e}");
         }
     }

@@ -12,6 +12,7 @@
 //! must be narrowed to one (`--iface`) before it can stand for what one absd received.
 
 mod asc;
+pub mod observe;
 
 use crate::frame::Frame;
 use std::path::Path;
@@ -216,7 +217,11 @@ pub fn parse_text(
                 return Err(CaptureError::MixedTimestamps {
                     origin: origin.into(),
                     line,
-                    what: if t.is_some() { "a timestamp" } else { "no timestamp" },
+                    what: if t.is_some() {
+                        "a timestamp"
+                    } else {
+                        "no timestamp"
+                    },
                     other_line: pl,
                     other: if t.is_some() { "had none" } else { "had one" },
                 })
@@ -368,7 +373,10 @@ mod tests {
         let e = parse_text("(2.0) vcan0 0A0#01\n\n(1.5) vcan0 0A0#01\n", "c", None)
             .unwrap_err()
             .to_string();
-        assert!(e.contains("line 3: timestamp 1.500000 is earlier than 2.000000 on line 1"), "{e}");
+        assert!(
+            e.contains("line 3: timestamp 1.500000 is earlier than 2.000000 on line 1"),
+            "{e}"
+        );
         let e = parse_text("(2.0) vcan0 0A0#01\nvcan0 0A0#01\n", "c", None)
             .unwrap_err()
             .to_string();

@@ -4,6 +4,8 @@
 pub mod check_config;
 pub mod dbc;
 pub mod decode;
+pub mod monitor;
+pub mod replay;
 pub mod run;
 pub mod sim;
 
