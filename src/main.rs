@@ -29,6 +29,8 @@ enum Command {
     Run(cli::run::Args),
     /// Validate a daemon configuration file without running.
     CheckConfig(cli::check_config::Args),
+    /// Run the control step on candump -L lines from stdin (a simulator's pipe, no socket).
+    Lockstep(cli::lockstep::Args),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +54,7 @@ fn main() -> ExitCode {
         Command::Sim(a) => cli::sim::run(a),
         Command::Run(a) => cli::run::run(a),
         Command::CheckConfig(a) => cli::check_config::run(a),
+        Command::Lockstep(a) => cli::lockstep::run(a),
     };
     match result {
         Ok(code) => code,

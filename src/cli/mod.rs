@@ -4,6 +4,7 @@
 pub mod check_config;
 pub mod dbc;
 pub mod decode;
+pub mod lockstep;
 pub mod run;
 pub mod sim;
 

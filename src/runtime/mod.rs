@@ -3,6 +3,7 @@
 
 pub mod core;
 pub mod daemon;
+pub mod offline;
 pub mod rx;
 pub mod snapshot;
 pub mod telemetry;

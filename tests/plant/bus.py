@@ -67,7 +67,9 @@ class RawSocketcanIO:
 
 
 def frame_io(bus, fast: bool = True):
-    """The fastest frame I/O for this python-can bus."""
+    """The fastest frame I/O for this python-can bus (or the bus's own, e.g. pipe.AbsdPipe)."""
+    if hasattr(bus, "frame_io"):
+        return bus.frame_io()
     if fast and type(bus).__name__ == "SocketcanBus" and hasattr(bus, "socket"):
         return RawSocketcanIO(bus)
     return PyCanIO(bus)
