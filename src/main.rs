@@ -31,6 +31,8 @@ enum Command {
     CheckConfig(cli::check_config::Args),
     /// Run the control step on candump -L lines from stdin (a simulator's pipe, no socket).
     Lockstep(cli::lockstep::Args),
+    /// Replay a capture through absd's own control step; --compare checks it against the capture.
+    Replay(cli::replay::Args),
     /// Watch absd on a bus or in a capture: a read-only terminal view at 10 Hz.
     Monitor(cli::monitor::Args),
 }
@@ -58,6 +60,7 @@ fn main() -> ExitCode {
         Command::CheckConfig(a) => cli::check_config::run(a),
         Command::Lockstep(a) => cli::lockstep::run(a),
         Command::Monitor(a) => cli::monitor::run(a),
+        Command::Replay(a) => cli::replay::run(a),
     };
     match result {
         Ok(code) => code,
