@@ -33,3 +33,5 @@ pub mod runtime;
 
 // `absd monitor`: decoded bus state -> the text of a terminal view.
 pub mod monitor;
+// `absd report`: a capture -> one HTML page with SVG plots.
+pub mod report;

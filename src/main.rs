@@ -33,6 +33,8 @@ enum Command {
     Lockstep(cli::lockstep::Args),
     /// Replay a capture through absd's own control step; --compare checks it against the capture.
     Replay(cli::replay::Args),
+    /// Write an HTML report with plots of what absd did in a capture.
+    Report(cli::report::Args),
     /// Watch absd on a bus or in a capture: a read-only terminal view at 10 Hz.
     Monitor(cli::monitor::Args),
 }
@@ -61,6 +63,7 @@ fn main() -> ExitCode {
         Command::Lockstep(a) => cli::lockstep::run(a),
         Command::Monitor(a) => cli::monitor::run(a),
         Command::Replay(a) => cli::replay::run(a),
+        Command::Report(a) => cli::report::run(a),
     };
     match result {
         Ok(code) => code,

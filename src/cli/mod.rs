@@ -7,6 +7,7 @@ pub mod decode;
 pub mod lockstep;
 pub mod monitor;
 pub mod replay;
+pub mod report;
 pub mod run;
 pub mod sim;
 
