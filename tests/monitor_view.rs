@@ -108,7 +108,7 @@ fn wheel_rows_show_what_the_frames_say() {
     let mut m = model_at(&cap, at);
     let (rows, buf) = rendered(&mut m);
     let states = ["INACTIVE", "CONTROLLING", "DEGRADED"];
-    for (k, w) in ["FL", "FR", "RL", "RR"].iter().enumerate() {
+    for w in ["FL", "FR", "RL", "RR"] {
         let cells = wheel_cells(&rows, w);
         let state = last(&cap, &db, "ABS_STATUS", &format!("WHL_STATE_{w}"), at) as usize;
         let slip = last(&cap, &db, "ABS_STATUS", &format!("SLIP_{w}"), at);

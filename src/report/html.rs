@@ -27,7 +27,7 @@ pub fn render(d: &ReportData) -> Result<String, ReportError> {
          <title>absd report: {src}</title>\n<style>\
          body{{font-family:sans-serif;margin:16px;color:#222;background:#fff}}\
          h1{{font-size:20px}} h2{{font-size:16px;margin-top:22px}}\
-         table{{border-collapse:collapse;font-size:13px}}\
+         table{{border-collapse:collapse;font-size:13px;max-width:1260px}}\
          td,th{{border:1px solid #bbb;padding:3px 8px;text-align:left}}\
          th{{background:#f0f0f0}} td.n{{text-align:right}}\
          .grid{{display:grid;grid-template-columns:repeat(2,{w}px);gap:8px}}\
@@ -77,12 +77,9 @@ pub fn render(d: &ReportData) -> Result<String, ReportError> {
             _ => "– (no stop in the capture)".into(),
         },
     );
-    for k in 0..4 {
+    for (k, name) in WHEEL_NAMES.iter().enumerate() {
         row(
-            &format!(
-                "time intervening {} (ABS flag set)",
-                WHEEL_NAMES[k].to_uppercase()
-            ),
+            &format!("time intervening {} (ABS flag set)", name.to_uppercase()),
             format!(
                 "{:.3} s ({} commands)",
                 s.intervening_s[k], d.wheels[k].intervening_cmds

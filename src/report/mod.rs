@@ -214,13 +214,11 @@ pub fn collect(
         match obs.observe(&c.frame) {
             Observation::Input { slot } => {
                 input_counts[slot].0 += 1;
-                if slot == r.wheels[0].slot || r.wheels.iter().any(|w| w.slot == slot) {
-                    for k in 0..4 {
-                        if r.wheels[k].slot == slot {
-                            let w = obs.input(r.wheels[k]) * radius[k];
-                            if w.is_finite() {
-                                d.wheels[k].speed.push((t, w));
-                            }
+                for (k, w) in r.wheels.iter().enumerate() {
+                    if w.slot == slot {
+                        let v = obs.input(*w) * radius[k];
+                        if v.is_finite() {
+                            d.wheels[k].speed.push((t, v));
                         }
                     }
                 }
@@ -307,9 +305,7 @@ pub fn collect(
             });
         }
     }
-    for k in 0..4 {
-        d.intervening[k] = intervals(&cmd_t, |i| cmd_flags[i][k], end);
-    }
+    d.intervening = std::array::from_fn(|k| intervals(&cmd_t, |i| cmd_flags[i][k], end));
     d.summary = summarise(&d);
     Ok(d)
 }

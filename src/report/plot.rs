@@ -20,12 +20,12 @@ pub const MU: RGBColor = RGBColor(0x94, 0x67, 0xbd);
 /// ABS_MODE bands: STANDBY, ACTIVE, DEGRADED, PASSIVE.
 pub const MODES: [RGBColor; 4] = [
     RGBColor(0xc7, 0xc7, 0xc7),
-    RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0x98, 0xdf, 0x8a),
     RGBColor(0xff, 0x7f, 0x0e),
     RGBColor(0xd6, 0x27, 0x28),
 ];
 pub const FAULT: RGBColor = RGBColor(0xd6, 0x27, 0x28);
-pub const INTERVENING: RGBColor = RGBColor(0x1f, 0x77, 0xb4);
+pub const INTERVENING: RGBColor = RGBColor(0x17, 0xbe, 0xcf);
 
 /// Size of a wheel figure and of the timeline (px).
 pub const WHEEL_SIZE: (u32, u32) = (620, 760);
@@ -124,7 +124,7 @@ fn panel<DB: DrawingBackend>(
         .map_err(err)?;
     for c in curves {
         let color = c.color;
-        let style = ShapeStyle::from(&color).stroke_width(if c.dashed { 1 } else { 2 });
+        let style = ShapeStyle::from(&color).stroke_width(2);
         let pts = thin(&c.data, 600);
         if c.dashed {
             chart
@@ -251,9 +251,12 @@ pub fn wheel_svg(d: &ReportData, k: usize) -> Result<String, ReportError> {
     Ok(svg)
 }
 
+/// A timeline row: label, intervals, colour.
+type Row = (String, Vec<(f64, f64)>, RGBColor);
+
 /// Mode bands, fault rows and per-wheel intervention rows.
 pub fn timeline_svg(d: &ReportData) -> Result<String, ReportError> {
-    let mut rows: Vec<(String, Vec<(f64, f64)>, RGBColor)> = Vec::new();
+    let mut rows: Vec<Row> = Vec::new();
     for k in 0..4 {
         rows.push((
             format!("ABS {}", crate::config::WHEEL_NAMES[k].to_uppercase()),
@@ -303,6 +306,9 @@ pub fn timeline_svg(d: &ReportData) -> Result<String, ReportError> {
         let y_of = |row: usize| (n - 1 - row) as f64;
         chart
             .draw_series(d.modes.iter().map(|&(a, b, m)| {
+                let min_w = d.t_end.max(1e-3) * 0.003;
+                let a = a.min(d.t_end - min_w).max(0.0);
+                let b = b.max(a + min_w);
                 Rectangle::new(
                     [(a, y_of(0) + 0.1), (b, y_of(0) + 0.9)],
                     MODES[usize::from(m.min(3))].filled(),
@@ -312,24 +318,22 @@ pub fn timeline_svg(d: &ReportData) -> Result<String, ReportError> {
         for (i, (_, iv, color)) in rows.iter().enumerate() {
             let y = y_of(i + 1);
             chart
-                .draw_series(
-                    iv.iter().map(|&(a, b)| {
-                        Rectangle::new([(a, y + 0.2), (b, y + 0.8)], color.filled())
-                    }),
-                )
+                .draw_series(iv.iter().map(|&(a, b)| {
+                    // One status frame's worth still shows: at least 0.3 % of the axis.
+                    let min_w = d.t_end.max(1e-3) * 0.003;
+                    let a = a.min(d.t_end - min_w).max(0.0);
+                    Rectangle::new([(a, y + 0.2), (b.max(a + min_w), y + 0.8)], color.filled())
+                }))
                 .map_err(err)?;
         }
         // Legend of the mode colours.
         for (m, c) in MODES.iter().enumerate() {
-            let x = 160 + 110 * m as i32;
-            root.draw(&Rectangle::new(
-                [(x, height as i32 - 18), (x + 14, height as i32 - 6)],
-                c.filled(),
-            ))
-            .map_err(err)?;
+            let x = TIMELINE_WIDTH as i32 - 460 + 110 * m as i32;
+            root.draw(&Rectangle::new([(x, 8), (x + 14, 20)], c.filled()))
+                .map_err(err)?;
             root.draw(&Text::new(
                 mode_name(m as u8),
-                (x + 18, height as i32 - 18),
+                (x + 18, 8),
                 ("sans-serif", 11),
             ))
             .map_err(err)?;
