@@ -9,7 +9,8 @@ runs once without ABS (no absd process: conventional braking) and once against a
 started `absd run --config tests/e2e/absd-test.toml` in lockstep mode. It prints a markdown
 table (stopping distance, ratio to the ideal v0^2/(2 g mu_peak) on uniform roads, lock time
 above 15 km/h, max yaw) and writes <out>/<scenario>-{absd,noabs}.{json,csv}, <out>/<scenario>.png
-(with --plot), <out>/summary.json and <out>/table.md. Exit status 0, or 69 when vcan0 or
+(with --plot), <out>/<scenario>-report.html (absd report of <out>/<scenario>-capture.log),
+<out>/summary.json and <out>/table.md. Exit status 0, or 69 when vcan0 or
 `absd run` is unavailable.
 """
 
@@ -27,6 +28,7 @@ if str(ROOT) not in sys.path:
 
 from tests.plant import absd as absd_mod  # noqa: E402
 from tests.plant import metrics, runner, scenario  # noqa: E402
+from tests.report.capture import reported  # noqa: E402  (absd report per scenario)
 
 
 def _f(x, fmt):
@@ -81,7 +83,8 @@ def main(argv=None) -> int:
         metrics.write(n, out, "noabs")
         res = None
         if not a.no_absd:
-            with absd_mod.Absd() as d:
+            with reported(a.channel, out / f"{scn.name}-capture.log", out / f"{scn.name}-report.html",
+                          absd_mod.absd_bin(), absd_mod.DEFAULT_CONFIG), absd_mod.Absd() as d:
                 res = runner.run(scenario.load(scn.source), "lockstep", channel=a.channel, daemon=True)
                 rc = d.stop(timeout=2.0)  # frame mode with no frames: handback would wait ~10 s
             res.metrics["absd_exit_status"] = rc

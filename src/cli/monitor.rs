@@ -36,9 +36,12 @@ pub struct Args {
     /// With --capture: print the view at this many seconds after the first frame, as text, and exit.
     #[arg(long, value_name = "SECONDS")]
     at: Option<f64>,
-    /// Print the view as text once a second instead of drawing a terminal view.
+    /// Print the view as text (every --interval seconds) instead of drawing a terminal view.
     #[arg(long)]
     text: bool,
+    /// With --text: seconds between printed views.
+    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
+    interval: f64,
     /// Stop after this many seconds (default: until q, Esc or Ctrl-C; a capture: its end).
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
@@ -212,9 +215,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
 fn open_out(args: &Args) -> anyhow::Result<Out> {
     if args.text {
+        if !(args.interval.is_finite() && (0.1..=3600.0).contains(&args.interval)) {
+            return Err(coded(EXIT_USAGE, "--interval must be between 0.1 and 3600 seconds"));
+        }
         return Ok(Out::Text {
             width: args.width,
-            every: Duration::from_secs(1),
+            every: Duration::from_secs_f64(args.interval),
             last: None,
         });
     }

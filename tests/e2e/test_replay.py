@@ -29,6 +29,9 @@ from tests.plant import runner
 from tests.plant.scenario import load
 
 INPUT_IDS = ("0A0#", "0B0#", "0C0#")
+# Plant time of the captured stop: the ABS working on all four wheels (it engages at ~0.15 s);
+# a whole stop (2.8 s) would double the guest time for nothing the replay does not already show.
+T_MAX_S = 1.2
 
 
 def _absd(*args, timeout=300, env=None):
@@ -62,20 +65,33 @@ def lockstep_capture(absd_binary, out_dir):
         pytest.skip("candump (can-utils) not installed")
     log = out_dir / "replay-lockstep.log"
     dump = Candump(log)
+    # absd monitor watches the same run, read only, printing its view every 0.2 s
+    mon = subprocess.Popen([str(absd_binary), "monitor", "--config", str(absd_mod.DEFAULT_CONFIG), "--iface",
+                            "vcan0", "--text", "--interval", "0.2", "--duration", "60"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=absd_mod.REPO)
     try:
         d = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger="frame")
         try:
-            res = runner.run(load("wet_cobblestone"), "lockstep", channel="vcan0", daemon=True)
+            scn = load("wet_cobblestone")
+            scn.t_max_s = T_MAX_S
+            res = runner.run(scn, "lockstep", channel="vcan0", daemon=True)
         finally:
             d.stop(timeout=2.0)
     finally:
         dump.stop()
-    assert not res.metrics["daemon_silent"] and res.metrics["stopped"]
-    return log, res
+        mon.send_signal(signal.SIGTERM)
+        try:
+            mon_out, mon_err = mon.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            mon.kill()
+            mon_out, mon_err = mon.communicate()
+    assert not res.metrics["daemon_silent"]
+    (out_dir / "monitor-live.txt").write_text(mon_out)
+    return log, res, mon_out, mon_err
 
 
 def test_lockstep_replay_is_bit_identical(lockstep_capture, results):
-    log, res = lockstep_capture
+    log, res, _, _ = lockstep_capture
     r = _absd("replay", "--config", absd_mod.DEFAULT_CONFIG, "--compare", log)
     print(f"\n{r.stderr.strip()}")
     s = _summary(r.stderr)
@@ -97,7 +113,7 @@ def test_lockstep_replay_is_bit_identical(lockstep_capture, results):
 
 def test_replay_detects_a_changed_command(lockstep_capture, tmp_path):
     """--compare is not vacuous: one recorded command with a flipped pressure bit is found."""
-    log, _ = lockstep_capture
+    log = lockstep_capture[0]
     lines = log.read_text().splitlines()
     k = next(i for i, ln in enumerate(lines) if ln.split()[2].startswith("100#") and i > len(lines) // 2)
     t, iface, fr = lines[k].split()
@@ -113,8 +129,8 @@ def test_replay_detects_a_changed_command(lockstep_capture, tmp_path):
 
 
 def test_what_if_is_open_loop(lockstep_capture):
-    log, _ = lockstep_capture
-    r = _absd("replay", "--config", absd_mod.DEFAULT_CONFIG, "--set", "controller.k1=500", "--compare", log)
+    log = lockstep_capture[0]
+    r = _absd("replay", "--config", absd_mod.DEFAULT_CONFIG, "--set", "controller.slip_ref=0.25", "--compare", log)
     assert "open loop" in r.stderr and r.stdout.startswith("# open loop"), r.stderr[-2000:]
     assert _summary(r.stderr)["differ"] > 0
     assert r.returncode == 1
@@ -123,7 +139,7 @@ def test_what_if_is_open_loop(lockstep_capture):
 def test_timer_mode_replay_closeness(lockstep_capture, start_absd, out_dir, results, tmp_path):
     if shutil.which("canplayer") is None:
         pytest.skip("canplayer (can-utils) not installed")
-    log, _ = lockstep_capture
+    log = lockstep_capture[0]
     inputs = tmp_path / "inputs.log"
     # the plant's sensor frames only, at their recorded pace
     inputs.write_text("".join(ln + "\n" for ln in log.read_text().splitlines()
@@ -145,3 +161,15 @@ def test_timer_mode_replay_closeness(lockstep_capture, start_absd, out_dir, resu
     results["replay_timer"] = {**s, "max_dp_bar": float(m[1]) if m else None}
     assert s["commands"] > 100, "too few commands in the timer-mode capture"
     assert r.returncode in (0, 1), r.stderr[-2000:]
+
+
+def test_live_monitor_read_only(lockstep_capture):
+    """absd monitor on vcan0 showed the stop under control, and nothing but the plant's and
+    absd's frames crossed the bus (the monitor sends nothing)."""
+    log, _, out, err = lockstep_capture
+    assert "absd monitor: vcan0" in out, err[-2000:]
+    views = out.split("\n\n")
+    controlling = [v for v in views if v.count("CONTROLLING") == 4 and "mode ACTIVE" in v]
+    assert controlling, f"no view with all four wheels CONTROLLING:\n{out[-3000:]}"
+    ids = {ln.split()[2].split("#")[0] for ln in log.read_text().splitlines() if ln.strip()}
+    assert ids == {"0A0", "0B0", "0C0", "100", "110"}, ids
