@@ -216,7 +216,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 fn open_out(args: &Args) -> anyhow::Result<Out> {
     if args.text {
         if !(args.interval.is_finite() && (0.1..=3600.0).contains(&args.interval)) {
-            return Err(coded(EXIT_USAGE, "--interval must be between 0.1 and 3600 seconds"));
+            return Err(coded(
+                EXIT_USAGE,
+                "--interval must be between 0.1 and 3600 seconds",
+            ));
         }
         return Ok(Out::Text {
             width: args.width,

@@ -6,11 +6,11 @@
 //! proves the same property on the host, through the whole command line (parsing, stamping,
 //! comparison), against the daemon's own threads.
 
-mod daemon_support;
+use crate::daemon_support::*;
 
 use absd::candump::format_log_line;
 use absd::frame::{make_id, Frame};
-use daemon_support::*;
+
 use embedded_can::Frame as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
