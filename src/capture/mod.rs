@@ -151,6 +151,15 @@ pub fn parse_bytes(
     origin: &str,
     format: Option<Format>,
 ) -> Result<Capture, CaptureError> {
+    if bytes.starts_with(b"LOGG") {
+        return Err(CaptureError::Line {
+            origin: origin.into(),
+            line: 1,
+            message: "a Vector BLF file, which absd does not read: convert it to ASC, e.g. with \
+                      python-can's `python -m can.logconvert FILE.blf FILE.asc`"
+                .into(),
+        });
+    }
     let text = match std::str::from_utf8(bytes) {
         Ok(t) => t,
         Err(e) => {

@@ -131,7 +131,7 @@ def test_replay_detects_a_changed_command(lockstep_capture, tmp_path):
 def test_what_if_is_open_loop(lockstep_capture):
     log = lockstep_capture[0]
     r = _absd("replay", "--config", absd_mod.DEFAULT_CONFIG, "--set", "controller.slip_ref=0.25", "--compare", log)
-    assert "open loop" in r.stderr and r.stdout.startswith("# open loop"), r.stderr[-2000:]
+    assert "OPEN LOOP" in r.stderr and r.stdout.startswith("# open loop"), r.stderr[-2000:]
     assert _summary(r.stderr)["differ"] > 0
     assert r.returncode == 1
 

@@ -1,0 +1,70 @@
+"""absd replay on the capture formats python-can writes: the recorded e2e capture converted by
+python-can's own tools to Vector ASC, and to BLF and back to ASC (absd reads no BLF itself: the
+README's route for BLF files). The replay of each must be bit-identical, like the original's.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+CAPTURE = ROOT / "tests" / "data" / "wet_cobblestone-lockstep.log"
+CONFIG = ROOT / "tests" / "e2e" / "absd-test.toml"
+
+
+def absd(*args):
+    exe = Path(os.environ.get("ABSD_BIN", ROOT / "target" / "release" / "absd"))
+    if not exe.exists():
+        pytest.fail(f"{exe} not built (cargo build --release)")
+    return subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True, cwd=ROOT)
+
+
+def convert(src: Path, dst: Path):
+    r = subprocess.run([sys.executable, "-m", "can.logconvert", str(src), str(dst)], capture_output=True,
+                       text=True)
+    assert r.returncode == 0 and dst.exists(), r.stderr[-2000:]
+
+
+def compared(stderr: str):
+    m = re.search(r"replay: compared (\d+) frames \((\d+) commands, (\d+) status\)[^:]*: (\d+) differ", stderr)
+    assert m, stderr[-2000:]
+    return tuple(int(x) for x in m.groups())
+
+
+@pytest.fixture(scope="module")
+def reference():
+    r = absd("replay", "--config", CONFIG, "--compare", CAPTURE)
+    assert r.returncode == 0, r.stderr
+    return compared(r.stderr), [ln.split()[-1] for ln in r.stdout.splitlines()]
+
+
+@pytest.mark.parametrize("route", ["asc", "blf"])
+def test_python_can_conversions_replay_bit_identical(route, reference, tmp_path):
+    (ref_summary, ref_frames) = reference
+    asc = tmp_path / "capture.asc"
+    if route == "asc":
+        convert(CAPTURE, asc)
+    else:
+        blf = tmp_path / "capture.blf"
+        convert(CAPTURE, blf)
+        assert blf.read_bytes()[:4] == b"LOGG"
+        convert(blf, asc)
+    r = absd("replay", "--config", CONFIG, "--compare", asc)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert compared(r.stderr) == ref_summary
+    assert ref_summary[3] == 0 and ref_summary[1] > 2000
+    assert [ln.split()[-1] for ln in r.stdout.splitlines()] == ref_frames
+
+
+def test_blf_itself_is_refused_with_the_route(tmp_path):
+    blf = tmp_path / "capture.blf"
+    convert(CAPTURE, blf)
+    r = absd("replay", "--config", CONFIG, blf)
+    assert r.returncode == 65, r.stderr
+    assert "line 1: a Vector BLF file" in r.stderr and "can.logconvert" in r.stderr, r.stderr
