@@ -13,6 +13,7 @@
 
 mod asc;
 pub mod observe;
+pub mod timer;
 
 use crate::frame::Frame;
 use std::path::Path;

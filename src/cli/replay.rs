@@ -25,7 +25,7 @@
 
 use absd::candump::format_log_line;
 use absd::capture::observe::{Observation, Observer};
-use absd::capture::{self, Capture, CaptureError, Captured, Format};
+use absd::capture::{self, timer, Capture, CaptureError, Captured, Format};
 use absd::config::{self, resolve::Resolved, EnvSource, Trigger};
 use absd::frame::Frame;
 use absd::runtime::core::StepOutputs;
@@ -308,14 +308,32 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut stepper;
     if timer {
         let period_ns = step_cfg.period_ns.max(1);
-        let plan = TimerPlan::new(&recorded, period_ns).ok_or_else(|| {
-            coded(
+        let outputs: Vec<timer::Output> = {
+            let mut v: Vec<timer::Output> = recorded
+                .commands
+                .iter()
+                .map(|o| (o, true))
+                .chain(recorded.status.iter().map(|o| (o, false)))
+                .filter_map(|(o, command)| {
+                    o.t.map(|t| timer::Output {
+                        line: o.line,
+                        t,
+                        command,
+                    })
+                })
+                .collect();
+            v.sort_by_key(|o| o.line);
+            v
+        };
+        let plan = timer::Plan::new(&outputs, period_ns, &origin).map_err(|e| match e {
+            CaptureError::Empty { .. } => coded(
                 EXIT_DATAERR,
                 format!(
                     "{origin}: trigger = \"timer\" but the capture holds no command or status \
                      frame of absd to take the step times from"
                 ),
-            )
+            ),
+            e => coded(EXIT_DATAERR, e),
         })?;
         for o in recorded
             .commands
@@ -680,178 +698,30 @@ fn push(s: &mut Streams, out: &StepOutputs, line: u64, t: Option<f64>, step: Opt
     }
 }
 
-/// Runs the timer-mode plan: before each step, every input captured `delay_s` before its read
-/// time is published. Returns the outputs and the line of the last input published.
+/// Runs the timer-mode plan with one receive delay. Returns the outputs and the line of the
+/// last input published.
 fn replay_timer(
     stepper: &mut FrameStepper,
     inputs: &[&Captured],
-    plan: &TimerPlan,
+    plan: &timer::Plan,
     delay_s: f64,
     events: &mut Vec<String>,
 ) -> (Streams, u64) {
     let mut streams = Streams::default();
     let mut on_event = event_sink(events);
-    let mut next = 0;
-    let mut line = 0;
-    for st in &plan.steps {
-        while next < inputs.len() && inputs[next].t.unwrap_or(0.0) + delay_s < st.read_t {
-            let c = inputs[next];
-            stepper.publish(&c.frame, c.t.map_or(0, |t| (t.max(0.0) * 1e9) as u64));
-            line = c.line;
-            next += 1;
-        }
-        if st.missed > 0 {
-            stepper
-                .counters()
-                .overruns
-                .fetch_add(st.missed, std::sync::atomic::Ordering::Relaxed);
-        }
-        let out = stepper.step_at(st.now_ns, &mut on_event);
-        push(&mut streams, &out, line, Some(st.read_t), Some(st.n));
-    }
-    (streams, line)
-}
-
-/// One step of a timer-mode replay.
-struct TimerStep {
-    /// Index of the deadline on the grid.
-    n: i64,
-    /// Virtual time of the deadline (ns).
-    now_ns: u64,
-    /// Inputs captured before this time are visible to the step.
-    read_t: f64,
-    /// Deadlines missed just before this step.
-    missed: u64,
-}
-
-/// Step times of a timer-mode capture, reconstructed from absd's recorded outputs.
-struct TimerPlan {
-    steps: Vec<TimerStep>,
-    period_s: f64,
-    /// Time of grid point 0 (a deadline).
-    phase: f64,
-    phase_s: f64,
-    latency_s: f64,
-    missed: u64,
-}
-
-impl TimerPlan {
-    /// The deadline grid: its phase is where the recorded commands' times (modulo the period)
-    /// cluster, minus nothing (commands leave a few microseconds after their deadline). Every
-    /// grid point from the first recorded output to the last is a step, except runs of grid
-    /// points between two commands with nothing recorded while absd was sending commands:
-    /// those are missed deadlines (overruns), which the daemon skips.
-    fn new(rec: &Streams, period_ns: u64) -> Option<TimerPlan> {
-        let period = period_ns as f64 * 1e-9;
-        let outs: Vec<&Out> = {
-            let mut v: Vec<&Out> = rec.commands.iter().chain(&rec.status).collect();
-            v.sort_by_key(|o| o.line);
-            v
-        };
-        let t_first = outs.first()?.t?;
-        let t_last = outs.last()?.t?;
-        // Phase: commands leave a few microseconds after their deadline, so their times modulo
-        // the period cluster just after it. The cluster starts after the longest run of empty
-        // 10-us bins (circularly): its first bin is the deadline's phase.
-        let basis: Vec<f64> = if rec.commands.is_empty() {
-            rec.status.iter().filter_map(|o| o.t).collect()
-        } else {
-            rec.commands.iter().filter_map(|o| o.t).collect()
-        };
-        let bins = ((period / 10e-6).round() as usize).max(2);
-        let mut hist = vec![0usize; bins];
-        for t in &basis {
-            let x = ((t - t_first) / period).rem_euclid(1.0);
-            hist[((x * bins as f64) as usize).min(bins - 1)] += 1;
-        }
-        let (mut best_len, mut best_end, mut run) = (0, 0, 0);
-        for i in 0..2 * bins {
-            if hist[i % bins] == 0 {
-                run += 1;
-                if run > best_len {
-                    (best_len, best_end) = (run, i % bins);
-                }
-            } else {
-                run = 0;
-            }
-        }
-        let first_bin = (best_end + 1) % bins;
-        let phase = t_first + (first_bin as f64 / bins as f64) * period;
-        let index = |t: f64| ((t - phase) / period).floor() as i64;
-        // Which grid points have a recorded output, and the read time of each.
-        let mut read_at: HashMap<i64, f64> = HashMap::new();
-        let mut has_cmd: HashMap<i64, bool> = HashMap::new();
-        for o in &outs {
-            let Some(t) = o.t else { continue };
-            let n = index(t);
-            let e = read_at.entry(n).or_insert(t);
-            *e = e.min(t);
-            if o.frame.raw_id() == rec.commands.first().map_or(u32::MAX, |c| c.frame.raw_id()) {
-                has_cmd.insert(n, true);
-            }
-        }
-        // Typical latency from deadline to command, for the steps with no recorded output.
-        let mut lat: Vec<f64> = read_at
-            .iter()
-            .map(|(&n, &t)| t - (phase + n as f64 * period))
-            .collect();
-        lat.sort_by(f64::total_cmp);
-        let latency = lat.get(lat.len() / 2).copied().unwrap_or(0.0);
-        let (n0, n1) = (index(t_first), index(t_last));
-        let mut steps = Vec::new();
-        let mut missed_total = 0;
-        let mut pending_missed = 0;
-        let mut last_had_cmd = false;
-        for n in n0..=n1 {
-            let recorded = read_at.get(&n).copied();
-            if recorded.is_none() && last_had_cmd {
-                // Nothing where a command was due: the daemon missed this deadline, unless a
-                // later command never comes (the loop stopped sending): decided by the next
-                // recorded point being a command.
-                let next_cmd = (n + 1..=n1)
-                    .find(|m| read_at.contains_key(m))
-                    .is_some_and(|m| has_cmd.contains_key(&m));
-                if next_cmd {
-                    pending_missed += 1;
-                    continue;
-                }
-            }
-            let grid_t = phase + n as f64 * period;
-            steps.push(TimerStep {
-                n,
-                now_ns: ((n - n0) as u64).saturating_mul(period_ns),
-                read_t: recorded.unwrap_or(grid_t + latency),
-                missed: std::mem::take(&mut pending_missed),
-            });
-            missed_total += steps.last().map_or(0, |s| s.missed);
-            last_had_cmd = has_cmd.contains_key(&n);
-        }
-        Some(TimerPlan {
-            steps,
-            period_s: period,
-            phase,
-            phase_s: (phase - t_first).rem_euclid(period),
-            latency_s: latency,
-            missed: missed_total,
-        })
-    }
-
-    /// The deadline a frame captured at `t` follows.
-    fn index(&self, t: f64) -> i64 {
-        ((t - self.phase) / self.period_s).floor() as i64
-    }
-
-    fn describe(&self) -> String {
-        format!(
-            "timer trigger, the capture's timestamps as the clock: {} deadlines reconstructed from \
-             absd's recorded frames (median latency {:.0} us after the deadline, {} missed \
-             deadlines inferred; phase {:.0} us)",
-            self.steps.len(),
-            self.latency_s * 1e6,
-            self.missed,
-            self.phase_s * 1e6
-        )
-    }
+    let mut last = 0;
+    timer::replay(
+        stepper,
+        inputs,
+        plan,
+        delay_s,
+        &mut on_event,
+        |st, out, _, line| {
+            push(&mut streams, out, line, Some(st.read_t), Some(st.n));
+            last = line;
+        },
+    );
+    (streams, last)
 }
 
 #[cfg(test)]

@@ -7,8 +7,9 @@
 //!   and status frames in the capture, as any tool on the bus sees them;
 //! - absd's reference speed, which is not on the bus: the capture replayed through the daemon's
 //!   own control step ([`crate::runtime::offline::FrameStepper`]; bit-identical to the live run
-//!   for `trigger = "frame"`). Its time axis is absd's clock: steps x period in frame mode, where
-//!   the capture's wall-clock timestamps say nothing about the vehicle (a lockstep run in a slow
+//!   for `trigger = "frame"`; in timer mode on the deadlines [`crate::capture::timer`]
+//!   reconstructs). Its time axis is absd's clock: steps x period in frame mode, where the
+//!   capture's wall-clock timestamps say nothing about the vehicle (a lockstep run in a slow
 //!   VM), and the capture's timestamps in timer mode.
 //!
 //! The stop distance is the integral of that reference speed from brake onset (the driver's
@@ -18,7 +19,7 @@ mod html;
 mod plot;
 
 use crate::capture::observe::{Faults, Observation, Observer, StatusObs};
-use crate::capture::Capture;
+use crate::capture::{timer, Capture};
 use crate::config::resolve::Resolved;
 use crate::config::Trigger;
 use crate::control::ControllerConfig;
@@ -37,6 +38,8 @@ pub enum ReportError {
         "the capture holds no frame absd reads or sends (wrong --config, or wrong interface?)"
     )]
     NothingOfAbsd,
+    #[error(transparent)]
+    Capture(#[from] crate::capture::CaptureError),
 }
 
 /// A time series (s, value).
@@ -194,6 +197,54 @@ pub fn collect(
         period_s,
         ..Default::default()
     };
+    if !frame_mode {
+        // Timer mode: the deadlines from absd's own frames, the reference speed from replaying
+        // the inputs on them (receive delay 0: a report does not fit it to the commands).
+        let is = |f: &crate::frame::Frame, id: u32, ext: bool| {
+            use embedded_can::Frame as _;
+            f.raw_id() == id && f.is_extended() == ext
+        };
+        let outputs: Vec<timer::Output> = cap
+            .frames
+            .iter()
+            .filter_map(|c| {
+                let command = is(&c.frame, r.command.id, r.command.extended);
+                let status = r.status.is_some_and(|s| is(&c.frame, s.id, s.extended));
+                (command || status).then(|| timer::Output {
+                    line: c.line,
+                    t: c.t.unwrap_or(t0),
+                    command,
+                })
+            })
+            .collect();
+        if !outputs.is_empty() {
+            let plan = timer::Plan::new(&outputs, r.period_ns, source)?;
+            let filters = r.filters();
+            let inputs: Vec<&crate::capture::Captured> = cap
+                .frames
+                .iter()
+                .filter(|c| {
+                    use embedded_can::Frame as _;
+                    filters.contains(&(c.frame.raw_id(), c.frame.is_extended()))
+                })
+                .collect();
+            let mut st = FrameStepper::new(r)?;
+            let v_ref = &mut d.v_ref;
+            let mut n = 0u64;
+            timer::replay(
+                &mut st,
+                &inputs,
+                &plan,
+                0.0,
+                &mut |_| {},
+                |step, _, s, _| {
+                    v_ref.push((step.read_t - t0, s.core().v_ref));
+                    n += 1;
+                },
+            );
+            d.steps = n;
+        }
+    }
     let mut input_counts = vec![(0u64, 0u64); r.slots.len()];
     let mut t = 0.0;
     let mut steps = 0u64;
@@ -209,7 +260,6 @@ pub fn collect(
             }
         } else {
             t = c.t.unwrap_or(t0) - t0;
-            stepper.publish(&c.frame, 0);
         }
         match obs.observe(&c.frame) {
             Observation::Input { slot } => {
@@ -280,7 +330,9 @@ pub fn collect(
         return Err(ReportError::NothingOfAbsd);
     }
     d.t_end = t.max(d.v_ref.last().map_or(0.0, |p| p.0));
-    d.steps = steps;
+    if frame_mode {
+        d.steps = steps;
+    }
     d.skipped_lines = cap.skipped.len();
     d.inputs = r
         .slots
