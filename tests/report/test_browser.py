@@ -50,7 +50,7 @@ def chromium() -> str:
         pytest.fail("chromium is not installed and this is not root: apt-get install chromium")
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
     subprocess.run(["apt-get", "update", "-q"], check=True, env=env, stdout=subprocess.DEVNULL)
-    subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], check=True, env=env,
+    subprocess.run(["apt-get", "install", "-y", "-q", "--no-install-recommends", "chromium"], check=True, env=env,
                    stdout=subprocess.DEVNULL)
     p = shutil.which("chromium")
     assert p, "apt-get install chromium did not provide /usr/bin/chromium"
