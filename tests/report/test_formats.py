@@ -68,3 +68,26 @@ def test_blf_itself_is_refused_with_the_route(tmp_path):
     r = absd("replay", "--config", CONFIG, blf)
     assert r.returncode == 65, r.stderr
     assert "line 1: a Vector BLF file" in r.stderr and "can.logconvert" in r.stderr, r.stderr
+
+
+def test_cantools_reads_the_replay_and_stamps_are_the_trigger_frames():
+    """The replayed frames are candump -L that cantools decodes, and the k-th command carries the
+    timestamp of the k-th WHEEL_SPEEDS frame of the capture (the frame that triggered it)."""
+    import cantools
+
+    r = absd("replay", "--config", CONFIG, CAPTURE)
+    assert r.returncode == 0, r.stderr
+    db = cantools.database.load_file(str(ROOT / "dbc" / "abs.dbc"))
+    lines = r.stdout.splitlines()
+    stamps = []
+    for ln in lines:
+        t, iface, frame = ln.split()
+        fid, data = frame.split("#")
+        msg = db.decode_message(int(fid, 16), bytes.fromhex(data))
+        assert msg, ln
+        if fid == "100":
+            assert set(msg) >= {"CMD_P_FL", "CMD_P_FR", "CMD_P_RL", "CMD_P_RR"}
+            stamps.append(t)
+    ws = [ln.split()[0] for ln in CAPTURE.read_text().splitlines() if ln.split()[2].startswith("0A0#")]
+    assert len(stamps) == len(ws) > 2000
+    assert stamps == ws
