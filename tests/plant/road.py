@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .tyre import Burckhardt
+from .tyre import Curve
 
 
 @dataclass
@@ -19,13 +19,13 @@ class Road:
     """kind: 'uniform' | 'split' | 'time_jumps' | 'position_jumps' | 'checkerboard'."""
 
     kind: str
-    base: Burckhardt
-    other: Burckhardt | None = None  # split: right side; checkerboard: the second cell type
-    jumps: list[tuple[float, Burckhardt]] = field(default_factory=list)  # sorted (at, curve)
+    base: Curve
+    other: Curve | None = None  # split: right side; checkerboard: the second cell type
+    jumps: list[tuple[float, Curve]] = field(default_factory=list)  # sorted (at, curve)
     cell_length_m: float = 10.0
     cell_width_m: float = 1.5
 
-    def curve_at(self, x: float, y: float, t: float) -> Burckhardt:
+    def curve_at(self, x: float, y: float, t: float) -> Curve:
         """The surface under a contact patch at ground position (x, y) at time t."""
         k = self.kind
         if k == "uniform":

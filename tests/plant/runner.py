@@ -44,16 +44,32 @@ class RunResult:
     columns: tuple = tuple(COLUMNS)
     stats: dict = field(default_factory=dict)  # counters of the bus side
     metrics: dict = field(default_factory=dict)  # filled by metrics.compute
+    hold: str | float | None = None  # the Plant's hold mode (oracle / fixed slip runs)
 
     def column(self, name: str) -> list[float]:
         i = self.columns.index(name)
         return [r[i] for r in self.rows]
 
 
-class Plant:
-    """Vehicle + brakes + driver + sensors for one scenario, advanced one step at a time."""
+#: Plant brake modes without absd: "driver" (conventional braking through the hydraulics),
+#: "oracle" (every wheel held at the peak slip of the surface under it, actuator bypassed) or a
+#: number (every wheel held at that slip, actuator bypassed: the fixed-slip reference runs).
+BRAKE_MODES = ("driver", "oracle")
 
-    def __init__(self, scn: Scenario, codec: cc.Codec | None = None):
+
+class Plant:
+    """Vehicle + brakes + driver + sensors for one scenario, advanced one step at a time.
+
+    hold: None (the brakes follow absd's commands or the driver through the hydraulics),
+    "oracle" or a slip value: the actuator is bypassed and every wheel gets, each substep, the
+    torque that holds it at the peak slip of its surface (or at the given slip), never more than
+    the driver's torque (master-cylinder pressure times the wheel's brake gain, no lag).
+    """
+
+    def __init__(self, scn: Scenario, codec: cc.Codec | None = None, hold: str | float | None = None):
+        if hold is not None and hold != "oracle" and not (isinstance(hold, float) and 0.0 < hold <= 1.0):
+            raise ValueError(f"hold must be None, 'oracle' or a slip in (0, 1], not {hold!r}")
+        self.hold = hold
         self.scn = scn
         self.codec = codec or cc.Codec()
         self.veh = Vehicle(scn.vehicle, scn.road, scn.v0_mps)
@@ -150,8 +166,14 @@ class Plant:
         mc = dr.master_cylinder(t)
         self.steer = dr.steer(v.Y, v.psi, v.u, v.r, DT)
         age = self.brakes.since_valid_s
-        pr = self.brakes.step(mc, DT)
-        v.step(pr, self.steer, t, DT)
+        if self.hold is None:
+            pr = self.brakes.step(mc, DT)
+            v.step(pr, self.steer, t, DT)
+        else:
+            gains = self.scn.vehicle.brake_gains()
+            v.step(None, self.steer, t, DT, hold=(None if self.hold == "oracle" else self.hold,
+                                                  [g * mc for g in gains]))
+            pr = [tb / g for tb, g in zip(v.tb, gains)]  # equivalent pressure, for the trace
         st = self.status
         cmd = self.last_cmd or (0.0, 0.0, 0.0, 0.0)
         row = [t + DT, v.X, v.Y, math.degrees(v.psi), v.u, v.v, v.r, v.ax, v.ay, v.distance, mc,
@@ -173,14 +195,15 @@ class Plant:
 def _result(plant: Plant, mode: str, daemon: bool) -> RunResult:
     from . import metrics
 
-    res = RunResult(plant.scn, mode, daemon, plant.rows, stats=plant.st)
+    res = RunResult(plant.scn, mode, daemon, plant.rows, stats=plant.st, hold=plant.hold)
     res.stats["crc_corrupted_sent"] = plant.crc_corrupted
     metrics.compute(res)
     return res
 
 
 def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
-                 wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005) -> RunResult:
+                 wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005,
+                 hold: str | float | None = None) -> RunResult:
     """Lockstep (tests/BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
 
     The plant counts the WHEEL_SPEEDS frames it sent and the command frames it received (valid
@@ -189,8 +212,11 @@ def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
     wait_after_miss_s per step until absd answers again, then the full wait_first_s again.
     bus may be None with daemon=False (a pure run with no frames at all). on_step(plant) is
     called before every step (fault tests use it to signal absd at a chosen plant time).
+    hold: see Plant (the oracle and fixed-slip runs; only without absd).
     """
-    plant = Plant(scn)
+    if hold is not None and daemon:
+        raise ValueError("a hold mode (oracle, fixed slip) bypasses the actuator: daemon=False")
+    plant = Plant(scn, hold=hold)
     io = frame_io(bus) if bus is not None else None
     st = plant.st
     expected = 0
@@ -301,3 +327,8 @@ def run(scn: Scenario, mode: str = "lockstep", interface: str = "socketcan", cha
     finally:
         if own:
             bus.shutdown()
+
+
+def run_oracle(scn: Scenario, slip: float | None = None) -> RunResult:
+    """The oracle (slip None: every wheel at its surface's peak slip) or a fixed-slip run; no bus."""
+    return run_lockstep(scn, None, daemon=False, hold="oracle" if slip is None else float(slip))

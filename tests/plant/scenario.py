@@ -15,7 +15,7 @@ from pathlib import Path
 from .brakes import BrakeParams
 from .driver import DriverParams
 from .road import Road
-from .tyre import Burckhardt, surface
+from .tyre import Curve, surface
 from .vehicle import WHEELS, VehicleParams
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
@@ -74,7 +74,7 @@ def _num(d: dict, key: str, where: str, default=None, lo=None, hi=None) -> float
     return v
 
 
-def _curve(d, where: str) -> Burckhardt:
+def _curve(d, where: str) -> Curve:
     if not isinstance(d, dict):
         raise ScenarioError(f"{where}: expected a table {{ surface = ..., peak = ... }}")
     _check_keys(d, {"surface", "peak", "after_s", "at_m"}, where)

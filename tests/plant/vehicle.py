@@ -55,11 +55,20 @@ class VehicleParams:
     @classmethod
     def from_dict(cls, d: dict, where: str = "[vehicle]") -> "VehicleParams":
         """Overrides from a scenario table; unknown keys are an error naming the key."""
-        names = {f.name for f in fields(cls)}
+        names = {f.name for f in fields(cls)} | {"preset"}
         for k in d:
             if k not in names:
                 raise ValueError(f"{where}: unknown key {k!r} (known: {', '.join(sorted(names))})")
-        p = cls(**d)
+        d = dict(d)
+        base = {}
+        if "preset" in d:
+            from .vehicles import DATA_SHEETS
+
+            name = d.pop("preset")
+            if name not in DATA_SHEETS:
+                raise ValueError(f"{where}.preset: unknown vehicle {name!r} (known: {', '.join(DATA_SHEETS)})")
+            base = {f.name: getattr(DATA_SHEETS[name].vehicle, f.name) for f in fields(cls)}
+        p = cls(**{**base, **d})
         if p.substeps < 1 or p.mass_kg <= 0 or p.wheel_radius_m <= 0 or p.wheel_inertia_kgm2 <= 0:
             raise ValueError(f"{where}: substeps >= 1 and positive mass, radius, inertia required")
         if not (0.0 < p.cg_to_front_m < p.wheelbase_m):
@@ -108,6 +117,7 @@ class Vehicle:
         self.fx = [0.0] * 4
         self.mu_true = [0.0] * 4  # surface curve at the wheel's longitudinal slip
         self.curves = [road.base] * 4
+        self.tb = [0.0] * 4  # brake torque applied in the last substep (N m)
 
     def normal_loads(self) -> list[float]:
         p = self.p
@@ -126,8 +136,17 @@ class Vehicle:
         ]
         return [f if f > 0.0 else 0.0 for f in fz]
 
-    def step(self, pressures: list[float], steer_rad: float, t: float, dt: float) -> None:
-        """Advance dt seconds with wheel pressures (bar, held) and front wheel angle steer_rad."""
+    def step(self, pressures: list[float], steer_rad: float, t: float, dt: float,
+             hold: tuple[float | None, list[float]] | None = None) -> None:
+        """Advance dt seconds with wheel pressures (bar, held) and front wheel angle steer_rad.
+
+        hold = (slip, tb_max): the oracle's brake instead of the pressures. In every substep each
+        wheel gets the torque that puts its longitudinal slip exactly at ``slip`` (None: the peak
+        slip of the curve under that wheel at that moment) at the end of the substep, solved from
+        the same linearly implicit wheel equation the integrator uses, limited to [0, tb_max[i]]
+        (the driver's torque: a wheel whose driver cannot reach the slip gets the driver's).
+        The torques applied are left in ``tb``.
+        """
         p = self.p
         n = p.substeps
         h = dt / n
@@ -137,7 +156,13 @@ class Vehicle:
         Iz = p.yaw_inertia_kgm2
         veps = p.v_eps_mps
         gains = p.brake_gains()
-        tb = [gains[i] * pressures[i] for i in range(4)]
+        if hold is None:
+            tb = [gains[i] * pressures[i] for i in range(4)]
+            self.tb = tb
+            hold_slip = tb_max = None
+        else:
+            hold_slip, tb_max = hold
+            tb = self.tb
         cd = math.cos(steer_rad)
         sd = math.sin(steer_rad)
         wx, wy = self.wx, self.wy
@@ -174,7 +199,16 @@ class Vehicle:
                 # J dw/dt = -R fx - Tb (brake opposes rotation; wheels do not spin backwards),
                 # linearly implicit in the tyre force.
                 stiff = hR2_J * dfx
-                w1 = w0 + h * (-R * fx - tb[i]) / J / (1.0 + stiff if stiff > 0.0 else 1.0)
+                den = 1.0 + stiff if stiff > 0.0 else 1.0
+                if tb_max is not None:
+                    lam = curve.peak()[0] if hold_slip is None else hold_slip
+                    # omega*R that gives slip lam at the wheel's next ground speed (slip's
+                    # denominator floored at v_eps as in contact_forces)
+                    vn = vxw + self.ax * h
+                    wr = vn * (1.0 - lam) if vn > veps else vn - lam * veps
+                    q = -R * fx - J * ((wr if wr > 0.0 else 0.0) / R - w0) * den / h
+                    tb[i] = 0.0 if q < 0.0 else (tb_max[i] if q > tb_max[i] else q)
+                w1 = w0 + h * (-R * fx - tb[i]) / J / den
                 omega[i] = w1 if w1 > 0.0 else 0.0
                 slip[i] = sx
                 fxs[i] = fx
