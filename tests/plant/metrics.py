@@ -18,6 +18,12 @@ Definitions (all times since brake onset, speeds are the car's ground speed):
   the wheel CONTROLLING above 15 km/h after the ramp, against the mean surface friction at the
   wheel's actual slip over the same steps (mu_true), and that friction referred to the static
   load (mu_true * Fz / Fz_static), which is what eq. 20 of the paper measures with a nominal Fz.
+  On uniform roads also against the road's peak mu (mu_peak, peak_rel_err: issue 8's "mu estimate
+  within 5 % of the road's peak mu"), and the wheel's mean slip over the same steps against the
+  curve's peak slip (slip_check[wheel]: slip_mean, slip_peak, slip_err = mean - peak).
+- oracle_distance_m / ratio_to_oracle (set by with_oracle): the oracle's stopping distance on the
+  same plant with the same driver ramp (every wheel held at its surface's peak slip, actuator
+  bypassed; runner.run_oracle) and this run's distance over it: the headline figure.
 - daemon_silent / first_miss_t_s: a step got no command (lockstep: within the wait; realtime:
   longer than the 20 ms fallback window).
 - realtime only: cmd_mean_period_ms, cmd_max_gap_ms from the command frames' receive timestamps.
@@ -105,6 +111,8 @@ def compute(res) -> dict:
         m["mean_slip_error"] = None
     fz_static = scn.vehicle.static_loads()
     mu = {}
+    slip_chk = {}
+    pk_slip = scn.road.base.peak()[0] if peak else None
     for i, w in enumerate(WHEELS):
         sel = [r for r in ctl if r[ci(f"state_{w}")] == 1 and not math.isnan(r[ci(f"mu_est_{w}")])]
         if len(sel) < 20:
@@ -114,7 +122,15 @@ def compute(res) -> dict:
         stat = sum(r[ci(f"mu_true_{w}")] * r[ci(f"fz_{w}")] / fz_static[i] for r in sel) / len(sel)
         mu[w] = {"samples": len(sel), "mu_est": est, "mu_true": true, "mu_static_load": stat,
                  "rel_err": (est - true) / true if true else None}
+        if peak:
+            mu[w]["mu_peak"] = peak
+            mu[w]["peak_rel_err"] = (est - peak) / peak
+            sm = sum(r[ci(f"slip_{w}")] for r in sel) / len(sel)
+            slip_chk[w] = {"samples": len(sel), "slip_mean": sm, "slip_peak": pk_slip, "slip_err": sm - pk_slip}
     m["mu_check"] = mu
+    m["slip_check"] = slip_chk
+    m["oracle_distance_m"] = None
+    m["ratio_to_oracle"] = None
     st = res.stats
     for k in ("commands", "commands_rejected", "status_frames", "status_rejected", "missed_steps",
               "sensor_frames_sent", "crc_corrupted_sent"):
@@ -130,6 +146,14 @@ def compute(res) -> dict:
     if not math.isnan(last[ci("cnt_rx_rejected")]):
         m["status_cnt_rx_rejected"] = last[ci("cnt_rx_rejected")]
     res.metrics = m
+    return m
+
+
+def with_oracle(m: dict, oracle: dict) -> dict:
+    """Set oracle_distance_m and ratio_to_oracle of the metrics m from the oracle run's metrics."""
+    od = oracle.get("stop_distance_m")
+    m["oracle_distance_m"] = od
+    m["ratio_to_oracle"] = m["stop_distance_m"] / od if od and m.get("stop_distance_m") is not None else None
     return m
 
 

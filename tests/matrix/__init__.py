@@ -1,0 +1,10 @@
+"""The test matrix of issue 8: vehicles x tyre families x hydraulics x surfaces, absd against
+the oracle (every wheel at its surface's peak slip) and against no ABS.
+
+Why a matrix: a controller tuned on one plant can meet every figure on that plant and fail on
+the next car; the targets are judged per cell, with absd configured from each car's data sheet
+(never tuned per cell). Layout: ``cells`` (what a cell is and which cells exist), ``config``
+(absd's configuration of a cell, generated from the data sheet), ``transport`` (how absd is
+driven: the lockstep pipe, vcan0, or not at all), ``judge`` (per-cell figures and the issue's
+targets), ``run`` (the command: ``tests/matrix/run --help``).
+"""

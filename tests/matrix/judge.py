@@ -1,0 +1,102 @@
+"""Per-cell figures and the issue's targets (issue 8, "Control that generalises").
+
+Targets, each judged per cell and printed PASS / MISS with its figure:
+- ``distance``: uniform roads, absd's stopping distance <= 1.03 x the oracle's with the 10 ms
+  and 15 + 3 ms hydraulics, <= 1.05 x with 25 + 5 ms;
+- ``mu_hat``: uniform roads, every wheel's mean friction estimate (ABS_STATUS page 2, over the
+  steps absd reports it CONTROLLING above 15 km/h after the pedal ramp) within 5 % of the road's
+  peak mu; a wheel absd never controlled counts as a miss (no estimate to judge);
+- ``yaw`` / ``lateral`` / ``steering``: split mu with the lane-keeping driver: max |heading
+  change| <= 10 deg, max |lateral offset| <= 1 m, max |steering-wheel angle| in the first 2 s
+  <= 120 deg (UN R13-H Annex 6);
+- ``lock``: mu jumps, no wheel locked (slip > 0.95) for more than 0.1 s above 15 km/h;
+- ``slip``: uniform roads, when the config's reference slip is adaptive: every controlled
+  wheel's mean slip within +-0.05 of the curve's peak slip;
+- ``vs_B``: with a second config B, uniform roads: A's distance <= 1.005 x B's (the issue's
+  "adaptive never more than 0.5 % worse than fixed 0.15" when A is adaptive and B fixed).
+"""
+
+from __future__ import annotations
+
+WHEELS = ("FL", "FR", "RL", "RR")
+DIST_LIMIT = {"10ms": 1.03, "15+3ms": 1.03, "25+5ms": 1.05}
+MU_TOL = 0.05
+SLIP_TOL = 0.05
+YAW_DEG, LATERAL_M, STEER_DEG = 10.0, 1.0, 120.0
+JUMP_LOCK_S = 0.1
+VS_B = 1.005
+
+
+def figures(m: dict | None) -> dict:
+    """The figures of one absd (or no-ABS) run that go into the table."""
+    if not m:
+        return {}
+    mu = {w: v.get("peak_rel_err") for w, v in m.get("mu_check", {}).items() if v.get("peak_rel_err") is not None}
+    slip = {w: v["slip_err"] for w, v in m.get("slip_check", {}).items()}
+    return {
+        "distance_m": m.get("stop_distance_m"),
+        "ratio_to_oracle": m.get("ratio_to_oracle"),
+        "ratio_to_ideal": m.get("ratio_to_ideal"),
+        "stopped": m.get("stopped"),
+        "longest_lock_s": m.get("longest_lock_max_s"),
+        "max_yaw_deg": m.get("max_yaw_deg"),
+        "max_lateral_m": m.get("max_lateral_m"),
+        "steering_2s_deg": m.get("steering_correction_deg"),
+        "mu_peak_err": mu,
+        "slip_mean": {w: v["slip_mean"] for w, v in m.get("slip_check", {}).items()},
+        "slip_err": slip,
+        "slip_peak": next((v["slip_peak"] for v in m.get("slip_check", {}).values()), None),
+        "daemon_silent": m.get("daemon_silent"),
+    }
+
+
+def _t(name, value, limit, ok, fmt):
+    return {"target": name, "value": value, "limit": limit, "pass": bool(ok),
+            "text": f"{name} {'PASS' if ok else 'MISS'} ({fmt % value if value is not None else 'no data'})"}
+
+
+def targets(cell, a: dict, adaptive: bool = False, b: dict | None = None) -> list[dict]:
+    """The targets that apply to this cell, judged on absd's figures a (and config B's b)."""
+    out = []
+    kind = cell.kind
+    if not a:
+        return out
+    if a.get("daemon_silent"):
+        out.append(_t("silent", 1, 0, False, "%d"))
+    if kind == "uniform":
+        lim = DIST_LIMIT[cell.hydraulics]
+        r = a.get("ratio_to_oracle")
+        out.append(_t("distance", r, lim, r is not None and a.get("stopped") and r <= lim, "%.3f"))
+        errs = a.get("mu_peak_err", {})
+        worst = max((abs(e) for e in errs.values()), default=None)
+        full = len(errs) == 4
+        out.append(_t("mu_hat", None if worst is None else 100 * worst, 100 * MU_TOL,
+                      full and worst is not None and worst <= MU_TOL, "%.1f %%"))
+        if adaptive:
+            se = a.get("slip_err", {})
+            w = max((abs(e) for e in se.values()), default=None)
+            out.append(_t("slip", w, SLIP_TOL, len(se) == 4 and w is not None and w <= SLIP_TOL, "%.3f"))
+        if b:
+            ra, rb = a.get("distance_m"), b.get("distance_m")
+            q = ra / rb if ra and rb else None
+            out.append(_t("vs_B", q, VS_B, q is not None and q <= VS_B, "%.4f"))
+    elif kind == "split":
+        out.append(_t("yaw", a.get("max_yaw_deg"), YAW_DEG, a.get("max_yaw_deg", 1e9) <= YAW_DEG, "%.1f deg"))
+        out.append(_t("lateral", a.get("max_lateral_m"), LATERAL_M, a.get("max_lateral_m", 1e9) <= LATERAL_M, "%.2f m"))
+        out.append(_t("steering", a.get("steering_2s_deg"), STEER_DEG, a.get("steering_2s_deg", 1e9) <= STEER_DEG,
+                      "%.0f deg"))
+    elif kind == "jump":
+        v = a.get("longest_lock_s")
+        out.append(_t("lock", v, JUMP_LOCK_S, v is not None and v <= JUMP_LOCK_S, "%.3f s"))
+    return out
+
+
+def counts(rows: list[dict], key: str = "targets") -> dict:
+    """{target: [passed, total]} over rows."""
+    c: dict = {}
+    for r in rows:
+        for t in r.get(key, []):
+            p = c.setdefault(t["target"], [0, 0])
+            p[0] += t["pass"]
+            p[1] += 1
+    return c

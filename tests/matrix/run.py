@@ -1,0 +1,243 @@
+"""The matrix command: every cell with absd, without ABS and with the oracle; a markdown table.
+
+    tests/matrix/run [--transport pipe|vcan|none] [--subset all|ci] [--jobs N]
+                     [--config BASE.toml] [--compare OTHER.toml] [--actuator-keys legacy|per-wheel]
+                     [--vehicle V] [--family F] [--hydraulics H] [--road R] [--json FILE] [--md FILE]
+
+absd's config of each cell is generated from the base config and the car's data sheet
+(tests/matrix/config.py); the `[controller]` table is the base's, unchanged. With --compare the
+same cells also run with the second base config (B), side by side. The oracle does not depend
+on the hydraulics (it bypasses them) and runs once per vehicle, tyre family and road. The table
+gives per cell: the oracle's distance, absd's ratio to it (the headline), to v0^2/(2 g mu_peak)
+(uniform roads) and the no-ABS ratio to the oracle, the longest wheel lock above 15 km/h, max
+yaw, lateral offset and steering-wheel angle in the first 2 s, absd's mu estimate error per wheel
+against the road's peak mu and the controlled wheels' mean slip against the peak slip (uniform
+roads), and each target of tests/matrix/judge.py with PASS / MISS. Exit status 0 when it ran
+(whatever the targets say), 69 when the transport is unavailable, 64 on a usage error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from tests.matrix import cells as cells_mod  # noqa: E402
+from tests.matrix import config as cfg  # noqa: E402
+from tests.matrix import judge, transport  # noqa: E402
+from tests.plant import metrics, runner  # noqa: E402
+from tests.plant.brakes import HYDRAULICS  # noqa: E402
+from tests.plant.vehicles import DATA_SHEETS  # noqa: E402
+
+
+def _slim(m: dict) -> dict:
+    return {k: v for k, v in m.items() if k not in ("last_commands",)}
+
+
+def _task(job: tuple) -> tuple:
+    """One run in a worker process: ("oracle" | "noabs" | "absd", cell, config, transport)."""
+    kind, cell, config, tr = job
+    t0 = time.monotonic()
+    scn = cell.scenario()
+    if kind == "oracle":
+        res = runner.run_oracle(scn)
+    elif kind == "noabs":
+        res = runner.run_lockstep(scn, None, daemon=False)
+    else:
+        res = transport.run_absd(scn, Path(config), tr)
+    m = _slim(res.metrics)
+    m["wall_s"] = time.monotonic() - t0
+    m["plant_steps"] = len(res.rows)
+    return job, m
+
+
+def configs_for(base_path: Path, label: str, selected, out_dir: Path, actuator_keys: str, iface: str) -> dict:
+    """{(vehicle, hydraulics): path} of the generated configs of one base."""
+    base = cfg.load_base(base_path)
+    out = {}
+    for v, h in sorted({(c.vehicle, c.hydraulics) for c in selected}):
+        d = cfg.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], actuator_keys, iface)
+        out[(v, h)] = cfg.write(d, out_dir / f"absd-{label}-{v}-{h}.toml")
+    return out
+
+
+def is_adaptive(base_path: Path) -> bool:
+    return cfg.load_base(base_path).get("controller", {}).get("slip_ref") == "adaptive"
+
+
+def run_matrix(selected, transport_name: str = "pipe", jobs: int = 1, base: Path = cfg.DEFAULT_BASE,
+               compare: Path | None = None, actuator_keys: str = "legacy", work_dir: Path | None = None,
+               progress=None) -> list[dict]:
+    """Run the cells; one dict per cell with the figures of every run and the targets."""
+    work = Path(work_dir or tempfile.mkdtemp(prefix="absd-matrix-"))
+    work.mkdir(parents=True, exist_ok=True)
+    iface = "vcan0"
+    bases = {"A": base} if compare is None else {"A": base, "B": compare}
+    confs = {lab: configs_for(p, lab, selected, work, actuator_keys, iface) for lab, p in bases.items()}
+    jobs_list = []
+    seen_oracle = {}
+    for c in selected:
+        key = (c.vehicle, c.family, c.road)
+        if key not in seen_oracle:
+            seen_oracle[key] = c
+            jobs_list.append(("oracle", c, None, None))
+        jobs_list.append(("noabs", c, None, None))
+        if transport_name != "none":
+            for lab in bases:
+                jobs_list.append((f"absd{lab}", c, str(confs[lab][(c.vehicle, c.hydraulics)]), transport_name))
+    # longest first, so that the pool does not end on one long stop
+    jobs_list.sort(key=lambda j: -j[1].scenario().t_max_s)
+    results: dict = {}
+    t0 = time.monotonic()
+    if jobs > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            for n, (job, m) in enumerate(ex.map(_task, jobs_list), 1):
+                results[(job[0], job[1])] = m
+                if progress:
+                    progress(f"[{n}/{len(jobs_list)} {time.monotonic() - t0:.0f} s] {job[0]} {job[1].id}")
+    else:
+        for n, job in enumerate(jobs_list, 1):
+            job, m = _task(job)
+            results[(job[0], job[1])] = m
+            if progress:
+                progress(f"[{n}/{len(jobs_list)} {time.monotonic() - t0:.0f} s] {job[0]} {job[1].id}")
+    adaptive = {lab: is_adaptive(p) for lab, p in bases.items()}
+    rows = []
+    for c in selected:
+        oracle = results[("oracle", seen_oracle[(c.vehicle, c.family, c.road)])]
+        row = {"cell": c.id, "vehicle": c.vehicle, "family": c.family, "hydraulics": c.hydraulics,
+               "road": c.road, "kind": c.kind, "v0_kmh": c.spec.v0_kmh,
+               "oracle_distance_m": oracle["stop_distance_m"], "oracle_ratio_to_ideal": oracle.get("ratio_to_ideal"),
+               "ideal_distance_m": oracle.get("ideal_distance_m"), "oracle_stopped": oracle.get("stopped")}
+        n = metrics.with_oracle(results[("noabs", c)], oracle)
+        row["noabs"] = judge.figures(n)
+        for lab in bases:
+            m = results.get((f"absd{lab}", c))
+            if m is None:
+                continue
+            metrics.with_oracle(m, oracle)
+            row[lab] = judge.figures(m)
+            row[f"{lab}_exit_status"] = m.get("absd_exit_status")
+            row[f"{lab}_wall_s"] = m.get("wall_s")
+            if m.get("absd_log_tail"):
+                row[f"{lab}_log_tail"] = m["absd_log_tail"]
+        if "A" in row:
+            row["targets"] = judge.targets(c, row["A"], adaptive["A"], row.get("B"))
+        if "B" in row:
+            row["targets_B"] = judge.targets(c, row["B"], adaptive["B"])
+        rows.append(row)
+    return rows
+
+
+def _f(x, fmt, dash="–"):
+    return fmt % x if isinstance(x, (int, float)) and not isinstance(x, bool) else dash
+
+
+def table(rows: list[dict], compare: bool = False) -> str:
+    hdr = ["vehicle", "tyres", "hydraulics", "road", "v0 km/h", "oracle m", "absd / oracle"]
+    if compare:
+        hdr.append("B / oracle")
+    hdr += ["absd / ideal", "no ABS / oracle", "lock s", "yaw °", "lateral m", "steering ° (2 s)",
+            "μ̂ err % FL FR RL RR", "slip − peak F / R (peak)", "targets"]
+    out = ["| " + " | ".join(hdr) + " |", "|" + "---|" * len(hdr)]
+    for r in rows:
+        a = r.get("A", {})
+        cells = [r["vehicle"], r["family"], r["hydraulics"], r["road"], f"{r['v0_kmh']:.0f}",
+                 _f(r["oracle_distance_m"], "%.2f"), _f(a.get("ratio_to_oracle"), "%.3f")]
+        if compare:
+            cells.append(_f(r.get("B", {}).get("ratio_to_oracle"), "%.3f"))
+        mu = a.get("mu_peak_err", {})
+        se = a.get("slip_err", {})
+        mu_s = " ".join(_f(100 * mu[w], "%+.1f") if w in mu else "–" for w in judge.WHEELS) if r["kind"] == "uniform" else ""
+        if r["kind"] == "uniform" and se:
+            fr = [se[w] for w in ("FL", "FR") if w in se]
+            rr = [se[w] for w in ("RL", "RR") if w in se]
+            sl = (f"{_f(sum(fr) / len(fr) if fr else None, '%+.3f')} / {_f(sum(rr) / len(rr) if rr else None, '%+.3f')}"
+                  f" ({_f(a.get('slip_peak'), '%.3f')})")
+        else:
+            sl = ""
+        tg = "; ".join(t["text"] for t in r.get("targets", []))
+        cells += [_f(a.get("ratio_to_ideal"), "%.3f"), _f(r["noabs"].get("ratio_to_oracle"), "%.3f"),
+                  _f(a.get("longest_lock_s"), "%.3f"), _f(a.get("max_yaw_deg"), "%.1f"),
+                  _f(a.get("max_lateral_m"), "%.2f"), _f(a.get("steering_2s_deg"), "%.0f"), mu_s, sl, tg]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def summary(rows: list[dict]) -> str:
+    lines = []
+    for key, lab in (("targets", "A"), ("targets_B", "B")):
+        c = judge.counts(rows, key)
+        if not c:
+            continue
+        tot_p = sum(p for p, _ in c.values())
+        tot = sum(n for _, n in c.values())
+        parts = ", ".join(f"{k} {p}/{n}" for k, (p, n) in c.items())
+        lines.append(f"config {lab}: {tot_p}/{tot} targets PASS ({parts})")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="tests/matrix/run", description=__doc__.split("\n")[0])
+    ap.add_argument("--transport", choices=transport.TRANSPORTS, default="pipe")
+    ap.add_argument("--subset", choices=sorted(cells_mod.SUBSETS), default="all")
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (pipe/none; vcan runs one at a time)")
+    ap.add_argument("--config", type=Path, default=cfg.DEFAULT_BASE, help="base absd config (A)")
+    ap.add_argument("--compare", type=Path, help="second base config (B), run side by side")
+    ap.add_argument("--actuator-keys", choices=cfg.ACTUATOR_FORMS, default="legacy",
+                    help="how the hydraulics reach absd's config (see tests/matrix/config.py)")
+    for name in ("vehicle", "family", "hydraulics", "road"):
+        ap.add_argument(f"--{name}", action="append", help=f"only this {name} (repeatable)")
+    ap.add_argument("--json", type=Path, help="write every figure of every cell here")
+    ap.add_argument("--md", type=Path, help="write the markdown table here")
+    ap.add_argument("--work-dir", type=Path, help="where the generated configs go (default: a temp dir)")
+    ap.add_argument("--quiet", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        selected = cells_mod.select(a.subset, a.vehicle, a.family, a.hydraulics, a.road)
+    except ValueError as e:
+        print(f"matrix: {e}", file=sys.stderr)
+        return 64
+    if not selected:
+        print("matrix: no cell selected", file=sys.stderr)
+        return 64
+    for p in (a.config, a.compare):
+        if p is not None and not p.exists():
+            print(f"matrix: {p}: no such file", file=sys.stderr)
+            return 64
+    why = transport.available(a.transport)
+    if why:
+        print(f"matrix: transport {a.transport}: {why}", file=sys.stderr)
+        return 69
+    jobs = 1 if a.transport == "vcan" else max(1, a.jobs)
+    t0 = time.monotonic()
+    prog = None if a.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    rows = run_matrix(selected, a.transport, jobs, a.config, a.compare, a.actuator_keys, a.work_dir, prog)
+    md = table(rows, compare=a.compare is not None)
+    head = (f"<!-- tests/matrix/run --transport {a.transport} --subset {a.subset} --config {a.config}"
+            f"{' --compare ' + str(a.compare) if a.compare else ''} --actuator-keys {a.actuator_keys}; "
+            f"{len(selected)} cells, {time.monotonic() - t0:.0f} s -->")
+    text = head + "\n" + md + "\n\n" + summary(rows) + "\n"
+    print(text)
+    if a.md:
+        a.md.write_text(text)
+    if a.json:
+        a.json.write_text(json.dumps({"transport": a.transport, "config": str(a.config),
+                                      "compare": str(a.compare) if a.compare else None,
+                                      "actuator_keys": a.actuator_keys, "cells": rows},
+                                     indent=1, default=float) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("PYTHONHASHSEED", "0")
+    sys.exit(main())
