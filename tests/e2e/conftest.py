@@ -85,7 +85,8 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         return
     tr = terminalreporter
     tr.write_sep("=", "absd end-to-end figures (lockstep, vcan0)")
-    hdr = f"{'scenario':16s} {'absd m':>8s} {'ratio':>6s} {'no-ABS m':>9s} {'ratio':>6s} {'lock s':>7s} {'yaw':>6s} {'lat m':>6s} {'mu err':>7s}"
+    hdr = (f"{'scenario':16s} {'absd m':>8s} {'/oracle':>7s} {'/ideal':>6s} {'no-ABS m':>9s} {'/oracle':>7s} "
+           f"{'lock s':>7s} {'yaw':>6s} {'lat m':>6s} {'mu err':>7s}")
     tr.write_line(hdr)
     for name, r in sorted(_RESULTS.items()):
         if "absd" not in r:
@@ -94,8 +95,9 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         a, n = r["absd"], r.get("noabs", {})
         f = lambda x, fmt: (fmt % x) if isinstance(x, (int, float)) else "-"  # noqa: E731
         tr.write_line(
-            f"{name:16s} {f(a.get('stop_distance_m'), '%8.2f')} {f(a.get('ratio_to_ideal'), '%6.3f')} "
-            f"{f(n.get('stop_distance_m'), '%9.2f')} {f(n.get('ratio_to_ideal'), '%6.3f')} "
+            f"{name:16s} {f(a.get('stop_distance_m'), '%8.2f')} {f(a.get('ratio_to_oracle'), '%7.3f')} "
+            f"{f(a.get('ratio_to_ideal'), '%6.3f')} "
+            f"{f(n.get('stop_distance_m'), '%9.2f')} {f(n.get('ratio_to_oracle'), '%7.3f')} "
             f"{f(a.get('lock_time_max_s'), '%7.3f')} {f(a.get('max_yaw_deg'), '%6.1f')} "
             f"{f(a.get('max_lateral_m'), '%6.2f')} {f(r.get('mu_max_rel_err'), '%7.3f')}")
     out = Path(os.environ.get("ABSD_E2E_OUT", ROOT / "out" / "e2e"))

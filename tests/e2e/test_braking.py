@@ -6,7 +6,10 @@ Assertions (issue 5, item 4), each failure message carries the measured figure:
   checkerboard) no lock episode longer than 0.1 s (UN R13-H tolerates brief locking there);
 - shorter than without ABS wherever a surface of the road has locked-wheel friction below its
   peak (not on ice, whose curve is flat);
-- uniform roads: stopping distance <= 1.05 x ideal (project goal 1.02: reported);
+- uniform roads: stopping distance <= 1.05 x ideal v0^2/(2 g mu_peak) (the physical limit), and
+  (test_distance_to_oracle, the headline) <= 1.03 x the oracle's distance: the same plant and
+  driver ramp with every wheel held at its surface's peak slip and the actuator bypassed
+  (issue 8's target for a 10 ms brake, which is the plant's default);
 - split mu (lane-keeping driver): within 1 m of the lane centre and 10 deg of heading with absd;
   without ABS only reported;
 - status frames: all decode (cantools, CRC checked), three pages per 10 steps, and on uniform
@@ -50,11 +53,14 @@ _PAIRS: dict[str, tuple] = {}
 
 
 def run_pair(name, start_absd, out_dir):
-    """(with absd, without): the no-ABS run with no absd process at all. Cached per session."""
+    """(with absd, without): the no-ABS run with no absd process at all; both carry the ratio to
+    the oracle (a pure plant run, no bus). Cached per session."""
     if name in _PAIRS:
         return _PAIRS[name]
     scn = load(name)
+    oracle = runner.run_oracle(load(name))
     without = runner.run(scn, "lockstep", channel="vcan0", daemon=False)
+    metrics.with_oracle(without.metrics, oracle.metrics)
     _keep(without, out_dir, "noabs")
     d = start_absd("frame")
     res = runner.run(load(name), "lockstep", channel="vcan0", daemon=True)
@@ -62,6 +68,7 @@ def run_pair(name, start_absd, out_dir):
     # frames coming, each handback step waits for the idle timeout (10 x 1 s with the test
     # config). A clean SIGTERM exit is test_faults.py::test_sigterm_hands_back_to_driver's job.
     rc = d.stop(timeout=2.0)
+    metrics.with_oracle(res.metrics, oracle.metrics)
     _keep(res, out_dir, "absd")
     _PAIRS[name] = (res, without, rc, d)
     return _PAIRS[name]
@@ -74,7 +81,7 @@ def test_scenario(name, start_absd, out_dir, results):
     scn = res.scenario
     kind = scn.road.kind
     mu_err = max((abs(v["rel_err"]) for v in m["mu_check"].values() if v["rel_err"] is not None), default=None)
-    keys = ("stop_distance_m", "ratio_to_ideal", "ideal_distance_m", "lock_time_max_s", "longest_lock_max_s",
+    keys = ("stop_distance_m", "ratio_to_oracle", "oracle_distance_m", "ratio_to_ideal", "ideal_distance_m", "lock_time_max_s", "longest_lock_max_s",
             "max_yaw_deg", "max_lateral_m", "steering_correction_deg", "mfdd_mps2", "mean_slip_error",
             "stop_time_s")
     results[name] = {"absd": {k: m.get(k) for k in keys}, "noabs": {k: n.get(k) for k in keys}, "absd_exit": rc,
@@ -99,10 +106,29 @@ def test_scenario(name, start_absd, out_dir, results):
     steps = len(res.rows)
     if m["status_rejected"] or m["status_frames"] < 3 * (steps // 10) - 3:
         bad.append(f"status: {m['status_frames']} decoded, {m['status_rejected']} rejected over {steps} steps")
-    print(f"\n{name}: absd {m['stop_distance_m']:.2f} m (ratio {m['ratio_to_ideal']}), no ABS "
+    print(f"\n{name}: absd {m['stop_distance_m']:.2f} m ({m['ratio_to_oracle']:.4f} x oracle "
+          f"{m['oracle_distance_m']:.2f} m; x ideal {m['ratio_to_ideal']}), no ABS "
           f"{n['stop_distance_m']:.2f} m; lock {m['lock_time_s']}; yaw {m['max_yaw_deg']:.1f} / {n['max_yaw_deg']:.1f} deg;"
           f" lateral {m['max_lateral_m']:.2f} / {n['max_lateral_m']:.2f} m; mu err {mu_err}")
     assert not bad, f"{name}:\n  " + "\n  ".join(bad)
+
+
+UNIFORM = [s.name for s in all_scenarios() if s.road.kind == "uniform"]
+#: uniform scenarios that miss the 1.03 x oracle target today: the figure measured when marked
+#: (`tests/run_scenarios.py --all`, absd with tests/e2e/absd-test.toml); strict, so meeting the
+#: target fails the suite until the mark is removed
+ORACLE_XFAIL = {"snow": "1.0307 x oracle (51.90 m): fixed slip 0.15 against snow's 0.06 peak"}
+
+
+@pytest.mark.parametrize("name", [pytest.param(
+    n, marks=([pytest.mark.slow] if n in SLOW else [])
+    + ([pytest.mark.xfail(strict=True, reason=f"measured {ORACLE_XFAIL[n]}")] if n in ORACLE_XFAIL else []))
+    for n in UNIFORM])
+def test_distance_to_oracle(name, start_absd, out_dir):
+    """Uniform roads: absd's stopping distance <= 1.03 x the oracle's (issue 8, 10 ms brake)."""
+    m = run_pair(name, start_absd, out_dir)[0].metrics
+    assert m["ratio_to_oracle"] <= 1.03, (
+        f"{name}: {m['stop_distance_m']:.2f} m = {m['ratio_to_oracle']:.4f} x oracle {m['oracle_distance_m']:.2f} m")
 
 
 MU_NAMES = [s.name for s in all_scenarios() if s.road.kind in ("uniform", "split")]
@@ -218,3 +244,56 @@ def test_realtime_liveness(start_absd, results, out_dir):
                     f"(it sent {len(win)} commands in {t1 - t0:.1f} s, mean period {mean_ms:.2f} ms, max gap {max_ms:.0f} ms)")
     assert mean_ms <= 1.05, f"mean command period {mean_ms:.3f} ms"
     assert max_ms <= 50.0, f"longest command gap {max_ms:.1f} ms"
+
+
+PAPER = [s.name for s in all_scenarios(paper_only=True)]
+TIMER_MIN_RATE = 900.0  # plant steps per second of (guest) clock below which 1 kHz is not carried
+
+
+@pytest.mark.parametrize("name", PAPER)
+def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results):
+    """Closed loop in realtime: absd with trigger = "timer" against the plant on the (guest's)
+    wall clock, the main job's four scenarios: stopping distance within 1 % of the lockstep run,
+    and absd never silent long enough for the brake's fallback.
+
+    The plant stretches its time when Python cannot hold 1 kHz rather than skipping steps, which
+    makes the comparison meaningless; then the test skips with the measured step rate and the
+    distance error instead of passing. In the QEMU guest the virtual clock (tests/vm/README.md,
+    ABSD_VM_VIRTUAL_TIME) counts the plant's instructions, not the host's load.
+    """
+    if shutil.which("candump") is None:
+        pytest.skip("candump (can-utils) not installed")
+    lock = run_pair(name, start_absd, out_dir)[0].metrics
+    log = out_dir / f"capture-timer-{name}.log"
+    f, dump = _capture(log)
+    try:
+        time.sleep(0.3)
+        d = start_absd("timer")
+        t0 = time.monotonic()
+        res = runner.run(load(name), "realtime", channel="vcan0", daemon=True)
+        wall = time.monotonic() - t0
+        d.stop(timeout=2.0)
+    finally:
+        dump.send_signal(signal.SIGINT)
+        dump.wait(10)
+        f.close()
+    _keep(res, out_dir, "absd-timer")
+    lines = [ln.split() for ln in log.read_text().splitlines()]
+    ws = [float(p[0].strip("()")) for p in lines if len(p) == 3 and p[2].startswith("0A0#")]
+    cmd = [float(p[0].strip("()")) for p in lines if len(p) == 3 and p[2].startswith("100#")]
+    rate = (len(ws) - 1) / (ws[-1] - ws[0]) if len(ws) > 1 and ws[-1] > ws[0] else 0.0
+    cmd_rate = (len(cmd) - 1) / (cmd[-1] - cmd[0]) if len(cmd) > 1 and cmd[-1] > cmd[0] else 0.0
+    m = res.metrics
+    err = m["stop_distance_m"] / lock["stop_distance_m"] - 1.0
+    fig = (f"{name}: timer {m['stop_distance_m']:.2f} m vs lockstep {lock['stop_distance_m']:.2f} m ({100 * err:+.2f} %), "
+           f"plant {len(res.rows)} steps in {wall:.1f} s, WHEEL_SPEEDS {rate:.0f}/s, commands {cmd_rate:.0f}/s, "
+           f"missed steps {m['missed_steps']}, fallback steps {sum(r[res.columns.index('fallback')] for r in res.rows)}")
+    results[f"timer_{name}"] = {"timer_distance_m": m["stop_distance_m"], "lockstep_distance_m": lock["stop_distance_m"],
+                                "rel_err": err, "wheel_speeds_per_s": rate, "commands_per_s": cmd_rate,
+                                "plant_steps": len(res.rows), "wall_s": wall, "missed_steps": m["missed_steps"]}
+    print("\n" + fig)
+    if rate < TIMER_MIN_RATE:
+        pytest.skip(f"the plant fed WHEEL_SPEEDS at {rate:.0f}/s (< {TIMER_MIN_RATE:.0f}/s): 1 kHz not carried here; {fig}")
+    assert m["stopped"], fig
+    assert not m["daemon_silent"], fig
+    assert abs(err) <= 0.01, fig
