@@ -1,12 +1,15 @@
 """The matrix command: every cell with absd, without ABS and with the oracle; a markdown table.
 
     tests/matrix/run [--transport pipe|vcan|none] [--subset all|ci] [--jobs N]
-                     [--config BASE.toml] [--compare OTHER.toml] [--actuator-keys legacy|per-wheel]
+                     [--config BASE.toml] [--set KEY=VALUE ...] [--compare OTHER.toml]
+                     [--compare-set KEY=VALUE ...] [--actuator-keys legacy|per-wheel]
                      [--vehicle V] [--family F] [--hydraulics H] [--road R] [--json FILE] [--md FILE]
 
 absd's config of each cell is generated from the base config and the car's data sheet
-(tests/matrix/config.py); the `[controller]` table is the base's, unchanged. With --compare the
-same cells also run with the second base config (B), side by side. The oracle does not depend
+(tests/matrix/config.py); the `[controller]` table is the base's, unchanged. With --compare
+(another base file) or --compare-set (the same base with some keys changed) the same cells also
+run with a second config (B), side by side. --set / --compare-set take dotted keys and TOML
+values, e.g. `--set controller.slip_ref='"adaptive"'` (a bare word is taken as a string). The oracle does not depend
 on the hydraulics (it bypasses them) and runs once per vehicle, tyre family and road. The table
 gives per cell: the oracle's distance, absd's ratio to it (the headline), to v0^2/(2 g mu_peak)
 (uniform roads) and the no-ABS ratio to the oracle, the longest wheel lock above 15 km/h, max
@@ -60,9 +63,37 @@ def _task(job: tuple) -> tuple:
     return job, m
 
 
-def configs_for(base_path: Path, label: str, selected, out_dir: Path, actuator_keys: str, iface: str) -> dict:
-    """{(vehicle, hydraulics): path} of the generated configs of one base."""
+def parse_sets(items) -> dict:
+    """["a.b=VALUE", ...] -> {"a.b": value}; VALUE is TOML (a bare word: a string)."""
+    import tomllib
+
+    out = {}
+    for it in items or ():
+        if "=" not in it:
+            raise ValueError(f"--set {it!r}: expected KEY=VALUE")
+        k, v = it.split("=", 1)
+        try:
+            out[k.strip()] = tomllib.loads(f"v = {v}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[k.strip()] = v
+    return out
+
+
+def load_base(base_path: Path, sets: dict | None = None) -> dict:
     base = cfg.load_base(base_path)
+    for k, v in (sets or {}).items():
+        t = base
+        *path, last = k.split(".")
+        for p in path:
+            t = t.setdefault(p, {})
+        t[last] = v
+    return base
+
+
+def configs_for(base_path: Path, label: str, selected, out_dir: Path, actuator_keys: str, iface: str,
+                sets: dict | None = None) -> dict:
+    """{(vehicle, hydraulics): path} of the generated configs of one base."""
+    base = load_base(base_path, sets)
     out = {}
     for v, h in sorted({(c.vehicle, c.hydraulics) for c in selected}):
         d = cfg.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], actuator_keys, iface)
@@ -70,19 +101,23 @@ def configs_for(base_path: Path, label: str, selected, out_dir: Path, actuator_k
     return out
 
 
-def is_adaptive(base_path: Path) -> bool:
-    return cfg.load_base(base_path).get("controller", {}).get("slip_ref") == "adaptive"
+def is_adaptive(base_path: Path, sets: dict | None = None) -> bool:
+    return load_base(base_path, sets).get("controller", {}).get("slip_ref") == "adaptive"
 
 
 def run_matrix(selected, transport_name: str = "pipe", jobs: int = 1, base: Path = cfg.DEFAULT_BASE,
                compare: Path | None = None, actuator_keys: str = "legacy", work_dir: Path | None = None,
-               progress=None) -> list[dict]:
-    """Run the cells; one dict per cell with the figures of every run and the targets."""
+               progress=None, sets: dict | None = None, compare_sets: dict | None = None) -> list[dict]:
+    """Run the cells; one dict per cell with the figures of every run and the targets.
+    B runs when compare (a base file) or compare_sets (overrides of the B base, which is
+    `compare` or else the A base file) is given."""
     work = Path(work_dir or tempfile.mkdtemp(prefix="absd-matrix-"))
     work.mkdir(parents=True, exist_ok=True)
     iface = "vcan0"
-    bases = {"A": base} if compare is None else {"A": base, "B": compare}
-    confs = {lab: configs_for(p, lab, selected, work, actuator_keys, iface) for lab, p in bases.items()}
+    bases = {"A": (base, sets)}
+    if compare is not None or compare_sets:
+        bases["B"] = (compare or base, compare_sets)
+    confs = {lab: configs_for(p, lab, selected, work, actuator_keys, iface, st) for lab, (p, st) in bases.items()}
     jobs_list = []
     seen_oracle = {}
     for c in selected:
@@ -110,7 +145,7 @@ def run_matrix(selected, transport_name: str = "pipe", jobs: int = 1, base: Path
             results[(job[0], job[1])] = m
             if progress:
                 progress(f"[{n}/{len(jobs_list)} {time.monotonic() - t0:.0f} s] {job[0]} {job[1].id}")
-    adaptive = {lab: is_adaptive(p) for lab, p in bases.items()}
+    adaptive = {lab: is_adaptive(p, st) for lab, (p, st) in bases.items()}
     rows = []
     for c in selected:
         oracle = results[("oracle", seen_oracle[(c.vehicle, c.family, c.road)])]
@@ -192,7 +227,10 @@ def main(argv=None) -> int:
     ap.add_argument("--subset", choices=sorted(cells_mod.SUBSETS), default="all")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (pipe/none; vcan runs one at a time)")
     ap.add_argument("--config", type=Path, default=cfg.DEFAULT_BASE, help="base absd config (A)")
+    ap.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a key of base A")
     ap.add_argument("--compare", type=Path, help="second base config (B), run side by side")
+    ap.add_argument("--compare-set", action="append", metavar="KEY=VALUE",
+                    help="override a key of base B (B = --compare or the A base file)")
     ap.add_argument("--actuator-keys", choices=cfg.ACTUATOR_FORMS, default="legacy",
                     help="how the hydraulics reach absd's config (see tests/matrix/config.py)")
     for name in ("vehicle", "family", "hydraulics", "road"):
@@ -204,6 +242,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         selected = cells_mod.select(a.subset, a.vehicle, a.family, a.hydraulics, a.road)
+        sets, csets = parse_sets(a.set), parse_sets(a.compare_set)
     except ValueError as e:
         print(f"matrix: {e}", file=sys.stderr)
         return 64
@@ -221,18 +260,23 @@ def main(argv=None) -> int:
     jobs = 1 if a.transport == "vcan" else max(1, a.jobs)
     t0 = time.monotonic()
     prog = None if a.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    rows = run_matrix(selected, a.transport, jobs, a.config, a.compare, a.actuator_keys, a.work_dir, prog)
-    md = table(rows, compare=a.compare is not None)
-    head = (f"<!-- tests/matrix/run --transport {a.transport} --subset {a.subset} --config {a.config}"
-            f"{' --compare ' + str(a.compare) if a.compare else ''} --actuator-keys {a.actuator_keys}; "
+    rows = run_matrix(selected, a.transport, jobs, a.config, a.compare, a.actuator_keys, a.work_dir, prog,
+                      sets, csets)
+    md = table(rows, compare=a.compare is not None or bool(csets))
+    rel = lambda p: str(p.resolve().relative_to(ROOT)) if p.resolve().is_relative_to(ROOT) else str(p)  # noqa: E731
+    head = (f"<!-- tests/matrix/run --transport {a.transport} --subset {a.subset} --config {rel(a.config)}"
+            + "".join(f" --set {x}" for x in a.set or ())
+            + (f" --compare {rel(a.compare)}" if a.compare else "")
+            + "".join(f" --compare-set {x}" for x in a.compare_set or ())
+            + f" --actuator-keys {a.actuator_keys}; "
             f"{len(selected)} cells, {time.monotonic() - t0:.0f} s -->")
     text = head + "\n" + md + "\n\n" + summary(rows) + "\n"
     print(text)
     if a.md:
         a.md.write_text(text)
     if a.json:
-        a.json.write_text(json.dumps({"transport": a.transport, "config": str(a.config),
-                                      "compare": str(a.compare) if a.compare else None,
+        a.json.write_text(json.dumps({"transport": a.transport, "config": str(a.config), "set": sets,
+                                      "compare": str(a.compare) if a.compare else None, "compare_set": csets,
                                       "actuator_keys": a.actuator_keys, "cells": rows},
                                      indent=1, default=float) + "\n")
     return 0
