@@ -59,18 +59,9 @@ class BrakeParams:
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "[brakes]") -> "BrakeParams":
-        names = {f.name for f in fields(cls)} | {"preset"}
-        for k in d:
-            if k not in names:
-                raise ValueError(f"{where}: unknown key {k!r} (known: {', '.join(sorted(names))})")
-        d = dict(d)
-        base = {}
-        if "preset" in d:
-            name = d.pop("preset")
-            if name not in HYDRAULICS:
-                raise ValueError(f"{where}.preset: unknown hydraulics {name!r} (known: {', '.join(HYDRAULICS)})")
-            base = HYDRAULICS[name].as_dict()
-        p = cls(**{**base, **d})
+        from .params import kwargs_from_table
+
+        p = cls(**kwargs_from_table(cls, d, where, HYDRAULICS, "hydraulics"))
         p.validate(where)
         return p
 

@@ -24,7 +24,7 @@ the left. Wheel order FL, FR, RL, RR.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from .road import Road
 from .tyre import contact_forces
@@ -55,20 +55,10 @@ class VehicleParams:
     @classmethod
     def from_dict(cls, d: dict, where: str = "[vehicle]") -> "VehicleParams":
         """Overrides from a scenario table; unknown keys are an error naming the key."""
-        names = {f.name for f in fields(cls)} | {"preset"}
-        for k in d:
-            if k not in names:
-                raise ValueError(f"{where}: unknown key {k!r} (known: {', '.join(sorted(names))})")
-        d = dict(d)
-        base = {}
-        if "preset" in d:
-            from .vehicles import DATA_SHEETS
+        from .params import kwargs_from_table
+        from .vehicles import DATA_SHEETS
 
-            name = d.pop("preset")
-            if name not in DATA_SHEETS:
-                raise ValueError(f"{where}.preset: unknown vehicle {name!r} (known: {', '.join(DATA_SHEETS)})")
-            base = {f.name: getattr(DATA_SHEETS[name].vehicle, f.name) for f in fields(cls)}
-        p = cls(**{**base, **d})
+        p = cls(**kwargs_from_table(cls, d, where, {n: s.vehicle for n, s in DATA_SHEETS.items()}, "vehicle"))
         if p.substeps < 1 or p.mass_kg <= 0 or p.wheel_radius_m <= 0 or p.wheel_inertia_kgm2 <= 0:
             raise ValueError(f"{where}: substeps >= 1 and positive mass, radius, inertia required")
         if not (0.0 < p.cg_to_front_m < p.wheelbase_m):

@@ -19,32 +19,22 @@ def _step_response(p: BrakeParams, n: int, cmd=100.0):
     return out
 
 
-def test_dead_time_delays_the_response_by_whole_and_fractional_steps():
-    fast = dict(lag_s=0.0, build_rate_bar_s=1e9, dump_rate_bar_s=1e9)
-    b = Brakes(BrakeParams(**fast))
+def _command_step(dead_time_s: float) -> list[float]:
+    """Front-left pressure over 5 steps after the command jumps from 0 to 100 bar (no lag)."""
+    b = Brakes(BrakeParams(lag_s=0.0, dead_time_s=dead_time_s, build_rate_bar_s=1e9, dump_rate_bar_s=1e9))
     b.on_command([0.0] * 4)
     b.step(150.0, 0.001)  # history: 0 bar
     r = []
     for _ in range(5):
         b.on_command([100.0] * 4)
         r.append(b.step(150.0, 0.001)[0])
-    assert r == [100.0] * 5  # no dead time, no lag: immediate
-    b = Brakes(BrakeParams(dead_time_s=0.003, **fast))
-    b.on_command([0.0] * 4)
-    b.step(150.0, 0.001)
-    r = []
-    for _ in range(5):
-        b.on_command([100.0] * 4)
-        r.append(b.step(150.0, 0.001)[0])
-    assert r == [0.0, 0.0, 0.0, 100.0, 100.0]  # 3 ms later
-    b = Brakes(BrakeParams(dead_time_s=0.0025, **fast))
-    b.on_command([0.0] * 4)
-    b.step(150.0, 0.001)
-    r = []
-    for _ in range(5):
-        b.on_command([100.0] * 4)
-        r.append(b.step(150.0, 0.001)[0])
-    assert r == pytest.approx([0.0, 0.0, 50.0, 100.0, 100.0])  # 2.5 ms: interpolated
+    return r
+
+
+def test_dead_time_delays_the_response_by_whole_and_fractional_steps():
+    assert _command_step(0.0) == [100.0] * 5  # no dead time, no lag: immediate
+    assert _command_step(0.003) == [0.0, 0.0, 0.0, 100.0, 100.0]  # 3 ms later
+    assert _command_step(0.0025) == pytest.approx([0.0, 0.0, 50.0, 100.0, 100.0])  # 2.5 ms: interpolated
 
 
 def test_per_axle_figures_and_rate_limits_in_bar_per_s():
