@@ -23,7 +23,7 @@ split mu.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 #: Burckhardt coefficients (c1, c2, c3) from the reference sheet.
 SURFACES: dict[str, tuple[float, float, float]] = {
