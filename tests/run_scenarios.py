@@ -3,12 +3,15 @@
 
 Usage (from the repository root, where vcan0 exists; tests/main-job wraps it in tests/with-vcan):
     .venv/bin/python tests/run_scenarios.py [--all] [--plot] [--out out] [--scenario NAME ...]
+    .venv/bin/python tests/run_scenarios.py --transport pipe [--all]    # on the host, no vcan0
     .venv/bin/python tests/run_scenarios.py --no-scenarios --r13h pipe   # UN R13-H table only
 
 For each scenario (default: the paper's four; --all: every file in tests/scenarios/) the plant
 runs once without ABS (no absd process: conventional braking), once as the oracle (same plant,
 same driver ramp, every wheel held at its surface's peak slip, actuator bypassed: no bus) and
-once against a freshly started `absd run --config tests/e2e/absd-test.toml` in lockstep mode.
+once against a freshly started `absd run --config tests/e2e/absd-test.toml` in lockstep mode
+(with --transport pipe: `absd lockstep` with that config over a pipe, the same frames without a
+bus, for hosts without SocketCAN; the no-ABS run then sends no frames at all).
 It prints a markdown table whose headline is absd's stopping distance over the oracle's, with
 the ratio to the physical limit v0^2/(2 g mu_peak) (uniform roads) beside it, lock time above
 15 km/h, max yaw and lateral offset, and writes <out>/<scenario>-{absd,noabs,oracle}.{json,csv},
@@ -62,6 +65,8 @@ def main(argv=None) -> int:
     ap.add_argument("--plot", action="store_true", help="write a PNG per scenario")
     ap.add_argument("--out", default="out", help="output directory (default out)")
     ap.add_argument("--channel", default="vcan0")
+    ap.add_argument("--transport", choices=("vcan", "pipe"), default="vcan",
+                    help="how absd is reached: vcan0 (absd run) or the lockstep pipe (absd lockstep)")
     ap.add_argument("--no-absd", action="store_true", help="only the runs without ABS (and the oracle)")
     ap.add_argument("--no-scenarios", action="store_true", help="no scenario runs (with --r13h: only that table)")
     ap.add_argument("--r13h", choices=("off", "pipe", "vcan"), default="off",
@@ -72,12 +77,14 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if a.no_scenarios:
         return r13h_table(a, out) if a.r13h != "off" else 0
-    why = absd_mod.ensure_vcan(a.channel)
+    from tests.matrix import transport as tr
+
+    why = absd_mod.ensure_vcan(a.channel) if a.transport == "vcan" else None
     if why:
         print(f"run_scenarios: {why}", file=sys.stderr)
         return 69
     if not a.no_absd:
-        why = absd_mod.run_is_implemented(absd_mod.absd_bin())
+        why = absd_mod.run_is_implemented(absd_mod.absd_bin()) if a.transport == "vcan" else tr.available("pipe")
         if why:
             print(f"run_scenarios: {why}", file=sys.stderr)
             return 69
@@ -89,17 +96,23 @@ def main(argv=None) -> int:
     summary = {}
     for scn in scns:
         t0 = time.monotonic()
-        n = runner.run(scenario.load(scn.source), "lockstep", channel=a.channel, daemon=False)
+        if a.transport == "vcan":
+            n = runner.run(scenario.load(scn.source), "lockstep", channel=a.channel, daemon=False)
+        else:
+            n = runner.run_lockstep(scenario.load(scn.source), None, daemon=False)
         o = runner.run_oracle(scenario.load(scn.source))
         metrics.write(o, out, "oracle")
         metrics.with_oracle(n.metrics, o.metrics)
         metrics.write(n, out, "noabs")
         res = None
-        if not a.no_absd:
+        if not a.no_absd and a.transport == "pipe":
+            res = tr.run_absd(scenario.load(scn.source), absd_mod.DEFAULT_CONFIG, "pipe")
+        elif not a.no_absd:
             with absd_mod.Absd() as d:
                 res = runner.run(scenario.load(scn.source), "lockstep", channel=a.channel, daemon=True)
                 rc = d.stop(timeout=2.0)  # frame mode with no frames: handback would wait ~10 s
             res.metrics["absd_exit_status"] = rc
+        if res is not None:
             metrics.with_oracle(res.metrics, o.metrics)
             metrics.write(res, out, "absd")
         if a.plot:
