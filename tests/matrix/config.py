@@ -16,6 +16,8 @@ and this module only writes what a data sheet says:
   actuator_dead_time_s and rise/fall rates in N m/s, converted from bar/s with the *front* brake
   gain (one model cannot fit both axles: that is the issue's point). Either form is written only
   when the base config's controller is actuator-aware; otherwise nothing about the actuator.
+  ``"auto"`` (the commands' default) picks per-wheel when this absd binary accepts it
+  (`absd check-config` on a probe config) and legacy otherwise; the tables name the form used.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ WHEEL_KEYS = ("fl", "fr", "rl", "rr")
 LEGACY_ACTUATOR = ("actuator_lag_s", "actuator_dead_time_s", "actuator_rise_rate_nm_per_s",
                    "actuator_fall_rate_nm_per_s")
 ACTUATOR_FORMS = ("legacy", "per-wheel")
+ACTUATOR_CHOICES = ("auto",) + ACTUATOR_FORMS
 
 
 def load_base(path: Path | str = DEFAULT_BASE) -> dict:
@@ -83,6 +86,29 @@ def cell_config(base: dict, sheet: DataSheet, hyd: BrakeParams, actuator_keys: s
     if iface is not None:
         d.setdefault("can", {})["iface"] = iface
     return d
+
+
+def resolve_actuator_keys(form: str, base: dict, binary: Path | None = None) -> str:
+    """The actuator form to write: form itself, or for "auto" per-wheel if absd accepts it."""
+    if form != "auto":
+        if form not in ACTUATOR_FORMS:
+            raise ValueError(f"actuator keys must be one of {ACTUATOR_CHOICES}, not {form!r}")
+        return form
+    import subprocess
+    import tempfile
+
+    from tests.plant.absd import absd_bin
+    from tests.plant.brakes import HYDRAULICS
+    from tests.plant.vehicles import DATA_SHEETS
+
+    probe = copy.deepcopy(base)
+    probe["controller"] = {"kind": "two-time-scale", "actuator_aware": True}
+    d = cell_config(probe, DATA_SHEETS["hatchback"], HYDRAULICS["15+3ms"], "per-wheel")
+    with tempfile.TemporaryDirectory(prefix="absd-probe-") as tmp:
+        p = write(d, Path(tmp) / "probe.toml")
+        r = subprocess.run([str(binary or absd_bin()), "check-config", "--config", str(p)],
+                           capture_output=True, text=True)
+    return "per-wheel" if r.returncode == 0 else "legacy"
 
 
 _BARE = re.compile(r"^[A-Za-z0-9_-]+$")

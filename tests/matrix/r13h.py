@@ -238,13 +238,14 @@ def _cell(job):
 
 
 def run(vehicles=None, families=None, config: Path | None = None, transport: str = "pipe", jobs: int = 1,
-        actuator_keys: str = "legacy", work_dir: Path | None = None) -> list[dict]:
+        actuator_keys: str = "auto", work_dir: Path | None = None) -> list[dict]:
     import tempfile
     from concurrent.futures import ProcessPoolExecutor
 
     from tests.matrix import config as cfg
 
     base = cfg.load_base(config or cfg.DEFAULT_BASE)
+    actuator_keys = cfg.resolve_actuator_keys(actuator_keys, base)
     work = Path(work_dir or tempfile.mkdtemp(prefix="absd-r13h-"))
     work.mkdir(parents=True, exist_ok=True)
     job_list = []
@@ -297,7 +298,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tests.matrix.r13h", description=__doc__.split("\n")[0])
     ap.add_argument("--transport", choices=("pipe", "vcan"), default="pipe")
     ap.add_argument("--config", type=Path, default=cfg.DEFAULT_BASE)
-    ap.add_argument("--actuator-keys", choices=cfg.ACTUATOR_FORMS, default="legacy")
+    ap.add_argument("--actuator-keys", choices=cfg.ACTUATOR_CHOICES, default="auto")
     ap.add_argument("--vehicle", action="append")
     ap.add_argument("--family", action="append")
     ap.add_argument("--jobs", type=int, default=1)

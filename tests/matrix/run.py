@@ -2,7 +2,7 @@
 
     tests/matrix/run [--transport pipe|vcan|none] [--subset all|ci] [--jobs N]
                      [--config BASE.toml] [--set KEY=VALUE ...] [--compare OTHER.toml]
-                     [--compare-set KEY=VALUE ...] [--actuator-keys legacy|per-wheel]
+                     [--compare-set KEY=VALUE ...] [--actuator-keys auto|legacy|per-wheel]
                      [--vehicle V] [--family F] [--hydraulics H] [--road R] [--json FILE] [--md FILE]
 
 absd's config of each cell is generated from the base config and the car's data sheet
@@ -106,7 +106,7 @@ def is_adaptive(base_path: Path, sets: dict | None = None) -> bool:
 
 
 def run_matrix(selected, transport_name: str = "pipe", jobs: int = 1, base: Path = cfg.DEFAULT_BASE,
-               compare: Path | None = None, actuator_keys: str = "legacy", work_dir: Path | None = None,
+               compare: Path | None = None, actuator_keys: str = "auto", work_dir: Path | None = None,
                progress=None, sets: dict | None = None, compare_sets: dict | None = None) -> list[dict]:
     """Run the cells; one dict per cell with the figures of every run and the targets.
     B runs when compare (a base file) or compare_sets (overrides of the B base, which is
@@ -114,6 +114,7 @@ def run_matrix(selected, transport_name: str = "pipe", jobs: int = 1, base: Path
     work = Path(work_dir or tempfile.mkdtemp(prefix="absd-matrix-"))
     work.mkdir(parents=True, exist_ok=True)
     iface = "vcan0"
+    actuator_keys = cfg.resolve_actuator_keys(actuator_keys, cfg.load_base(base))
     bases = {"A": (base, sets)}
     if compare is not None or compare_sets:
         bases["B"] = (compare or base, compare_sets)
@@ -169,6 +170,7 @@ def run_matrix(selected, transport_name: str = "pipe", jobs: int = 1, base: Path
             row["targets"] = judge.targets(c, row["A"], adaptive["A"], row.get("B"))
         if "B" in row:
             row["targets_B"] = judge.targets(c, row["B"], adaptive["B"])
+        row["actuator_keys"] = actuator_keys
         rows.append(row)
     return rows
 
@@ -231,7 +233,7 @@ def main(argv=None) -> int:
     ap.add_argument("--compare", type=Path, help="second base config (B), run side by side")
     ap.add_argument("--compare-set", action="append", metavar="KEY=VALUE",
                     help="override a key of base B (B = --compare or the A base file)")
-    ap.add_argument("--actuator-keys", choices=cfg.ACTUATOR_FORMS, default="legacy",
+    ap.add_argument("--actuator-keys", choices=cfg.ACTUATOR_CHOICES, default="auto",
                     help="how the hydraulics reach absd's config (see tests/matrix/config.py)")
     for name in ("vehicle", "family", "hydraulics", "road"):
         ap.add_argument(f"--{name}", action="append", help=f"only this {name} (repeatable)")
@@ -268,7 +270,7 @@ def main(argv=None) -> int:
             + "".join(f" --set {x}" for x in a.set or ())
             + (f" --compare {rel(a.compare)}" if a.compare else "")
             + "".join(f" --compare-set {x}" for x in a.compare_set or ())
-            + f" --actuator-keys {a.actuator_keys}; "
+            + f" --actuator-keys {a.actuator_keys} (written: {rows[0]['actuator_keys']}); "
             f"{len(selected)} cells, {time.monotonic() - t0:.0f} s -->")
     text = head + "\n" + md + "\n\n" + summary(rows) + "\n"
     print(text)
@@ -277,7 +279,7 @@ def main(argv=None) -> int:
     if a.json:
         a.json.write_text(json.dumps({"transport": a.transport, "config": str(a.config), "set": sets,
                                       "compare": str(a.compare) if a.compare else None, "compare_set": csets,
-                                      "actuator_keys": a.actuator_keys, "cells": rows},
+                                      "actuator_keys": rows[0]["actuator_keys"], "cells": rows},
                                      indent=1, default=float) + "\n")
     return 0
 

@@ -1,0 +1,64 @@
+"""absd's config of a cell: the data sheet's figures, the base's [controller], valid TOML."""
+
+import subprocess
+import tomllib
+
+import pytest
+
+from tests.matrix import cells, config
+from tests.plant.absd import absd_bin
+from tests.plant.brakes import HYDRAULICS
+from tests.plant.vehicles import DATA_SHEETS
+
+
+def test_wheels_vehicle_and_actuator_come_from_the_data_sheet():
+    base = config.load_base()
+    sheet, hyd = DATA_SHEETS["suv"], HYDRAULICS["15+3ms"]
+    d = config.cell_config(base, sheet, hyd, "per-wheel")
+    loads = sheet.static_loads()
+    for i, w in enumerate(config.WHEEL_KEYS):
+        t = d["wheels"][w]
+        assert (t["radius_m"], t["inertia_kgm2"]) == (0.35, 1.0)
+        assert t["normal_load_n"] == pytest.approx(loads[i], abs=0.05)
+        assert t["torque_per_bar"] == (28.0 if i < 2 else 12.0)
+        assert t["actuator"] == {"lag_s": 0.015, "dead_time_s": 0.003, "build_rate_bar_per_s": 1500.0,
+                                 "dump_rate_bar_per_s": 2500.0}
+    assert d["vehicle"] == {"mass_kg": 1850.0, "cg_height_m": 0.65, "wheelbase_m": 2.85}
+    assert not any(k.startswith("actuator_") and k != "actuator_aware" for k in d["controller"])
+    legacy = config.cell_config(base, sheet, hyd, "legacy")
+    c = legacy["controller"]
+    assert (c["actuator_lag_s"], c["actuator_dead_time_s"]) == (0.015, 0.003)
+    assert c["actuator_rise_rate_nm_per_s"] == 1500.0 * 28.0  # bar/s x the front gain
+    assert c["actuator_fall_rate_nm_per_s"] == 2500.0 * 28.0
+    # everything else of [controller] is the base's, unchanged: no per-cell tuning
+    strip = lambda t: {k: v for k, v in t.items() if k not in config.LEGACY_ACTUATOR}  # noqa: E731
+    assert strip(c) == strip(base["controller"])
+    assert "actuator" not in legacy["wheels"]["fl"]
+
+
+def test_not_aware_means_no_actuator_keys_at_all():
+    base = config.load_base()
+    base["controller"] = {"kind": "two-time-scale", "slip_ref": 0.15}
+    for form in config.ACTUATOR_FORMS:
+        d = config.cell_config(base, DATA_SHEETS["van"], HYDRAULICS["25+5ms"], form)
+        assert d["controller"] == base["controller"]
+        assert all("actuator" not in d["wheels"][w] for w in config.WHEEL_KEYS)
+
+
+def test_toml_writer_round_trips(tmp_path):
+    d = {"a": 1, "b": 2.5, "c": "x\"y", "d": True, "e": [1.0, 2.0], "t": {"u": {"v": 1}, "w": "z"},
+         "odd key": {"x": 0}}
+    p = config.write(d, tmp_path / "x.toml")
+    assert tomllib.loads(p.read_text()) == d
+    with pytest.raises(ValueError, match="cannot write"):
+        config.dumps({"n": float("nan")})
+
+
+@pytest.mark.skipif(not absd_bin().exists(), reason=f"no absd binary at {absd_bin()}")
+def test_absd_accepts_every_generated_config(tmp_path):
+    base = config.load_base()
+    form = config.resolve_actuator_keys("auto", base)
+    for v, h in sorted({(c.vehicle, c.hydraulics) for c in cells.all_cells()}):
+        p = config.write(config.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], form), tmp_path / f"{v}-{h}.toml")
+        r = subprocess.run([str(absd_bin()), "check-config", "--config", str(p)], capture_output=True, text=True)
+        assert r.returncode == 0, f"{v} {h} ({form}): {r.stdout}{r.stderr}"
