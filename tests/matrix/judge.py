@@ -11,12 +11,16 @@ Targets, each judged per cell and printed PASS / MISS with its figure:
   <= 120 deg (UN R13-H Annex 6);
 - ``lock``: mu jumps, no wheel locked (slip > 0.95) for more than 0.1 s above 15 km/h;
 - ``slip``: uniform roads, when the config's reference slip is adaptive: every controlled
-  wheel's mean slip within +-0.05 of the curve's peak slip;
+  wheel's mean slip within +-0.05 of the curve's peak slip (not judged where the curve has no
+  peak inside (0, 1): Burckhardt ice rises monotonically to a flat plateau, so every slip above
+  0.02 gives 99.8 % of its "peak" at slip 1);
 - ``vs_B``: with a second config B, uniform roads: A's distance <= 1.005 x B's (the issue's
   "adaptive never more than 0.5 % worse than fixed 0.15" when A is adaptive and B fixed).
 """
 
 from __future__ import annotations
+
+from tests.plant.tyre import S_MAX
 
 WHEELS = ("FL", "FR", "RL", "RR")
 DIST_LIMIT = {"10ms": 1.03, "15+3ms": 1.03, "25+5ms": 1.05}
@@ -72,7 +76,7 @@ def targets(cell, a: dict, adaptive: bool = False, b: dict | None = None) -> lis
         full = len(errs) == 4
         out.append(_t("mu_hat", None if worst is None else 100 * worst, 100 * MU_TOL,
                       full and worst is not None and worst <= MU_TOL, "%.1f %%"))
-        if adaptive:
+        if adaptive and (a.get("slip_peak") or 0.0) < S_MAX - 1e-9:
             se = a.get("slip_err", {})
             w = max((abs(e) for e in se.values()), default=None)
             out.append(_t("slip", w, SLIP_TOL, len(se) == 4 and w is not None and w <= SLIP_TOL, "%.3f"))
