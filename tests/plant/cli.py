@@ -17,6 +17,12 @@ def _run(a) -> int:
         print(f"plant: error: {e}", file=sys.stderr)
         return 65
     bus = None
+    if a.oracle or a.hold_slip is not None:
+        if a.hold_slip is not None and not (0.0 < a.hold_slip <= 1.0):
+            print(f"plant: error: --hold-slip {a.hold_slip}: a slip in (0, 1]", file=sys.stderr)
+            return 64
+        res = runner.run_oracle(scn, a.hold_slip)
+        return _report(a, scn, res, a.tag or ("oracle" if a.oracle else f"slip{a.hold_slip:g}"))
     if not (a.no_daemon and a.no_bus):
         try:
             bus = runner.open_bus(a.interface, a.channel)
@@ -31,7 +37,10 @@ def _run(a) -> int:
     finally:
         if bus is not None:
             bus.shutdown()
-    tag = a.tag or ("noabs" if a.no_daemon else "absd")
+    return _report(a, scn, res, a.tag or ("noabs" if a.no_daemon else "absd"))
+
+
+def _report(a, scn, res, tag: str) -> int:
     if a.out:
         jp, cp = metrics.write(res, a.out, tag)
         print(f"wrote {jp} and {cp}", file=sys.stderr)
@@ -82,6 +91,9 @@ def main(argv=None) -> int:
     r.add_argument("--channel", default="vcan0")
     r.add_argument("--no-daemon", action="store_true", help="do not wait for absd: conventional braking")
     r.add_argument("--no-bus", action="store_true", help="with --no-daemon: send no frames at all")
+    r.add_argument("--oracle", action="store_true",
+                   help="the oracle: every wheel at its surface's peak slip, actuator bypassed (no bus)")
+    r.add_argument("--hold-slip", type=float, help="like --oracle, every wheel at this slip (no bus)")
     r.add_argument("--out", help="directory for <name>-<tag>.json/.csv (and .png with --plot)")
     r.add_argument("--tag", help="file-name tag (default absd / noabs)")
     r.add_argument("--plot", action="store_true")
