@@ -100,3 +100,11 @@ def test_a_wheel_the_driver_cannot_bring_to_the_peak_gets_the_driver_torque():
     assert row[c.index("slip_FL")] < 0.1
     with pytest.raises(ValueError, match="daemon=False"):
         runner.run_lockstep(s, None, daemon=True, hold="oracle")
+
+
+def test_cli_runs_the_oracle_and_rejects_a_bad_slip(capsys):
+    from tests.plant import cli
+
+    assert cli.main(["run", "wet_cobblestone", "--oracle"]) == 0
+    assert '"ratio_to_ideal": 1.01' in capsys.readouterr().out  # the 0.2 s pedal ramp: ~1.5 %
+    assert cli.main(["run", "wet_cobblestone", "--hold-slip", "1.5"]) == 64
