@@ -531,6 +531,26 @@ impl Core {
         pages
     }
 
+    /// Continues the sequences of `old` in this freshly built core, for a
+    /// reload: the alive counters of the command and status frames (so that
+    /// receivers see no jump), the step count, the status schedule and the
+    /// counters the status and the log accumulate. Everything else starts as
+    /// at start-up; since `seen` starts at zero, the next `read_inputs` takes
+    /// the latest sample of every input as fresh, so inputs are acquired
+    /// again in that same step and commands do not pause.
+    pub fn carry_over(&mut self, old: &Core) {
+        self.cmd_counter = old.cmd_counter;
+        self.status_counter = old.status_counter;
+        self.steps = old.steps;
+        self.next_status_ns = old.next_status_ns;
+        self.status_overruns = old.status_overruns;
+        self.status_rejects = old.status_rejects;
+        self.latched_overrun = old.latched_overrun;
+        self.latched_reject = old.latched_reject;
+        self.latched_bus = old.latched_bus;
+        self.rejected_samples = old.rejected_samples;
+    }
+
     /// Steps run so far.
     pub fn steps(&self) -> u64 {
         self.steps

@@ -4,6 +4,7 @@
 pub mod core;
 pub mod daemon;
 pub mod rx;
+pub mod service;
 pub mod snapshot;
 pub mod telemetry;
 pub mod timing;

@@ -86,13 +86,57 @@ pub struct RealtimeOptions {
     pub mlockall: bool,
 }
 
+/// One malloc arena for the whole process instead of glibc's one per thread
+/// (up to 8 per core), each of which reserves 64 MiB of address space.
+///
+/// mlockall(MCL_CURRENT) fails with ENOMEM when the mapped size (VmSize, not
+/// what is resident) exceeds RLIMIT_MEMLOCK, and MCL_FUTURE holds every later
+/// mapping to the same limit. With an arena per thread absd mapped about
+/// 206 MiB and could never lock itself under the unit's LimitMEMLOCK=64M;
+/// with one it maps a few tens of MiB (the figure is logged after the
+/// real-time set-up). The loop never allocates, so the shared arena's lock
+/// is never taken on the 1 kHz path. Call before any thread is spawned.
+pub fn limit_malloc_arenas() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets an allocator parameter.
+    unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 1);
+    }
+}
+
+/// Mapped size (VmSize) and RLIMIT_MEMLOCK in KiB, to explain a failed mlockall.
+fn memlock_figures() -> String {
+    let vm = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmSize:"))
+                .and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok())
+        });
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes into the struct we own.
+    let ok = unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim) } == 0;
+    match (vm, ok) {
+        (Some(vm), true) if lim.rlim_cur != libc::RLIM_INFINITY => format!(
+            " (mapped {vm} KiB, RLIMIT_MEMLOCK {} KiB: raise LimitMEMLOCK= in the unit)",
+            lim.rlim_cur / 1024
+        ),
+        (Some(vm), _) => format!(" (mapped {vm} KiB)"),
+        _ => String::new(),
+    }
+}
+
 /// Applies the options to the calling thread; returns what failed (empty = all ok).
 pub fn apply_realtime(o: &RealtimeOptions) -> Vec<String> {
     let mut failed = vec![];
     if o.mlockall {
         // SAFETY: plain syscall.
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-            failed.push(format!("mlockall: {}", std::io::Error::last_os_error()));
+            let e = std::io::Error::last_os_error();
+            failed.push(format!("mlockall: {e}{}", memlock_figures()));
         }
     }
     if let Some(cpus) = &o.cpu_affinity {
@@ -118,8 +162,13 @@ pub fn apply_realtime(o: &RealtimeOptions) -> Vec<String> {
         let r =
             unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if r != 0 {
+            let hint = if r == libc::EPERM {
+                " (the unit must allow it: LimitRTPRIO= at least the priority, and RestrictRealtime=no, see the realtime drop-in in the README)"
+            } else {
+                ""
+            };
             failed.push(format!(
-                "SCHED_FIFO priority {p}: {}",
+                "SCHED_FIFO priority {p}: {}{hint}",
                 std::io::Error::from_raw_os_error(r)
             ));
         }

@@ -1,0 +1,311 @@
+//! The control loop thread: wait for this step's trigger, take a
+//! configuration handed over by a reload (only between steps, and only while
+//! no wheel is intervening), run one `Core` step, send, account.
+//!
+//! Frame mode wakes the loop with `Thread::unpark` from the receive thread
+//! after a trigger sample is published: a futex wake, no lock, and the loop
+//! re-checks the slot's sample count, so a spurious or lost wake-up costs at
+//! most one idle timeout, never a wrong step.
+//!
+//! Everything the loop shares with slower threads is an atomic or a bounded
+//! channel used with `try_send`/`try_recv`: it never waits on them. A reload
+//! is built (allocated) by the service side; the loop only swaps it in and
+//! hands the old core back to be dropped there.
+
+use super::reload::{ReloadReply, ReloadRequest};
+use super::StartError;
+use crate::can_io::{monotonic_ns, CanTx};
+use crate::config::Trigger;
+use crate::frame::Frame;
+use crate::runtime::core::{Core, StepContext, StepOutputs};
+use crate::runtime::snapshot::Snapshot;
+use crate::runtime::telemetry::{Counters, Event, LoopHistograms};
+use crate::runtime::timing::{apply_realtime, PeriodicTimer, RealtimeOptions};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::*};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// The loop's settings that a reload may change.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct LoopParams {
+    /// Frame mode: periods without a trigger frame before an idle step.
+    pub idle_periods: u64,
+    /// Periods of driver-demand commands after a shutdown request.
+    pub handback_periods: u32,
+}
+
+/// Channels between the loop and the slower side.
+pub(super) struct LoopChannels<T> {
+    pub events: SyncSender<Event>,
+    pub full_histograms: SyncSender<LoopHistograms>,
+    pub empty_histograms: Receiver<LoopHistograms>,
+    /// A reopened bus's transmit half, from the receive thread.
+    pub new_tx: Receiver<T>,
+    pub reload: Receiver<ReloadRequest>,
+    pub reload_reply: SyncSender<ReloadReply>,
+}
+
+/// Everything the loop thread owns.
+pub(super) struct ControlLoop<T: CanTx> {
+    pub core: Core,
+    pub snap: Arc<Snapshot>,
+    pub counters: Arc<Counters>,
+    /// Shutdown requested.
+    pub shutdown: Arc<AtomicBool>,
+    pub channels: LoopChannels<T>,
+    pub trigger: Trigger,
+    pub trigger_slot: usize,
+    pub period_ns: u64,
+    pub params: LoopParams,
+    /// Steps between histogram hand-overs (u64::MAX: only at exit).
+    pub hist_every: u64,
+    pub realtime: RealtimeOptions,
+    pub require_realtime: bool,
+}
+
+/// Per-run state of the loop (not configuration).
+struct State<T> {
+    tx: Option<T>,
+    hist: LoopHistograms,
+    timer: PeriodicTimer,
+    /// Frame mode: virtual time, steps x period.
+    vnow: u64,
+    last_trigger: u64,
+    handback_left: Option<u32>,
+    steps_since_hist: u64,
+    first: bool,
+}
+
+impl<T: CanTx> ControlLoop<T> {
+    /// Starts the thread; returns once its real-time set-up is done, with the
+    /// options that could not be applied (an error if they were required).
+    pub fn spawn(self, tx: T) -> Result<(JoinHandle<LoopHistograms>, Vec<String>), StartError> {
+        let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel::<Result<Vec<String>, String>>(1);
+        let thread = std::thread::Builder::new()
+            .name("absd-loop".into())
+            .spawn(move || {
+                let failures = apply_realtime(&self.realtime);
+                if self.require_realtime && !failures.is_empty() {
+                    let _ = ready_tx.send(Err(failures.join("; ")));
+                    return LoopHistograms::new();
+                }
+                let _ = ready_tx.send(Ok(failures));
+                self.run(tx)
+            })
+            .map_err(StartError::Spawn)?;
+        match ready_rx.recv() {
+            Ok(Ok(w)) => Ok((thread, w)),
+            Ok(Err(e)) => {
+                let _ = thread.join();
+                Err(StartError::Realtime(e))
+            }
+            Err(_) => Err(StartError::Realtime(
+                "control thread ended during set-up".into(),
+            )),
+        }
+    }
+
+    fn run(mut self, tx: T) -> LoopHistograms {
+        let mut st = State {
+            tx: Some(tx),
+            hist: LoopHistograms::new(),
+            timer: PeriodicTimer::new(self.period_ns),
+            vnow: 0,
+            last_trigger: 0,
+            handback_left: None,
+            steps_since_hist: 0,
+            first: true,
+        };
+        loop {
+            if st.handback_left.is_none() && self.shutdown.load(Acquire) {
+                self.emit(Event::ShutdownStarted);
+                st.handback_left = Some(self.params.handback_periods);
+            }
+            if st.handback_left == Some(0) {
+                break;
+            }
+            let Some((now_ns, lateness)) = self.wait_trigger(&mut st) else {
+                continue; // start the hand-back at the top
+            };
+            self.take_reload(st.handback_left.is_some());
+            self.step(&mut st, now_ns, lateness);
+        }
+        st.hist
+    }
+
+    fn emit(&self, e: Event) {
+        if self.channels.events.try_send(e).is_err() {
+            self.counters.events_dropped.fetch_add(1, Relaxed);
+        }
+    }
+
+    /// Waits for this step's trigger: `Some((now_ns, lateness))`, or `None`
+    /// when a shutdown request arrived while waiting in frame mode.
+    fn wait_trigger(&mut self, st: &mut State<T>) -> Option<(u64, Option<u64>)> {
+        let c = &*self.counters;
+        match self.trigger {
+            Trigger::Timer => {
+                let tick = st.timer.wait();
+                c.overruns.fetch_add(tick.missed, Relaxed);
+                Some((tick.deadline_ns, Some(tick.lateness_ns)))
+            }
+            Trigger::Frame => {
+                let period_ns = self.period_ns;
+                // During the hand-back a silent bus must not hold up the exit
+                // for long (systemd's stop timeout): at most 100 ms per step.
+                let idle = if st.handback_left.is_some() {
+                    self.params.idle_periods.min(100)
+                } else {
+                    self.params.idle_periods
+                };
+                let give_up = monotonic_ns() + idle * period_ns;
+                let mut triggered = false;
+                loop {
+                    let n = self.snap.slots[self.trigger_slot].samples();
+                    if n > st.last_trigger {
+                        c.trigger_skipped
+                            .fetch_add(n - st.last_trigger - 1, Relaxed);
+                        st.last_trigger = n;
+                        triggered = true;
+                        break;
+                    }
+                    if st.handback_left.is_none() && self.shutdown.load(Acquire) {
+                        break;
+                    }
+                    let t = monotonic_ns();
+                    if t >= give_up {
+                        break;
+                    }
+                    // Wake at least every 100 ms so that the watchdog sees a
+                    // live loop even when the bus is silent for long.
+                    std::thread::park_timeout(Duration::from_nanos((give_up - t).min(100_000_000)));
+                    c.heartbeats.fetch_add(1, Release);
+                }
+                if st.handback_left.is_none() && self.shutdown.load(Acquire) && !triggered {
+                    return None;
+                }
+                if !st.first {
+                    st.vnow += if triggered {
+                        period_ns
+                    } else {
+                        idle * period_ns
+                    };
+                }
+                st.first = false;
+                // Frame mode: from the trigger frame's reception to the step;
+                // idle steps have no trigger frame and are not recorded.
+                let lateness = triggered.then(|| {
+                    monotonic_ns().saturating_sub(self.snap.slots[self.trigger_slot].stamp())
+                });
+                Some((st.vnow, lateness))
+            }
+        }
+    }
+
+    /// Swaps in a configuration a reload handed over, if any, when no wheel
+    /// intervened in the last step and no hand-back runs; otherwise refuses
+    /// it. Either way the core that is not used goes back to the service side.
+    fn take_reload(&mut self, handing_back: bool) {
+        let Ok(mut req) = self.channels.reload.try_recv() else {
+            return;
+        };
+        let at_step = self.core.steps();
+        let intervening = self.core.report.map(|r| r.intervening);
+        let reply = if handing_back || intervening.iter().any(|&w| w) {
+            ReloadReply::Refused {
+                at_step,
+                intervening,
+                shutting_down: handing_back,
+                unused: req.core,
+            }
+        } else {
+            req.core.carry_over(&self.core);
+            std::mem::swap(&mut *req.core, &mut self.core);
+            self.params = req.params;
+            ReloadReply::Applied {
+                at_step,
+                old: req.core,
+            }
+        };
+        // The service side drains this channel; if it cannot take the reply,
+        // the core is dropped here, once, which is all a full channel costs.
+        let _ = self.channels.reload_reply.try_send(reply);
+    }
+
+    /// One control step at `now_ns`: inputs, `Core::step`, send, accounting.
+    fn step(&mut self, st: &mut State<T>, now_ns: u64, lateness: Option<u64>) {
+        let c = &*self.counters;
+        let t0 = monotonic_ns();
+        while let Ok(t) = self.channels.new_tx.try_recv() {
+            st.tx = Some(t);
+        }
+        self.core.read_inputs(&self.snap);
+        let ctx = StepContext {
+            bus_up: st.tx.is_some() && c.bus_up.load(Acquire),
+            bus_fault: c.bus_fault_latched.swap(false, AcqRel),
+            handback: st.handback_left.is_some(),
+            overruns_total: c.overruns.load(Relaxed),
+            rx_rejected_total: c.rx_rejected(),
+        };
+        let events = &self.channels.events;
+        let mut emit = |e: Event| {
+            if events.try_send(e).is_err() {
+                c.events_dropped.fetch_add(1, Relaxed);
+            }
+        };
+        let out: StepOutputs = self.core.step(now_ns, ctx, &mut emit);
+        if out.command.is_none() {
+            c.commands_withheld.fetch_add(1, Relaxed);
+        }
+        if let Some(t) = st.tx.as_mut() {
+            let mut send = |f: &Frame, counter: &AtomicU64| match t.send(f) {
+                Ok(()) => {
+                    counter.fetch_add(1, Relaxed);
+                }
+                Err(_) => {
+                    c.tx_errors.fetch_add(1, Relaxed);
+                    c.bus_fault_latched.store(true, Release);
+                }
+            };
+            if let Some(f) = &out.command {
+                send(f, &c.commands_sent);
+            }
+            for f in out.status.iter().flatten() {
+                send(f, &c.status_sent);
+            }
+        }
+        let t1 = monotonic_ns();
+        st.hist.compute.saturating_record((t1 - t0).max(1));
+        if let Some(late) = lateness {
+            st.hist.lateness.saturating_record(late.max(1));
+        }
+        c.mode.store(u64::from(self.core.mode), Relaxed);
+        c.implausible.store(self.core.rejected_samples, Relaxed);
+        c.fault_bits.store(self.core.fault_bits(), Relaxed);
+        c.steps.fetch_add(1, Release);
+        if let Some(n) = st.handback_left.as_mut() {
+            *n = n.saturating_sub(1);
+        }
+        self.hand_over_histograms(st);
+    }
+
+    /// Every `hist_every` steps: swap the filled histograms for an empty pair
+    /// from the service side, if it has returned one.
+    fn hand_over_histograms(&mut self, st: &mut State<T>) {
+        st.steps_since_hist += 1;
+        if st.steps_since_hist < self.hist_every {
+            return;
+        }
+        if let Ok(fresh) = self.channels.empty_histograms.try_recv() {
+            let full = std::mem::replace(&mut st.hist, fresh);
+            match self.channels.full_histograms.try_send(full) {
+                Ok(()) => {}
+                // Nobody listening: keep accumulating into the same pair.
+                Err(TrySendError::Full(h)) | Err(TrySendError::Disconnected(h)) => st.hist = h,
+            }
+        }
+        st.steps_since_hist = 0;
+    }
+}

@@ -1,0 +1,215 @@
+//! What the service tells the operator: the STATUS= line, counter summaries,
+//! fault and bus events (rate-limited per input), each with journal fields.
+//!
+//! Field names (journald adds the `ABSD_` prefix): `event` on every line
+//! (config, waiting, ready, realtime, memory, reload, stop, stats, final,
+//! input, bus, signal); `state` (STANDBY / ACTIVE / DEGRADED / PASSIVE) on
+//! stats and final lines; `fault` (timeout, implausible, bus_down,
+//! bus_error) with `input` and `step` on fault lines, `recovered` or
+//! `acquired` with `input` on the lines that end one; the counters by name
+//! (`steps`, `commands_sent`, ...) on stats and final lines, and per input
+//! message (`can_message`, `rx`, `dropped`, `dropped_crc`, ...).
+
+use crate::config::{self, Resolved};
+use crate::runtime::daemon::Running;
+use crate::runtime::telemetry::{describe_transition, slot_summary, Event, RateLimiter};
+use crate::supervisor::{FaultReason, Transition};
+use std::sync::atomic::Ordering::Relaxed;
+use tracing::{info, warn};
+
+/// ABS_MODE names.
+pub const MODES: [&str; 4] = ["STANDBY", "ACTIVE", "DEGRADED", "PASSIVE"];
+
+/// The STATUS= line: mode, interface, faults, the main counters.
+pub fn status_line(r: &Resolved, run: &Running) -> String {
+    let c = &run.counters;
+    let bits = c.fault_bits.load(Relaxed);
+    let mut faults: Vec<&str> = (0..4)
+        .filter(|k| bits >> k & 1 == 1)
+        .map(|k| config::WHEEL_NAMES[k])
+        .collect();
+    if bits >> 4 & 1 == 1 {
+        faults.push("ref");
+    }
+    if bits >> 5 & 1 == 1 {
+        faults.push("driver");
+    }
+    if !c.bus_up.load(Relaxed) {
+        faults.push("bus");
+    }
+    let rx: u64 = r
+        .slots
+        .iter()
+        .enumerate()
+        .map(|(i, _)| c.slots[i].received.load(Relaxed))
+        .sum();
+    format!(
+        "{} on {}; faults: {}; steps {}, cmds {}, rx {}, rejected {}, overruns {}",
+        MODES[(c.mode.load(Relaxed) & 3) as usize],
+        r.config.can.iface,
+        if faults.is_empty() {
+            "none".into()
+        } else {
+            faults.join(",")
+        },
+        c.steps.load(Relaxed),
+        c.commands_sent.load(Relaxed),
+        rx,
+        c.rx_rejected(),
+        c.overruns.load(Relaxed),
+    )
+}
+
+/// The counter summary (`what` = "stats" or "final"): one line for the loop,
+/// one per input message.
+pub fn log_counters(r: &Resolved, run: &Running, what: &'static str) {
+    let c = &run.counters;
+    let state = MODES[(c.mode.load(Relaxed) & 3) as usize];
+    let (steps, overruns, skipped) = (
+        c.steps.load(Relaxed),
+        c.overruns.load(Relaxed),
+        c.trigger_skipped.load(Relaxed),
+    );
+    let (sent, withheld, status) = (
+        c.commands_sent.load(Relaxed),
+        c.commands_withheld.load(Relaxed),
+        c.status_sent.load(Relaxed),
+    );
+    let (tx_errors, bus_errors, reopens, dropped) = (
+        c.tx_errors.load(Relaxed),
+        c.bus_errors.load(Relaxed),
+        c.reopens.load(Relaxed),
+        c.events_dropped.load(Relaxed),
+    );
+    info!(
+        event = what,
+        state,
+        steps,
+        overruns,
+        trigger_skipped = skipped,
+        commands_sent = sent,
+        commands_withheld = withheld,
+        status_sent = status,
+        tx_errors,
+        bus_errors,
+        reopens,
+        rx_rejected = c.rx_rejected(),
+        events_dropped = dropped,
+        "{what}: steps {steps} overruns {overruns} trigger_skipped {skipped} commands sent {sent} withheld {withheld} status sent {status} tx_errors {tx_errors} bus_errors {bus_errors} reopens {reopens} events_dropped {dropped}",
+    );
+    for (i, s) in r.slots.iter().enumerate() {
+        let sc = &c.slots[i];
+        info!(
+            event = what,
+            can_message = s.name.as_str(),
+            rx = sc.received.load(Relaxed),
+            dropped = sc.rejected(),
+            dropped_crc = sc.rejected_crc.load(Relaxed),
+            dropped_counter = sc.rejected_counter.load(Relaxed),
+            dropped_length = sc.rejected_length.load(Relaxed),
+            with_bad_values = sc.rejected_value.load(Relaxed),
+            "{what}: {}",
+            slot_summary(&s.name, sc)
+        );
+    }
+}
+
+/// A journal-friendly name for an input (`wheel_fl`, `driver`, ...).
+fn input_field(input: crate::runtime::telemetry::InputId) -> String {
+    use crate::runtime::telemetry::InputId::*;
+    match input {
+        Wheel(k) => format!("wheel_{}", config::WHEEL_NAMES[k as usize % 4]),
+        ReferenceSpeed => "reference_speed".into(),
+        Ax => "ax".into(),
+        Driver => "driver".into(),
+        Pedal => "pedal".into(),
+    }
+}
+
+/// Logs one event from the loop or the receive thread; input events at most
+/// once per input per the limiter's interval, with a count of the others.
+pub fn log_event(ev: Event, limiter: &mut RateLimiter, now_ns: u64) {
+    match ev {
+        Event::Input {
+            input,
+            transition,
+            at_step,
+        } => {
+            let Some(text) = describe_transition(input, transition) else {
+                return;
+            };
+            let Some(suppressed) = limiter.allow(input, now_ns) else {
+                return;
+            };
+            let more = if suppressed > 0 {
+                format!(" ({suppressed} similar suppressed)")
+            } else {
+                String::new()
+            };
+            let name = input_field(input);
+            match transition {
+                Transition::Fault(reason) => {
+                    let fault = match reason {
+                        FaultReason::Timeout => "timeout",
+                        FaultReason::Implausible => "implausible",
+                    };
+                    warn!(
+                        event = "input",
+                        fault,
+                        input = name.as_str(),
+                        step = at_step,
+                        suppressed,
+                        "{text} at step {at_step}{more}"
+                    )
+                }
+                Transition::Recovered => info!(
+                    event = "input",
+                    recovered = name.as_str(),
+                    input = name.as_str(),
+                    step = at_step,
+                    "{text} at step {at_step}{more}"
+                ),
+                _ => info!(
+                    event = "input",
+                    acquired = name.as_str(),
+                    input = name.as_str(),
+                    step = at_step,
+                    "{text} at step {at_step}{more}"
+                ),
+            }
+        }
+        Event::BusDown => warn!(
+            event = "bus",
+            fault = "bus_down",
+            "CAN interface lost; commands stop, reopening with backoff"
+        ),
+        Event::BusUp { reopens } => info!(
+            event = "bus",
+            recovered = "bus",
+            reopens,
+            "CAN interface reopened (reopen #{reopens})"
+        ),
+        Event::BusErrorFrame(bits) => warn!(
+            event = "bus",
+            fault = "bus_error",
+            error_class = bits,
+            "CAN error frame (class 0x{bits:x}); further ones are only counted"
+        ),
+        Event::ShutdownStarted => info!(
+            event = "stop",
+            "shutdown: handing the brakes back to the driver"
+        ),
+    }
+}
+
+/// The process's mapped, resident and locked memory in KiB (VmSize, VmRSS,
+/// VmLck of /proc/self/status), for the log after real-time set-up.
+pub fn memory_kib() -> Option<(u64, u64, u64)> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let get = |key: &str| {
+        s.lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.split_whitespace().next()?.parse::<u64>().ok())
+    };
+    Some((get("VmSize:")?, get("VmRSS:")?, get("VmLck:")?))
+}
