@@ -147,10 +147,13 @@ pub fn apply_realtime(o: &RealtimeOptions) -> Vec<String> {
                 libc::CPU_SET(c, &mut set);
             }
             if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-                failed.push(format!(
-                    "cpu affinity {cpus:?}: {}",
-                    std::io::Error::last_os_error()
-                ));
+                let e = std::io::Error::last_os_error();
+                let hint = if e.raw_os_error() == Some(libc::EPERM) {
+                    " (the unit must allow sched_setaffinity: see the realtime drop-in in the README)"
+                } else {
+                    ""
+                };
+                failed.push(format!("cpu affinity {cpus:?}: {e}{hint}"));
             }
         }
     }
@@ -163,7 +166,7 @@ pub fn apply_realtime(o: &RealtimeOptions) -> Vec<String> {
             unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if r != 0 {
             let hint = if r == libc::EPERM {
-                " (the unit must allow it: LimitRTPRIO= at least the priority, and RestrictRealtime=no, see the realtime drop-in in the README)"
+                " (the unit must allow it: LimitRTPRIO= at least the priority, RestrictRealtime=no and sched_setscheduler: see the realtime drop-in in the README)"
             } else {
                 ""
             };
