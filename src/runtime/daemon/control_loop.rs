@@ -12,8 +12,8 @@
 //! is built (allocated) by the service side; the loop only swaps it in and
 //! hands the old core back to be dropped there.
 
-use super::reload::{ReloadReply, ReloadRequest};
-use super::StartError;
+use super::error::StartError;
+use super::reload::{LoopParams, ReloadReply, ReloadRequest};
 use crate::can_io::{monotonic_ns, CanTx};
 use crate::config::Trigger;
 use crate::frame::Frame;
@@ -26,15 +26,6 @@ use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
-
-/// The loop's settings that a reload may change.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct LoopParams {
-    /// Frame mode: periods without a trigger frame before an idle step.
-    pub idle_periods: u64,
-    /// Periods of driver-demand commands after a shutdown request.
-    pub handback_periods: u32,
-}
 
 /// Channels between the loop and the slower side.
 pub(super) struct LoopChannels<T> {

@@ -5,21 +5,23 @@
 //!
 //! `start` wires the pieces, one file each: `open` (opening and reopening
 //! the bus), `control_loop` (the loop thread), `receive` (the receive
-//! thread), `reload` (what a reload may change, and the hand-over).
+//! thread), `reload` (what a reload may change, and the hand-over), `error`.
 
 mod control_loop;
+mod error;
 mod open;
 mod receive;
 mod reload;
 
+pub use error::StartError;
 pub use open::{open_with_retry, Backoff};
 pub use reload::{needs_restart, ReloadError, ReloadOutcome};
 
-use super::core::{Core, CoreError};
+use super::core::Core;
 use super::snapshot::Snapshot;
 use super::telemetry::{Counters, Event, LoopHistograms};
 use super::timing::RealtimeOptions;
-use crate::can_io::{BusError, CanBus};
+use crate::can_io::CanBus;
 use crate::config::resolve::Resolved;
 use control_loop::{ControlLoop, LoopChannels};
 use receive::RxThread;
@@ -29,22 +31,6 @@ use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::thread::{JoinHandle, Thread};
 use std::time::Duration;
-
-/// Errors starting the daemon.
-#[derive(Debug, thiserror::Error)]
-pub enum StartError {
-    #[error(transparent)]
-    Core(#[from] CoreError),
-    /// `realtime.require_realtime` is set and something could not be had.
-    #[error("real-time set-up failed (realtime.require_realtime = true): {0}")]
-    Realtime(String),
-    #[error("cannot spawn thread: {0}")]
-    Spawn(std::io::Error),
-    #[error(transparent)]
-    Bus(#[from] BusError),
-    #[error("stopped while waiting for the CAN interface")]
-    Stopped,
-}
 
 /// Asks the loop to hand the brakes back and stop.
 #[derive(Clone)]

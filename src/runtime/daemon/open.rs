@@ -2,7 +2,7 @@
 //! in short sleeps that a stop request can cut off, so neither a start-up
 //! wait nor a reopen ever holds up SIGTERM.
 
-use super::StartError;
+use super::error::StartError;
 use crate::can_io::{BusError, CanBus};
 use std::sync::atomic::{AtomicBool, Ordering::Acquire};
 use std::time::{Duration, Instant};

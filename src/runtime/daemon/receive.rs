@@ -3,8 +3,8 @@
 //! of a bus that went away. A new transmit half goes to the loop through a
 //! one-slot channel; the loop picks it up at its next step.
 
+use super::error::StartError;
 use super::open::{sleep_unless, Backoff};
-use super::StartError;
 use crate::can_io::{monotonic_ns, CanBus, CanRx, RxEvent};
 use crate::config::resolve::RxMessage;
 use crate::runtime::rx::RxDecoder;

@@ -21,10 +21,18 @@
 //! intervening (see `control_loop`); the old core comes back to be dropped
 //! on the caller's side.
 
-use super::control_loop::LoopParams;
 use crate::config::resolve::Resolved;
 use crate::config::Config;
 use crate::runtime::core::{Core, CoreError};
+
+/// The loop's settings that a reload may change.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct LoopParams {
+    /// Frame mode: periods without a trigger frame before an idle step.
+    pub idle_periods: u64,
+    /// Periods of driver-demand commands after a shutdown request.
+    pub handback_periods: u32,
+}
 
 /// A new core and loop settings on their way to the loop.
 pub(super) struct ReloadRequest {
