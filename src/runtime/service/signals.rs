@@ -16,7 +16,11 @@
 //! process can no longer be trusted to compute a hand-back, so it dies, the
 //! brake system falls back to conventional braking when the commands stop,
 //! and systemd restarts it, Restart=on-failure); SIGABRT (systemd's
-//! WatchdogSignal: a stalled loop cannot hand back either).
+//! WatchdogSignal: a stalled loop cannot hand back either). One quirk: Rust's
+//! runtime installs a SIGSEGV/SIGBUS handler to report stack overflows; a
+//! SIGSEGV sent with kill(2), where nothing faulted, only makes it restore
+//! the default action and return, so the first such signal is survived and
+//! a second one kills (tests/gateway measures both).
 
 use tokio::signal::unix::{signal, Signal, SignalKind};
 use tracing::warn;
