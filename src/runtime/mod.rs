@@ -5,6 +5,7 @@ pub mod core;
 pub mod daemon;
 pub mod offline;
 pub mod rx;
+pub mod service;
 pub mod snapshot;
 pub mod telemetry;
 pub mod timing;
