@@ -101,6 +101,11 @@ pub fn parse_line(line: &str) -> Result<Option<Record<'_>>, CandumpError> {
     let len: usize = len_str
         .parse()
         .map_err(|_| bad(format!("bad length '[{len_str}]'")))?;
+    if len > MAX_PAYLOAD {
+        return Err(bad(format!(
+            "length [{len_str}] exceeds the {MAX_PAYLOAD}-byte CAN FD payload"
+        )));
+    }
     let fd = len_str.len() == 2;
     let id = parse_id(id_str)?;
     let mut payload = [0u8; MAX_PAYLOAD];

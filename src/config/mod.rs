@@ -26,6 +26,10 @@ pub use resolve::{resolve, Resolved};
 /// Default configuration path.
 pub const DEFAULT_PATH: &str = "/etc/absd/absd.toml";
 
+/// Bounds of a message cycle time (`cycle_ms`, or the DBC's GenMsgCycleTime).
+pub const CYCLE_MS_MIN: f64 = 0.05;
+pub const CYCLE_MS_MAX: f64 = 10_000.0;
+
 /// A configuration error, naming the key (dotted path) where known.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -287,6 +291,31 @@ pub struct SupervisorConfig {
     pub max_abs_ax_mps2: f64,
     #[serde(default = "d_max_pressure")]
     pub max_driver_pressure_bar: f64,
+    /// Fastest rise of the driver's demand a master cylinder produces (bar/s).
+    #[serde(default = "d_rise")]
+    pub max_driver_rise_bar_per_s: f64,
+    /// Fastest fall (bar/s).
+    #[serde(default = "d_fall")]
+    pub max_driver_fall_bar_per_s: f64,
+    /// Largest master-cylinder pressure with the pedal switch released (bar).
+    #[serde(default = "d_pedal_released")]
+    pub max_pressure_pedal_released_bar: f64,
+    /// Frames per cycle an input message may exceed its nominal rate by (0.5 = 50 %).
+    #[serde(default = "d_rate_tolerance")]
+    pub rate_tolerance: f64,
+    /// Burst a message may send ahead of its rate, in ms of its frames (at least 4 frames).
+    #[serde(default = "d_rate_burst")]
+    pub rate_burst_ms: f64,
+    /// Two alive-counter breaks within this many frames of a message are two senders.
+    #[serde(default = "d_interleave")]
+    pub interleave_window_frames: u32,
+}
+
+impl SupervisorConfig {
+    /// The burst of a message with this cycle, in frames.
+    pub fn burst_frames(&self, cycle_ns: u64) -> f64 {
+        (self.rate_burst_ms * 1e6 / cycle_ns.max(1) as f64).max(4.0)
+    }
 }
 
 /// `[realtime]`.
@@ -380,6 +409,24 @@ fn d_max_ax() -> f64 {
 fn d_max_pressure() -> f64 {
     300.0
 }
+fn d_rise() -> f64 {
+    3000.0
+}
+fn d_fall() -> f64 {
+    5000.0
+}
+fn d_pedal_released() -> f64 {
+    5.0
+}
+fn d_rate_tolerance() -> f64 {
+    0.5
+}
+fn d_rate_burst() -> f64 {
+    50.0
+}
+fn d_interleave() -> u32 {
+    64
+}
 fn d_telemetry_s() -> f64 {
     10.0
 }
@@ -415,6 +462,12 @@ impl Default for SupervisorConfig {
             max_reference_speed_mps: d_max_speed(),
             max_abs_ax_mps2: d_max_ax(),
             max_driver_pressure_bar: d_max_pressure(),
+            max_driver_rise_bar_per_s: d_rise(),
+            max_driver_fall_bar_per_s: d_fall(),
+            max_pressure_pedal_released_bar: d_pedal_released(),
+            rate_tolerance: d_rate_tolerance(),
+            rate_burst_ms: d_rate_burst(),
+            interleave_window_frames: d_interleave(),
         }
     }
 }

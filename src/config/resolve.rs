@@ -46,6 +46,21 @@ pub struct RxMessage {
     pub size: usize,
     pub e2e: Option<E2eSpec>,
     pub values: Vec<ValueSpec>,
+    /// The message's cycle time.
+    pub cycle_ns: u64,
+    /// The shortest timeout of the inputs it carries: the silence that ends a
+    /// compromise (a sender restart).
+    pub silence_ns: u64,
+    /// Timer mode: the rate the receive thread enforces per frame.
+    pub rx_rate: Option<RxRate>,
+}
+
+/// The rate limit of an input message (see `supervisor::integrity`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RxRate {
+    pub cycle_ns: u64,
+    pub tolerance: f64,
+    pub burst_frames: f64,
 }
 
 /// Where the loop finds one input.
@@ -55,6 +70,8 @@ pub struct InputRef {
     pub value: usize,
     /// Timeout: configured periods times the message's cycle time.
     pub timeout_ns: u64,
+    /// The message's cycle time.
+    pub cycle_ns: u64,
 }
 
 /// The brake-pressure command message.
@@ -88,6 +105,12 @@ pub struct StatusSpec {
     pub flt_overrun: Option<SignalCodec>,
     pub flt_rx_reject: Option<SignalCodec>,
     pub flt_shutdown: Option<SignalCodec>,
+    /// An input message compromised (now or since the last status).
+    pub flt_rx_integrity: Option<SignalCodec>,
+    /// A frame failed authentication since the last status (SecOC).
+    pub flt_rx_auth: Option<SignalCodec>,
+    /// Input messages found compromised since start, mod 16.
+    pub cnt_rx_integrity: Option<SignalCodec>,
     pub cnt_overrun: Option<SignalCodec>,
     pub cnt_rx_rejected: Option<SignalCodec>,
     pub slip: [Option<SignalCodec>; 4],
@@ -176,6 +199,17 @@ impl Ctx<'_> {
                 format!("message `{msg_name}` has no signal `{signal}`"),
             )
         })?;
+        // A value absd acts on must be data: a counter, CRC, MAC or freshness
+        // field "decodes" to numbers that change every frame (the driver's
+        // pressure read from a CRC byte commands 4-241 bar at random).
+        if let Some(role) = protection_role(m, sig) {
+            return Err(self.err(
+                &format!("{key}.signal"),
+                format!(
+                    "`{signal}` is the {role} of `{msg_name}`, not a data signal; map the value itself"
+                ),
+            ));
+        }
         let mux = match sig.mux {
             MuxRole::Plain | MuxRole::Multiplexor => None,
             MuxRole::Multiplexed(v) => {
@@ -222,6 +256,9 @@ impl Ctx<'_> {
                     size,
                     e2e,
                     values: vec![],
+                    cycle_ns: 0,
+                    silence_ns: u64::MAX,
+                    rx_rate: None,
                 });
                 self.cycles.push(None);
                 self.slots.len() - 1
@@ -241,7 +278,14 @@ impl Ctx<'_> {
         Ok((slot, values.len() - 1))
     }
 
-    fn timeout(&self, key: &str, slot: usize, periods: u32) -> Result<u64, ConfigError> {
+    /// (timeout, cycle) in ns for an input of `slot`; records the timeout as
+    /// the slot's silence if it is the shortest so far.
+    fn timeout(
+        &mut self,
+        key: &str,
+        slot: usize,
+        periods: u32,
+    ) -> Result<(u64, u64), ConfigError> {
         let cycle = self.cycles[slot].ok_or_else(|| {
             self.err(
                 &format!("{key}.cycle_ms"),
@@ -251,10 +295,23 @@ impl Ctx<'_> {
                 ),
             )
         })?;
-        if !(cycle.is_finite() && cycle > 0.0) {
-            return Err(self.err(&format!("{key}.cycle_ms"), "must be a positive number"));
+        if !(cycle.is_finite() && (super::CYCLE_MS_MIN..=super::CYCLE_MS_MAX).contains(&cycle)) {
+            return Err(self.err(
+                &format!("{key}.cycle_ms"),
+                format!(
+                    "cycle time {cycle} ms of `{}` is outside {}..={} ms",
+                    self.slots[slot].name,
+                    super::CYCLE_MS_MIN,
+                    super::CYCLE_MS_MAX
+                ),
+            ));
         }
-        Ok((cycle * 1e6 * periods as f64) as u64)
+        let timeout = (cycle * 1e6 * periods as f64) as u64;
+        let cycle_ns = (cycle * 1e6).round() as u64;
+        let s = &mut self.slots[slot];
+        s.cycle_ns = cycle_ns;
+        s.silence_ns = s.silence_ns.min(timeout);
+        Ok((timeout, cycle_ns))
     }
 
     fn out_signal(&self, key: &str, m: &Message, name: &str) -> Result<SignalCodec, ConfigError> {
@@ -264,8 +321,54 @@ impl Ctx<'_> {
     }
 }
 
+/// The protection role of a signal (alive counter, CRC, SecOC MAC or
+/// freshness), if it has one.
+fn protection_role(m: &Message, sig: &crate::dbc::Signal) -> Option<&'static str> {
+    let same = |c: Option<SignalCodec>| c.is_some_and(|c| c == sig.codec);
+    if let Some(e) = &m.e2e {
+        if same(e.counter) {
+            return Some("alive counter");
+        }
+        if same(e.crc) {
+            return Some("CRC");
+        }
+    }
+    if let Some(sec) = &m.secoc {
+        if same(Some(sec.mac)) {
+            return Some("SecOC MAC");
+        }
+        if same(Some(sec.freshness)) {
+            return Some("SecOC freshness value");
+        }
+    }
+    None
+}
+
 fn is_unit(u: &str, allowed: &[&str]) -> bool {
     u.is_empty() || allowed.iter().any(|a| a.eq_ignore_ascii_case(u.trim()))
+}
+
+/// Every input key with its message name, in config order.
+fn input_keys(cfg: &Config) -> Vec<(String, &str)> {
+    let mut v: Vec<(String, &str)> = cfg
+        .inputs
+        .wheel_speed
+        .as_array()
+        .into_iter()
+        .enumerate()
+        .map(|(i, w)| {
+            (
+                format!("inputs.wheel_speed.{}", WHEEL_NAMES[i]),
+                w.message.as_str(),
+            )
+        })
+        .collect();
+    v.extend(
+        cfg.signal_refs()
+            .into_iter()
+            .map(|(k, s)| (k.to_string(), s.message.as_str())),
+    );
+    v
 }
 
 /// Loads the DBC files named by the config and compiles the mapping.
@@ -361,10 +464,12 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             linear(units, s.scale, key.into()),
             false,
         )?;
+        let (timeout_ns, cycle_ns) = cx.timeout(key, slot, periods)?;
         Ok::<_, ConfigError>(InputRef {
             slot,
             value,
-            timeout_ns: cx.timeout(key, slot, periods)?,
+            timeout_ns,
+            cycle_ns,
         })
     };
     let i = &cfg.inputs;
@@ -409,14 +514,26 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         slot: 0,
         value: 0,
         timeout_ns: 0,
+        cycle_ns: 0,
     }; 4];
     for (k, &(slot, value)) in wheel_slots.iter().enumerate() {
         let key = format!("inputs.wheel_speed.{}", WHEEL_NAMES[k]);
+        let (timeout_ns, cycle_ns) = cx.timeout(&key, slot, sup.wheel_speed_timeout_periods)?;
         wheels[k] = InputRef {
             slot,
             value,
-            timeout_ns: cx.timeout(&key, slot, sup.wheel_speed_timeout_periods)?,
+            timeout_ns,
+            cycle_ns,
         };
+    }
+    if cfg.loop_.trigger == Trigger::Timer {
+        for s in &mut cx.slots {
+            s.rx_rate = Some(RxRate {
+                cycle_ns: s.cycle_ns,
+                tolerance: sup.rate_tolerance,
+                burst_frames: sup.burst_frames(s.cycle_ns),
+            });
+        }
     }
     let trigger_slot = match &cfg.loop_.trigger_message {
         None => wheels[0].slot,
@@ -438,6 +555,35 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
     // Outputs.
     let c = &cfg.outputs.command;
     let cm = cx.message("outputs.command", &c.message)?;
+    // absd never reads what it sends: an input on the command or status
+    // message would be fed back from absd's own frames (or, the kernel
+    // filter not passing own frames, never arrive at all).
+    let sent = std::iter::once(("outputs.command.message", cm)).chain(
+        cfg.outputs
+            .status
+            .as_ref()
+            .and_then(|st| cx.message("outputs.status", &st.message).ok())
+            .map(|m| ("outputs.status.message", m)),
+    );
+    for (out_key, om) in sent {
+        if let Some(s) = cx
+            .slots
+            .iter()
+            .find(|s| s.id == om.id && s.extended == om.extended)
+        {
+            let key = input_keys(cfg)
+                .into_iter()
+                .find(|(_, msg)| *msg == s.name)
+                .map_or("inputs".to_string(), |(k, _)| format!("{k}.message"));
+            return Err(cx.err(
+                &key,
+                format!(
+                    "`{}` is a message absd sends ({out_key} = `{}`); an input must come from another node",
+                    s.name, om.name
+                ),
+            ));
+        }
+    }
     let mut pressure =
         [cm.signals
             .first()
@@ -528,6 +674,9 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
                 flt_overrun: g("FLT_OVERRUN"),
                 flt_rx_reject: g("FLT_RX_REJECT"),
                 flt_shutdown: g("FLT_SHUTDOWN"),
+                flt_rx_integrity: g("FLT_RX_INTEGRITY"),
+                flt_rx_auth: g("FLT_RX_AUTH"),
+                cnt_rx_integrity: g("CNT_RX_INTEGRITY"),
                 cnt_overrun: g("CNT_OVERRUN"),
                 cnt_rx_rejected: g("CNT_RX_REJECTED"),
                 slip: w("SLIP"),

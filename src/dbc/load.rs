@@ -6,7 +6,8 @@
 
 use super::error::{line_of_definition, line_of_token};
 use super::{
-    ByteOrder, Database, DbcError, E2eSpec, Message, MuxRole, Signal, SignalCodec, ValueKind,
+    ByteOrder, Database, DbcError, E2eSpec, Message, MuxRole, SecOcSpec, Signal, SignalCodec,
+    ValueKind,
 };
 use can_dbc::{
     AttributeDefinition, AttributeValue, AttributeValueType, Comment, MessageId,
@@ -17,6 +18,7 @@ use std::collections::HashMap;
 const ATTR_CYCLE: &str = "GenMsgCycleTime";
 const ATTR_DATA_ID: &str = "AbsE2eDataId";
 const ATTR_ROLE: &str = "AbsE2eRole";
+const ATTR_SECOC_DATA_ID: &str = "AbsSecOcDataId";
 /// Pseudo-message that holds signals not assigned to any frame.
 const INDEPENDENT: &str = "VECTOR__INDEPENDENT_SIG_MSG";
 
@@ -120,6 +122,8 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
         }
         let mut counter = None;
         let mut crc = None;
+        let mut freshness = None;
+        let mut mac = None;
         for s in &m.signals {
             let sig_line = || line_of_definition(text, dbc_id, Some(&s.name));
             let kind = match value_types.get(&(m.id, s.name.as_str())) {
@@ -186,6 +190,19 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                                 ));
                             }
                             Some(&mut crc)
+                        }
+                        "SecOcFreshness" => Some(&mut freshness),
+                        "SecOcMac" => {
+                            if !(24..=64).contains(&codec.len()) {
+                                return Err(invalid(
+                                    sig_line(),
+                                    format!(
+                                        "signal {}.{}: a SecOcMac field must be 24 to 64 bits, not {}",
+                                        m.name, s.name, codec.len()
+                                    ),
+                                ));
+                            }
+                            Some(&mut mac)
                         }
                         _ => {
                             return Err(invalid(
@@ -289,6 +306,45 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                 ),
             ));
         }
+        let secoc = match (freshness, mac) {
+            (None, None) => None,
+            (Some(freshness), Some(mac)) => {
+                let v = msg_attrs.get(&(m.id, ATTR_SECOC_DATA_ID)).ok_or_else(|| {
+                    invalid(
+                        msg_line(),
+                        format!(
+                            "message {}: SecOC fields need an {ATTR_SECOC_DATA_ID}",
+                            m.name
+                        ),
+                    )
+                })?;
+                let data_id = attr_u64(v)
+                    .and_then(|x| u16::try_from(x).ok())
+                    .ok_or_else(|| {
+                        invalid(
+                            line_of_token(text, ATTR_SECOC_DATA_ID),
+                            format!(
+                                "message {}: {ATTR_SECOC_DATA_ID} {v:?} is not 0..=65535",
+                                m.name
+                            ),
+                        )
+                    })?;
+                Some(SecOcSpec {
+                    data_id,
+                    freshness,
+                    mac,
+                })
+            }
+            _ => {
+                return Err(invalid(
+                    msg_line(),
+                    format!(
+                        "message {}: SecOC needs both a SecOcFreshness and a SecOcMac signal",
+                        m.name
+                    ),
+                ))
+            }
+        };
         let e2e = (data_id.is_some() || counter.is_some() || crc.is_some()).then_some(E2eSpec {
             data_id: data_id.unwrap_or(0),
             counter,
@@ -316,6 +372,7 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             cycle_time_ms,
             signals,
             e2e,
+            secoc,
             senders,
             comment: msg_comments.get(&m.id).map(|c| c.to_string()),
             unsupported,

@@ -19,7 +19,8 @@
 //!
 //! End-to-end protection is data too: the `AbsE2eDataId` message attribute
 //! and the `AbsE2eRole` signal attribute ("AliveCounter", "Crc8SaeJ1850")
-//! compile into an [`E2eSpec`] that `absd::e2e` applies.
+//! compile into an [`E2eSpec`] that `absd::e2e` applies; the roles
+//! "SecOcFreshness" and "SecOcMac" with `AbsSecOcDataId` into a [`SecOcSpec`].
 
 pub mod busload;
 mod codec;
@@ -144,6 +145,8 @@ pub struct Message {
     pub signals: Vec<Signal>,
     /// End-to-end protection declared by attributes.
     pub e2e: Option<E2eSpec>,
+    /// SecOC-style authentication declared by attributes.
+    pub secoc: Option<SecOcSpec>,
     /// Sending nodes (`BO_` transmitter and `BO_TX_BU_`).
     pub senders: Vec<String>,
     /// Message comment.
@@ -238,6 +241,16 @@ pub struct E2eSpec {
     pub counter: Option<SignalCodec>,
     /// The CRC-8 field (8 bits).
     pub crc: Option<SignalCodec>,
+}
+
+/// SecOC-style authentication a message declares: the message attribute
+/// AbsSecOcDataId (16 bits) and the AbsE2eRole values "SecOcFreshness" (the
+/// truncated freshness value) and "SecOcMac" (the truncated MAC, 24-64 bits).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SecOcSpec {
+    pub data_id: u16,
+    pub freshness: SignalCodec,
+    pub mac: SignalCodec,
 }
 
 #[cfg(test)]

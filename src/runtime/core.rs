@@ -12,7 +12,12 @@
 //! - without a usable driver demand no command is built at all, so the brake
 //!   system falls back to conventional braking by its own timeout; the
 //!   status frames keep going out and report why;
-//! - during shutdown hand-back, commands equal the driver's demand.
+//! - during shutdown hand-back, commands equal the driver's demand;
+//! - an input whose message is compromised (flood, second sender, sender
+//!   change, failed authentication: `supervisor::integrity`) is lost, in
+//!   the step its evidence arrives: the receive thread counts a frame before
+//!   it publishes the frame's values, and this step reads the values first
+//!   and the counters after them.
 //!
 //! Time is an argument (`now_ns`): the loop passes CLOCK_MONOTONIC in timer
 //! mode and step count x period in frame mode, which makes lockstep runs
@@ -25,7 +30,18 @@ use crate::control::{Controller, StepInput, StepOutput, WheelController, WheelPa
 use crate::dbc::SignalCodec;
 use crate::estimate::{RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
-use crate::supervisor::{in_range, InputMonitor, Sample, Transition, WheelPlausibility};
+use crate::supervisor::integrity::{
+    IntegrityEvent, IntegrityMonitor, IntegritySpec, StreamCounts,
+};
+use crate::supervisor::{
+    in_range, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, Sample, Transition,
+    WheelPlausibility,
+};
+
+/// Authentication failures of one message tolerated within the interleave
+/// window before the message counts as compromised (one forged or corrupted
+/// frame is rejected; a stream of them is an attack).
+const AUTH_FAILURES_TOLERATED: u64 = 2;
 
 /// ABS_MODE values.
 pub const MODE_STANDBY: u8 = 0;
@@ -83,6 +99,16 @@ pub struct Core {
     seen: [u64; MAX_SLOTS],
     fresh: [bool; MAX_SLOTS],
     vals: [[f64; MAX_VALUES]; MAX_SLOTS],
+    stream: [StreamCounts; MAX_SLOTS],
+    rejected_seen: [u64; MAX_SLOTS],
+    /// Frames of the slot were rejected since its last sample.
+    lost: [bool; MAX_SLOTS],
+    integrity: [IntegrityMonitor; MAX_SLOTS],
+    /// Last accepted wheel speeds (rad/s) and driver demand (bar): an
+    /// unconfirmed or rejected sample never replaces them.
+    wheel_val: [f64; 4],
+    driver_val: f64,
+    driver_plaus: DriverPlausibility,
     wheels: [InputRef; 4],
     reference: Option<InputRef>,
     ax: Option<InputRef>,
@@ -110,6 +136,8 @@ pub struct Core {
     latched_overrun: bool,
     latched_reject: bool,
     latched_bus: bool,
+    latched_integrity: bool,
+    status_auth_failures: u64,
     status_overruns: u64,
     status_rejects: u64,
     /// Latest decisions (status, tests).
@@ -154,6 +182,20 @@ impl Core {
             message: "four controllers expected".into(),
         })?;
         let rec = sup.recovery_samples;
+        let frame_mode = cfg.loop_.trigger == crate::config::Trigger::Frame;
+        let integrity = std::array::from_fn(|s| {
+            let m = r.slots.get(s);
+            let cycle_ns = m.map_or(1_000_000, |m| m.cycle_ns.max(1));
+            IntegrityMonitor::new(IntegritySpec {
+                cycle_ns,
+                silence_ns: m.map_or(u64::MAX, |m| m.silence_ns),
+                local_rate: frame_mode,
+                rate_tolerance: sup.rate_tolerance,
+                burst_frames: sup.burst_frames(cycle_ns),
+                interleave_window_frames: u64::from(sup.interleave_window_frames),
+                auth_failures_tolerated: AUTH_FAILURES_TOLERATED,
+            })
+        });
         let mon =
             |ir: Option<InputRef>| InputMonitor::new(ir.map_or(u64::MAX, |i| i.timeout_ns), rec);
         Ok(Core {
@@ -161,6 +203,18 @@ impl Core {
             seen: [0; MAX_SLOTS],
             fresh: [false; MAX_SLOTS],
             vals: [[f64::NAN; MAX_VALUES]; MAX_SLOTS],
+            stream: [StreamCounts::default(); MAX_SLOTS],
+            rejected_seen: [0; MAX_SLOTS],
+            lost: [false; MAX_SLOTS],
+            integrity,
+            wheel_val: [f64::NAN; 4],
+            driver_val: f64::NAN,
+            driver_plaus: DriverPlausibility::new(DriverBounds {
+                max_bar: sup.max_driver_pressure_bar,
+                rise_bar_per_s: sup.max_driver_rise_bar_per_s,
+                fall_bar_per_s: sup.max_driver_fall_bar_per_s,
+                pedal_released_max_bar: sup.max_pressure_pedal_released_bar,
+            }),
             wheels: r.wheels,
             reference: r.reference_speed,
             ax: r.ax,
@@ -169,10 +223,13 @@ impl Core {
             params,
             wheel_mon: std::array::from_fn(|i| InputMonitor::new(r.wheels[i].timeout_ns, rec)),
             wheel_plaus: std::array::from_fn(|i| {
+                // One missed loop read is jitter, not a gap: more than 2.5
+                // cycles without a sample is.
                 WheelPlausibility::new(
                     sup.max_wheel_speed_mps,
                     sup.max_wheel_accel_mps2,
                     params[i].radius_m,
+                    r.wheels[i].cycle_ns.saturating_mul(5) / 2,
                 )
             }),
             ref_mon: mon(r.reference_speed),
@@ -200,6 +257,8 @@ impl Core {
             latched_overrun: false,
             latched_reject: false,
             latched_bus: false,
+            latched_integrity: false,
+            status_auth_failures: 0,
             status_overruns: 0,
             status_rejects: 0,
             report: [WheelReport::default(); 4],
@@ -221,6 +280,14 @@ impl Core {
                     self.vals[s] = r.values;
                 }
             }
+            // After the values: whatever evidence came with them is counted.
+            let slot = &snap.slots[s];
+            self.stream[s] = slot.stream();
+            let rej = slot.rejected();
+            if rej != self.rejected_seen[s] {
+                self.rejected_seen[s] = rej;
+                self.lost[s] = true;
+            }
         }
     }
 
@@ -234,24 +301,6 @@ impl Core {
         self.vals[ir.slot][ir.value]
     }
 
-    fn observe(
-        mon: &mut InputMonitor,
-        sample: Sample,
-        now: u64,
-        id: InputId,
-        step: u64,
-        events: &mut impl FnMut(Event),
-    ) {
-        let t = mon.update(sample, now);
-        if t != Transition::None {
-            events(Event::Input {
-                input: id,
-                transition: t,
-                at_step: step,
-            });
-        }
-    }
-
     /// Runs one step at `now_ns` on the inputs read last (see [`Core::read_inputs`]).
     pub fn step(
         &mut self,
@@ -261,17 +310,80 @@ impl Core {
     ) -> StepOutputs {
         let step = self.steps;
         self.steps += 1;
-        // Supervision of every input.
+        // Integrity of every input message.
+        for sl in 0..self.slots_used {
+            if let IntegrityEvent::Compromised(_) = self.integrity[sl].update(self.stream[sl], now_ns)
+            {
+                self.latched_integrity = true;
+            }
+        }
+        let compromised = |s: &Self, ir: InputRef| s.integrity[ir.slot].compromised();
+        // This step's samples, judged but not yet applied.
+        let mut wsample = [Sample::Nothing; 4];
+        for (k, ws) in wsample.iter_mut().enumerate() {
+            let ir = self.wheels[k];
+            if self.fresh[ir.slot] && compromised(self, ir).is_none() {
+                *ws = self.wheel_plaus[k].check(self.value(ir), now_ns, self.lost[ir.slot]);
+            }
+        }
+        let b = self.bounds;
+        let pedal_now = self
+            .pedal
+            .filter(|&p| compromised(self, p).is_none())
+            .map(|p| self.value(p))
+            .filter(|v| v.is_finite() && (0.0..=1.0).contains(v))
+            .map(|v| v >= 0.5);
+        let plain = [
+            (self.reference, InputId::ReferenceSpeed, 0.0, b.ref_max),
+            (self.ax, InputId::Ax, -b.ax_max, b.ax_max),
+            (Some(self.driver), InputId::Driver, 0.0, b.pressure_max),
+            (self.pedal, InputId::Pedal, 0.0, 1.0),
+        ];
+        let mut psample = [Sample::Nothing; 4];
+        for (i, (ir, id, lo, hi)) in plain.into_iter().enumerate() {
+            let Some(ir) = ir else { continue };
+            if !self.fresh[ir.slot] || compromised(self, ir).is_some() {
+                continue;
+            }
+            let v = self.value(ir);
+            psample[i] = if id == InputId::Driver {
+                self.driver_plaus.check(v, pedal_now, now_ns)
+            } else {
+                in_range(v, lo, hi)
+            };
+        }
+        // A single counter break puts a message on probation: its next sample
+        // must be plausible against the last trusted one, or the sender changed.
+        for sl in 0..self.slots_used {
+            if self.integrity[sl].on_probation() && self.fresh[sl] {
+                let bad_wheel = (0..4).any(|k| self.wheels[k].slot == sl && wsample[k] == Sample::Bad);
+                let bad_plain = plain
+                    .iter()
+                    .zip(psample)
+                    .any(|((ir, ..), smp)| ir.is_some_and(|ir| ir.slot == sl) && smp == Sample::Bad);
+                if let IntegrityEvent::Compromised(_) =
+                    self.integrity[sl].judge_probation(!(bad_wheel || bad_plain))
+                {
+                    self.latched_integrity = true;
+                }
+            }
+        }
+        // Apply: a compromised message's inputs are lost, whatever they say.
         for k in 0..4 {
             let ir = self.wheels[k];
-            let sample = if self.fresh[ir.slot] {
-                self.wheel_plaus[k].check(self.value(ir), now_ns)
+            let t = if let Some(c) = compromised(self, ir) {
+                self.wheel_plaus[k].reset();
+                self.wheel_mon[k].force_fault(FaultReason::Compromised(c))
             } else {
-                Sample::Nothing
+                let sample = wsample[k];
+                self.rejected_samples += u64::from(sample == Sample::Bad);
+                let t = self.wheel_mon[k].update(sample, now_ns);
+                if sample == Sample::Good {
+                    self.wheel_val[k] = self.value(ir);
+                }
+                t
             };
-            self.rejected_samples += u64::from(sample == Sample::Bad);
-            let t = self.wheel_mon[k].update(sample, now_ns);
-            if t == Transition::Fault(crate::supervisor::FaultReason::Timeout) {
+            if t == Transition::Fault(FaultReason::Timeout) {
                 self.wheel_plaus[k].reset();
             }
             if t != Transition::None {
@@ -282,33 +394,51 @@ impl Core {
                 });
             }
         }
-        let b = self.bounds;
-        let plain = [
-            (self.reference, InputId::ReferenceSpeed, 0.0, b.ref_max),
-            (self.ax, InputId::Ax, -b.ax_max, b.ax_max),
-            (Some(self.driver), InputId::Driver, 0.0, b.pressure_max),
-            (self.pedal, InputId::Pedal, 0.0, 1.0),
-        ];
-        for (ir, id, lo, hi) in plain {
+        for (i, (ir, id, ..)) in plain.into_iter().enumerate() {
             let Some(ir) = ir else { continue };
-            let sample = if self.fresh[ir.slot] {
-                in_range(self.value(ir), lo, hi)
-            } else {
-                Sample::Nothing
-            };
-            self.rejected_samples += u64::from(sample == Sample::Bad);
             let mon = match id {
                 InputId::ReferenceSpeed => &mut self.ref_mon,
                 InputId::Ax => &mut self.ax_mon,
                 InputId::Driver => &mut self.driver_mon,
                 _ => &mut self.pedal_mon,
             };
-            Self::observe(mon, sample, now_ns, id, step, events);
+            let t = if let Some(c) = self.integrity[ir.slot].compromised() {
+                let t = mon.force_fault(FaultReason::Compromised(c));
+                if id == InputId::Driver {
+                    self.driver_plaus.reset();
+                }
+                t
+            } else {
+                let sample = psample[i];
+                self.rejected_samples += u64::from(sample == Sample::Bad);
+                let t = mon.update(sample, now_ns);
+                if id == InputId::Driver {
+                    if sample == Sample::Good {
+                        self.driver_val = self.vals[ir.slot][ir.value];
+                    }
+                    if t == Transition::Fault(FaultReason::Timeout) {
+                        self.driver_plaus.reset();
+                    }
+                }
+                t
+            };
+            if t != Transition::None {
+                events(Event::Input {
+                    input: id,
+                    transition: t,
+                    at_step: step,
+                });
+            }
+        }
+        for sl in 0..self.slots_used {
+            if self.fresh[sl] {
+                self.lost[sl] = false;
+            }
         }
 
         let driver_ok = self.driver_mon.usable();
         let driver_bar = if driver_ok {
-            self.value(self.driver)
+            self.driver_val
         } else {
             f64::NAN
         };
@@ -323,7 +453,7 @@ impl Core {
         let mut wheel_mps = [None; 4];
         for (k, w) in wheel_mps.iter_mut().enumerate() {
             if self.wheel_mon[k].usable() {
-                *w = Some(self.value(self.wheels[k]) * self.params[k].radius_m);
+                *w = Some(self.wheel_val[k] * self.params[k].radius_m);
             }
         }
         let ground = self
@@ -351,7 +481,7 @@ impl Core {
         for k in 0..4 {
             let p = self.params[k];
             let usable = self.wheel_mon[k].usable();
-            let omega = self.value(self.wheels[k]);
+            let omega = self.wheel_val[k];
             let rep = &mut self.report[k];
             rep.usable = usable;
             if !driver_ok {
@@ -417,6 +547,10 @@ impl Core {
         self.latched_bus |= ctx.bus_fault || !ctx.bus_up;
         self.latched_overrun |= ctx.overruns_total != self.status_overruns;
         self.latched_reject |= ctx.rx_rejected_total != self.status_rejects;
+        let any_compromised = self.integrity[..self.slots_used]
+            .iter()
+            .any(|m| m.compromised().is_some());
+        self.latched_integrity |= any_compromised;
         if let Some(st) = self.status {
             let due = self.next_status_ns.is_none_or(|t| now_ns >= t);
             if due {
@@ -432,6 +566,8 @@ impl Core {
                 self.latched_bus = false;
                 self.latched_overrun = false;
                 self.latched_reject = false;
+                self.latched_integrity = false;
+                self.status_auth_failures = self.auth_failures();
                 self.status_overruns = ctx.overruns_total;
                 self.status_rejects = ctx.rx_rejected_total;
             }
@@ -512,6 +648,17 @@ impl Core {
                     opt(&st.flt_overrun, d, b(self.latched_overrun));
                     opt(&st.flt_rx_reject, d, b(self.latched_reject));
                     opt(&st.flt_shutdown, d, b(ctx.handback));
+                    opt(&st.flt_rx_integrity, d, b(self.latched_integrity));
+                    opt(
+                        &st.flt_rx_auth,
+                        d,
+                        b(self.auth_failures() != self.status_auth_failures),
+                    );
+                    opt(
+                        &st.cnt_rx_integrity,
+                        d,
+                        (self.compromises() % 16) as f64,
+                    );
                     opt(&st.cnt_overrun, d, (ctx.overruns_total % 4096) as f64);
                     opt(
                         &st.cnt_rx_rejected,
@@ -531,12 +678,33 @@ impl Core {
         pages
     }
 
+    /// Input messages found compromised since start (all slots).
+    pub fn compromises(&self) -> u64 {
+        self.integrity[..self.slots_used]
+            .iter()
+            .map(|m| m.compromises)
+            .sum()
+    }
+
+    /// The compromise of input message `slot`, if any.
+    pub fn compromised(&self, slot: usize) -> Option<crate::supervisor::Compromise> {
+        self.integrity.get(slot).and_then(|m| m.compromised())
+    }
+
+    fn auth_failures(&self) -> u64 {
+        self.stream[..self.slots_used]
+            .iter()
+            .map(|c| c.auth_failures)
+            .sum()
+    }
+
     /// Steps run so far.
     pub fn steps(&self) -> u64 {
         self.steps
     }
 
-    /// Fault bits for STATUS= lines: bit k = wheel k unusable, 4 ref, 5 driver.
+    /// Fault bits for STATUS= lines: bit k = wheel k unusable, 4 ref, 5
+    /// driver, 6 an input message compromised.
     pub fn fault_bits(&self) -> u64 {
         let mut bits = 0;
         for (k, r) in self.report.iter().enumerate() {
@@ -544,6 +712,11 @@ impl Core {
         }
         bits |= u64::from(self.reference.is_some() && !self.ref_mon.usable()) << 4;
         bits |= u64::from(!self.driver_mon.usable()) << 5;
+        bits |= u64::from(
+            self.integrity[..self.slots_used]
+                .iter()
+                .any(|m| m.compromised().is_some()),
+        ) << 6;
         bits
     }
 }

@@ -12,12 +12,23 @@
 //! that frames rejected for their CRC are taken to have used their counter
 //! values: after k CRC failures a jump of k + 1 is in sequence, so a burst of
 //! corrupted frames is counted once per frame, not once more for the gap.
+//! Every counter rejection is also a *break* of the sequence, which the
+//! loop's integrity monitor weighs (one break: a lost frame or a new sender;
+//! two close together: two senders).
+//!
+//! Every frame on an input identifier, whatever its verdict, is counted in
+//! the slot's stream counters before its sample is published, so the loop
+//! never sees a forged sample without the evidence that came with it. In
+//! timer mode the rate is judged here, per frame, on the receive stamps (a
+//! loop that runs late would see a burst where there was none); in frame mode
+//! the loop judges it in loop time.
 
-use super::snapshot::Snapshot;
+use super::snapshot::{Slot, Snapshot};
 use super::telemetry::Counters;
 use crate::config::resolve::{Conversion, RxMessage, ValueSpec, MAX_VALUES};
 use crate::e2e::{self, AliveCheck, AliveVerdict};
 use crate::frame::Frame;
+use crate::supervisor::integrity::RateBucket;
 use embedded_can::Frame as _;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -46,6 +57,7 @@ struct MsgState {
     /// Frames rejected for their CRC since the last CRC-valid one.
     crc_gap: u8,
     last: [f64; MAX_VALUES],
+    rate: Option<RateBucket>,
 }
 
 /// An alive-counter checker for the counter's width (4 bits in abs.dbc).
@@ -97,6 +109,9 @@ impl RxDecoder {
                     alive: alive_for(s),
                     crc_gap: 0,
                     last: [f64::NAN; MAX_VALUES],
+                    rate: s
+                        .rx_rate
+                        .map(|r| RateBucket::new(r.cycle_ns, r.tolerance, r.burst_frames)),
                 })
                 .collect(),
         }
@@ -107,6 +122,9 @@ impl RxDecoder {
         for m in &mut self.msgs {
             m.alive.reset();
             m.crc_gap = 0;
+            if let Some(b) = &mut m.rate {
+                b.reset();
+            }
         }
     }
 
@@ -185,9 +203,26 @@ impl RxDecoder {
         snap: &Snapshot,
         counters: &Counters,
     ) -> Option<usize> {
-        match self.decode(frame) {
+        let verdict = self.decode(frame);
+        let slot = match verdict {
+            Verdict::Unknown => return None,
+            Verdict::Rejected { slot, .. } | Verdict::Accepted { slot, .. } => slot,
+        };
+        let ss = &snap.slots[slot];
+        Slot::bump(&ss.frames);
+        if let Some(b) = &mut self.msgs[slot].rate {
+            if b.admit(stamp_ns, 1) > 0 {
+                Slot::bump(&ss.excess);
+                counters.slots[slot].over_rate.fetch_add(1, Relaxed);
+            }
+        }
+        match verdict {
             Verdict::Unknown => None,
             Verdict::Rejected { slot, reason } => {
+                Slot::bump(&ss.rejected);
+                if reason == Reject::Counter {
+                    Slot::bump(&ss.breaks);
+                }
                 let c = &counters.slots[slot];
                 c.received.fetch_add(1, Relaxed);
                 match reason {

@@ -10,8 +10,16 @@
 //!
 //! All fields are atomics (values as f64 bit patterns), so a torn read is
 //! detected by the sequence number and is never undefined behaviour.
+//!
+//! Beside the values each slot carries monotonic stream counters (frames,
+//! rejections, counter breaks, frames over the rate, authentication
+//! failures) outside the seqlock: each is written by the receive thread only
+//! and read on its own; the integrity monitor works on their differences, so
+//! a counter read one frame early or late shifts a verdict by one frame and
+//! never corrupts it.
 
 use crate::config::resolve::{MAX_SLOTS, MAX_VALUES};
+use crate::supervisor::integrity::StreamCounts;
 use std::sync::atomic::{fence, AtomicU64, Ordering};
 
 /// One input message's latest decoded values.
@@ -20,6 +28,12 @@ pub struct Slot {
     samples: AtomicU64,
     stamp_ns: AtomicU64,
     values: [AtomicU64; MAX_VALUES],
+    /// Stream counters (receive thread only).
+    pub frames: AtomicU64,
+    pub rejected: AtomicU64,
+    pub breaks: AtomicU64,
+    pub excess: AtomicU64,
+    pub auth_failures: AtomicU64,
 }
 
 /// What the loop reads from a slot.
@@ -40,6 +54,11 @@ impl Default for Slot {
             samples: AtomicU64::new(0),
             stamp_ns: AtomicU64::new(0),
             values: std::array::from_fn(|_| AtomicU64::new(f64::NAN.to_bits())),
+            frames: AtomicU64::new(0),
+            rejected: AtomicU64::new(0),
+            breaks: AtomicU64::new(0),
+            excess: AtomicU64::new(0),
+            auth_failures: AtomicU64::new(0),
         }
     }
 }
@@ -86,6 +105,28 @@ impl Slot {
     /// Receive time of the latest sample (may be torn against the values; for telemetry only).
     pub fn stamp(&self) -> u64 {
         self.stamp_ns.load(Ordering::Acquire)
+    }
+
+    /// Counts one more on a stream counter (receive thread only: a plain
+    /// load and store, no read-modify-write needed).
+    pub fn bump(c: &AtomicU64) {
+        c.store(c.load(Ordering::Relaxed) + 1, Ordering::Release);
+    }
+
+    /// The stream counters as the integrity monitor takes them.
+    pub fn stream(&self) -> StreamCounts {
+        let l = |c: &AtomicU64| c.load(Ordering::Acquire);
+        StreamCounts {
+            frames: l(&self.frames),
+            breaks: l(&self.breaks),
+            excess: l(&self.excess),
+            auth_failures: l(&self.auth_failures),
+        }
+    }
+
+    /// Frames rejected so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected.load(Ordering::Acquire)
     }
 
     /// Samples published so far (a cheap check for "anything new?").

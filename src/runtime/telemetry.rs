@@ -23,6 +23,10 @@ pub struct SlotCounters {
     /// Frames passed on with at least one value out of range or SNA (the
     /// supervisor counts the rejected samples themselves in `implausible`).
     pub rejected_value: AtomicU64,
+    /// Frames over the message's rate (timer mode; in frame mode the loop judges).
+    pub over_rate: AtomicU64,
+    /// Frames that failed authentication (SecOC profile).
+    pub rejected_auth: AtomicU64,
 }
 
 impl SlotCounters {
@@ -31,6 +35,7 @@ impl SlotCounters {
         self.rejected_crc.load(Relaxed)
             + self.rejected_counter.load(Relaxed)
             + self.rejected_length.load(Relaxed)
+            + self.rejected_auth.load(Relaxed)
     }
 }
 
@@ -167,6 +172,9 @@ pub fn describe_transition(input: InputId, t: Transition) -> Option<String> {
         Transition::Recovered => format!("{input}: recovered"),
         Transition::Fault(FaultReason::Timeout) => format!("{input}: timeout"),
         Transition::Fault(FaultReason::Implausible) => format!("{input}: implausible value"),
+        Transition::Fault(FaultReason::Compromised(c)) => {
+            format!("{input}: not trusted, its message shows {c}; treated as lost")
+        }
     })
 }
 
@@ -210,13 +218,15 @@ impl RateLimiter {
 /// Per-message counter line, e.g. `WHEEL_SPEEDS rx 1000 rej 3 (crc 0 cnt 3 len 0 val 0)`.
 pub fn slot_summary(name: &str, c: &SlotCounters) -> String {
     format!(
-        "{name} rx {} dropped {} (crc {} counter {} length {}), with SNA/out-of-range values {}",
+        "{name} rx {} dropped {} (crc {} counter {} length {} authentication {}), with SNA/out-of-range values {}, over the rate {}",
         c.received.load(Relaxed),
         c.rejected(),
         c.rejected_crc.load(Relaxed),
         c.rejected_counter.load(Relaxed),
         c.rejected_length.load(Relaxed),
-        c.rejected_value.load(Relaxed)
+        c.rejected_auth.load(Relaxed),
+        c.rejected_value.load(Relaxed),
+        c.over_rate.load(Relaxed)
     )
 }
 

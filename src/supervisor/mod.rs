@@ -14,6 +14,22 @@
 //! - Wheel acceleration is checked between consecutive samples, against the
 //!   previous sample even when that one was rejected: a single spike then
 //!   costs two rejected samples instead of latching the wheel out forever.
+//! - A wheel sample that follows a gap (rejected frames, or more than
+//!   `gap` since the previous sample) is not used on its own: the
+//!   acceleration bound grows with the gap, so a single-frame glitch right
+//!   after it would pass. It becomes the reference for the next sample, which
+//!   is checked over one cycle; a glitch then fails there.
+//! - The driver's demand is checked against the rates a master cylinder can
+//!   produce, relative to the last *accepted* value (a forged jump must not
+//!   become the reference), and against the pedal switch: pressure with the
+//!   pedal released is not the driver's.
+//! - Whether a message as a whole is still the legitimate sender's is
+//!   [`integrity`]'s question; its verdict forces the monitors of every input
+//!   of a compromised message into [`FaultReason::Compromised`].
+
+pub mod integrity;
+
+pub use integrity::Compromise;
 
 /// Why an input is not usable.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -22,6 +38,8 @@ pub enum FaultReason {
     Timeout,
     /// Out of range, SNA, or physically impossible change.
     Implausible,
+    /// The message carrying the input is compromised (see [`integrity`]).
+    Compromised(Compromise),
 }
 
 /// The state of one monitored input.
@@ -136,6 +154,18 @@ impl InputMonitor {
         }
     }
 
+    /// Forces a fault for `reason` (a compromised message); the transition
+    /// is reported only when the reason changes, so it is logged once.
+    pub fn force_fault(&mut self, reason: FaultReason) -> Transition {
+        match self.state {
+            InputState::Faulted { reason: r, .. } if r == reason => {
+                self.state = InputState::Faulted { reason, good: 0 };
+                Transition::None
+            }
+            _ => self.fault(reason),
+        }
+    }
+
     fn fault(&mut self, reason: FaultReason) -> Transition {
         self.state = InputState::Faulted { reason, good: 0 };
         Transition::Fault(reason)
@@ -148,22 +178,28 @@ pub struct WheelPlausibility {
     max_speed_mps: f64,
     max_accel_mps2: f64,
     radius_m: f64,
+    gap_ns: u64,
     last: Option<(f64, u64)>,
 }
 
 impl WheelPlausibility {
-    /// Bounds in circumferential m/s and m/s^2 for a wheel of `radius_m`.
-    pub fn new(max_speed_mps: f64, max_accel_mps2: f64, radius_m: f64) -> Self {
+    /// Bounds in circumferential m/s and m/s^2 for a wheel of `radius_m`;
+    /// samples more than `gap_ns` apart are not contiguous.
+    pub fn new(max_speed_mps: f64, max_accel_mps2: f64, radius_m: f64, gap_ns: u64) -> Self {
         WheelPlausibility {
             max_speed_mps,
             max_accel_mps2,
             radius_m,
+            gap_ns,
             last: None,
         }
     }
 
-    /// Checks a new sample `omega_radps` (NaN = rejected by the decoder) taken at `t_ns`.
-    pub fn check(&mut self, omega_radps: f64, t_ns: u64) -> Sample {
+    /// Checks a new sample `omega_radps` (NaN = rejected by the decoder) taken
+    /// at `t_ns`; `lost_frames` is whether frames of the message were rejected
+    /// since the previous sample. A plausible sample after a gap is
+    /// [`Sample::Nothing`]: not used, but the reference for the next one.
+    pub fn check(&mut self, omega_radps: f64, t_ns: u64, lost_frames: bool) -> Sample {
         if !omega_radps.is_finite() {
             return Sample::Bad;
         }
@@ -172,16 +208,75 @@ impl WheelPlausibility {
         if !(-0.01..=self.max_speed_mps).contains(&v) {
             return Sample::Bad;
         }
-        if let Some((pv, pt)) = prev {
-            let dt = t_ns.saturating_sub(pt) as f64 * 1e-9;
-            if dt > 0.0 && pv.is_finite() && ((v - pv) / dt).abs() > self.max_accel_mps2 {
-                return Sample::Bad;
-            }
+        let Some((pv, pt)) = prev else {
+            return Sample::Good;
+        };
+        let dt_ns = t_ns.saturating_sub(pt);
+        let dt = dt_ns as f64 * 1e-9;
+        if dt > 0.0 && pv.is_finite() && ((v - pv) / dt).abs() > self.max_accel_mps2 {
+            return Sample::Bad;
+        }
+        if lost_frames || dt_ns > self.gap_ns {
+            return Sample::Nothing;
         }
         Sample::Good
     }
 
     /// Forgets the previous sample (after a timeout the next one has no reference).
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+}
+
+/// Bounds of the driver's demand.
+#[derive(Clone, Copy, Debug)]
+pub struct DriverBounds {
+    pub max_bar: f64,
+    /// Fastest rise and fall a master cylinder produces (bar/s).
+    pub rise_bar_per_s: f64,
+    pub fall_bar_per_s: f64,
+    /// Largest pressure with the pedal switch released.
+    pub pedal_released_max_bar: f64,
+}
+
+/// Plausibility of the driver's demand: range, master-cylinder rates against
+/// the last accepted value, consistency with the pedal switch.
+#[derive(Clone, Copy, Debug)]
+pub struct DriverPlausibility {
+    b: DriverBounds,
+    last: Option<(f64, u64)>,
+}
+
+/// Quantisation and rounding allowance of a rate check (bar).
+const DRIVER_RATE_SLACK_BAR: f64 = 1.0;
+
+impl DriverPlausibility {
+    pub fn new(b: DriverBounds) -> Self {
+        DriverPlausibility { b, last: None }
+    }
+
+    /// Checks `bar` at `t_ns`; `pedal` is the switch when known and usable.
+    pub fn check(&mut self, bar: f64, pedal: Option<bool>, t_ns: u64) -> Sample {
+        if in_range(bar, 0.0, self.b.max_bar) == Sample::Bad {
+            return Sample::Bad;
+        }
+        if pedal == Some(false) && bar > self.b.pedal_released_max_bar {
+            return Sample::Bad;
+        }
+        if let Some((p0, t0)) = self.last {
+            let dt = t_ns.saturating_sub(t0) as f64 * 1e-9;
+            let d = bar - p0;
+            if d > self.b.rise_bar_per_s * dt + DRIVER_RATE_SLACK_BAR
+                || -d > self.b.fall_bar_per_s * dt + DRIVER_RATE_SLACK_BAR
+            {
+                return Sample::Bad;
+            }
+        }
+        self.last = Some((bar, t_ns));
+        Sample::Good
+    }
+
+    /// Forgets the reference (after a timeout or a compromise).
     pub fn reset(&mut self) {
         self.last = None;
     }
@@ -247,17 +342,54 @@ mod tests {
     #[test]
     fn wheel_acceleration_bound() {
         // r = 0.5 m, bound 1000 m/s^2: over 1 ms the rim speed may change by 1 m/s.
-        let mut p = WheelPlausibility::new(100.0, 1000.0, 0.5);
-        assert_eq!(p.check(20.0, 0), Sample::Good); // 10 m/s
-        assert_eq!(p.check(21.9, MS), Sample::Good); // +0.95 m/s
-        assert_eq!(p.check(26.0, 2 * MS), Sample::Bad); // +2.05 m/s
-        assert_eq!(p.check(22.0, 3 * MS), Sample::Bad); // back down: -2 m/s
-        assert_eq!(p.check(22.5, 4 * MS), Sample::Good);
-        assert_eq!(p.check(f64::NAN, 5 * MS), Sample::Bad);
+        let mut p = WheelPlausibility::new(100.0, 1000.0, 0.5, 2 * MS + MS / 2);
+        assert_eq!(p.check(20.0, 0, false), Sample::Good); // 10 m/s
+        assert_eq!(p.check(21.9, MS, false), Sample::Good); // +0.95 m/s
+        assert_eq!(p.check(26.0, 2 * MS, false), Sample::Bad); // +2.05 m/s
+        assert_eq!(p.check(22.0, 3 * MS, false), Sample::Bad); // back down: -2 m/s
+        assert_eq!(p.check(22.5, 4 * MS, false), Sample::Good);
+        assert_eq!(p.check(f64::NAN, 5 * MS, false), Sample::Bad);
         assert_eq!(
-            p.check(250.0, 6 * MS),
+            p.check(250.0, 6 * MS, false),
             Sample::Bad,
             "125 m/s above the 100 m/s bound"
         );
+    }
+
+    #[test]
+    fn a_glitch_right_after_a_gap_is_never_good() {
+        let mut p = WheelPlausibility::new(100.0, 1000.0, 0.5, 2 * MS + MS / 2);
+        assert_eq!(p.check(20.0, 0, false), Sample::Good);
+        // 4 ms gap: the bound allows 4 m/s (8 rad/s) of change, so 27 rad/s passes
+        // the acceleration check, but is only a reference.
+        assert_eq!(p.check(27.0, 4 * MS, false), Sample::Nothing);
+        // The next (true) sample is checked over 1 ms against the glitch: bad.
+        assert_eq!(p.check(20.0, 5 * MS, false), Sample::Bad);
+        // After rejected frames, the same.
+        assert_eq!(p.check(20.1, 6 * MS, false), Sample::Good);
+        assert_eq!(p.check(20.2, 7 * MS, true), Sample::Nothing);
+        assert_eq!(p.check(20.3, 8 * MS, false), Sample::Good);
+    }
+
+    #[test]
+    fn driver_demand_rates_and_pedal() {
+        let mut d = DriverPlausibility::new(DriverBounds {
+            max_bar: 300.0,
+            rise_bar_per_s: 3000.0,
+            fall_bar_per_s: 5000.0,
+            pedal_released_max_bar: 5.0,
+        });
+        let ms10 = 10 * MS;
+        assert_eq!(d.check(0.0, Some(false), 0), Sample::Good);
+        assert_eq!(d.check(30.0, Some(true), ms10), Sample::Good); // +30 bar in 10 ms
+        assert_eq!(d.check(100.0, Some(true), 2 * ms10), Sample::Bad); // +70
+        // The reference stays 30 bar at 10 ms: 100 bar is plausible 30 ms later.
+        assert_eq!(d.check(100.0, Some(true), 4 * ms10), Sample::Good);
+        assert_eq!(d.check(281.6, Some(true), 5 * ms10), Sample::Bad);
+        assert_eq!(d.check(0.0, Some(true), 6 * ms10), Sample::Good, "-100 in 20 ms");
+        assert_eq!(d.check(4.0, Some(false), 7 * ms10), Sample::Good);
+        assert_eq!(d.check(20.0, Some(false), 8 * ms10), Sample::Bad, "pedal released");
+        assert_eq!(d.check(f64::NAN, None, 9 * ms10), Sample::Bad);
+        assert_eq!(d.check(301.0, None, 100 * ms10), Sample::Bad);
     }
 }
