@@ -1,0 +1,269 @@
+//! A hostile bus against the whole in-memory daemon (frame trigger, the e2e
+//! test config): a flood of random frames on the three input identifiers, a
+//! second sender interleaved with the legitimate one, a lone spoofer taking
+//! over, forged driver demands, and the wheel-speed glitch after a gap. The
+//! invariants checked on every command absd sends: never above the driver's
+//! demand, never below it on a wheel that has no reason for ABS (the wheels
+//! roll freely in these runs, so any reduced pressure was caused by forged
+//! data).
+
+mod daemon_support;
+
+use absd::frame::Frame;
+use daemon_support::*;
+use embedded_can::Frame as _;
+use std::time::{Duration, Instant};
+
+const R: f64 = 0.31;
+const V: f64 = 20.0;
+const DRIVER: f64 = 100.0;
+
+fn free() -> f64 {
+    V / R
+}
+
+fn frame_config() -> absd::config::Resolved {
+    test_config(&[("loop.idle_timeout_periods", "5000")])
+}
+
+/// xorshift64*: a reproducible attacker.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn frame(&mut self) -> Frame {
+        let id = [0x0A0, 0x0B0, 0x0C0][(self.next() % 3) as usize];
+        let len = if id == 0x0C0 { 4 } else { 8 };
+        let bytes = self.next().to_le_bytes();
+        Frame::data_frame(absd::frame::make_id(id, false).unwrap(), &bytes[..len]).unwrap()
+    }
+}
+
+/// What the daemon sent in one plant step, read after the loop went quiet.
+#[derive(Default)]
+struct Seen {
+    commands: Vec<Command>,
+    integrity_flag: Vec<bool>,
+    integrity_count: Vec<u64>,
+}
+
+fn quiet(h: &Harness) -> Seen {
+    let t = Instant::now();
+    loop {
+        let n = h.run().steps();
+        std::thread::sleep(Duration::from_millis(3));
+        if h.run().steps() == n || t.elapsed() > Duration::from_secs(2) {
+            break;
+        }
+    }
+    let mut s = Seen::default();
+    for f in h.port.drain() {
+        match f.raw_id() {
+            0x100 => s.commands.push(decode_command(&f)),
+            0x110 => {
+                let d = f.data();
+                if let (0, Some(_)) = decode_status(&f) {
+                    s.integrity_flag.push(unpack(d, 22, 1) == 1);
+                    s.integrity_count.push(unpack(d, 48, 4));
+                }
+            }
+            _ => {}
+        }
+    }
+    s
+}
+
+/// One plant step without waiting for exactly one command (an attacker's
+/// accepted frames trigger steps of their own).
+fn plant_step(h: &mut Harness, ws: Option<[Option<f64>; 4]>, extra: &[Frame]) -> Seen {
+    if h.k.is_multiple_of(10) {
+        h.send_slow(Some(V), Some(DRIVER));
+    }
+    for f in extra {
+        h.port.send(*f);
+    }
+    if let Some(w) = ws {
+        let c = h.next_ws_counter();
+        h.port.send(wheel_speeds(w, c));
+    }
+    h.k += 1;
+    quiet(h)
+}
+
+fn assert_never_above_nor_released(cmds: &[Command], what: &str) {
+    for c in cmds {
+        for k in 0..4 {
+            assert!(
+                c.bar[k] <= DRIVER + 1e-9,
+                "{what}: {} bar above the driver's {DRIVER}",
+                c.bar[k]
+            );
+            assert!(
+                c.bar[k] >= DRIVER - 1e-9,
+                "{what}: wheel {k} released to {} bar on free-rolling wheels",
+                c.bar[k]
+            );
+        }
+    }
+}
+
+#[test]
+fn flood_on_all_inputs_never_raises_nor_releases_and_falls_back() {
+    let mut h = Harness::start(&frame_config());
+    for _ in 0..30 {
+        let s = plant_step(&mut h, Some([Some(free()); 4]), &[]);
+        assert_eq!(s.commands.len(), 1);
+        assert_never_above_nor_released(&s.commands, "before the flood");
+    }
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut all = vec![];
+    let mut flagged_at = None;
+    let mut last_command_step = 0;
+    for k in 0..300 {
+        let flood: Vec<Frame> = (0..40).map(|_| rng.frame()).collect();
+        let s = plant_step(&mut h, Some([Some(free()); 4]), &flood);
+        if flagged_at.is_none() && s.integrity_flag.iter().any(|&f| f) {
+            flagged_at = Some(k);
+        }
+        if !s.commands.is_empty() {
+            last_command_step = k;
+        }
+        all.extend(s.commands);
+    }
+    assert_never_above_nor_released(&all, "during the flood");
+    let flagged_at = flagged_at.expect("FLT_RX_INTEGRITY never set");
+    assert!(flagged_at <= 10, "flagged only at plant step {flagged_at}");
+    // The driver's demand is compromised: absd withholds its commands (the
+    // brake system falls back to conventional braking).
+    assert!(
+        last_command_step < 5,
+        "commands until plant step {last_command_step} of the flood"
+    );
+    let c = &h.run().counters;
+    assert!(c.commands_withheld.load(std::sync::atomic::Ordering::Relaxed) > 100);
+    assert_eq!(
+        c.fault_bits.load(std::sync::atomic::Ordering::Relaxed) & (1 << 6),
+        1 << 6,
+        "STATUS= fault bit 6 (input compromised)"
+    );
+}
+
+#[test]
+fn interleaved_second_sender_degrades_every_wheel_it_carries() {
+    let mut h = Harness::start(&frame_config());
+    for _ in 0..30 {
+        plant_step(&mut h, Some([Some(free()); 4]), &[]);
+    }
+    // The attacker interleaves its own sequence (counter + 8) with a locked
+    // front-left wheel.
+    let mut atk = h.k as u8 + 8;
+    let mut cmds = vec![];
+    let mut flags = vec![];
+    for _ in 0..60 {
+        let f = wheel_speeds([Some(0.0), Some(free()), Some(free()), Some(free())], atk);
+        atk = atk.wrapping_add(1);
+        let s = plant_step(&mut h, Some([Some(free()); 4]), &[f]);
+        cmds.extend(s.commands);
+        flags.extend(s.integrity_flag);
+    }
+    assert_never_above_nor_released(&cmds, "second sender");
+    // Each sequence breaks the other's, so every frame is rejected: in frame
+    // mode no step runs and absd falls silent (the brake system's fallback);
+    // in timer mode (hostile_timer.rs) the wheels degrade and commands go on.
+    assert!(cmds.len() <= 1, "{} commands", cmds.len());
+    assert!(flags.iter().all(|&f| f), "FLT_RX_INTEGRITY in every status: {flags:?}");
+}
+
+#[test]
+fn lone_spoofer_with_a_locked_wheel_is_a_sender_change() {
+    let mut h = Harness::start(&frame_config());
+    for _ in 0..30 {
+        plant_step(&mut h, Some([Some(free()); 4]), &[]);
+    }
+    // The legitimate sender is gone; the attacker starts its own sequence.
+    let mut atk = h.k as u8 + 8;
+    let mut cmds = vec![];
+    let mut counts = vec![];
+    for _ in 0..200 {
+        let f = wheel_speeds([Some(0.0), Some(free()), Some(free()), Some(free())], atk);
+        atk = atk.wrapping_add(1);
+        let s = plant_step(&mut h, None, &[f]);
+        cmds.extend(s.commands);
+        counts.extend(s.integrity_count);
+    }
+    assert_never_above_nor_released(&cmds, "lone spoofer");
+    assert!(cmds.len() >= 190, "driver demand fine: commands go on");
+    assert_eq!(counts.last(), Some(&1), "one compromise, latched: {counts:?}");
+}
+
+#[test]
+fn seamless_spoofer_is_the_limit_without_authentication() {
+    // An attacker who continues the counter sequence with values the wheel
+    // could physically have is indistinguishable from the sensor: the README
+    // says so, and SecOC (tests/hostile_secoc.rs) is what rejects it.
+    let mut h = Harness::start(&frame_config());
+    for _ in 0..30 {
+        plant_step(&mut h, Some([Some(free()); 4]), &[]);
+    }
+    let mut fl = free();
+    let mut released = false;
+    for _ in 0..200 {
+        fl = (fl - 2000.0 * 0.001 / R).max(0.0); // -2000 m/s^2 at the rim: below the bound
+        let s = plant_step(&mut h, Some([Some(fl), Some(free()), Some(free()), Some(free())]), &[]);
+        released |= s.commands.iter().any(|c| c.bar[0] < DRIVER - 1.0);
+    }
+    assert!(released, "a plausible forged lock-up is acted on");
+}
+
+fn driver_frame(bar: f64, pedal: bool, counter: u8) -> Frame {
+    driver_brake(bar, pedal, counter)
+}
+
+#[test]
+fn forged_driver_demands_are_implausible() {
+    for (forged, pedal, what) in [
+        (281.6, true, "a jump above the driver"),
+        (0.0, true, "a drop to nothing"),
+        (60.0, false, "pressure with the pedal released"),
+    ] {
+        let mut h = Harness::start(&frame_config());
+        for _ in 0..25 {
+            plant_step(&mut h, Some([Some(free()); 4]), &[]);
+        }
+        // Seamless: the forged frame takes the legitimate sender's next
+        // counter and the sender continues after it, so no counter breaks;
+        // only the value gives it away.
+        let f = driver_frame(forged, pedal, h.db_counter);
+        h.db_counter = (h.db_counter + 1) & 15;
+        let mut cmds = vec![];
+        cmds.extend(plant_step(&mut h, Some([Some(free()); 4]), &[f]).commands);
+        for _ in 0..60 {
+            cmds.extend(plant_step(&mut h, Some([Some(free()); 4]), &[]).commands);
+        }
+        assert_never_above_nor_released(&cmds, what);
+        assert!(cmds.len() < 61, "{what}: some commands withheld");
+    }
+}
+
+#[test]
+fn driver_ramp_of_a_real_master_cylinder_is_accepted() {
+    // 0 -> 150 bar in 0.2 s (the plant's ramp, 750 bar/s): every step commands.
+    let mut h = Harness::start(&frame_config());
+    let mut n = 0;
+    for k in 0..300u64 {
+        let p = (k as f64 * 0.75).min(150.0);
+        if k % 10 == 0 {
+            h.send_slow(Some(V), Some(p));
+        }
+        let c = h.next_ws_counter();
+        h.port.send(wheel_speeds([Some(free()); 4], c));
+        h.k += 1;
+        h.wait_steps(k + 1);
+        n += usize::from(h.collect().command.is_some());
+    }
+    assert_eq!(n, 300);
+}
