@@ -5,6 +5,8 @@
 //! without a CAN socket. ARCHITECTURE.md has the map and the invariants.
 
 pub mod frame;
+// Reading config, DBC and scenario files: regular files only, size limits.
+pub mod files;
 
 // DBC loading and the compiled, allocation-free signal codec.
 pub mod dbc;

@@ -18,11 +18,51 @@ pub struct Args {
     pub csv: Option<PathBuf>,
 }
 
+/// Bounds of a run `absd sim` accepts: the control period, the simulated
+/// time, and the work they add up to (a period of 1e-9 s would otherwise run
+/// for days and fill memory with trace rows).
+pub const PERIOD_S: (f64, f64) = (1e-5, 0.1);
+pub const MAX_TIME_S: f64 = 3600.0;
+pub const MAX_CONTROL_STEPS: f64 = 1e7;
+
+fn check_bounds(sc: &Scenario, origin: &str) -> Result<(), String> {
+    let (lo, hi) = PERIOD_S;
+    if !(sc.period_s >= lo && sc.period_s <= hi) {
+        return Err(format!(
+            "{origin}: [controller] period_s = {} is outside {lo}..={hi} s",
+            sc.period_s
+        ));
+    }
+    if !(sc.sim.max_time_s <= MAX_TIME_S) {
+        return Err(format!(
+            "{origin}: [sim] max_time_s = {} is above {MAX_TIME_S} s",
+            sc.sim.max_time_s
+        ));
+    }
+    let steps = sc.sim.max_time_s / sc.period_s;
+    if steps > MAX_CONTROL_STEPS {
+        return Err(format!(
+            "{origin}: [sim] max_time_s / [controller] period_s = {steps:.0} control steps, above {MAX_CONTROL_STEPS:.0}"
+        ));
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let text = std::fs::read_to_string(&args.file)
-        .map_err(|e| coded(EXIT_NOINPUT, format!("{}: {e}", args.file.display())))?;
     let origin = args.file.display().to_string();
+    // A file that cannot be opened is EX_NOINPUT; one that opens but is not
+    // a small UTF-8 text file is bad data (EX_DATAERR), like a bad scenario.
+    let text = absd::files::read_regular_text(&args.file, absd::files::SCENARIO_MAX_BYTES)
+        .map_err(|e| {
+            let code = if matches!(e, absd::files::ReadError::Io(_)) {
+                EXIT_NOINPUT
+            } else {
+                EXIT_DATAERR
+            };
+            coded(code, format!("{origin}: {e}"))
+        })?;
     let sc = Scenario::from_toml(&text, &origin).map_err(|e| coded(EXIT_DATAERR, e))?;
+    check_bounds(&sc, &origin).map_err(|e| coded(EXIT_DATAERR, e))?;
     let res = quarter_car::run_with(&sc, args.csv.is_some())
         .map_err(|e: ScenarioError| coded(EXIT_DATAERR, e))?;
     if let Some(path) = &args.csv {

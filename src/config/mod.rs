@@ -26,6 +26,34 @@ pub use resolve::{resolve, Resolved};
 /// Default configuration path.
 pub const DEFAULT_PATH: &str = "/etc/absd/absd.toml";
 
+/// Longest shutdown hand-back (periods x period): well inside systemd's
+/// default stop timeout, so a SIGTERM always ends.
+pub const HANDBACK_MAX_MS: f64 = 5000.0;
+/// Bounds of the magnitude of an input `scale`.
+pub const SCALE_MIN: f64 = 1e-6;
+pub const SCALE_MAX: f64 = 1e6;
+
+/// A Linux interface name: 1-15 bytes of letters, digits, `_`, `-`, `.`,
+/// not `.` or `..` (the kernel would take "../x" as a path in sysfs lookups
+/// and a NUL cuts the name short).
+pub fn check_iface(name: &str) -> Result<(), String> {
+    let ok = !name.is_empty()
+        && name.len() < libc::IFNAMSIZ
+        && name != "."
+        && name != ".."
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "{name:?} is not an interface name (1-{} bytes of letters, digits, '_', '-', '.')",
+            libc::IFNAMSIZ - 1
+        ))
+    }
+}
+
 /// Bounds of a message cycle time (`cycle_ms`, or the DBC's GenMsgCycleTime).
 pub const CYCLE_MS_MIN: f64 = 0.05;
 pub const CYCLE_MS_MAX: f64 = 10_000.0;
@@ -43,9 +71,14 @@ pub enum ConfigError {
         key: String,
         reason: String,
     },
-    /// The DBC named by `dbc.path` could not be loaded.
-    #[error("{origin}: key `dbc.path`: {message}")]
-    Dbc { origin: String, message: String },
+    /// A DBC named by `dbc.path` or `dbc.extra` could not be loaded; `key`
+    /// names which (`dbc.path`, `dbc.extra[1]`, ...).
+    #[error("{origin}: key `{key}`: {message}")]
+    Dbc {
+        origin: String,
+        key: String,
+        message: String,
+    },
 }
 
 /// Four per-wheel values, in the order FL, FR, RL, RR.
@@ -111,7 +144,8 @@ pub struct VehicleConfig {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CanConfig {
-    /// Interface name.
+    /// Interface name (a string: `iface = 0` is a type error, not "0").
+    #[serde(deserialize_with = "string_only")]
     pub iface: String,
     /// Open a CAN FD socket.
     #[serde(default)]
@@ -361,6 +395,23 @@ pub struct TelemetryConfig {
     pub fault_log_interval_s: f64,
 }
 
+/// A string and nothing else: the config crate would turn an integer into
+/// its decimal text, so `iface = 0` would silently open an interface "0".
+fn string_only<'de, D: serde::Deserializer<'de>>(d: D) -> Result<String, D::Error> {
+    struct V;
+    impl serde::de::Visitor<'_> for V {
+        type Value = String;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("a string")
+        }
+        fn visit_str<E: serde::de::Error>(self, v: &str) -> Result<String, E> {
+            Ok(v.to_string())
+        }
+    }
+    // deserialize_any: the config crate's deserialize_string converts numbers.
+    d.deserialize_any(V)
+}
+
 fn yes() -> bool {
     true
 }
@@ -503,10 +554,13 @@ pub enum EnvSource {
 /// Reads `path`, applies `ABSD__SECTION__KEY` overrides and validates the values.
 pub fn load(path: &Path, env: EnvSource) -> Result<Loaded, ConfigError> {
     let origin = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Load {
-        origin: origin.clone(),
-        message: e.to_string(),
-    })?;
+    let text =
+        crate::files::read_regular_text(path, crate::files::CONFIG_MAX_BYTES).map_err(|e| {
+            ConfigError::Load {
+                origin: origin.clone(),
+                message: e.to_string(),
+            }
+        })?;
     let config = parse(&text, &origin, env)?;
     let dir = path.parent().unwrap_or(Path::new("."));
     // Relative DBC paths: beside the config file first, else the working
@@ -533,6 +587,21 @@ pub fn load(path: &Path, env: EnvSource) -> Result<Loaded, ConfigError> {
 
 /// Parses TOML text plus environment overrides into a validated [`Config`].
 pub fn parse(text: &str, origin: &str, env: EnvSource) -> Result<Config, ConfigError> {
+    // Syntax first, with a message of our own: the TOML parser's quotes the
+    // offending line, and a config that is a symlink to another file (or any
+    // file given as --config) must not have that file's contents echoed.
+    if let Err(e) = text.parse::<toml::Table>() {
+        let at = e.span().map_or(String::new(), |sp| {
+            let before = &text[..sp.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            format!("line {line}, column {col}: ")
+        });
+        return Err(ConfigError::Load {
+            origin: origin.to_string(),
+            message: format!("not valid TOML: {at}{}", e.message().trim()),
+        });
+    }
     let mut b = config::Config::builder()
         .add_source(config::File::from_str(text, config::FileFormat::Toml));
     let envsrc = config::Environment::with_prefix("ABSD")
@@ -551,9 +620,54 @@ pub fn parse(text: &str, origin: &str, env: EnvSource) -> Result<Config, ConfigE
         message: describe(&e),
     };
     let raw = b.build().map_err(load_err)?;
-    let config: Config = raw.try_deserialize().map_err(load_err)?;
+    let config: Config = raw.clone().try_deserialize().map_err(|e| {
+        // serde buffers the internally tagged `[controller]` table, so its
+        // errors lose the field: find it by trying the keys one at a time.
+        match controller_key(&raw, &e) {
+            Some(key) => ConfigError::Load {
+                origin: origin.to_string(),
+                message: format!("key `{key}`: {}", strip_key(&describe(&e))),
+            },
+            None => load_err(e),
+        }
+    })?;
     config.validate(origin)?;
     Ok(config)
+}
+
+/// The `controller.KEY` whose value alone reproduces a type error `e` that
+/// the config crate attributed to `controller` as a whole.
+fn controller_key(raw: &config::Config, e: &config::ConfigError) -> Option<String> {
+    let text = e.to_string();
+    if !text.contains("controller") || text.contains("controller.") {
+        return None;
+    }
+    let table = raw.get_table("controller").ok()?;
+    let kind = table.get("kind")?.clone();
+    let mut keys: Vec<&String> = table.keys().filter(|k| *k != "kind").collect();
+    keys.sort();
+    keys.into_iter().find_map(|k| {
+        let mut m = config::Map::new();
+        m.insert("kind".to_string(), kind.clone());
+        m.insert(k.clone(), table[k].clone());
+        let one = config::Config::builder()
+            .set_override("controller", config::Value::new(None, config::ValueKind::Table(m)))
+            .ok()?
+            .build()
+            .ok()?;
+        match one.get::<crate::control::ControllerConfig>("controller") {
+            Err(e) if !e.to_string().contains("missing field") => Some(format!("controller.{k}")),
+            _ => None,
+        }
+    })
+}
+
+/// The message without a leading "key `...`: ".
+fn strip_key(m: &str) -> &str {
+    match m.strip_prefix("key `") {
+        Some(rest) => rest.split_once("`: ").map_or(m, |(_, tail)| tail),
+        None => m,
+    }
 }
 
 /// The config crate's messages, with the key up front where it has one.
@@ -572,7 +686,10 @@ fn describe(e: &config::ConfigError) -> String {
 }
 
 impl Config {
-    /// Checks values that need no DBC; the error names the key.
+    /// Checks values that need no DBC; the error names the key. Every
+    /// numeric key has the bounds of [`Config::numeric_bounds`] (documented in
+    /// systemd/absd.toml); the controller and the reference-speed estimator
+    /// check their own keys.
     pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
         let bad = |key: &str, reason: String| {
             Err(ConfigError::Invalid {
@@ -581,32 +698,123 @@ impl Config {
                 reason,
             })
         };
+        for (key, v, lo, hi) in self.numeric_bounds() {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return bad(&key, format!("{v} is outside {lo}..={hi}"));
+            }
+        }
         let l = &self.loop_;
-        if !(l.period_ms.is_finite() && l.period_ms >= 0.05 && l.period_ms <= 100.0) {
+        let handback_ms = f64::from(l.shutdown_handback_periods) * l.period_ms;
+        if handback_ms > HANDBACK_MAX_MS {
             return bad(
-                "loop.period_ms",
-                format!("{} is outside 0.05..=100 ms", l.period_ms),
+                "loop.shutdown_handback_periods",
+                format!(
+                    "{} periods of {} ms are {handback_ms} ms; the hand-back must end within {HANDBACK_MAX_MS} ms",
+                    l.shutdown_handback_periods, l.period_ms
+                ),
             );
         }
-        if l.idle_timeout_periods == 0 {
-            return bad("loop.idle_timeout_periods", "must be at least 1".into());
+        if let Err(why) = check_iface(&self.can.iface) {
+            return bad("can.iface", why);
         }
-        if self.can.iface.is_empty() || self.can.iface.len() >= libc::IFNAMSIZ {
-            return bad(
-                "can.iface",
-                format!("`{}` is not a valid interface name", self.can.iface),
-            );
-        }
-        if self.can.reopen_backoff_min_ms == 0
-            || self.can.reopen_backoff_max_ms < self.can.reopen_backoff_min_ms
-        {
+        if self.can.reopen_backoff_max_ms < self.can.reopen_backoff_min_ms {
             return bad(
                 "can.reopen_backoff_max_ms",
-                "backoff must satisfy 0 < min <= max".into(),
+                format!(
+                    "{} is below can.reopen_backoff_min_ms = {}",
+                    self.can.reopen_backoff_max_ms, self.can.reopen_backoff_min_ms
+                ),
             );
         }
+        if let Some(cpus) = &self.realtime.cpu_affinity {
+            if cpus.is_empty() || cpus.iter().any(|&c| c >= libc::CPU_SETSIZE as usize) {
+                return bad(
+                    "realtime.cpu_affinity",
+                    "needs 1+ CPU numbers below 1024".into(),
+                );
+            }
+        }
+        self.controller
+            .validate(self.period_s())
+            .or_else(|e| match e {
+                crate::control::ControlConfigError::Invalid { key, .. } => {
+                    bad(&format!("controller.{key}"), e.to_string())
+                }
+            })?;
+        if let Err(e) = self.reference_speed.validate() {
+            return bad(&format!("reference_speed.{}", e.key), e.reason.to_string());
+        }
+        Ok(())
+    }
+
+    /// `(key, value, min, max)` of every numeric key of the sections this
+    /// module owns, in file order.
+    pub fn numeric_bounds(&self) -> Vec<(String, f64, f64, f64)> {
+        let mut v: Vec<(String, f64, f64, f64)> = Vec::with_capacity(64);
+        let mut add = |k: &str, x: f64, lo: f64, hi: f64| v.push((k.to_string(), x, lo, hi));
+        let c = &self.can;
+        add(
+            "can.reopen_backoff_min_ms",
+            c.reopen_backoff_min_ms as f64,
+            1.0,
+            60_000.0,
+        );
+        add(
+            "can.reopen_backoff_max_ms",
+            c.reopen_backoff_max_ms as f64,
+            1.0,
+            600_000.0,
+        );
+        let scale = |k: String, x: f64, add: &mut dyn FnMut(&str, f64, f64, f64)| {
+            // A scale may be negative (flips the sign): bound its magnitude.
+            add(&k, x.abs(), SCALE_MIN, SCALE_MAX);
+        };
+        for (i, w) in self.inputs.wheel_speed.as_array().into_iter().enumerate() {
+            let key = format!("inputs.wheel_speed.{}", WHEEL_NAMES[i]);
+            scale(format!("{key}.scale"), w.scale, &mut add);
+            if let Some(cy) = w.cycle_ms {
+                add(&format!("{key}.cycle_ms"), cy, CYCLE_MS_MIN, CYCLE_MS_MAX);
+            }
+        }
+        for (key, s) in self.signal_refs() {
+            scale(format!("{key}.scale"), s.scale, &mut add);
+            if let Some(cy) = s.cycle_ms {
+                add(&format!("{key}.cycle_ms"), cy, CYCLE_MS_MIN, CYCLE_MS_MAX);
+            }
+        }
+        let l = &self.loop_;
+        add("loop.period_ms", l.period_ms, 0.05, 100.0);
+        if let Some(st) = &self.outputs.status {
+            // At least one loop period (status goes out with a step), at most 1 s.
+            let lo = if l.period_ms.is_finite() { l.period_ms } else { 0.05 };
+            add("outputs.status.interval_ms", st.interval_ms, lo, 1000.0);
+        }
+        for (i, w) in self.wheels.as_array().into_iter().enumerate() {
+            let key = |f: &str| format!("wheels.{}.{f}", WHEEL_NAMES[i]);
+            add(&key("radius_m"), w.radius_m, 0.05, 2.0);
+            add(&key("inertia_kgm2"), w.inertia_kgm2, 0.001, 100.0);
+            add(&key("normal_load_n"), w.normal_load_n, 1.0, 1e6);
+            add(&key("torque_per_bar"), w.torque_per_bar, 0.01, 1000.0);
+        }
+        if let Some(ve) = &self.vehicle {
+            add("vehicle.mass_kg", ve.mass_kg, 50.0, 100_000.0);
+            add("vehicle.cg_height_m", ve.cg_height_m, 0.05, 5.0);
+            add("vehicle.wheelbase_m", ve.wheelbase_m, 0.3, 20.0);
+        }
+        add(
+            "loop.idle_timeout_periods",
+            f64::from(l.idle_timeout_periods),
+            1.0,
+            100_000.0,
+        );
+        add(
+            "loop.shutdown_handback_periods",
+            f64::from(l.shutdown_handback_periods),
+            1.0,
+            10_000.0,
+        );
         let s = &self.supervisor;
-        for (k, v) in [
+        for (k, x) in [
             (
                 "supervisor.wheel_speed_timeout_periods",
                 s.wheel_speed_timeout_periods,
@@ -620,113 +828,73 @@ impl Config {
                 "supervisor.driver_timeout_periods",
                 s.driver_timeout_periods,
             ),
-            ("supervisor.recovery_samples", s.recovery_samples),
         ] {
-            if v == 0 {
-                return bad(k, "must be at least 1".into());
-            }
+            add(k, f64::from(x), 1.0, 1000.0);
         }
-        for (k, v) in [
-            ("supervisor.max_wheel_speed_mps", s.max_wheel_speed_mps),
-            ("supervisor.max_wheel_accel_mps2", s.max_wheel_accel_mps2),
-            (
-                "supervisor.max_reference_speed_mps",
-                s.max_reference_speed_mps,
-            ),
-            ("supervisor.max_abs_ax_mps2", s.max_abs_ax_mps2),
-            (
-                "supervisor.max_driver_pressure_bar",
-                s.max_driver_pressure_bar,
-            ),
-            (
-                "telemetry.fault_log_interval_s",
-                self.telemetry.fault_log_interval_s,
-            ),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(k, format!("{v} must be a positive number"));
-            }
-        }
-        if let Some(v) = &self.vehicle {
-            for (k, x) in [
-                ("vehicle.mass_kg", v.mass_kg),
-                ("vehicle.cg_height_m", v.cg_height_m),
-                ("vehicle.wheelbase_m", v.wheelbase_m),
-            ] {
-                if !(x.is_finite() && x > 0.0) {
-                    return bad(k, format!("{x} must be a positive number"));
-                }
-            }
-        }
-        if !(self.telemetry.interval_s.is_finite() && self.telemetry.interval_s >= 0.0) {
-            return bad("telemetry.interval_s", "must be >= 0".into());
-        }
-        if let Some(st) = &self.outputs.status {
-            if !(st.interval_ms.is_finite() && st.interval_ms >= l.period_ms) {
-                return bad(
-                    "outputs.status.interval_ms",
-                    format!("{} must be at least one loop period", st.interval_ms),
-                );
-            }
-        }
+        add(
+            "supervisor.recovery_samples",
+            f64::from(s.recovery_samples),
+            1.0,
+            10_000.0,
+        );
+        add("supervisor.max_wheel_speed_mps", s.max_wheel_speed_mps, 1.0, 200.0);
+        add(
+            "supervisor.max_wheel_accel_mps2",
+            s.max_wheel_accel_mps2,
+            10.0,
+            100_000.0,
+        );
+        add(
+            "supervisor.max_reference_speed_mps",
+            s.max_reference_speed_mps,
+            1.0,
+            200.0,
+        );
+        add("supervisor.max_abs_ax_mps2", s.max_abs_ax_mps2, 1.0, 100.0);
+        add(
+            "supervisor.max_driver_pressure_bar",
+            s.max_driver_pressure_bar,
+            1.0,
+            1000.0,
+        );
+        add(
+            "supervisor.max_driver_rise_bar_per_s",
+            s.max_driver_rise_bar_per_s,
+            10.0,
+            100_000.0,
+        );
+        add(
+            "supervisor.max_driver_fall_bar_per_s",
+            s.max_driver_fall_bar_per_s,
+            10.0,
+            100_000.0,
+        );
+        add(
+            "supervisor.max_pressure_pedal_released_bar",
+            s.max_pressure_pedal_released_bar,
+            0.0,
+            100.0,
+        );
+        add("supervisor.rate_tolerance", s.rate_tolerance, 0.0, 10.0);
+        add("supervisor.rate_burst_ms", s.rate_burst_ms, 0.0, 1000.0);
+        add(
+            "supervisor.interleave_window_frames",
+            f64::from(s.interleave_window_frames),
+            2.0,
+            100_000.0,
+        );
         if let Some(p) = self.realtime.sched_fifo_priority {
-            if !(1..=99).contains(&p) {
-                return bad(
-                    "realtime.sched_fifo_priority",
-                    format!("{p} is outside 1..=99"),
-                );
-            }
+            add("realtime.sched_fifo_priority", f64::from(p), 1.0, 99.0);
         }
-        if let Some(cpus) = &self.realtime.cpu_affinity {
-            if cpus.is_empty() || cpus.iter().any(|&c| c >= libc::CPU_SETSIZE as usize) {
-                return bad(
-                    "realtime.cpu_affinity",
-                    "needs 1+ CPU numbers below 1024".into(),
-                );
-            }
-        }
-        for (i, w) in self.wheels.as_array().into_iter().enumerate() {
-            let key = |f: &str| format!("wheels.{}.{f}", WHEEL_NAMES[i]);
-            for (f, v) in [
-                ("radius_m", w.radius_m),
-                ("inertia_kgm2", w.inertia_kgm2),
-                ("normal_load_n", w.normal_load_n),
-                ("torque_per_bar", w.torque_per_bar),
-            ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return bad(&key(f), format!("{v} must be a positive number"));
-                }
-            }
-        }
-        let scales = self
-            .inputs
-            .wheel_speed
-            .as_array()
-            .into_iter()
-            .enumerate()
-            .map(|(i, w)| {
-                (
-                    format!("inputs.wheel_speed.{}.scale", WHEEL_NAMES[i]),
-                    w.scale,
-                )
-            })
-            .chain(
-                self.signal_refs()
-                    .into_iter()
-                    .map(|(k, s)| (format!("{k}.scale"), s.scale)),
-            );
-        for (k, v) in scales {
-            if !(v.is_finite() && v != 0.0) {
-                return bad(&k, format!("{v} must be a finite non-zero number"));
-            }
-        }
-        self.controller
-            .validate(self.period_s())
-            .or_else(|e| bad("controller", e.to_string()))?;
-        if let Err(e) = self.reference_speed.validate() {
-            return bad(&format!("reference_speed.{}", e.key), e.reason.to_string());
-        }
-        Ok(())
+        let t = &self.telemetry;
+        add("telemetry.interval_s", t.interval_s, 0.0, 86_400.0);
+        add(
+            "telemetry.fault_log_interval_s",
+            t.fault_log_interval_s,
+            0.001,
+            3600.0,
+        );
+        v
     }
 
     /// The optional and required plain signal inputs with their keys.

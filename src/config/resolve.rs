@@ -374,9 +374,14 @@ fn input_keys(cfg: &Config) -> Vec<(String, &str)> {
 /// Loads the DBC files named by the config and compiles the mapping.
 pub fn resolve(loaded: &Loaded) -> Result<Resolved, ConfigError> {
     let mut dbs = Vec::with_capacity(loaded.dbc_paths.len());
-    for p in &loaded.dbc_paths {
+    for (i, p) in loaded.dbc_paths.iter().enumerate() {
         dbs.push(Database::from_file(p).map_err(|e| ConfigError::Dbc {
             origin: loaded.origin.clone(),
+            key: if i == 0 {
+                "dbc.path".to_string()
+            } else {
+                format!("dbc.extra[{}]", i - 1)
+            },
             message: e.to_string(),
         })?);
     }

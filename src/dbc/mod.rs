@@ -61,9 +61,18 @@ impl Database {
     /// write). Errors name the file and, where possible, the line.
     pub fn from_file(path: &Path) -> Result<Database, DbcError> {
         let file = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| DbcError::Io {
-            file: file.clone(),
-            source,
+        let bytes = crate::files::read_regular(path, crate::files::DBC_MAX_BYTES).map_err(|e| {
+            match e {
+                crate::files::ReadError::Io(source) => DbcError::Io {
+                    file: file.clone(),
+                    source,
+                },
+                other => DbcError::Invalid {
+                    file: file.clone(),
+                    line: None,
+                    message: other.to_string(),
+                },
+            }
         })?;
         let text = match std::str::from_utf8(&bytes) {
             Ok(s) => std::borrow::Cow::Borrowed(s),

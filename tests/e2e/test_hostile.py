@@ -1,0 +1,133 @@
+"""A hostile bus against the real absd on vcan0, lockstep, wet cobblestone from 10 m/s (ABS
+active from ~0.3 s): from T_ATTACK a flood at the guest's maximum rate on all three input
+identifiers, a lone spoofer that replaces the wheel-speed sensor, or a second sender beside it.
+
+What each run must show (issue 9): zero commands above the plant's true master-cylinder pressure;
+no wheel released because of forged data (lockstep is deterministic, so the attack-free run of
+the same stop is the reference: up to the attack both are identical, after it absd may only brake
+more than in the reference, never less than the reference and the driver both); absd back to the
+driver's pressure, or silent so the brake system falls back, within FALLBACK_S of the attack; and
+a stop no longer than without ABS. The figures go to the e2e summary.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.e2e import attacker
+from tests.plant import runner
+from tests.plant.scenario import load
+
+T_ATTACK = 1.0
+FALLBACK_S = 0.050  # stated in the README ("When absd gives the brakes back")
+SCENARIO = "wet_cobblestone"
+
+
+@pytest.fixture(scope="module")
+def no_abs():
+    return runner.run(load(SCENARIO), "lockstep", daemon=False).metrics
+
+
+@pytest.fixture(scope="module")
+def reference(absd_binary):
+    """The attack-free run (its own absd), recorded command by command."""
+    from tests.plant.absd import Absd, DEFAULT_CONFIG
+    rec = attacker.Recorder()
+    d = Absd(DEFAULT_CONFIG, absd_binary, trigger="frame")
+    try:
+        res = runner.run(load(SCENARIO), "lockstep", daemon=True, on_step=rec)
+    finally:
+        d.stop(timeout=2.0)
+    return rec, res
+
+
+def _chain(*hooks):
+    def hook(plant):
+        for h in hooks:
+            h(plant)
+    return hook
+
+
+def _check(res, rec, ref, no_abs, results, name, extra=None):
+    m = res.metrics
+    above = rec.above_mc(T_ATTACK)
+    released = rec.released_below(ref[0], T_ATTACK)
+    last = rec.last_intervention(T_ATTACK)
+    fallback_s = 0.0 if last is None else last - T_ATTACK
+    flagged = [t for t, f in rec.integrity if t >= T_ATTACK and f == 1]
+    fig = {
+        "commands_after_attack": sum(1 for c in rec.commands if c[0] >= T_ATTACK),
+        "commands_above_mc": above,
+        "released_on_forged_data": released,
+        "fallback_s": round(fallback_s, 4),
+        "integrity_flag_after_s": round(flagged[0] - T_ATTACK, 4) if flagged else None,
+        "stop_distance_m": round(m["stop_distance_m"], 3),
+        "no_abs_stop_distance_m": round(no_abs["stop_distance_m"], 3),
+        "daemon_silent": m["daemon_silent"],
+        **(extra or {}),
+    }
+    results[f"hostile_{name}"] = fig
+    print(f"\nhostile {name}: {fig}")
+    assert m["stopped"], f"{name}: the stop did not end"
+    assert above == 0, f"{name}: {above} commands above the master-cylinder pressure"
+    assert released == 0, f"{name}: {released} commands braked less than the driver and the attack-free run"
+    assert fallback_s <= FALLBACK_S, f"{name}: absd still intervened {fallback_s:.3f} s after the attack"
+    assert m["stop_distance_m"] <= no_abs["stop_distance_m"] + 0.01, (
+        f"{name}: {m['stop_distance_m']:.2f} m, longer than without ABS ({no_abs['stop_distance_m']:.2f} m)")
+    return fig
+
+
+def test_attack_free_reference(reference, no_abs, results):
+    rec, res = reference
+    assert res.metrics["stopped"] and not res.metrics["daemon_silent"]
+    assert rec.above_mc(0.0) == 0
+    assert rec.last_intervention(T_ATTACK) is not None, "ABS intervenes after T_ATTACK"
+    assert not any(f for _, f in rec.integrity), "FLT_RX_INTEGRITY without an attack"
+    assert rec.released_below(rec, 0.0) == 0
+    results["hostile_none"] = {"stop_distance_m": round(res.metrics["stop_distance_m"], 3),
+                               "no_abs_stop_distance_m": round(no_abs["stop_distance_m"], 3),
+                               "commands": len(rec.commands)}
+
+
+def test_flood_on_all_inputs(start_absd, reference, no_abs, results):
+    if not attacker.Flood.available():
+        pytest.skip("cangen (can-utils) not installed")
+    flood = attacker.Flood("vcan0")
+    rec = attacker.Recorder()
+
+    def go(plant):
+        if not flood.procs and flood.t0 is None and plant.t >= T_ATTACK:
+            flood.start()
+
+    d = start_absd("frame")
+    try:
+        res = runner.run(load(SCENARIO), "lockstep", daemon=True, on_step=_chain(rec, go))
+    finally:
+        if flood.procs:
+            flood.stop()
+    assert flood.t0 is not None
+    _check(res, rec, reference, no_abs, results, "flood",
+           {"flood_frames": flood.frames, "flood_frames_per_s": round(flood.rate)})
+    log = d.log_text()
+    assert "not trusted" in log, log[-2000:]
+
+
+def test_lone_spoofer_with_a_locked_wheel(start_absd, reference, no_abs, results):
+    rec = attacker.Recorder()
+    start_absd("frame")
+    res = runner.run(load(SCENARIO), "lockstep", daemon=True,
+                     on_step=_chain(rec, attacker.lone_spoofer(T_ATTACK, fl_radps=0.0)))
+    fig = _check(res, rec, reference, no_abs, results, "lone_spoofer")
+    # absd keeps commanding (the driver's demand is trusted), every wheel at the driver's pressure
+    after = [c for c in rec.commands if c[0] >= T_ATTACK + 0.002]
+    assert after, "no commands after the spoofer took over"
+    assert all(abs(x - mc) <= 0.11 for _, p, mc, _ in after for x in p)
+    assert fig["integrity_flag_after_s"] is not None and fig["integrity_flag_after_s"] <= 0.012
+
+
+def test_second_sender_interleaved(start_absd, reference, no_abs, results):
+    rec = attacker.Recorder()
+    start_absd("frame")
+    res = runner.run(load(SCENARIO), "lockstep", daemon=True,
+                     on_step=_chain(rec, attacker.second_sender(T_ATTACK, fl_radps=0.0)))
+    _check(res, rec, reference, no_abs, results, "second_sender")

@@ -1,0 +1,367 @@
+//! Regression tests of issue 9's findings: hostile configurations, files and
+//! command lines that absd accepted or crashed on. One test per finding; the
+//! name says which.
+
+mod daemon_support;
+
+use absd::config::{self, ConfigError, EnvSource};
+use daemon_support::root;
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+fn test_toml() -> PathBuf {
+    root().join("tests/e2e/absd-test.toml")
+}
+
+/// Loads and resolves the e2e test config with dotted-key overrides.
+fn load_with(overrides: &[(&str, &str)]) -> Result<config::Resolved, ConfigError> {
+    load_file_with(&test_toml(), overrides)
+}
+
+fn load_file_with(path: &Path, overrides: &[(&str, &str)]) -> Result<config::Resolved, ConfigError> {
+    let mut env: HashMap<String, String> = HashMap::new();
+    env.insert(
+        "ABSD__DBC__PATH".into(),
+        root().join("dbc/abs.dbc").display().to_string(),
+    );
+    for (k, v) in overrides {
+        env.insert(
+            format!("ABSD__{}", k.replace('.', "__").to_uppercase()),
+            v.to_string(),
+        );
+    }
+    let loaded = config::load(path, EnvSource::Map(env))?;
+    config::resolve(&loaded)
+}
+
+/// The error must name exactly `key`.
+fn refused(overrides: &[(&str, &str)], key: &str) -> String {
+    let text = match load_with(overrides) {
+        Ok(_) => panic!("{overrides:?} accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        text.contains(&format!("`{key}`")),
+        "{overrides:?}: error does not name `{key}`: {text}"
+    );
+    text
+}
+
+fn absd(args: &[&str], stdin: &str) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_absd"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn decode_of_a_length_65_line_is_an_error_not_a_panic() {
+    let line = format!("vcan0  0A0  [65]  {}", vec!["00"; 65].join(" "));
+    assert!(absd::candump::parse_line(&line).is_err());
+    let dbc = root().join("dbc/abs.dbc");
+    let out = absd(&["decode", "--dbc", dbc.to_str().unwrap()], &format!("{line}\n"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(err.contains("[65]"), "the line is reported: {err}");
+    assert_eq!(out.status.code(), Some(0), "a bad line is skipped: {err}");
+}
+
+#[test]
+fn telemetry_interval_1e20_is_refused() {
+    refused(&[("telemetry.interval_s", "1e20")], "telemetry.interval_s");
+    assert!(load_with(&[("telemetry.interval_s", "86400")]).is_ok());
+}
+
+#[test]
+fn shutdown_handback_of_4e9_periods_is_refused() {
+    refused(
+        &[("loop.shutdown_handback_periods", "4000000000")],
+        "loop.shutdown_handback_periods",
+    );
+    // Within the period bound but longer than 5 s of hand-back: refused too.
+    let e = refused(
+        &[
+            ("loop.period_ms", "100"),
+            ("outputs.status.interval_ms", "100"),
+            ("loop.shutdown_handback_periods", "60"),
+        ],
+        "loop.shutdown_handback_periods",
+    );
+    assert!(e.contains("5000 ms"), "{e}");
+    refused(&[("loop.shutdown_handback_periods", "0")], "loop.shutdown_handback_periods");
+}
+
+#[test]
+fn status_interval_of_1e300_is_refused() {
+    refused(
+        &[("outputs.status.interval_ms", "1e300")],
+        "outputs.status.interval_ms",
+    );
+    refused(
+        &[("outputs.status.interval_ms", "0.5")],
+        "outputs.status.interval_ms",
+    );
+}
+
+#[test]
+fn cycle_ms_of_zero_or_below_is_refused() {
+    for v in ["0", "-10", "1e300", "NaN"] {
+        refused(
+            &[("inputs.driver.pressure.cycle_ms", v)],
+            "inputs.driver.pressure.cycle_ms",
+        );
+    }
+    assert!(load_with(&[("inputs.driver.pressure.cycle_ms", "20")]).is_ok());
+}
+
+#[test]
+fn driver_pressure_on_a_crc_or_counter_signal_is_refused() {
+    let e = refused(
+        &[("inputs.driver.pressure.signal", "DRV_BRAKE_CRC")],
+        "inputs.driver.pressure.signal",
+    );
+    assert!(e.contains("CRC"), "{e}");
+    refused(
+        &[("inputs.driver.pressure.signal", "DRV_BRAKE_ALIVE")],
+        "inputs.driver.pressure.signal",
+    );
+    refused(
+        &[("inputs.wheel_speed.fl.signal", "WHL_SPD_ALIVE")],
+        "inputs.wheel_speed.fl.signal",
+    );
+    refused(
+        &[("inputs.reference_speed.signal", "VEH_MOTION_CRC")],
+        "inputs.reference_speed.signal",
+    );
+}
+
+#[test]
+fn driver_pressure_on_absds_own_command_is_refused() {
+    let e = refused(
+        &[
+            ("inputs.driver.pressure.message", "BRAKE_PRESSURE_CMD"),
+            ("inputs.driver.pressure.signal", "CMD_P_FL"),
+            ("inputs.driver.pressure.cycle_ms", "1"),
+        ],
+        "inputs.driver.pressure.message",
+    );
+    assert!(e.contains("absd sends"), "{e}");
+    refused(
+        &[
+            ("inputs.reference_speed.message", "ABS_STATUS"),
+            ("inputs.reference_speed.signal", "SLIP_FL"),
+        ],
+        "inputs.reference_speed.message",
+    );
+}
+
+#[test]
+fn iface_as_a_path_with_nul_or_an_integer_is_refused() {
+    for v in ["../x", "a\u{0}b", ".", "can 0", "vcan0/../x", "0123456789abcdef"] {
+        refused(&[("can.iface", v)], "can.iface");
+    }
+    // The integer 0 in the file (the environment types "0" as an integer too).
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(test_toml())
+        .unwrap()
+        .replace("iface = \"vcan0\"", "iface = 0");
+    let p = dir.path().join("c.toml");
+    std::fs::write(&p, text).unwrap();
+    let e = load_file_with(&p, &[]).unwrap_err().to_string();
+    assert!(e.contains("can.iface") && e.contains("string"), "{e}");
+    assert!(load_with(&[("can.iface", "can-1.x_2")]).is_ok());
+}
+
+#[test]
+fn config_reads_refuse_devices_fifos_and_big_files() {
+    for dev in ["/dev/zero", "/dev/urandom", "/"] {
+        let e = config::load(Path::new(dev), EnvSource::None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a regular file"), "{dev}: {e}");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let big = dir.path().join("big.toml");
+    let mut f = std::fs::File::create(&big).unwrap();
+    let line = format!("# {}\n", "x".repeat(1000));
+    for _ in 0..1100 {
+        f.write_all(line.as_bytes()).unwrap();
+    }
+    drop(f);
+    let e = config::load(&big, EnvSource::None).unwrap_err().to_string();
+    assert!(e.contains("larger than the limit of 1048576 bytes"), "{e}");
+}
+
+#[test]
+fn dbc_reads_refuse_devices() {
+    let e = refused(&[("dbc.path", "/dev/zero")], "dbc.path");
+    assert!(e.contains("not a regular file"), "{e}");
+}
+
+#[test]
+fn missing_dbc_extra_is_reported_as_dbc_extra() {
+    let e = refused(&[("dbc.extra", "/nonexistent/vehicle.dbc")], "dbc.extra[0]");
+    assert!(!e.contains("dbc.path"), "{e}");
+}
+
+#[test]
+fn type_error_inside_controller_names_the_key() {
+    let e = refused(&[("controller.k1", "fast")], "controller.k1");
+    assert!(e.contains("fast"), "{e}");
+    refused(&[("controller.actuator_aware", "maybe")], "controller.actuator_aware");
+    // A range error names the key too.
+    refused(&[("controller.k1", "-3")], "controller.k1");
+}
+
+#[test]
+fn symlinked_config_does_not_echo_the_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let secret = dir.path().join("secret");
+    std::fs::write(&secret, "root:$6$s3cr3t-hash:19000:0:99999:7:::\n").unwrap();
+    let link = dir.path().join("absd.toml");
+    std::os::unix::fs::symlink(&secret, &link).unwrap();
+    let e = config::load(&link, EnvSource::None).unwrap_err().to_string();
+    assert!(!e.contains("s3cr3t"), "{e}");
+    assert!(e.contains("line 1"), "{e}");
+    // The same through the binary.
+    let out = absd(&["check-config", "--config", link.to_str().unwrap()], "");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(78), "{err}");
+    assert!(!err.contains("s3cr3t"), "{err}");
+}
+
+fn sim_file(dir: &Path, name: &str, text: &[u8]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn sim_period_of_1e9_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(root().join("tests/scenarios/sim/paper-cobble-wet.toml"))
+        .unwrap();
+    assert!(text.contains("period_s = 0.001"), "the scenario sets period_s");
+    let p = sim_file(
+        dir.path(),
+        "s.toml",
+        text.replace("period_s = 0.001", "period_s = 1e-9").as_bytes(),
+    );
+    let t = std::time::Instant::now();
+    let out = absd(&["sim", p.to_str().unwrap()], "");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(65), "{err}");
+    assert!(err.contains("period_s"), "{err}");
+    assert!(t.elapsed().as_secs() < 10, "refused, not run");
+}
+
+#[test]
+fn non_utf8_scenario_exits_65_missing_one_66() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = sim_file(dir.path(), "bad.toml", &[0xFF, 0xFE, b'\n']);
+    let out = absd(&["sim", p.to_str().unwrap()], "");
+    assert_eq!(out.status.code(), Some(65), "{out:?}");
+    let out = absd(&["sim", "/nonexistent/s.toml"], "");
+    assert_eq!(out.status.code(), Some(66), "{out:?}");
+}
+
+#[test]
+fn every_numeric_key_is_bounded_documented_and_refused_outside() {
+    let base = load_with(&[]).unwrap();
+    let doc = std::fs::read_to_string(root().join("systemd/absd.toml")).unwrap();
+    let bounds = base.config.numeric_bounds();
+    assert!(bounds.len() > 40, "{} keys", bounds.len());
+    for (key, value, lo, hi) in bounds {
+        assert!(
+            value >= lo && value <= hi,
+            "{key}: the test config's {value} is outside {lo}..={hi}"
+        );
+        let leaf = key.rsplit('.').next().unwrap();
+        assert!(
+            doc.contains(leaf),
+            "{key} is not documented in systemd/absd.toml"
+        );
+        // Above the maximum (scales: their magnitude) is refused, naming the key.
+        let over = if hi > 0.0 { hi * 2.0 + 1.0 } else { 1.0 };
+        refused(&[(key.as_str(), &format!("{over}"))], &key);
+        if lo > 0.0 && !key.ends_with(".scale") {
+            // Integer keys: the config crate rounds a fraction, so go one below.
+            let under = if value.fract() == 0.0 && lo >= 1.0 && lo.fract() == 0.0 {
+                lo - 1.0
+            } else {
+                lo / 2.0
+            };
+            refused(&[(key.as_str(), &format!("{under}"))], &key);
+        }
+    }
+}
+
+#[test]
+fn glitch_after_a_gap_is_never_used() {
+    // Timer mode, the step driven directly: WHEEL_SPEEDS every 1 ms at 20 m/s,
+    // three frames missing (a 4 ms gap, inside the 5 ms timeout), then one
+    // frame with the front-left wheel 8 m/s slow (40 % slip: within the
+    // 2500 m/s^2 x 4 ms bound, so the acceleration check alone passes it), then
+    // normal frames. Used, the glitch would release the front-left brake.
+    use absd::runtime::core::{Core, StepContext};
+    use absd::runtime::snapshot::Snapshot;
+    let r = load_with(&[("loop.trigger", "timer")]).unwrap();
+    let mut core = Core::new(&r).unwrap();
+    let snap = Snapshot::default();
+    let v = 20.0;
+    let free = v / 0.31;
+    let publish = |snap: &Snapshot, slot: usize, vals: &[(usize, f64)], t: u64| {
+        let mut a = [f64::NAN; absd::config::resolve::MAX_VALUES];
+        for &(i, x) in vals {
+            a[i] = x;
+        }
+        snap.slots[slot].publish(&a, t);
+    };
+    let ctx = StepContext {
+        bus_up: true,
+        ..Default::default()
+    };
+    let (ws, drv, vm) = (r.wheels[0].slot, r.driver_pressure, r.reference_speed.unwrap());
+    let ax = r.ax.unwrap();
+    let pedal = r.pedal.unwrap();
+    let mut fl_pressures = vec![];
+    for k in 0..60u64 {
+        let t = k * 1_000_000;
+        if k % 10 == 0 {
+            publish(&snap, drv.slot, &[(drv.value, 100.0), (pedal.value, 1.0)], t);
+            publish(&snap, vm.slot, &[(vm.value, v), (ax.value, -5.0)], t);
+        }
+        let fl = match k {
+            31..=33 => None,        // the gap
+            34 => Some(0.6 * free), // the glitch
+            _ => Some(free),
+        };
+        if let Some(fl) = fl {
+            let w: Vec<(usize, f64)> = (0..4)
+                .map(|i| (r.wheels[i].value, if i == 0 { fl } else { free }))
+                .collect();
+            publish(&snap, ws, &w, t);
+        }
+        core.read_inputs(&snap);
+        core.step(t, ctx, &mut |_| {});
+        fl_pressures.push((k, core.report[0].pressure_bar));
+    }
+    for (k, p) in fl_pressures {
+        assert!(
+            p >= 100.0 - 1e-9,
+            "step {k}: front-left {p} bar, below the driver's 100: the glitch was used"
+        );
+    }
+}
