@@ -125,6 +125,42 @@ pub struct Config {
     /// Whole-vehicle data for the friction estimate's load transfer (optional).
     #[serde(default)]
     pub vehicle: Option<VehicleConfig>,
+    /// SecOC-style authentication of every input and output (optional).
+    #[serde(default)]
+    pub secoc: Option<SecocConfig>,
+}
+
+/// `[secoc]`: the key of the AES-128-CMAC profile (`e2e::secoc`). With this
+/// table every message absd reads or sends must carry SecOC fields in the
+/// DBC; without it none may (no message is quietly left unverified).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SecocConfig {
+    /// Key file: 32 hex digits or 16 bytes, no permissions for others.
+    #[serde(default)]
+    pub key_file: Option<PathBuf>,
+    /// systemd credential name: the key is `$CREDENTIALS_DIRECTORY/NAME`.
+    #[serde(default)]
+    pub key_credential: Option<String>,
+    /// Largest freshness step accepted, in frames (lost frames in between).
+    #[serde(default = "d_fresh_window")]
+    pub freshness_window: u32,
+}
+
+impl SecocConfig {
+    /// Where the key comes from (validated: exactly one of the two keys).
+    pub fn source(&self) -> Option<crate::e2e::secoc::KeySource> {
+        use crate::e2e::secoc::KeySource;
+        match (&self.key_file, &self.key_credential) {
+            (Some(p), None) => Some(KeySource::File(p.clone())),
+            (None, Some(n)) => Some(KeySource::Credential(n.clone())),
+            _ => None,
+        }
+    }
+}
+
+fn d_fresh_window() -> u32 {
+    64
 }
 
 /// `[vehicle]`: refers the reported friction estimate to the dynamic vertical
@@ -726,6 +762,14 @@ impl Config {
                 ),
             );
         }
+        if let Some(sc) = &self.secoc {
+            if sc.source().is_none() {
+                return bad(
+                    "secoc.key_file",
+                    "set exactly one of secoc.key_file and secoc.key_credential".into(),
+                );
+            }
+        }
         if let Some(cpus) = &self.realtime.cpu_affinity {
             if cpus.is_empty() || cpus.iter().any(|&c| c >= libc::CPU_SETSIZE as usize) {
                 return bad(
@@ -885,6 +929,14 @@ impl Config {
         );
         if let Some(p) = self.realtime.sched_fifo_priority {
             add("realtime.sched_fifo_priority", f64::from(p), 1.0, 99.0);
+        }
+        if let Some(sc) = &self.secoc {
+            add(
+                "secoc.freshness_window",
+                f64::from(sc.freshness_window),
+                1.0,
+                65_535.0,
+            );
         }
         let t = &self.telemetry;
         add("telemetry.interval_s", t.interval_s, 0.0, 86_400.0);

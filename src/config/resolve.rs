@@ -5,7 +5,8 @@
 
 use super::{Config, ConfigError, Loaded, Trigger, WHEEL_NAMES};
 use crate::dbc::units::SpeedUnit;
-use crate::dbc::{Database, E2eSpec, Message, MuxRole, SignalCodec};
+use crate::dbc::{Database, E2eSpec, Message, MuxRole, SecOcSpec, SignalCodec};
+use crate::e2e::secoc::Authenticator;
 
 /// Most distinct input messages absd listens to.
 pub const MAX_SLOTS: usize = 8;
@@ -53,6 +54,16 @@ pub struct RxMessage {
     pub silence_ns: u64,
     /// Timer mode: the rate the receive thread enforces per frame.
     pub rx_rate: Option<RxRate>,
+    /// SecOC verification of this message (with `[secoc]`).
+    pub secoc: Option<SecOcRx>,
+}
+
+/// What the receive side needs to verify one message's SecOC fields.
+#[derive(Clone, Debug)]
+pub struct SecOcRx {
+    pub spec: SecOcSpec,
+    pub auth: Authenticator,
+    pub window: u64,
 }
 
 /// The rate limit of an input message (see `supervisor::integrity`).
@@ -82,6 +93,7 @@ pub struct CommandSpec {
     pub size: usize,
     pub fd: bool,
     pub e2e: Option<E2eSpec>,
+    pub secoc: Option<SecOcSpec>,
     pub pressure: [SignalCodec; 4],
     pub abs_flag: Option<[SignalCodec; 4]>,
 }
@@ -94,6 +106,7 @@ pub struct StatusSpec {
     pub size: usize,
     pub fd: bool,
     pub e2e: Option<E2eSpec>,
+    pub secoc: Option<SecOcSpec>,
     pub interval_ns: u64,
     pub page: SignalCodec,
     pub mode: Option<SignalCodec>,
@@ -132,6 +145,8 @@ pub struct Resolved {
     pub command: CommandSpec,
     pub status: Option<StatusSpec>,
     pub period_ns: u64,
+    /// The keyed authenticator when `[secoc]` is configured.
+    pub secoc: Option<Authenticator>,
 }
 
 impl Resolved {
@@ -259,6 +274,7 @@ impl Ctx<'_> {
                     cycle_ns: 0,
                     silence_ns: u64::MAX,
                     rx_rate: None,
+                    secoc: None,
                 });
                 self.cycles.push(None);
                 self.slots.len() - 1
@@ -640,6 +656,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         size: cm.size,
         fd: cm.size > 8,
         e2e: cm.e2e,
+        secoc: cm.secoc,
         pressure,
         abs_flag,
     };
@@ -668,6 +685,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
                 size: m.size,
                 fd: m.size > 8,
                 e2e: m.e2e,
+                secoc: m.secoc,
                 interval_ns: (st.interval_ms * 1e6) as u64,
                 page,
                 mode: g("ABS_MODE"),
@@ -689,8 +707,90 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             })
         }
     };
+    // SecOC: all or nothing. With [secoc] every message absd reads or sends
+    // must carry the fields; without it, a DBC that declares them would be
+    // read unverified, which is refused too.
+    let mut msgs: Vec<(String, &str, Option<SecOcSpec>)> = input_keys(cfg)
+        .into_iter()
+        .map(|(k, name)| {
+            let sec = cx.slots.iter().find(|s| s.name == name).and_then(|s| {
+                cx.dbs
+                    .iter()
+                    .find_map(|db| db.message_by_name(&s.name))
+                    .and_then(|m| m.secoc)
+            });
+            (format!("{k}.message"), name, sec)
+        })
+        .collect();
+    msgs.push(("outputs.command.message".into(), &cm.name, cm.secoc));
+    if let Some(st) = &status {
+        msgs.push((
+            "outputs.status.message".into(),
+            &cfg.outputs.status.as_ref().expect("status configured").message,
+            st.secoc,
+        ));
+    }
+    let secoc = match &cfg.secoc {
+        None => {
+            if let Some((key, name, _)) = msgs.iter().find(|m| m.2.is_some()) {
+                return Err(cx.err(
+                    key,
+                    format!("`{name}` carries SecOC fields in the DBC: configure [secoc] with a key, or use a DBC without them"),
+                ));
+            }
+            None
+        }
+        Some(sc) => {
+            if let Some((key, name, _)) = msgs.iter().find(|m| m.2.is_none()) {
+                return Err(cx.err(
+                    key,
+                    format!("[secoc] is configured but `{name}` has no SecOC fields (AbsE2eRole SecOcFreshness / SecOcMac) in the DBC"),
+                ));
+            }
+            for (key, name, sec) in &msgs {
+                let bits = sec.expect("checked").freshness.len();
+                if bits < 64 && u64::from(sc.freshness_window) >= 1u64 << bits {
+                    return Err(cx.err(
+                        "secoc.freshness_window",
+                        format!(
+                            "{} does not fit the {bits}-bit freshness field of `{name}` ({key})",
+                            sc.freshness_window
+                        ),
+                    ));
+                }
+            }
+            let src = sc.source().ok_or_else(|| {
+                cx.err(
+                    "secoc.key_file",
+                    "set exactly one of secoc.key_file and secoc.key_credential",
+                )
+            })?;
+            let key_name = match src {
+                crate::e2e::secoc::KeySource::File(_) => "secoc.key_file",
+                crate::e2e::secoc::KeySource::Credential(_) => "secoc.key_credential",
+            };
+            let key = crate::e2e::secoc::load_key(&src)
+                .map_err(|e| cx.err(key_name, e.to_string()))?;
+            let auth = Authenticator::new(&key);
+            for slot in &mut cx.slots {
+                let spec = cx
+                    .dbs
+                    .iter()
+                    .find_map(|db| db.message_by_name(&slot.name))
+                    .and_then(|m| m.secoc)
+                    .expect("checked above");
+                slot.secoc = Some(SecOcRx {
+                    spec,
+                    auth: auth.clone(),
+                    window: u64::from(sc.freshness_window),
+                });
+            }
+            Some(auth)
+        }
+    };
     Ok(Resolved {
         config: cfg.clone(),
+        secoc,
         slots: cx.slots,
         wheels,
         reference_speed,

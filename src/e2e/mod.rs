@@ -9,6 +9,8 @@
 //! attributes compiled into [`E2eSpec`]), so the same code protects every
 //! message. Everything here is allocation-free and runs in the 1 kHz loop.
 
+pub mod secoc;
+
 use crate::dbc::E2eSpec;
 
 const CRC8: crc::Crc<u8> = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
@@ -63,9 +65,21 @@ pub enum E2eError {
 /// rather than carrying a wrong value.
 #[inline]
 pub fn protect(spec: &E2eSpec, data: &mut [u8], counter: u8) {
+    protect_counter(spec, data, counter);
+    protect_crc(spec, data);
+}
+
+/// The counter half of [`protect`] (a SecOC MAC goes between the two halves).
+#[inline]
+pub fn protect_counter(spec: &E2eSpec, data: &mut [u8], counter: u8) {
     if let Some(c) = spec.counter {
         let _ = c.encode_raw(data, counter as u64 & c.raw_max());
     }
+}
+
+/// The CRC half of [`protect`]: computed last, over everything else.
+#[inline]
+pub fn protect_crc(spec: &E2eSpec, data: &mut [u8]) {
     if let Some(c) = spec.crc {
         let crc = compute_crc(spec, data);
         let _ = c.encode_raw(data, crc as u64);

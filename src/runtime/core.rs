@@ -38,10 +38,6 @@ use crate::supervisor::{
     WheelPlausibility,
 };
 
-/// Authentication failures of one message tolerated within the interleave
-/// window before the message counts as compromised (one forged or corrupted
-/// frame is rejected; a stream of them is an attack).
-const AUTH_FAILURES_TOLERATED: u64 = 2;
 
 /// ABS_MODE values.
 pub const MODE_STANDBY: u8 = 0;
@@ -131,6 +127,10 @@ pub struct Core {
     period_s: f64,
     cmd_counter: u8,
     status_counter: u8,
+    /// SecOC: the keyed authenticator and the freshness values sent.
+    secoc: Option<crate::e2e::secoc::Authenticator>,
+    cmd_fv: u64,
+    status_fv: u64,
     next_status_ns: Option<u64>,
     steps: u64,
     latched_overrun: bool,
@@ -193,7 +193,6 @@ impl Core {
                 rate_tolerance: sup.rate_tolerance,
                 burst_frames: sup.burst_frames(cycle_ns),
                 interleave_window_frames: u64::from(sup.interleave_window_frames),
-                auth_failures_tolerated: AUTH_FAILURES_TOLERATED,
             })
         });
         let mon =
@@ -252,6 +251,9 @@ impl Core {
             period_s,
             cmd_counter: 0,
             status_counter: 0,
+            secoc: r.secoc.clone(),
+            cmd_fv: 1,
+            status_fv: 1,
             next_status_ns: None,
             steps: 0,
             latched_overrun: false,
@@ -594,7 +596,14 @@ impl Core {
             }
         }
         if let Some(spec) = &c.e2e {
-            crate::e2e::protect(spec, data, self.cmd_counter);
+            crate::e2e::protect_counter(spec, data, self.cmd_counter);
+        }
+        if let (Some(sec), Some(auth)) = (&c.secoc, &self.secoc) {
+            crate::e2e::secoc::protect(auth, sec, c.e2e.and_then(|e| e.crc), data, self.cmd_fv);
+            self.cmd_fv += 1;
+        }
+        if let Some(spec) = &c.e2e {
+            crate::e2e::protect_crc(spec, data);
         }
         self.cmd_counter = (self.cmd_counter + 1) & 0x0F;
         Some(f)
@@ -670,7 +679,14 @@ impl Core {
                 _ => (0..4).for_each(|k| opt(&st.mu[k], d, self.report[k].mu_hat)),
             }
             if let Some(spec) = &st.e2e {
-                crate::e2e::protect(spec, d, self.status_counter);
+                crate::e2e::protect_counter(spec, d, self.status_counter);
+            }
+            if let (Some(sec), Some(auth)) = (&st.secoc, &self.secoc) {
+                crate::e2e::secoc::protect(auth, sec, st.e2e.and_then(|e| e.crc), d, self.status_fv);
+                self.status_fv += 1;
+            }
+            if let Some(spec) = &st.e2e {
+                crate::e2e::protect_crc(spec, d);
             }
             self.status_counter = (self.status_counter + 1) & 0x0F;
             *slot = Some(f);

@@ -38,6 +38,8 @@ pub enum Reject {
     Length,
     Crc,
     Counter,
+    /// SecOC: MAC or freshness (replay, stale, forged).
+    Auth,
 }
 
 /// Result of decoding one frame.
@@ -58,6 +60,7 @@ struct MsgState {
     crc_gap: u8,
     last: [f64; MAX_VALUES],
     rate: Option<RateBucket>,
+    fresh: crate::e2e::secoc::FreshnessCheck,
 }
 
 /// An alive-counter checker for the counter's width (4 bits in abs.dbc).
@@ -112,6 +115,7 @@ impl RxDecoder {
                     rate: s
                         .rx_rate
                         .map(|r| RateBucket::new(r.cycle_ns, r.tolerance, r.burst_frames)),
+                    fresh: Default::default(),
                 })
                 .collect(),
         }
@@ -145,6 +149,29 @@ impl RxDecoder {
                 slot,
                 reason: Reject::Length,
             };
+        }
+        // SecOC after the CRC (cheap first) and before the alive counter, so
+        // that a forged or replayed frame never moves the counter sequence.
+        // The freshness state survives `reset`: it must never go back.
+        let crc_ok = m
+            .spec
+            .e2e
+            .as_ref()
+            .is_none_or(|spec| spec.crc.is_none() || e2e::verify(spec, data).is_ok());
+        if crc_ok {
+            if let Some(sec) = &m.spec.secoc {
+                let crc = m.spec.e2e.and_then(|e| e.crc);
+                if m
+                    .fresh
+                    .verify(&sec.auth, &sec.spec, crc, data, sec.window)
+                    .is_err()
+                {
+                    return Verdict::Rejected {
+                        slot,
+                        reason: Reject::Auth,
+                    };
+                }
+            }
         }
         if let Some(spec) = &m.spec.e2e {
             match e2e::verify(spec, data) {
@@ -209,6 +236,31 @@ impl RxDecoder {
             Verdict::Rejected { slot, .. } | Verdict::Accepted { slot, .. } => slot,
         };
         let ss = &snap.slots[slot];
+        // With SecOC only authentic frames count as the sender's traffic: a
+        // flood of forged ones is noise that cannot get in (and must not make
+        // absd drop the real sender); its frames count as failures only.
+        let authentic = self.msgs[slot].spec.secoc.is_none()
+            || matches!(
+                verdict,
+                Verdict::Accepted { .. }
+                    | Verdict::Rejected {
+                        reason: Reject::Counter,
+                        ..
+                    }
+            );
+        if !authentic {
+            counters.slots[slot].received.fetch_add(1, Relaxed);
+            if let Verdict::Rejected { reason, .. } = verdict {
+                Slot::bump(&ss.auth_failures);
+                match reason {
+                    Reject::Length => &counters.slots[slot].rejected_length,
+                    Reject::Crc => &counters.slots[slot].rejected_crc,
+                    _ => &counters.slots[slot].rejected_auth,
+                }
+                .fetch_add(1, Relaxed);
+            }
+            return None;
+        }
         Slot::bump(&ss.frames);
         if let Some(b) = &mut self.msgs[slot].rate {
             if b.admit(stamp_ns, 1) > 0 {
@@ -229,6 +281,7 @@ impl RxDecoder {
                     Reject::Length => &c.rejected_length,
                     Reject::Crc => &c.rejected_crc,
                     Reject::Counter => &c.rejected_counter,
+                    Reject::Auth => &c.rejected_auth,
                 }
                 .fetch_add(1, Relaxed);
                 None

@@ -44,8 +44,6 @@ pub enum Compromise {
     Interleaved,
     /// A counter break followed by a jump in the values.
     SenderChanged,
-    /// Frames failing authentication (SecOC profile) beyond the tolerance.
-    Unauthentic,
 }
 
 impl std::fmt::Display for Compromise {
@@ -54,7 +52,6 @@ impl std::fmt::Display for Compromise {
             Compromise::Flood => "more frames than its cycle allows (flood)",
             Compromise::Interleaved => "two interleaved alive-counter sequences (second sender)",
             Compromise::SenderChanged => "alive-counter break followed by a jump (sender changed)",
-            Compromise::Unauthentic => "frames failing authentication",
         })
     }
 }
@@ -116,7 +113,9 @@ pub struct StreamCounts {
     pub breaks: u64,
     /// Frames over the rate, as judged by the receive side (timer mode).
     pub excess: u64,
-    /// Frames that failed authentication (SecOC).
+    /// Frames that failed authentication (SecOC). Counted for the status,
+    /// never a compromise: with SecOC a forged frame is rejected on its own
+    /// and the sender's authentic frames stay usable.
     pub auth_failures: u64,
 }
 
@@ -145,8 +144,6 @@ pub struct IntegritySpec {
     pub burst_frames: f64,
     /// Two breaks closer than this many frames are two senders.
     pub interleave_window_frames: u64,
-    /// Authentication failures tolerated within `interleave_window_frames`.
-    pub auth_failures_tolerated: u64,
 }
 
 /// Integrity state of one input message.
@@ -159,7 +156,6 @@ pub struct IntegrityMonitor {
     probation: bool,
     last_frame_ns: Option<u64>,
     last_break_at_frame: Option<u64>,
-    auth_window: (u64, u64),
     /// Compromises since start (status counter).
     pub compromises: u64,
 }
@@ -174,7 +170,6 @@ impl IntegrityMonitor {
             probation: false,
             last_frame_ns: None,
             last_break_at_frame: None,
-            auth_window: (0, 0),
             compromises: 0,
         }
     }
@@ -205,7 +200,6 @@ impl IntegrityMonitor {
         let frames = d(c.frames, self.seen.frames);
         let breaks = d(c.breaks, self.seen.breaks);
         let excess = d(c.excess, self.seen.excess);
-        let auth = d(c.auth_failures, self.seen.auth_failures);
         self.seen = c;
         // Silence long enough for a restart, judged in loop time before this
         // step's frames (wall time would let a pause of the lockstep plant
@@ -229,7 +223,6 @@ impl IntegrityMonitor {
             self.bucket.reset();
             self.last_break_at_frame = None;
             self.probation = false;
-            self.auth_window = (c.frames, 0);
             if self.state.is_some() {
                 self.state = None;
                 return IntegrityEvent::Cleared;
@@ -242,19 +235,6 @@ impl IntegrityMonitor {
         };
         if excess + local_excess > 0 {
             return self.compromise(Compromise::Flood);
-        }
-        if auth > 0 {
-            let (start, n) = self.auth_window;
-            let (start, n) = if c.frames.saturating_sub(start) > self.spec.interleave_window_frames
-            {
-                (c.frames, auth)
-            } else {
-                (start, n + auth)
-            };
-            self.auth_window = (start, n);
-            if n > self.spec.auth_failures_tolerated {
-                return self.compromise(Compromise::Unauthentic);
-            }
         }
         // Breaks of a restart are the new sender's first frames, not a break.
         let breaks = if restarted { 0 } else { breaks };
@@ -304,7 +284,6 @@ mod tests {
             rate_tolerance: 0.5,
             burst_frames: 5.0,
             interleave_window_frames: 64,
-            auth_failures_tolerated: 2,
         }
     }
 
@@ -403,31 +382,5 @@ mod tests {
             m.update(c, 2 * MS),
             IntegrityEvent::Compromised(Compromise::Flood)
         );
-    }
-
-    #[test]
-    fn authentication_failures_beyond_the_tolerance() {
-        let mut m = IntegrityMonitor::new(spec(true));
-        let c = |frames, auth_failures| StreamCounts {
-            frames,
-            auth_failures,
-            ..Default::default()
-        };
-        m.update(c(1, 0), 0);
-        assert_eq!(m.update(c(2, 1), MS), IntegrityEvent::None);
-        assert_eq!(m.update(c(3, 2), 2 * MS), IntegrityEvent::None);
-        assert_eq!(
-            m.update(c(4, 3), 3 * MS),
-            IntegrityEvent::Compromised(Compromise::Unauthentic)
-        );
-        // Spread out over more than the window they are tolerated.
-        let mut m = IntegrityMonitor::new(spec(true));
-        let mut failures = 0;
-        for k in 1..1000u64 {
-            if k % 100 == 0 {
-                failures += 1;
-            }
-            assert_eq!(m.update(c(k, failures), k * MS), IntegrityEvent::None);
-        }
     }
 }
