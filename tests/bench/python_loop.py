@@ -121,7 +121,8 @@ def main():
             pages = [{"STATUS_PAGE": 0, "ABS_MODE": 1, **{f"WHL_STATE_{n}": 1 for n in WHEELS},
                       **{f"FLT_WSS_{n}": 0 for n in WHEELS}, "FLT_REF_SPEED": 0, "FLT_DRIVER_DEMAND": 0,
                       "FLT_BUS": 0, "FLT_OVERRUN": 0, "FLT_RX_REJECT": 0, "FLT_SHUTDOWN": 0,
-                      "CNT_OVERRUN": 0, "CNT_RX_REJECTED": 0},
+                      "CNT_OVERRUN": 0, "CNT_RX_REJECTED": 0, "FLT_RX_INTEGRITY": 0,
+                      "FLT_RX_AUTH": 0, "CNT_RX_INTEGRITY": 0},
                      {"STATUS_PAGE": 1, **{f"SLIP_{n}": 0.1 for n in WHEELS}},
                      {"STATUS_PAGE": 2, **{f"MU_EST_{n}": min(max(mus[k], 0.0), 4.0) for k, n in enumerate(WHEELS)}}]
             for p in pages:

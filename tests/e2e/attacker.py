@@ -135,9 +135,10 @@ class Recorder:
         return max(ts) if ts else None
 
 
-def lone_spoofer(t_from: float, fl_radps: float = 0.0, counter_jump: int = 8):
+def lone_spoofer(t_from: float, fl_radps: float = 0.0, counter_jump: int = 8, has_key: bool = True):
     """on_step hook: from plant time t_from the plant's WHEEL_SPEEDS come from a spoofer with its
-    own counter sequence (the sensor's + counter_jump) and the front-left wheel at fl_radps."""
+    own counter sequence (the sensor's + counter_jump) and the front-left wheel at fl_radps.
+    has_key=False (SecOC runs): the spoofer cannot compute MACs."""
     state = {"on": False}
 
     def hook(plant):
@@ -148,17 +149,20 @@ def lone_spoofer(t_from: float, fl_radps: float = 0.0, counter_jump: int = 8):
         c.tx_counter[cc.ID_WHEEL_SPEEDS] = (c.tx_counter[cc.ID_WHEEL_SPEEDS] + counter_jump) % 16
         orig = c.wheel_speeds
 
-        def forged(omegas, sna=(False,) * 4, _orig=orig):
-            return _orig([fl_radps] + list(omegas[1:]), sna)
+        def forged(omegas, sna=(False,) * 4, _orig=orig, _c=c):
+            f = _orig([fl_radps] + list(omegas[1:]), sna)
+            return f if has_key else keyless(f, _c, cc.ID_WHEEL_SPEEDS)
 
         c.wheel_speeds = forged
 
     return hook
 
 
-def second_sender(t_from: float, fl_radps: float = 0.0, counter_jump: int = 8):
+def second_sender(t_from: float, fl_radps: float = 0.0, counter_jump: int = 8, has_key: bool = True,
+                  replay=None):
     """on_step hook: from t_from every step also carries a spoofer's WHEEL_SPEEDS (own sequence,
-    front-left locked), sent right after the sensor's."""
+    front-left locked), sent right after the sensor's; has_key=False: without valid MACs.
+    replay (a Replay that recorded authentic frames): one recorded frame replayed per step too."""
     state = {"on": False, "counter": 0}
 
     def hook(plant):
@@ -174,9 +178,15 @@ def second_sender(t_from: float, fl_radps: float = 0.0, counter_jump: int = 8):
                 c = _plant.codec
                 legit = c.tx_counter[cc.ID_WHEEL_SPEEDS]
                 c.tx_counter[cc.ID_WHEEL_SPEEDS] = state["counter"]
-                out.append((cc.ID_WHEEL_SPEEDS, c.wheel_speeds([fl_radps] + list(_plant.veh.omega[1:]))))
+                fv = dict(c.tx_fv) if c.secoc else None
+                f = c.wheel_speeds([fl_radps] + list(_plant.veh.omega[1:]))
+                if fv is not None:
+                    c.tx_fv.update(fv)  # the spoofer's frame is not the sensor's: its counter stays
+                out.append((cc.ID_WHEEL_SPEEDS, f if has_key else keyless(f, c, cc.ID_WHEEL_SPEEDS)))
                 state["counter"] = c.tx_counter[cc.ID_WHEEL_SPEEDS]
                 c.tx_counter[cc.ID_WHEEL_SPEEDS] = legit
+                if replay is not None and replay.frames:
+                    replay.send(replay.frames[replay.sent % len(replay.frames)])
             return out
 
         plant.sensor_frames = frames
@@ -240,3 +250,14 @@ def main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv))
+
+
+def keyless(frame: bytes, codec, frame_id: int) -> bytes:
+    """What an attacker without the key makes of a frame: the MAC field inverted (any value it
+    picks is as good: without the key it matches with probability 2^-bits)."""
+    from tests.plant import secoc as sec
+
+    spec = codec.secoc[frame_id]
+    d = bytearray(frame)
+    sec._set(d, spec.mac.start, spec.mac.length, ~sec._get(d, spec.mac.start, spec.mac.length))
+    return bytes(d)

@@ -131,3 +131,73 @@ def test_second_sender_interleaved(start_absd, reference, no_abs, results):
     res = runner.run(load(SCENARIO), "lockstep", daemon=True,
                      on_step=_chain(rec, attacker.second_sender(T_ATTACK, fl_radps=0.0)))
     _check(res, rec, reference, no_abs, results, "second_sender")
+
+
+# ---- SecOC profile (dbc/abs-secoc.dbc on CAN FD, key as a systemd credential) -------------------
+
+SECOC_DBC = attacker.cc.REPO / "dbc" / "abs-secoc.dbc"
+
+
+@pytest.fixture
+def secoc(monkeypatch, tmp_path):
+    """absd and the plant on the SecOC variant, sharing a key handed to absd as a credential."""
+    key = tmp_path / "absd-secoc-key"
+    key.write_text("8f1c2a4b6d0e3f5a7c9b1d2e4f6a8c0b\n")
+    key.chmod(0o400)
+    monkeypatch.setenv("CREDENTIALS_DIRECTORY", str(tmp_path))
+    monkeypatch.setenv("ABSD__DBC__PATH", str(SECOC_DBC))
+    monkeypatch.setenv("ABSD__CAN__FD", "true")
+    monkeypatch.setenv("ABSD__SECOC__KEY_CREDENTIAL", "absd-secoc-key")
+    monkeypatch.setenv("ABSD_PLANT_DBC", str(SECOC_DBC))
+    monkeypatch.setenv("ABSD_PLANT_SECOC_KEY", str(key))
+    return key
+
+
+def test_secoc_interleaved_spoofer_and_replay_change_nothing(secoc, start_absd, reference, results):
+    # Authentic frames recorded from 0.3 s on are replayed, one per step, from T_ATTACK on, beside
+    # a spoofer without the key: absd must reject every one and brake exactly as without attack
+    # (and as on abs.dbc: the profile changes the frames, not the control).
+    rec = attacker.Recorder()
+    rp = attacker.Replay("vcan0", attacker.cc.ID_WHEEL_SPEEDS, fd=True)
+    state = {"rec": False, "stopped": False}
+
+    def record(plant):
+        if not state["rec"] and plant.t >= 0.3:
+            rp.record()
+            state["rec"] = True
+        if state["rec"] and not state["stopped"] and plant.t >= T_ATTACK - 0.1:
+            rp.stop_recording()
+            state["stopped"] = True
+
+    d = start_absd("frame")
+    try:
+        res = runner.run(load(SCENARIO), "lockstep", daemon=True,
+                         on_step=_chain(rec, record, attacker.second_sender(
+                             T_ATTACK, has_key=False, replay=rp)))
+    finally:
+        rp.close()
+    m, ref = res.metrics, reference[1].metrics
+    fig = {"replayed": rp.sent, "recorded": len(rp.frames),
+           "stop_distance_m": round(m["stop_distance_m"], 4),
+           "reference_stop_distance_m": round(ref["stop_distance_m"], 4),
+           "commands": len(rec.commands), "reference_commands": len(reference[0].commands)}
+    results["hostile_secoc_spoof_replay"] = fig
+    print(f"\nhostile secoc spoof+replay: {fig}")
+    assert len(rp.frames) > 500 and rp.sent > 1000, fig
+    assert m["stopped"] and not m["daemon_silent"]
+    assert m["stop_distance_m"] == pytest.approx(ref["stop_distance_m"], abs=1e-6), fig
+    assert len(rec.commands) == len(reference[0].commands), fig
+    assert not any(f for _, f in rec.integrity), "authentic traffic was never compromised"
+    d.stop(timeout=5.0)  # the exit summary has the per-message authentication counters
+    assert "authentication" in d.log_text(), d.log_text()[-1500:]
+
+
+def test_secoc_lone_spoofer_is_never_acted_on(secoc, start_absd, reference, no_abs, results):
+    rec = attacker.Recorder()
+    start_absd("frame")
+    res = runner.run(load(SCENARIO), "lockstep", daemon=True,
+                     on_step=_chain(rec, attacker.lone_spoofer(T_ATTACK, has_key=False)))
+    fig = _check(res, rec, reference, no_abs, results, "secoc_lone_spoofer")
+    # every forged frame rejected: absd never steps on one, so it falls silent (fallback)
+    assert fig["commands_after_attack"] <= 1, fig
+    assert res.metrics["daemon_silent"]

@@ -15,6 +15,8 @@ import struct
 import time
 
 _FMT = struct.Struct("=IB3x8s")
+_FD_FMT = struct.Struct("=IBBBB64s")  # struct canfd_frame: id, len, flags, res0, res1, data
+_SOL_CAN_RAW, _CAN_RAW_FD_FRAMES = 101, 5
 _EFF = 0x80000000
 _RTR = 0x40000000
 _ERR = 0x20000000
@@ -40,13 +42,21 @@ class PyCanIO:
 
 
 class RawSocketcanIO:
-    """The socket of a python-can SocketcanBus used directly (classic frames, 11-bit ids)."""
+    """The socket of a python-can SocketcanBus used directly (11-bit ids; classic frames, and CAN FD
+    frames for payloads over 8 bytes, e.g. dbc/abs-secoc.dbc)."""
 
     def __init__(self, bus):
         self.bus = bus
         self.sock = bus.socket
+        try:
+            self.sock.setsockopt(_SOL_CAN_RAW, _CAN_RAW_FD_FRAMES, 1)
+        except OSError:
+            pass  # no FD on this interface: classic frames work as before
 
     def send(self, fid: int, data: bytes) -> None:
+        if len(data) > 8:
+            self.sock.send(_FD_FMT.pack(fid, len(data), 0, 0, 0, bytes(data).ljust(64, b"\x00")))
+            return
         self.sock.send(_FMT.pack(fid, len(data), bytes(data).ljust(8, b"\x00")))
 
     def recv(self, timeout: float):
@@ -60,7 +70,10 @@ class RawSocketcanIO:
                 if not r:
                     return None
             raw = self.sock.recv(72)
-            cid, dlc, data = _FMT.unpack_from(raw.ljust(16, b"\x00"))
+            if len(raw) == _FD_FMT.size:
+                cid, dlc, _, _, _, data = _FD_FMT.unpack_from(raw)
+            else:
+                cid, dlc, data = _FMT.unpack_from(raw.ljust(16, b"\x00"))
             if cid & (_EFF | _RTR | _ERR):
                 continue  # not one of ours (our filters are on 11-bit ids)
             return cid, data[:dlc], time.time()

@@ -9,6 +9,7 @@ AbsE2eDataId / AbsE2eRole attributes rather than hard-coded.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,7 +67,7 @@ def _role(sig) -> str | None:
         return None
     v = a.value
     if isinstance(v, int):
-        return {1: "AliveCounter", 2: "Crc8SaeJ1850"}.get(v)
+        return {1: "AliveCounter", 2: "Crc8SaeJ1850", 3: "SecOcFreshness", 4: "SecOcMac"}.get(v)
     return str(v)
 
 
@@ -93,7 +94,13 @@ class AliveCheck:
 class Codec:
     """Encoders for the plant's frames and decoders for absd's, all driven by the DBC."""
 
-    def __init__(self, dbc_path: Path | str = DBC_PATH):
+    def __init__(self, dbc_path: Path | str | None = None, secoc_key: bytes | None = None):
+        # The SecOC variant (dbc/abs-secoc.dbc) is chosen the way absd is: by the DBC, with the key
+        # from a file; ABSD_PLANT_DBC / ABSD_PLANT_SECOC_KEY let a test switch the default plant.
+        dbc_path = dbc_path or os.environ.get("ABSD_PLANT_DBC") or DBC_PATH
+        if secoc_key is None and os.environ.get("ABSD_PLANT_SECOC_KEY"):
+            from . import secoc as _sec
+            secoc_key = _sec.load_key(os.environ["ABSD_PLANT_SECOC_KEY"])
         self.db = cantools.database.load_file(str(dbc_path))
         self.msgs = {m.frame_id: m for m in self.db.messages}
         self.e2e: dict[int, E2e] = {}
@@ -111,10 +118,47 @@ class Codec:
                         raise ValueError(f"{dbc_path}: CRC signal {s.name} is not one aligned byte")
                     crc_byte = s.start // 8
             self.e2e[m.frame_id] = E2e(a.value if a else None, counter, crc, crc_byte)
+        self._init_secoc(dbc_path, secoc_key)
         self._ws = self._packer(ID_WHEEL_SPEEDS, ("WHL_SPD_FL", "WHL_SPD_FR", "WHL_SPD_RL", "WHL_SPD_RR"))
         self.tx_counter = {ID_WHEEL_SPEEDS: 0, ID_VEHICLE_MOTION: 0, ID_DRIVER_BRAKE: 0}
         self.cmd_alive = AliveCheck()
         self.status_alive = AliveCheck()
+
+    def _init_secoc(self, dbc_path, key: bytes | None) -> None:
+        """SecOC fields per message (AbsE2eRole SecOcFreshness / SecOcMac, AbsSecOcDataId)."""
+        from . import secoc as sec
+
+        self.secoc: dict[int, "sec.SecOcSpec"] = {}
+        for m in self.db.messages:
+            fresh = mac = None
+            for s in m.signals:
+                role = _role(s)
+                if role == "SecOcFreshness":
+                    fresh = sec.Field(s.start, s.length)
+                elif role == "SecOcMac":
+                    mac = sec.Field(s.start, s.length)
+            if fresh and mac:
+                did = m.dbc.attributes.get("AbsSecOcDataId") if m.dbc else None
+                e = self.e2e[m.frame_id]
+                crc = sec.Field(e.crc_byte * 8, 8) if e.crc else None
+                self.secoc[m.frame_id] = sec.SecOcSpec(did.value, fresh, mac, crc)
+        if self.secoc and key is None:
+            raise ValueError(f"{dbc_path} declares SecOC fields: the plant needs the key")
+        self.secoc_profile = sec.Profile(key) if self.secoc else None
+        self.tx_fv = {fid: 1 for fid in self.secoc}
+        self.rx_fresh = {fid: sec.Freshness() for fid in self.secoc}
+
+    def _authenticate(self, frame_id: int, data: bytearray) -> None:
+        spec = self.secoc.get(frame_id)
+        if spec is not None:
+            fv = self.tx_fv[frame_id]
+            self.tx_fv[frame_id] = fv + 1
+            self.secoc_profile.protect(spec, data, fv)
+
+    def authentic(self, frame_id: int, data: bytes) -> bool:
+        """SecOC check of a received frame (True for messages without SecOC)."""
+        spec = self.secoc.get(frame_id)
+        return spec is None or self.rx_fresh[frame_id].verify(self.secoc_profile, spec, data)
 
     # ---- transmit -------------------------------------------------------------------------
     def _next_counter(self, frame_id: int) -> int:
@@ -134,6 +178,7 @@ class Codec:
         if e.crc:
             values[e.crc] = 0
         data = bytearray(m.encode(values, strict=False))
+        self._authenticate(frame_id, data)  # freshness + MAC after the counter, before the CRC
         if e.crc:
             data[e.crc_byte] = e.compute(data) ^ (0x5A if corrupt_crc else 0)
         return bytes(data)
@@ -169,6 +214,10 @@ class Codec:
             word |= raw << start
         start, n = sigs[4][0], sigs[4][1]
         word |= self._next_counter(ID_WHEEL_SPEEDS) << start
+        if ID_WHEEL_SPEEDS in self.secoc:
+            data = bytearray(word.to_bytes(length, "little"))
+            self._authenticate(ID_WHEEL_SPEEDS, data)
+            return bytes(data)
         return word.to_bytes(length, "little")
 
     def vehicle_motion(self, v: float, ax: float, ay: float, yaw: float, corrupt_crc: bool = False) -> bytes:
@@ -196,6 +245,8 @@ class Codec:
         m = self.msgs[ID_BRAKE_CMD]
         if len(data) != m.length or not self.crc_ok(ID_BRAKE_CMD, data):
             return None
+        if not self.authentic(ID_BRAKE_CMD, data):
+            return None
         d = m.decode(data, decode_choices=False)
         if not self.cmd_alive.check(d["CMD_ALIVE"]):
             return None
@@ -207,6 +258,8 @@ class Codec:
         """Signals of one ABS_STATUS page (numeric, choices not decoded), None if rejected."""
         m = self.msgs[ID_ABS_STATUS]
         if len(data) != m.length or not self.crc_ok(ID_ABS_STATUS, data):
+            return None
+        if not self.authentic(ID_ABS_STATUS, data):
             return None
         d = m.decode(data, decode_choices=False)
         self.status_alive.check(d["STATUS_ALIVE"])

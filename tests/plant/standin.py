@@ -88,7 +88,8 @@ class StandIn(threading.Thread):
         st = {"STATUS_PAGE": 0, "ABS_MODE": 1 if self.mode == "slip" else 0,
               "FLT_WSS_FL": 0, "FLT_WSS_FR": 0, "FLT_WSS_RL": 0, "FLT_WSS_RR": 0,
               "FLT_REF_SPEED": 0, "FLT_DRIVER_DEMAND": 0, "FLT_BUS": 0, "FLT_OVERRUN": 0,
-              "FLT_RX_REJECT": 0, "FLT_SHUTDOWN": 0, "CNT_OVERRUN": 0, "CNT_RX_REJECTED": 0}
+              "FLT_RX_REJECT": 0, "FLT_SHUTDOWN": 0, "CNT_OVERRUN": 0, "CNT_RX_REJECTED": 0,
+              "FLT_RX_INTEGRITY": 0, "FLT_RX_AUTH": 0, "CNT_RX_INTEGRITY": 0}
         st.update({f"WHL_STATE_{x}": 1 if self.mode == "slip" else 0 for x in WHEELS})
         slip = {"STATUS_PAGE": 1}
         slip.update({f"SLIP_{x}": max(-2.0, min(2.0, sl[i])) for i, x in enumerate(WHEELS)})
