@@ -21,7 +21,6 @@ use absd::runtime::rx::RxDecoder;
 use absd::runtime::snapshot::Snapshot;
 use absd::runtime::telemetry::Counters;
 use daemon_support::*;
-use embedded_can::Frame as _;
 use proptest::prelude::*;
 use std::fmt::Write as _;
 
@@ -136,10 +135,10 @@ fn render(g: &Gen) -> String {
                 continue;
             }
         }
-        if section == "[controller]" || section == "[loop]" || section == "[supervisor]" {
-            if !t.starts_with('[') {
-                continue;
-            }
+        if (section == "[controller]" || section == "[loop]" || section == "[supervisor]")
+            && !t.starts_with('[')
+        {
+            continue;
         }
         let key = t.split('=').next().unwrap_or("").trim();
         if section.starts_with("[wheels.") {
@@ -156,7 +155,9 @@ fn render(g: &Gen) -> String {
             ("[outputs.status]", "interval_ms") => {
                 writeln!(out, "interval_ms = {}", g.status_ms).unwrap()
             }
-            ("[telemetry]", "interval_s") => writeln!(out, "interval_s = {}", g.telemetry_s).unwrap(),
+            ("[telemetry]", "interval_s") => {
+                writeln!(out, "interval_s = {}", g.telemetry_s).unwrap()
+            }
             _ => writeln!(out, "{line}").unwrap(),
         }
         if t == "[loop]" {
@@ -259,9 +260,8 @@ fn drive(r: &Resolved, steps: u64, seed: u64) -> u64 {
             0 => {
                 let id = [0x0A0, 0x0B0, 0x0C0][(rng.next() % 3) as usize];
                 let b = rng.next().to_le_bytes();
-                frames.push(
-                    Frame::data_frame(absd::frame::make_id(id, false).unwrap(), &b).unwrap(),
-                )
+                frames
+                    .push(Frame::data_frame(absd::frame::make_id(id, false).unwrap(), &b).unwrap())
             }
             1 => frames.push(frames[0]),
             _ => {}
@@ -380,7 +380,10 @@ fn extreme_configs_run_the_threaded_daemon() {
             let out = h.step([Some(w); 4], Some(20.0), Some(driver));
             if let Some(c) = out.command {
                 let q = (driver / 0.1).round() * 0.1;
-                assert!(c.bar.iter().all(|&p| p <= q + 1e-9), "{overrides:?} step {k}: {c:?}");
+                assert!(
+                    c.bar.iter().all(|&p| p <= q + 1e-9),
+                    "{overrides:?} step {k}: {c:?}"
+                );
             }
         }
     }

@@ -144,7 +144,11 @@ fn flood_on_all_inputs_never_raises_nor_releases_and_falls_back() {
         "commands until plant step {last_command_step} of the flood"
     );
     let c = &h.run().counters;
-    assert!(c.commands_withheld.load(std::sync::atomic::Ordering::Relaxed) > 100);
+    assert!(
+        c.commands_withheld
+            .load(std::sync::atomic::Ordering::Relaxed)
+            > 100
+    );
     assert_eq!(
         c.fault_bits.load(std::sync::atomic::Ordering::Relaxed) & (1 << 6),
         1 << 6,
@@ -175,7 +179,10 @@ fn interleaved_second_sender_degrades_every_wheel_it_carries() {
     // mode no step runs and absd falls silent (the brake system's fallback);
     // in timer mode (hostile_timer.rs) the wheels degrade and commands go on.
     assert!(cmds.len() <= 1, "{} commands", cmds.len());
-    assert!(flags.iter().all(|&f| f), "FLT_RX_INTEGRITY in every status: {flags:?}");
+    assert!(
+        flags.iter().all(|&f| f),
+        "FLT_RX_INTEGRITY in every status: {flags:?}"
+    );
 }
 
 #[test]
@@ -197,7 +204,11 @@ fn lone_spoofer_with_a_locked_wheel_is_a_sender_change() {
     }
     assert_never_above_nor_released(&cmds, "lone spoofer");
     assert!(cmds.len() >= 190, "driver demand fine: commands go on");
-    assert_eq!(counts.last(), Some(&1), "one compromise, latched: {counts:?}");
+    assert_eq!(
+        counts.last(),
+        Some(&1),
+        "one compromise, latched: {counts:?}"
+    );
 }
 
 #[test]
@@ -213,7 +224,11 @@ fn seamless_spoofer_is_the_limit_without_authentication() {
     let mut released = false;
     for _ in 0..200 {
         fl = (fl - 2000.0 * 0.001 / R).max(0.0); // -2000 m/s^2 at the rim: below the bound
-        let s = plant_step(&mut h, Some([Some(fl), Some(free()), Some(free()), Some(free())]), &[]);
+        let s = plant_step(
+            &mut h,
+            Some([Some(fl), Some(free()), Some(free()), Some(free())]),
+            &[],
+        );
         released |= s.commands.iter().any(|c| c.bar[0] < DRIVER - 1.0);
     }
     assert!(released, "a plausible forged lock-up is acted on");

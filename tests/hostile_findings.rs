@@ -20,7 +20,10 @@ fn load_with(overrides: &[(&str, &str)]) -> Result<config::Resolved, ConfigError
     load_file_with(&test_toml(), overrides)
 }
 
-fn load_file_with(path: &Path, overrides: &[(&str, &str)]) -> Result<config::Resolved, ConfigError> {
+fn load_file_with(
+    path: &Path,
+    overrides: &[(&str, &str)],
+) -> Result<config::Resolved, ConfigError> {
     let mut env: HashMap<String, String> = HashMap::new();
     env.insert(
         "ABSD__DBC__PATH".into(),
@@ -71,7 +74,10 @@ fn decode_of_a_length_65_line_is_an_error_not_a_panic() {
     let line = format!("vcan0  0A0  [65]  {}", vec!["00"; 65].join(" "));
     assert!(absd::candump::parse_line(&line).is_err());
     let dbc = root().join("dbc/abs.dbc");
-    let out = absd(&["decode", "--dbc", dbc.to_str().unwrap()], &format!("{line}\n"));
+    let out = absd(
+        &["decode", "--dbc", dbc.to_str().unwrap()],
+        &format!("{line}\n"),
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "{err}");
     assert!(err.contains("[65]"), "the line is reported: {err}");
@@ -100,7 +106,10 @@ fn shutdown_handback_of_4e9_periods_is_refused() {
         "loop.shutdown_handback_periods",
     );
     assert!(e.contains("5000 ms"), "{e}");
-    refused(&[("loop.shutdown_handback_periods", "0")], "loop.shutdown_handback_periods");
+    refused(
+        &[("loop.shutdown_handback_periods", "0")],
+        "loop.shutdown_handback_periods",
+    );
 }
 
 #[test]
@@ -169,7 +178,14 @@ fn driver_pressure_on_absds_own_command_is_refused() {
 
 #[test]
 fn iface_as_a_path_with_nul_or_an_integer_is_refused() {
-    for v in ["../x", "a\u{0}b", ".", "can 0", "vcan0/../x", "0123456789abcdef"] {
+    for v in [
+        "../x",
+        "a\u{0}b",
+        ".",
+        "can 0",
+        "vcan0/../x",
+        "0123456789abcdef",
+    ] {
         refused(&[("can.iface", v)], "can.iface");
     }
     // The integer 0 in the file (the environment types "0" as an integer too).
@@ -220,7 +236,10 @@ fn missing_dbc_extra_is_reported_as_dbc_extra() {
 fn type_error_inside_controller_names_the_key() {
     let e = refused(&[("controller.k1", "fast")], "controller.k1");
     assert!(e.contains("fast"), "{e}");
-    refused(&[("controller.actuator_aware", "maybe")], "controller.actuator_aware");
+    refused(
+        &[("controller.actuator_aware", "maybe")],
+        "controller.actuator_aware",
+    );
     // A range error names the key too.
     refused(&[("controller.k1", "-3")], "controller.k1");
 }
@@ -232,7 +251,9 @@ fn symlinked_config_does_not_echo_the_target() {
     std::fs::write(&secret, "root:$6$s3cr3t-hash:19000:0:99999:7:::\n").unwrap();
     let link = dir.path().join("absd.toml");
     std::os::unix::fs::symlink(&secret, &link).unwrap();
-    let e = config::load(&link, EnvSource::None).unwrap_err().to_string();
+    let e = config::load(&link, EnvSource::None)
+        .unwrap_err()
+        .to_string();
     assert!(!e.contains("s3cr3t"), "{e}");
     assert!(e.contains("line 1"), "{e}");
     // The same through the binary.
@@ -251,13 +272,17 @@ fn sim_file(dir: &Path, name: &str, text: &[u8]) -> PathBuf {
 #[test]
 fn sim_period_of_1e9_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(root().join("tests/scenarios/sim/paper-cobble-wet.toml"))
-        .unwrap();
-    assert!(text.contains("period_s = 0.001"), "the scenario sets period_s");
+    let text =
+        std::fs::read_to_string(root().join("tests/scenarios/sim/paper-cobble-wet.toml")).unwrap();
+    assert!(
+        text.contains("period_s = 0.001"),
+        "the scenario sets period_s"
+    );
     let p = sim_file(
         dir.path(),
         "s.toml",
-        text.replace("period_s = 0.001", "period_s = 1e-9").as_bytes(),
+        text.replace("period_s = 0.001", "period_s = 1e-9")
+            .as_bytes(),
     );
     let t = std::time::Instant::now();
     let out = absd(&["sim", p.to_str().unwrap()], "");
@@ -333,14 +358,23 @@ fn glitch_after_a_gap_is_never_used() {
         bus_up: true,
         ..Default::default()
     };
-    let (ws, drv, vm) = (r.wheels[0].slot, r.driver_pressure, r.reference_speed.unwrap());
+    let (ws, drv, vm) = (
+        r.wheels[0].slot,
+        r.driver_pressure,
+        r.reference_speed.unwrap(),
+    );
     let ax = r.ax.unwrap();
     let pedal = r.pedal.unwrap();
     let mut fl_pressures = vec![];
     for k in 0..60u64 {
         let t = k * 1_000_000;
         if k % 10 == 0 {
-            publish(&snap, drv.slot, &[(drv.value, 100.0), (pedal.value, 1.0)], t);
+            publish(
+                &snap,
+                drv.slot,
+                &[(drv.value, 100.0), (pedal.value, 1.0)],
+                t,
+            );
             publish(&snap, vm.slot, &[(vm.value, v), (ax.value, -5.0)], t);
         }
         let fl = match k {

@@ -15,7 +15,9 @@ use std::collections::HashMap;
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 
-const KEY: [u8; 16] = [0x8f, 0x1c, 0x2a, 0x4b, 0x6d, 0x0e, 0x3f, 0x5a, 0x7c, 0x9b, 0x1d, 0x2e, 0x4f, 0x6a, 0x8c, 0x0b];
+const KEY: [u8; 16] = [
+    0x8f, 0x1c, 0x2a, 0x4b, 0x6d, 0x0e, 0x3f, 0x5a, 0x7c, 0x9b, 0x1d, 0x2e, 0x4f, 0x6a, 0x8c, 0x0b,
+];
 
 fn key_file(dir: &Path, mode: u32) -> std::path::PathBuf {
     let p = dir.join("secoc.key");
@@ -28,15 +30,24 @@ fn key_file(dir: &Path, mode: u32) -> std::path::PathBuf {
 fn load(overrides: &[(&str, String)]) -> Result<config::Resolved, config::ConfigError> {
     let mut env: HashMap<String, String> = HashMap::new();
     for (k, v) in overrides {
-        env.insert(format!("ABSD__{}", k.replace('.', "__").to_uppercase()), v.clone());
+        env.insert(
+            format!("ABSD__{}", k.replace('.', "__").to_uppercase()),
+            v.clone(),
+        );
     }
-    let loaded = config::load(&root().join("tests/e2e/absd-test.toml"), EnvSource::Map(env))?;
+    let loaded = config::load(
+        &root().join("tests/e2e/absd-test.toml"),
+        EnvSource::Map(env),
+    )?;
     config::resolve(&loaded)
 }
 
 fn secoc_config(key: &Path) -> config::Resolved {
     load(&[
-        ("dbc.path", root().join("dbc/abs-secoc.dbc").display().to_string()),
+        (
+            "dbc.path",
+            root().join("dbc/abs-secoc.dbc").display().to_string(),
+        ),
         ("can.fd", "true".into()),
         ("secoc.key_file", key.display().to_string()),
         ("loop.idle_timeout_periods", "5000".into()),
@@ -74,7 +85,13 @@ impl Sender {
         }
         *c = (*c + 1) & 15;
         let fv = self.fv.entry(m.id).or_insert(1);
-        secoc::protect(&self.auth, &m.secoc.unwrap(), m.e2e.and_then(|e| e.crc), &mut d, *fv);
+        secoc::protect(
+            &self.auth,
+            &m.secoc.unwrap(),
+            m.e2e.and_then(|e| e.crc),
+            &mut d,
+            *fv,
+        );
         *fv += 1;
         if let Some(e) = &m.e2e {
             absd::e2e::protect_crc(e, &mut d);
@@ -111,9 +128,15 @@ fn run(key: &Path, steps: u64, mut attack: impl FnMut(u64, &Frame) -> Vec<Frame>
     let mut last_ws = None;
     for k in 0..steps {
         if k % 10 == 0 {
-            let f = tx.frame("VEHICLE_MOTION", &[("VEH_SPD_REF", v), ("VEH_ACC_LONG", -5.0)]);
+            let f = tx.frame(
+                "VEHICLE_MOTION",
+                &[("VEH_SPD_REF", v), ("VEH_ACC_LONG", -5.0)],
+            );
             h.port.send(f);
-            let f = tx.frame("DRIVER_BRAKE", &[("DRV_MC_PRESSURE", 120.0), ("DRV_BRAKE_PEDAL", 1.0)]);
+            let f = tx.frame(
+                "DRIVER_BRAKE",
+                &[("DRV_MC_PRESSURE", 120.0), ("DRV_BRAKE_PEDAL", 1.0)],
+            );
             h.port.send(f);
         }
         let ws = tx.wheels([0.8 * v / r_w, v / r_w, 0.8 * v / r_w, v / r_w]);
@@ -130,9 +153,17 @@ fn run(key: &Path, steps: u64, mut attack: impl FnMut(u64, &Frame) -> Vec<Frame>
             if f.raw_id() == 0x100 {
                 let d = f.data();
                 check
-                    .verify(&auth, &cmd.secoc.unwrap(), cmd.e2e.and_then(|e| e.crc), d, 4)
+                    .verify(
+                        &auth,
+                        &cmd.secoc.unwrap(),
+                        cmd.e2e.and_then(|e| e.crc),
+                        d,
+                        4,
+                    )
                     .expect("absd's command authenticates");
-                out.push(std::array::from_fn(|w| cmd.signals[w].codec.decode(d).unwrap()));
+                out.push(std::array::from_fn(|w| {
+                    cmd.signals[w].codec.decode(d).unwrap()
+                }));
             }
         }
     }
@@ -180,7 +211,10 @@ fn lone_spoofer_without_key_is_never_acted_on() {
     let mut spoofer = Sender::new(Authenticator::new(&SecOcKey::from_bytes([0x55; 16])));
     for k in 0..40u64 {
         if k % 10 == 0 {
-            let f = legit.frame("DRIVER_BRAKE", &[("DRV_MC_PRESSURE", 120.0), ("DRV_BRAKE_PEDAL", 1.0)]);
+            let f = legit.frame(
+                "DRIVER_BRAKE",
+                &[("DRV_MC_PRESSURE", 120.0), ("DRV_BRAKE_PEDAL", 1.0)],
+            );
             h.port.send(f);
         }
         h.port.send(legit.wheels([64.5; 4]));
@@ -198,7 +232,10 @@ fn lone_spoofer_without_key_is_never_acted_on() {
         "no step, hence no command, on a forged frame"
     );
     let c = &h.run().counters.slots[r.wheels[0].slot];
-    assert_eq!(c.rejected_auth.load(std::sync::atomic::Ordering::Relaxed), 100);
+    assert_eq!(
+        c.rejected_auth.load(std::sync::atomic::Ordering::Relaxed),
+        100
+    );
 }
 
 #[test]
@@ -206,7 +243,10 @@ fn key_rules_and_all_or_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let key = key_file(dir.path(), 0o644);
     let e = load(&[
-        ("dbc.path", root().join("dbc/abs-secoc.dbc").display().to_string()),
+        (
+            "dbc.path",
+            root().join("dbc/abs-secoc.dbc").display().to_string(),
+        ),
         ("can.fd", "true".into()),
         ("secoc.key_file", key.display().to_string()),
     ])
@@ -220,10 +260,16 @@ fn key_rules_and_all_or_nothing() {
     let e = load(&[("secoc.key_file", key.display().to_string())])
         .unwrap_err()
         .to_string();
-    assert!(e.contains("inputs.wheel_speed.fl.message") && e.contains("no SecOC"), "{e}");
+    assert!(
+        e.contains("inputs.wheel_speed.fl.message") && e.contains("no SecOC"),
+        "{e}"
+    );
     // The SecOC DBC without [secoc]: refused too (nothing read unverified).
     let e = load(&[
-        ("dbc.path", root().join("dbc/abs-secoc.dbc").display().to_string()),
+        (
+            "dbc.path",
+            root().join("dbc/abs-secoc.dbc").display().to_string(),
+        ),
         ("can.fd", "true".into()),
     ])
     .unwrap_err()
@@ -231,17 +277,26 @@ fn key_rules_and_all_or_nothing() {
     assert!(e.contains("carries SecOC fields"), "{e}");
     // A credential without $CREDENTIALS_DIRECTORY names the key and the reason.
     let e = load(&[
-        ("dbc.path", root().join("dbc/abs-secoc.dbc").display().to_string()),
+        (
+            "dbc.path",
+            root().join("dbc/abs-secoc.dbc").display().to_string(),
+        ),
         ("can.fd", "true".into()),
         ("secoc.key_credential", "absd-key".into()),
     ]);
     if std::env::var_os("CREDENTIALS_DIRECTORY").is_none() {
         let e = e.unwrap_err().to_string();
-        assert!(e.contains("secoc.key_credential") && e.contains("CREDENTIALS_DIRECTORY"), "{e}");
+        assert!(
+            e.contains("secoc.key_credential") && e.contains("CREDENTIALS_DIRECTORY"),
+            "{e}"
+        );
     }
     // Both or neither key source: refused.
     let e = load(&[
-        ("dbc.path", root().join("dbc/abs-secoc.dbc").display().to_string()),
+        (
+            "dbc.path",
+            root().join("dbc/abs-secoc.dbc").display().to_string(),
+        ),
         ("can.fd", "true".into()),
         ("secoc.freshness_window", "10".into()),
     ])

@@ -77,9 +77,16 @@ fn timer_mode_second_sender_degrades_the_wheels_and_commands_go_on() {
     assert!(before.len() > 20, "{} commands before", before.len());
     assert_driver_exactly(&before, "before");
     assert_driver_exactly(&after, "second sender");
-    assert!(after.len() > 50, "driver demand untouched: {} commands", after.len());
+    assert!(
+        after.len() > 50,
+        "driver demand untouched: {} commands",
+        after.len()
+    );
     // After the first status of the attack, every one reports it.
-    assert!(flags.len() > 5 && flags[1..].iter().all(|&f| f), "{flags:?}");
+    assert!(
+        flags.len() > 5 && flags[1..].iter().all(|&f| f),
+        "{flags:?}"
+    );
 }
 
 #[test]
@@ -98,6 +105,10 @@ fn timer_mode_flood_withholds_commands() {
         assert!(c.bar.iter().all(|&b| b <= DRIVER), "{:?}", c.bar);
         assert!(c.bar.iter().all(|&b| b >= DRIVER), "released {:?}", c.bar);
     }
-    assert!(after.len() < 10, "{} commands during the flood", after.len());
+    assert!(
+        after.len() < 10,
+        "{} commands during the flood",
+        after.len()
+    );
     assert!(flags.len() > 5 && flags.iter().all(|&f| f), "{flags:?}");
 }

@@ -16,7 +16,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let r = super::run::load_resolved(&args.config)?;
     let c = &r.config;
     println!(
-        "{}: ok: interface {}, trigger \"{}\" every {} ms, {} input message(s): {}; command 0x{:X}{}",
+        "{}: ok: interface {}, trigger \"{}\" every {} ms, {} input message(s): {}; command 0x{:X}{}{}",
         args.config.display(),
         c.can.iface,
         match c.loop_.trigger {
@@ -33,6 +33,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         r.command.id,
         r.status
             .map_or(String::new(), |s| format!(", status 0x{:X}", s.id)),
+        match c.secoc.as_ref().and_then(|s| s.source()) {
+            None => String::new(),
+            Some(absd::e2e::secoc::KeySource::File(p)) => {
+                format!("; SecOC on, key file {}", p.display())
+            }
+            Some(absd::e2e::secoc::KeySource::Credential(n)) => {
+                format!("; SecOC on, key from credential {n}")
+            }
+        },
     );
     Ok(ExitCode::SUCCESS)
 }

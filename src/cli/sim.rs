@@ -33,7 +33,7 @@ fn check_bounds(sc: &Scenario, origin: &str) -> Result<(), String> {
             sc.period_s
         ));
     }
-    if !(sc.sim.max_time_s <= MAX_TIME_S) {
+    if sc.sim.max_time_s.is_nan() || sc.sim.max_time_s > MAX_TIME_S {
         return Err(format!(
             "{origin}: [sim] max_time_s = {} is above {MAX_TIME_S} s",
             sc.sim.max_time_s

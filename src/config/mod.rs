@@ -687,7 +687,10 @@ fn controller_key(raw: &config::Config, e: &config::ConfigError) -> Option<Strin
         m.insert("kind".to_string(), kind.clone());
         m.insert(k.clone(), table[k].clone());
         let one = config::Config::builder()
-            .set_override("controller", config::Value::new(None, config::ValueKind::Table(m)))
+            .set_override(
+                "controller",
+                config::Value::new(None, config::ValueKind::Table(m)),
+            )
             .ok()?
             .build()
             .ok()?;
@@ -830,7 +833,11 @@ impl Config {
         add("loop.period_ms", l.period_ms, 0.05, 100.0);
         if let Some(st) = &self.outputs.status {
             // At least one loop period (status goes out with a step), at most 1 s.
-            let lo = if l.period_ms.is_finite() { l.period_ms } else { 0.05 };
+            let lo = if l.period_ms.is_finite() {
+                l.period_ms
+            } else {
+                0.05
+            };
             add("outputs.status.interval_ms", st.interval_ms, lo, 1000.0);
         }
         for (i, w) in self.wheels.as_array().into_iter().enumerate() {
@@ -881,7 +888,12 @@ impl Config {
             1.0,
             10_000.0,
         );
-        add("supervisor.max_wheel_speed_mps", s.max_wheel_speed_mps, 1.0, 200.0);
+        add(
+            "supervisor.max_wheel_speed_mps",
+            s.max_wheel_speed_mps,
+            1.0,
+            200.0,
+        );
         add(
             "supervisor.max_wheel_accel_mps2",
             s.max_wheel_accel_mps2,

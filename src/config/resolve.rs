@@ -296,12 +296,7 @@ impl Ctx<'_> {
 
     /// (timeout, cycle) in ns for an input of `slot`; records the timeout as
     /// the slot's silence if it is the shortest so far.
-    fn timeout(
-        &mut self,
-        key: &str,
-        slot: usize,
-        periods: u32,
-    ) -> Result<(u64, u64), ConfigError> {
+    fn timeout(&mut self, key: &str, slot: usize, periods: u32) -> Result<(u64, u64), ConfigError> {
         let cycle = self.cycles[slot].ok_or_else(|| {
             self.err(
                 &format!("{key}.cycle_ms"),
@@ -726,7 +721,11 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
     if let Some(st) = &status {
         msgs.push((
             "outputs.status.message".into(),
-            &cfg.outputs.status.as_ref().expect("status configured").message,
+            &cfg.outputs
+                .status
+                .as_ref()
+                .expect("status configured")
+                .message,
             st.secoc,
         ));
     }
@@ -769,8 +768,8 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
                 crate::e2e::secoc::KeySource::File(_) => "secoc.key_file",
                 crate::e2e::secoc::KeySource::Credential(_) => "secoc.key_credential",
             };
-            let key = crate::e2e::secoc::load_key(&src)
-                .map_err(|e| cx.err(key_name, e.to_string()))?;
+            let key =
+                crate::e2e::secoc::load_key(&src).map_err(|e| cx.err(key_name, e.to_string()))?;
             let auth = Authenticator::new(&key);
             for slot in &mut cx.slots {
                 let spec = cx

@@ -61,8 +61,8 @@ impl Database {
     /// write). Errors name the file and, where possible, the line.
     pub fn from_file(path: &Path) -> Result<Database, DbcError> {
         let file = path.display().to_string();
-        let bytes = crate::files::read_regular(path, crate::files::DBC_MAX_BYTES).map_err(|e| {
-            match e {
+        let bytes =
+            crate::files::read_regular(path, crate::files::DBC_MAX_BYTES).map_err(|e| match e {
                 crate::files::ReadError::Io(source) => DbcError::Io {
                     file: file.clone(),
                     source,
@@ -72,8 +72,7 @@ impl Database {
                     line: None,
                     message: other.to_string(),
                 },
-            }
-        })?;
+            })?;
         let text = match std::str::from_utf8(&bytes) {
             Ok(s) => std::borrow::Cow::Borrowed(s),
             Err(_) => can_dbc::decode_cp1252(&bytes).ok_or_else(|| DbcError::Invalid {

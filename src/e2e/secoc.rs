@@ -77,7 +77,9 @@ pub enum KeyError {
     WorldAccessible { path: String, mode: u32 },
     #[error("{path}: not a key: 32 hexadecimal digits (optionally followed by a newline) or 16 raw bytes expected")]
     Format { path: String },
-    #[error("credential `{name}`: $CREDENTIALS_DIRECTORY is not set (LoadCredential= in the unit)")]
+    #[error(
+        "credential `{name}`: $CREDENTIALS_DIRECTORY is not set (LoadCredential= in the unit)"
+    )]
     NoCredentialsDirectory { name: String },
     #[error("credential name `{0}` must be a plain file name")]
     BadCredentialName(String),
@@ -92,21 +94,17 @@ pub fn load_key(src: &KeySource) -> Result<SecOcKey, KeyError> {
             if name.is_empty() || name.contains('/') || name == "." || name == ".." {
                 return Err(KeyError::BadCredentialName(name.clone()));
             }
-            let dir = std::env::var_os("CREDENTIALS_DIRECTORY").ok_or_else(|| {
-                KeyError::NoCredentialsDirectory {
-                    name: name.clone(),
-                }
-            })?;
+            let dir = std::env::var_os("CREDENTIALS_DIRECTORY")
+                .ok_or_else(|| KeyError::NoCredentialsDirectory { name: name.clone() })?;
             Path::new(&dir).join(name)
         }
     };
     let shown = path.display().to_string();
-    let bytes = crate::files::read_regular(&path, KEY_FILE_MAX_BYTES).map_err(|source| {
-        KeyError::Read {
+    let bytes =
+        crate::files::read_regular(&path, KEY_FILE_MAX_BYTES).map_err(|source| KeyError::Read {
             path: shown.clone(),
             source,
-        }
-    })?;
+        })?;
     {
         use std::os::unix::fs::MetadataExt;
         let mode = std::fs::metadata(&path)
@@ -160,13 +158,7 @@ impl Authenticator {
 
     /// The truncated MAC of `data` (the MAC and CRC fields are zeroed on a
     /// copy) for freshness value `fv`, as the MAC signal's raw value.
-    pub fn mac(
-        &self,
-        spec: &SecOcSpec,
-        crc: Option<SignalCodec>,
-        data: &[u8],
-        fv: u64,
-    ) -> u64 {
+    pub fn mac(&self, spec: &SecOcSpec, crc: Option<SignalCodec>, data: &[u8], fv: u64) -> u64 {
         let mut buf = [0u8; 64];
         let n = data.len().min(64);
         buf[..n].copy_from_slice(&data[..n]);
@@ -195,7 +187,9 @@ pub fn protect(
     data: &mut [u8],
     fv: u64,
 ) {
-    let _ = spec.freshness.encode_raw(data, fv & spec.freshness.raw_max());
+    let _ = spec
+        .freshness
+        .encode_raw(data, fv & spec.freshness.raw_max());
     let mac = auth.mac(spec, crc, data, fv);
     let _ = spec.mac.encode_raw(data, mac);
 }
@@ -274,8 +268,17 @@ mod tests {
 
     fn spec(fresh_bits: u64, mac_bits: u64) -> SecOcSpec {
         let c = |start, len| {
-            SignalCodec::new(start, len, ByteOrder::Intel, ValueKind::Unsigned, 1.0, 0.0, 0.0, 0.0)
-                .unwrap()
+            SignalCodec::new(
+                start,
+                len,
+                ByteOrder::Intel,
+                ValueKind::Unsigned,
+                1.0,
+                0.0,
+                0.0,
+                0.0,
+            )
+            .unwrap()
         };
         SecOcSpec {
             data_id: 0x0A0,
@@ -297,8 +300,8 @@ mod tests {
         assert_eq!(
             tag[..],
             [
-                0x07, 0x0a, 0x16, 0xb4, 0x6b, 0x4d, 0x41, 0x44, 0xf7, 0x9b, 0xdd, 0x9d, 0xd0,
-                0x4a, 0x28, 0x7c
+                0x07, 0x0a, 0x16, 0xb4, 0x6b, 0x4d, 0x41, 0x44, 0xf7, 0x9b, 0xdd, 0x9d, 0xd0, 0x4a,
+                0x28, 0x7c
             ]
         );
     }
@@ -328,12 +331,21 @@ mod tests {
         let mut bad = d;
         bad[1] ^= 1;
         assert_eq!(rx.verify(&auth, &s, None, &bad, 16), Err(AuthError::Mac));
-        let other = SecOcSpec { data_id: 0x0B0, ..s };
+        let other = SecOcSpec {
+            data_id: 0x0B0,
+            ..s
+        };
         assert_eq!(rx.verify(&auth, &other, None, &d, 16), Err(AuthError::Mac));
         assert_eq!(rx.verify(&auth, &s, None, &d, 16), Ok(601));
         // A wrong key fails.
         let mut d = [0u8; 16];
-        protect(&Authenticator::new(&SecOcKey([8; 16])), &s, None, &mut d, 602);
+        protect(
+            &Authenticator::new(&SecOcKey([8; 16])),
+            &s,
+            None,
+            &mut d,
+            602,
+        );
         assert_eq!(rx.verify(&auth, &s, None, &d, 16), Err(AuthError::Mac));
         // Beyond the window.
         let mut d = [0u8; 16];
@@ -393,7 +405,9 @@ mod tests {
         let p = dir.path().join("k");
         std::fs::write(&p, "00112233445566778899aabbccddeeff\n").unwrap();
         std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o644)).unwrap();
-        let e = load_key(&KeySource::File(p.clone())).unwrap_err().to_string();
+        let e = load_key(&KeySource::File(p.clone()))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("readable or writable by others"), "{e}");
         assert!(!e.contains("0011"), "{e}");
         std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o600)).unwrap();
@@ -401,7 +415,9 @@ mod tests {
         assert_eq!(k.0[15], 0xff);
         assert_eq!(format!("{k:?}"), "SecOcKey(<redacted>)");
         std::fs::write(&p, "not a key, but secret words\n").unwrap();
-        let e = load_key(&KeySource::File(p.clone())).unwrap_err().to_string();
+        let e = load_key(&KeySource::File(p.clone()))
+            .unwrap_err()
+            .to_string();
         assert!(!e.contains("secret"), "{e}");
         std::fs::write(&p, [9u8; 16]).unwrap();
         assert_eq!(load_key(&KeySource::File(p)).unwrap().0, [9; 16]);

@@ -30,14 +30,11 @@ use crate::control::{Controller, StepInput, StepOutput, WheelController, WheelPa
 use crate::dbc::SignalCodec;
 use crate::estimate::{RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
-use crate::supervisor::integrity::{
-    IntegrityEvent, IntegrityMonitor, IntegritySpec, StreamCounts,
-};
+use crate::supervisor::integrity::{IntegrityEvent, IntegrityMonitor, IntegritySpec, StreamCounts};
 use crate::supervisor::{
     in_range, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, Sample, Transition,
     WheelPlausibility,
 };
-
 
 /// ABS_MODE values.
 pub const MODE_STANDBY: u8 = 0;
@@ -314,7 +311,8 @@ impl Core {
         self.steps += 1;
         // Integrity of every input message.
         for sl in 0..self.slots_used {
-            if let IntegrityEvent::Compromised(_) = self.integrity[sl].update(self.stream[sl], now_ns)
+            if let IntegrityEvent::Compromised(_) =
+                self.integrity[sl].update(self.stream[sl], now_ns)
             {
                 self.latched_integrity = true;
             }
@@ -358,11 +356,11 @@ impl Core {
         // must be plausible against the last trusted one, or the sender changed.
         for sl in 0..self.slots_used {
             if self.integrity[sl].on_probation() && self.fresh[sl] {
-                let bad_wheel = (0..4).any(|k| self.wheels[k].slot == sl && wsample[k] == Sample::Bad);
-                let bad_plain = plain
-                    .iter()
-                    .zip(psample)
-                    .any(|((ir, ..), smp)| ir.is_some_and(|ir| ir.slot == sl) && smp == Sample::Bad);
+                let bad_wheel =
+                    (0..4).any(|k| self.wheels[k].slot == sl && wsample[k] == Sample::Bad);
+                let bad_plain = plain.iter().zip(psample).any(|((ir, ..), smp)| {
+                    ir.is_some_and(|ir| ir.slot == sl) && smp == Sample::Bad
+                });
                 if let IntegrityEvent::Compromised(_) =
                     self.integrity[sl].judge_probation(!(bad_wheel || bad_plain))
                 {
@@ -371,13 +369,12 @@ impl Core {
             }
         }
         // Apply: a compromised message's inputs are lost, whatever they say.
-        for k in 0..4 {
+        for (k, &sample) in wsample.iter().enumerate() {
             let ir = self.wheels[k];
             let t = if let Some(c) = compromised(self, ir) {
                 self.wheel_plaus[k].reset();
                 self.wheel_mon[k].force_fault(FaultReason::Compromised(c))
             } else {
-                let sample = wsample[k];
                 self.rejected_samples += u64::from(sample == Sample::Bad);
                 let t = self.wheel_mon[k].update(sample, now_ns);
                 if sample == Sample::Good {
@@ -439,11 +436,7 @@ impl Core {
         }
 
         let driver_ok = self.driver_mon.usable();
-        let driver_bar = if driver_ok {
-            self.driver_val
-        } else {
-            f64::NAN
-        };
+        let driver_bar = if driver_ok { self.driver_val } else { f64::NAN };
         self.driver_bar = driver_bar;
         let pedal = self
             .pedal
@@ -663,11 +656,7 @@ impl Core {
                         d,
                         b(self.auth_failures() != self.status_auth_failures),
                     );
-                    opt(
-                        &st.cnt_rx_integrity,
-                        d,
-                        (self.compromises() % 16) as f64,
-                    );
+                    opt(&st.cnt_rx_integrity, d, (self.compromises() % 16) as f64);
                     opt(&st.cnt_overrun, d, (ctx.overruns_total % 4096) as f64);
                     opt(
                         &st.cnt_rx_rejected,
@@ -682,7 +671,13 @@ impl Core {
                 crate::e2e::protect_counter(spec, d, self.status_counter);
             }
             if let (Some(sec), Some(auth)) = (&st.secoc, &self.secoc) {
-                crate::e2e::secoc::protect(auth, sec, st.e2e.and_then(|e| e.crc), d, self.status_fv);
+                crate::e2e::secoc::protect(
+                    auth,
+                    sec,
+                    st.e2e.and_then(|e| e.crc),
+                    d,
+                    self.status_fv,
+                );
                 self.status_fv += 1;
             }
             if let Some(spec) = &st.e2e {

@@ -161,8 +161,7 @@ impl RxDecoder {
         if crc_ok {
             if let Some(sec) = &m.spec.secoc {
                 let crc = m.spec.e2e.and_then(|e| e.crc);
-                if m
-                    .fresh
+                if m.fresh
                     .verify(&sec.auth, &sec.spec, crc, data, sec.window)
                     .is_err()
                 {

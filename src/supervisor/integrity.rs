@@ -372,7 +372,11 @@ mod tests {
         );
         let mut m = IntegrityMonitor::new(spec(false));
         m.update(counts(1, 0), 0);
-        assert_eq!(m.update(counts(40, 0), MS), IntegrityEvent::None, "rx judges");
+        assert_eq!(
+            m.update(counts(40, 0), MS),
+            IntegrityEvent::None,
+            "rx judges"
+        );
         let c = StreamCounts {
             frames: 41,
             excess: 1,

@@ -383,12 +383,20 @@ mod tests {
         assert_eq!(d.check(0.0, Some(false), 0), Sample::Good);
         assert_eq!(d.check(30.0, Some(true), ms10), Sample::Good); // +30 bar in 10 ms
         assert_eq!(d.check(100.0, Some(true), 2 * ms10), Sample::Bad); // +70
-        // The reference stays 30 bar at 10 ms: 100 bar is plausible 30 ms later.
+                                                                       // The reference stays 30 bar at 10 ms: 100 bar is plausible 30 ms later.
         assert_eq!(d.check(100.0, Some(true), 4 * ms10), Sample::Good);
         assert_eq!(d.check(281.6, Some(true), 5 * ms10), Sample::Bad);
-        assert_eq!(d.check(0.0, Some(true), 6 * ms10), Sample::Good, "-100 in 20 ms");
+        assert_eq!(
+            d.check(0.0, Some(true), 6 * ms10),
+            Sample::Good,
+            "-100 in 20 ms"
+        );
         assert_eq!(d.check(4.0, Some(false), 7 * ms10), Sample::Good);
-        assert_eq!(d.check(20.0, Some(false), 8 * ms10), Sample::Bad, "pedal released");
+        assert_eq!(
+            d.check(20.0, Some(false), 8 * ms10),
+            Sample::Bad,
+            "pedal released"
+        );
         assert_eq!(d.check(f64::NAN, None, 9 * ms10), Sample::Bad);
         assert_eq!(d.check(301.0, None, 100 * ms10), Sample::Bad);
     }
