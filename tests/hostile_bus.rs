@@ -10,6 +10,8 @@
 mod daemon_support;
 
 use absd::frame::Frame;
+use absd::runtime::telemetry::{Event, InputId};
+use absd::supervisor::{FaultReason, Transition};
 use daemon_support::*;
 use embedded_can::Frame as _;
 use std::time::{Duration, Instant};

@@ -194,7 +194,7 @@ fn log_event(ev: Event, limiter: &mut RateLimiter, now_ns: u64) {
             at_step,
         } => {
             if let Some(text) = describe_transition(input, transition) {
-                if let Some(suppressed) = limiter.allow(input, now_ns) {
+                if let Some(suppressed) = limiter.allow(input, transition, now_ns) {
                     let more = if suppressed > 0 {
                         format!(" ({suppressed} similar suppressed)")
                     } else {

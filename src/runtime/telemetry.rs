@@ -178,11 +178,25 @@ pub fn describe_transition(input: InputId, t: Transition) -> Option<String> {
     })
 }
 
-/// Rate limiter for fault logging: at most one line per key per interval;
-/// suppressed lines are counted and reported with the next one that passes.
+/// Rate limiter for fault logging: at most one line per input and kind of
+/// transition per interval; suppressed lines are counted and reported with
+/// the next one that passes. The kind is part of the key so that a fault
+/// right after the input's first sample (a compromise 0.7 s after start) is
+/// never swallowed by the limit of the "first valid sample" line.
 pub struct RateLimiter {
     interval_ns: u64,
-    last: Vec<(InputId, u64, u64)>,
+    last: Vec<((InputId, u8), u64, u64)>,
+}
+
+/// The kind of a transition, for the limiter: each fault reason on its own,
+/// acquisition and recovery together.
+fn kind(t: Transition) -> u8 {
+    match t {
+        Transition::Fault(FaultReason::Timeout) => 1,
+        Transition::Fault(FaultReason::Implausible) => 2,
+        Transition::Fault(FaultReason::Compromised(_)) => 3,
+        _ => 0,
+    }
 }
 
 impl RateLimiter {
@@ -194,8 +208,10 @@ impl RateLimiter {
         }
     }
 
-    /// `Some(suppressed since last)` if a line about `key` may be logged now.
-    pub fn allow(&mut self, key: InputId, now_ns: u64) -> Option<u64> {
+    /// `Some(suppressed since last)` if a line about `input` making
+    /// transition `t` may be logged now.
+    pub fn allow(&mut self, input: InputId, t: Transition, now_ns: u64) -> Option<u64> {
+        let key = (input, kind(t));
         match self.last.iter_mut().find(|e| e.0 == key) {
             None => {
                 self.last.push((key, now_ns, 0));
@@ -238,15 +254,21 @@ mod tests {
     fn rate_limiter_counts_suppressed() {
         let mut r = RateLimiter::new(1000);
         let k = InputId::Wheel(2);
-        assert_eq!(r.allow(k, 0), Some(0));
-        assert_eq!(r.allow(k, 10), None);
-        assert_eq!(r.allow(k, 999), None);
+        let f = Transition::Fault(FaultReason::Timeout);
+        assert_eq!(r.allow(k, f, 0), Some(0));
+        assert_eq!(r.allow(k, f, 10), None);
+        assert_eq!(r.allow(k, f, 999), None);
         assert_eq!(
-            r.allow(InputId::Driver, 999),
+            r.allow(InputId::Driver, f, 999),
             Some(0),
             "other keys independent"
         );
-        assert_eq!(r.allow(k, 1000), Some(2));
-        assert_eq!(r.allow(k, 1500), None);
+        assert_eq!(r.allow(k, f, 1000), Some(2));
+        assert_eq!(r.allow(k, f, 1500), None);
+        // A compromise right after the first sample is logged.
+        assert_eq!(r.allow(InputId::Ax, Transition::Acquired, 0), Some(0));
+        let c = Transition::Fault(FaultReason::Compromised(crate::supervisor::Compromise::Flood));
+        assert_eq!(r.allow(InputId::Ax, c, 10), Some(0));
+        assert_eq!(r.allow(InputId::Ax, c, 20), None);
     }
 }

@@ -55,12 +55,14 @@ def _check(res, rec, ref, no_abs, results, name, extra=None):
     last = rec.last_intervention(T_ATTACK)
     fallback_s = 0.0 if last is None else last - T_ATTACK
     flagged = [t for t, f in rec.integrity if t >= T_ATTACK and f == 1]
+    fb = [t for t, x in zip(res.column("t"), res.column("fallback")) if t >= T_ATTACK and x == 1]
     fig = {
         "commands_after_attack": sum(1 for c in rec.commands if c[0] >= T_ATTACK),
         "commands_above_mc": above,
         "released_on_forged_data": released,
         "fallback_s": round(fallback_s, 4),
         "integrity_flag_after_s": round(flagged[0] - T_ATTACK, 4) if flagged else None,
+        "plant_fallback_after_s": round(fb[0] - T_ATTACK, 4) if fb else None,
         "stop_distance_m": round(m["stop_distance_m"], 3),
         "no_abs_stop_distance_m": round(no_abs["stop_distance_m"], 3),
         "daemon_silent": m["daemon_silent"],

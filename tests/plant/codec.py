@@ -129,6 +129,7 @@ class Codec:
         from . import secoc as sec
 
         self.secoc: dict[int, "sec.SecOcSpec"] = {}
+        self.secoc_signals: dict[int, tuple[str, ...]] = {}
         for m in self.db.messages:
             fresh = mac = None
             for s in m.signals:
@@ -137,6 +138,9 @@ class Codec:
                     fresh = sec.Field(s.start, s.length)
                 elif role == "SecOcMac":
                     mac = sec.Field(s.start, s.length)
+                if role in ("SecOcFreshness", "SecOcMac"):
+                    self.secoc_signals.setdefault(m.frame_id, ())
+                    self.secoc_signals[m.frame_id] += (s.name,)
             if fresh and mac:
                 did = m.dbc.attributes.get("AbsSecOcDataId") if m.dbc else None
                 e = self.e2e[m.frame_id]
@@ -177,6 +181,8 @@ class Codec:
             values[e.counter] = self._next_counter(frame_id)
         if e.crc:
             values[e.crc] = 0
+        for name in self.secoc_signals.get(frame_id, ()):
+            values[name] = 0  # written by _authenticate
         data = bytearray(m.encode(values, strict=False))
         self._authenticate(frame_id, data)  # freshness + MAC after the counter, before the CRC
         if e.crc:
