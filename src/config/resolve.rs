@@ -5,7 +5,8 @@
 
 use super::{Config, ConfigError, Loaded, Trigger, WHEEL_NAMES};
 use crate::dbc::units::SpeedUnit;
-use crate::dbc::{Database, E2eSpec, Message, MuxRole, SignalCodec};
+use crate::dbc::{Database, E2eSpec, Message, MuxRole, SecOcSpec, SignalCodec};
+use crate::e2e::secoc::Authenticator;
 
 /// Most distinct input messages absd listens to.
 pub const MAX_SLOTS: usize = 8;
@@ -46,6 +47,31 @@ pub struct RxMessage {
     pub size: usize,
     pub e2e: Option<E2eSpec>,
     pub values: Vec<ValueSpec>,
+    /// The message's cycle time.
+    pub cycle_ns: u64,
+    /// The shortest timeout of the inputs it carries: the silence that ends a
+    /// compromise (a sender restart).
+    pub silence_ns: u64,
+    /// Timer mode: the rate the receive thread enforces per frame.
+    pub rx_rate: Option<RxRate>,
+    /// SecOC verification of this message (with `[secoc]`).
+    pub secoc: Option<SecOcRx>,
+}
+
+/// What the receive side needs to verify one message's SecOC fields.
+#[derive(Clone, Debug)]
+pub struct SecOcRx {
+    pub spec: SecOcSpec,
+    pub auth: Authenticator,
+    pub window: u64,
+}
+
+/// The rate limit of an input message (see `supervisor::integrity`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RxRate {
+    pub cycle_ns: u64,
+    pub tolerance: f64,
+    pub burst_frames: f64,
 }
 
 /// Where the loop finds one input.
@@ -55,6 +81,8 @@ pub struct InputRef {
     pub value: usize,
     /// Timeout: configured periods times the message's cycle time.
     pub timeout_ns: u64,
+    /// The message's cycle time.
+    pub cycle_ns: u64,
 }
 
 /// The brake-pressure command message.
@@ -65,6 +93,7 @@ pub struct CommandSpec {
     pub size: usize,
     pub fd: bool,
     pub e2e: Option<E2eSpec>,
+    pub secoc: Option<SecOcSpec>,
     pub pressure: [SignalCodec; 4],
     pub abs_flag: Option<[SignalCodec; 4]>,
 }
@@ -77,6 +106,7 @@ pub struct StatusSpec {
     pub size: usize,
     pub fd: bool,
     pub e2e: Option<E2eSpec>,
+    pub secoc: Option<SecOcSpec>,
     pub interval_ns: u64,
     pub page: SignalCodec,
     pub mode: Option<SignalCodec>,
@@ -88,6 +118,12 @@ pub struct StatusSpec {
     pub flt_overrun: Option<SignalCodec>,
     pub flt_rx_reject: Option<SignalCodec>,
     pub flt_shutdown: Option<SignalCodec>,
+    /// An input message compromised (now or since the last status).
+    pub flt_rx_integrity: Option<SignalCodec>,
+    /// A frame failed authentication since the last status (SecOC).
+    pub flt_rx_auth: Option<SignalCodec>,
+    /// Input messages found compromised since start, mod 16.
+    pub cnt_rx_integrity: Option<SignalCodec>,
     pub cnt_overrun: Option<SignalCodec>,
     pub cnt_rx_rejected: Option<SignalCodec>,
     pub slip: [Option<SignalCodec>; 4],
@@ -109,6 +145,8 @@ pub struct Resolved {
     pub command: CommandSpec,
     pub status: Option<StatusSpec>,
     pub period_ns: u64,
+    /// The keyed authenticator when `[secoc]` is configured.
+    pub secoc: Option<Authenticator>,
 }
 
 impl Resolved {
@@ -176,6 +214,17 @@ impl Ctx<'_> {
                 format!("message `{msg_name}` has no signal `{signal}`"),
             )
         })?;
+        // A value absd acts on must be data: a counter, CRC, MAC or freshness
+        // field "decodes" to numbers that change every frame (the driver's
+        // pressure read from a CRC byte commands 4-241 bar at random).
+        if let Some(role) = protection_role(m, sig) {
+            return Err(self.err(
+                &format!("{key}.signal"),
+                format!(
+                    "`{signal}` is the {role} of `{msg_name}`, not a data signal; map the value itself"
+                ),
+            ));
+        }
         let mux = match sig.mux {
             MuxRole::Plain | MuxRole::Multiplexor => None,
             MuxRole::Multiplexed(v) => {
@@ -222,6 +271,10 @@ impl Ctx<'_> {
                     size,
                     e2e,
                     values: vec![],
+                    cycle_ns: 0,
+                    silence_ns: u64::MAX,
+                    rx_rate: None,
+                    secoc: None,
                 });
                 self.cycles.push(None);
                 self.slots.len() - 1
@@ -241,7 +294,9 @@ impl Ctx<'_> {
         Ok((slot, values.len() - 1))
     }
 
-    fn timeout(&self, key: &str, slot: usize, periods: u32) -> Result<u64, ConfigError> {
+    /// (timeout, cycle) in ns for an input of `slot`; records the timeout as
+    /// the slot's silence if it is the shortest so far.
+    fn timeout(&mut self, key: &str, slot: usize, periods: u32) -> Result<(u64, u64), ConfigError> {
         let cycle = self.cycles[slot].ok_or_else(|| {
             self.err(
                 &format!("{key}.cycle_ms"),
@@ -251,10 +306,23 @@ impl Ctx<'_> {
                 ),
             )
         })?;
-        if !(cycle.is_finite() && cycle > 0.0) {
-            return Err(self.err(&format!("{key}.cycle_ms"), "must be a positive number"));
+        if !(cycle.is_finite() && (super::CYCLE_MS_MIN..=super::CYCLE_MS_MAX).contains(&cycle)) {
+            return Err(self.err(
+                &format!("{key}.cycle_ms"),
+                format!(
+                    "cycle time {cycle} ms of `{}` is outside {}..={} ms",
+                    self.slots[slot].name,
+                    super::CYCLE_MS_MIN,
+                    super::CYCLE_MS_MAX
+                ),
+            ));
         }
-        Ok((cycle * 1e6 * periods as f64) as u64)
+        let timeout = (cycle * 1e6 * periods as f64) as u64;
+        let cycle_ns = (cycle * 1e6).round() as u64;
+        let s = &mut self.slots[slot];
+        s.cycle_ns = cycle_ns;
+        s.silence_ns = s.silence_ns.min(timeout);
+        Ok((timeout, cycle_ns))
     }
 
     fn out_signal(&self, key: &str, m: &Message, name: &str) -> Result<SignalCodec, ConfigError> {
@@ -264,16 +332,67 @@ impl Ctx<'_> {
     }
 }
 
+/// The protection role of a signal (alive counter, CRC, SecOC MAC or
+/// freshness), if it has one.
+fn protection_role(m: &Message, sig: &crate::dbc::Signal) -> Option<&'static str> {
+    let same = |c: Option<SignalCodec>| c.is_some_and(|c| c == sig.codec);
+    if let Some(e) = &m.e2e {
+        if same(e.counter) {
+            return Some("alive counter");
+        }
+        if same(e.crc) {
+            return Some("CRC");
+        }
+    }
+    if let Some(sec) = &m.secoc {
+        if same(Some(sec.mac)) {
+            return Some("SecOC MAC");
+        }
+        if same(Some(sec.freshness)) {
+            return Some("SecOC freshness value");
+        }
+    }
+    None
+}
+
 fn is_unit(u: &str, allowed: &[&str]) -> bool {
     u.is_empty() || allowed.iter().any(|a| a.eq_ignore_ascii_case(u.trim()))
+}
+
+/// Every input key with its message name, in config order.
+fn input_keys(cfg: &Config) -> Vec<(String, &str)> {
+    let mut v: Vec<(String, &str)> = cfg
+        .inputs
+        .wheel_speed
+        .as_array()
+        .into_iter()
+        .enumerate()
+        .map(|(i, w)| {
+            (
+                format!("inputs.wheel_speed.{}", WHEEL_NAMES[i]),
+                w.message.as_str(),
+            )
+        })
+        .collect();
+    v.extend(
+        cfg.signal_refs()
+            .into_iter()
+            .map(|(k, s)| (k.to_string(), s.message.as_str())),
+    );
+    v
 }
 
 /// Loads the DBC files named by the config and compiles the mapping.
 pub fn resolve(loaded: &Loaded) -> Result<Resolved, ConfigError> {
     let mut dbs = Vec::with_capacity(loaded.dbc_paths.len());
-    for p in &loaded.dbc_paths {
+    for (i, p) in loaded.dbc_paths.iter().enumerate() {
         dbs.push(Database::from_file(p).map_err(|e| ConfigError::Dbc {
             origin: loaded.origin.clone(),
+            key: if i == 0 {
+                "dbc.path".to_string()
+            } else {
+                format!("dbc.extra[{}]", i - 1)
+            },
             message: e.to_string(),
         })?);
     }
@@ -361,10 +480,12 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             linear(units, s.scale, key.into()),
             false,
         )?;
+        let (timeout_ns, cycle_ns) = cx.timeout(key, slot, periods)?;
         Ok::<_, ConfigError>(InputRef {
             slot,
             value,
-            timeout_ns: cx.timeout(key, slot, periods)?,
+            timeout_ns,
+            cycle_ns,
         })
     };
     let i = &cfg.inputs;
@@ -409,14 +530,26 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         slot: 0,
         value: 0,
         timeout_ns: 0,
+        cycle_ns: 0,
     }; 4];
     for (k, &(slot, value)) in wheel_slots.iter().enumerate() {
         let key = format!("inputs.wheel_speed.{}", WHEEL_NAMES[k]);
+        let (timeout_ns, cycle_ns) = cx.timeout(&key, slot, sup.wheel_speed_timeout_periods)?;
         wheels[k] = InputRef {
             slot,
             value,
-            timeout_ns: cx.timeout(&key, slot, sup.wheel_speed_timeout_periods)?,
+            timeout_ns,
+            cycle_ns,
         };
+    }
+    if cfg.loop_.trigger == Trigger::Timer {
+        for s in &mut cx.slots {
+            s.rx_rate = Some(RxRate {
+                cycle_ns: s.cycle_ns,
+                tolerance: sup.rate_tolerance,
+                burst_frames: sup.burst_frames(s.cycle_ns),
+            });
+        }
     }
     let trigger_slot = match &cfg.loop_.trigger_message {
         None => wheels[0].slot,
@@ -438,6 +571,35 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
     // Outputs.
     let c = &cfg.outputs.command;
     let cm = cx.message("outputs.command", &c.message)?;
+    // absd never reads what it sends: an input on the command or status
+    // message would be fed back from absd's own frames (or, the kernel
+    // filter not passing own frames, never arrive at all).
+    let sent = std::iter::once(("outputs.command.message", cm)).chain(
+        cfg.outputs
+            .status
+            .as_ref()
+            .and_then(|st| cx.message("outputs.status", &st.message).ok())
+            .map(|m| ("outputs.status.message", m)),
+    );
+    for (out_key, om) in sent {
+        if let Some(s) = cx
+            .slots
+            .iter()
+            .find(|s| s.id == om.id && s.extended == om.extended)
+        {
+            let key = input_keys(cfg)
+                .into_iter()
+                .find(|(_, msg)| *msg == s.name)
+                .map_or("inputs".to_string(), |(k, _)| format!("{k}.message"));
+            return Err(cx.err(
+                &key,
+                format!(
+                    "`{}` is a message absd sends ({out_key} = `{}`); an input must come from another node",
+                    s.name, om.name
+                ),
+            ));
+        }
+    }
     let mut pressure =
         [cm.signals
             .first()
@@ -489,6 +651,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         size: cm.size,
         fd: cm.size > 8,
         e2e: cm.e2e,
+        secoc: cm.secoc,
         pressure,
         abs_flag,
     };
@@ -517,6 +680,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
                 size: m.size,
                 fd: m.size > 8,
                 e2e: m.e2e,
+                secoc: m.secoc,
                 interval_ns: (st.interval_ms * 1e6) as u64,
                 page,
                 mode: g("ABS_MODE"),
@@ -528,6 +692,9 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
                 flt_overrun: g("FLT_OVERRUN"),
                 flt_rx_reject: g("FLT_RX_REJECT"),
                 flt_shutdown: g("FLT_SHUTDOWN"),
+                flt_rx_integrity: g("FLT_RX_INTEGRITY"),
+                flt_rx_auth: g("FLT_RX_AUTH"),
+                cnt_rx_integrity: g("CNT_RX_INTEGRITY"),
                 cnt_overrun: g("CNT_OVERRUN"),
                 cnt_rx_rejected: g("CNT_RX_REJECTED"),
                 slip: w("SLIP"),
@@ -535,8 +702,94 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             })
         }
     };
+    // SecOC: all or nothing. With [secoc] every message absd reads or sends
+    // must carry the fields; without it, a DBC that declares them would be
+    // read unverified, which is refused too.
+    let mut msgs: Vec<(String, &str, Option<SecOcSpec>)> = input_keys(cfg)
+        .into_iter()
+        .map(|(k, name)| {
+            let sec = cx.slots.iter().find(|s| s.name == name).and_then(|s| {
+                cx.dbs
+                    .iter()
+                    .find_map(|db| db.message_by_name(&s.name))
+                    .and_then(|m| m.secoc)
+            });
+            (format!("{k}.message"), name, sec)
+        })
+        .collect();
+    msgs.push(("outputs.command.message".into(), &cm.name, cm.secoc));
+    if let Some(st) = &status {
+        msgs.push((
+            "outputs.status.message".into(),
+            &cfg.outputs
+                .status
+                .as_ref()
+                .expect("status configured")
+                .message,
+            st.secoc,
+        ));
+    }
+    let secoc = match &cfg.secoc {
+        None => {
+            if let Some((key, name, _)) = msgs.iter().find(|m| m.2.is_some()) {
+                return Err(cx.err(
+                    key,
+                    format!("`{name}` carries SecOC fields in the DBC: configure [secoc] with a key, or use a DBC without them"),
+                ));
+            }
+            None
+        }
+        Some(sc) => {
+            if let Some((key, name, _)) = msgs.iter().find(|m| m.2.is_none()) {
+                return Err(cx.err(
+                    key,
+                    format!("[secoc] is configured but `{name}` has no SecOC fields (AbsE2eRole SecOcFreshness / SecOcMac) in the DBC"),
+                ));
+            }
+            for (key, name, sec) in &msgs {
+                let bits = sec.expect("checked").freshness.len();
+                if bits < 64 && u64::from(sc.freshness_window) >= 1u64 << bits {
+                    return Err(cx.err(
+                        "secoc.freshness_window",
+                        format!(
+                            "{} does not fit the {bits}-bit freshness field of `{name}` ({key})",
+                            sc.freshness_window
+                        ),
+                    ));
+                }
+            }
+            let src = sc.source().ok_or_else(|| {
+                cx.err(
+                    "secoc.key_file",
+                    "set exactly one of secoc.key_file and secoc.key_credential",
+                )
+            })?;
+            let key_name = match src {
+                crate::e2e::secoc::KeySource::File(_) => "secoc.key_file",
+                crate::e2e::secoc::KeySource::Credential(_) => "secoc.key_credential",
+            };
+            let key =
+                crate::e2e::secoc::load_key(&src).map_err(|e| cx.err(key_name, e.to_string()))?;
+            let auth = Authenticator::new(&key);
+            for slot in &mut cx.slots {
+                let spec = cx
+                    .dbs
+                    .iter()
+                    .find_map(|db| db.message_by_name(&slot.name))
+                    .and_then(|m| m.secoc)
+                    .expect("checked above");
+                slot.secoc = Some(SecOcRx {
+                    spec,
+                    auth: auth.clone(),
+                    window: u64::from(sc.freshness_window),
+                });
+            }
+            Some(auth)
+        }
+    };
     Ok(Resolved {
         config: cfg.clone(),
+        secoc,
         slots: cx.slots,
         wheels,
         reference_speed,

@@ -12,12 +12,23 @@
 //! that frames rejected for their CRC are taken to have used their counter
 //! values: after k CRC failures a jump of k + 1 is in sequence, so a burst of
 //! corrupted frames is counted once per frame, not once more for the gap.
+//! Every counter rejection is also a *break* of the sequence, which the
+//! loop's integrity monitor weighs (one break: a lost frame or a new sender;
+//! two close together: two senders).
+//!
+//! Every frame on an input identifier, whatever its verdict, is counted in
+//! the slot's stream counters before its sample is published, so the loop
+//! never sees a forged sample without the evidence that came with it. In
+//! timer mode the rate is judged here, per frame, on the receive stamps (a
+//! loop that runs late would see a burst where there was none); in frame mode
+//! the loop judges it in loop time.
 
-use super::snapshot::Snapshot;
+use super::snapshot::{Slot, Snapshot};
 use super::telemetry::Counters;
 use crate::config::resolve::{Conversion, RxMessage, ValueSpec, MAX_VALUES};
 use crate::e2e::{self, AliveCheck, AliveVerdict};
 use crate::frame::Frame;
+use crate::supervisor::integrity::RateBucket;
 use embedded_can::Frame as _;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -27,6 +38,8 @@ pub enum Reject {
     Length,
     Crc,
     Counter,
+    /// SecOC: MAC or freshness (replay, stale, forged).
+    Auth,
 }
 
 /// Result of decoding one frame.
@@ -46,6 +59,8 @@ struct MsgState {
     /// Frames rejected for their CRC since the last CRC-valid one.
     crc_gap: u8,
     last: [f64; MAX_VALUES],
+    rate: Option<RateBucket>,
+    fresh: crate::e2e::secoc::FreshnessCheck,
 }
 
 /// An alive-counter checker for the counter's width (4 bits in abs.dbc).
@@ -97,6 +112,10 @@ impl RxDecoder {
                     alive: alive_for(s),
                     crc_gap: 0,
                     last: [f64::NAN; MAX_VALUES],
+                    rate: s
+                        .rx_rate
+                        .map(|r| RateBucket::new(r.cycle_ns, r.tolerance, r.burst_frames)),
+                    fresh: Default::default(),
                 })
                 .collect(),
         }
@@ -107,6 +126,9 @@ impl RxDecoder {
         for m in &mut self.msgs {
             m.alive.reset();
             m.crc_gap = 0;
+            if let Some(b) = &mut m.rate {
+                b.reset();
+            }
         }
     }
 
@@ -127,6 +149,28 @@ impl RxDecoder {
                 slot,
                 reason: Reject::Length,
             };
+        }
+        // SecOC after the CRC (cheap first) and before the alive counter, so
+        // that a forged or replayed frame never moves the counter sequence.
+        // The freshness state survives `reset`: it must never go back.
+        let crc_ok = m
+            .spec
+            .e2e
+            .as_ref()
+            .is_none_or(|spec| spec.crc.is_none() || e2e::verify(spec, data).is_ok());
+        if crc_ok {
+            if let Some(sec) = &m.spec.secoc {
+                let crc = m.spec.e2e.and_then(|e| e.crc);
+                if m.fresh
+                    .verify(&sec.auth, &sec.spec, crc, data, sec.window)
+                    .is_err()
+                {
+                    return Verdict::Rejected {
+                        slot,
+                        reason: Reject::Auth,
+                    };
+                }
+            }
         }
         if let Some(spec) = &m.spec.e2e {
             match e2e::verify(spec, data) {
@@ -185,15 +229,58 @@ impl RxDecoder {
         snap: &Snapshot,
         counters: &Counters,
     ) -> Option<usize> {
-        match self.decode(frame) {
+        let verdict = self.decode(frame);
+        let slot = match verdict {
+            Verdict::Unknown => return None,
+            Verdict::Rejected { slot, .. } | Verdict::Accepted { slot, .. } => slot,
+        };
+        let ss = &snap.slots[slot];
+        // With SecOC only authentic frames count as the sender's traffic: a
+        // flood of forged ones is noise that cannot get in (and must not make
+        // absd drop the real sender); its frames count as failures only.
+        let authentic = self.msgs[slot].spec.secoc.is_none()
+            || matches!(
+                verdict,
+                Verdict::Accepted { .. }
+                    | Verdict::Rejected {
+                        reason: Reject::Counter,
+                        ..
+                    }
+            );
+        if !authentic {
+            counters.slots[slot].received.fetch_add(1, Relaxed);
+            if let Verdict::Rejected { reason, .. } = verdict {
+                Slot::bump(&ss.auth_failures);
+                match reason {
+                    Reject::Length => &counters.slots[slot].rejected_length,
+                    Reject::Crc => &counters.slots[slot].rejected_crc,
+                    _ => &counters.slots[slot].rejected_auth,
+                }
+                .fetch_add(1, Relaxed);
+            }
+            return None;
+        }
+        Slot::bump(&ss.frames);
+        if let Some(b) = &mut self.msgs[slot].rate {
+            if b.admit(stamp_ns, 1) > 0 {
+                Slot::bump(&ss.excess);
+                counters.slots[slot].over_rate.fetch_add(1, Relaxed);
+            }
+        }
+        match verdict {
             Verdict::Unknown => None,
             Verdict::Rejected { slot, reason } => {
+                Slot::bump(&ss.rejected);
+                if reason == Reject::Counter {
+                    Slot::bump(&ss.breaks);
+                }
                 let c = &counters.slots[slot];
                 c.received.fetch_add(1, Relaxed);
                 match reason {
                     Reject::Length => &c.rejected_length,
                     Reject::Crc => &c.rejected_crc,
                     Reject::Counter => &c.rejected_counter,
+                    Reject::Auth => &c.rejected_auth,
                 }
                 .fetch_add(1, Relaxed);
                 None

@@ -138,7 +138,7 @@ pub fn log_event(ev: Event, limiter: &mut RateLimiter, now_ns: u64) {
             let Some(text) = describe_transition(input, transition) else {
                 return;
             };
-            let Some(suppressed) = limiter.allow(input, now_ns) else {
+            let Some(suppressed) = limiter.allow(input, transition, now_ns) else {
                 return;
             };
             let more = if suppressed > 0 {
@@ -152,6 +152,7 @@ pub fn log_event(ev: Event, limiter: &mut RateLimiter, now_ns: u64) {
                     let fault = match reason {
                         FaultReason::Timeout => "timeout",
                         FaultReason::Implausible => "implausible",
+                        FaultReason::Compromised(_) => "compromised",
                     };
                     warn!(
                         event = "input",
