@@ -34,5 +34,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         r.status
             .map_or(String::new(), |s| format!(", status 0x{:X}", s.id)),
     );
+    for n in &r.notes {
+        eprintln!("note: {n}");
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -7,7 +7,7 @@
 //! is what one needs when wiring a new vehicle's DBC into the config.
 
 use absd::dbc::busload::{bus_load, BusLoad};
-use absd::dbc::{ByteOrder, Database, Message, MuxRole, ValueKind};
+use absd::dbc::{fd_padded_len, ByteOrder, Checksum, Database, Message, MuxRole, ValueKind};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -20,9 +20,14 @@ pub struct Args {
     /// Print the bus load of the periodic messages instead of the listing.
     #[arg(long)]
     pub bus_load: bool,
-    /// Bit rate for --bus-load in bit/s (default: show 500000 and 1000000).
+    /// Bit rate for --bus-load in bit/s (default: show 500000 and 1000000);
+    /// for CAN FD the nominal (arbitration) rate.
     #[arg(long, value_name = "N", requires = "bus_load", value_parser = clap::value_parser!(u64).range(1..))]
     pub bitrate: Option<u64>,
+    /// CAN FD data-phase bit rate for --bus-load in bit/s (default 2000000;
+    /// used only when the DBC has CAN FD messages).
+    #[arg(long, value_name = "N", requires = "bus_load", value_parser = clap::value_parser!(u64).range(1..))]
+    pub data_bitrate: Option<u64>,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -32,7 +37,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             Some(r) => vec![r],
             None => vec![500_000, 1_000_000],
         };
-        format_bus_load(&db, &bus_load(&db), &rates)
+        format_bus_load(
+            &db,
+            &bus_load(&db),
+            &rates,
+            args.data_bitrate.unwrap_or(2_000_000),
+        )
     } else {
         format_listing(&db)
     };
@@ -60,6 +70,13 @@ fn format_listing(db: &Database) -> String {
     for m in db.messages() {
         let _ = writeln!(s);
         let _ = writeln!(s, "{} {}", m.name, id_hex(m));
+        if m.short_name != m.name {
+            let _ = writeln!(
+                s,
+                "  short name: {} (SystemMessageLongSymbol gives the name above)",
+                m.short_name
+            );
+        }
         let _ = writeln!(
             s,
             "  id:         {} ({} bits, {})",
@@ -71,7 +88,11 @@ fn format_listing(db: &Database) -> String {
             s,
             "  length:     {} bytes{}",
             m.size,
-            if m.is_fd() { " (CAN FD)" } else { "" }
+            match (m.is_fd(), fd_padded_len(m.size)) {
+                (false, _) => String::new(),
+                (true, p) if p == m.size => " (CAN FD)".to_string(),
+                (true, p) => format!(" (CAN FD, padded to {p} on the bus)"),
+            }
         );
         let _ = writeln!(
             s,
@@ -93,17 +114,30 @@ fn format_listing(db: &Database) -> String {
                 c.and_then(|c| m.signals.iter().find(|s| s.codec == c))
                     .map_or("-".to_string(), |s| s.name.clone())
             };
-            let data_id = if e.crc.is_some() {
-                format!("data id 0x{:02X}, ", e.data_id)
-            } else {
-                String::new()
-            };
-            let _ = writeln!(
-                s,
-                "  e2e:        {data_id}alive counter {}, CRC-8 SAE J1850 {}",
-                role(e.counter),
-                role(e.crc)
-            );
+            match e.checksum {
+                Checksum::AbsCrc8 => {
+                    let data_id = if e.crc.is_some() {
+                        format!("data id 0x{:02X}, ", e.data_id)
+                    } else {
+                        String::new()
+                    };
+                    let _ = writeln!(
+                        s,
+                        "  e2e:        {data_id}alive counter {}, CRC-8 SAE J1850 {}",
+                        role(e.counter),
+                        role(e.crc)
+                    );
+                }
+                Checksum::Vehicle(f) => {
+                    let _ = writeln!(
+                        s,
+                        "  e2e:        {} checksum {}, counter {} (family from the DBC's name, as opendbc)",
+                        f.name(),
+                        role(e.crc),
+                        role(e.counter)
+                    );
+                }
+            }
         }
         if let Some(why) = &m.unsupported {
             let _ = writeln!(s, "  NOT DECODED: {why}");
@@ -111,14 +145,18 @@ fn format_listing(db: &Database) -> String {
         if let Some(c) = &m.comment {
             let _ = writeln!(s, "  comment:    {c}");
         }
-        let header = [
+        let shorts = m.signals.iter().any(|x| x.short_name != x.name);
+        let mut header = vec![
             "signal", "start", "len", "order", "type", "factor", "offset", "min", "max", "unit",
             "mux",
         ];
+        if shorts {
+            header.push("short name");
+        }
         let mut rows: Vec<Vec<String>> = vec![header.iter().map(|h| h.to_string()).collect()];
         for sig in &m.signals {
             let c = &sig.codec;
-            rows.push(vec![
+            let mut row = vec![
                 sig.name.clone(),
                 c.start_bit().to_string(),
                 c.len().to_string(),
@@ -151,16 +189,55 @@ fn format_listing(db: &Database) -> String {
                 } else {
                     sig.unit.clone()
                 },
-                match sig.mux {
-                    MuxRole::Plain => "-".to_string(),
-                    MuxRole::Multiplexor => "M".to_string(),
-                    MuxRole::Multiplexed(v) => format!("m{v}"),
-                },
-            ]);
+                mux_label(m, &sig.mux),
+            ];
+            if shorts {
+                row.push(if sig.short_name == sig.name {
+                    "-".into()
+                } else {
+                    sig.short_name.clone()
+                });
+            }
+            rows.push(row);
         }
         table(&mut s, &rows, "    ");
     }
     s
+}
+
+/// `M`, `m3`, `m3M`, `m1-3,5` (with the switch's name when the message has
+/// more than one switch), as in the DBC's notation.
+fn mux_label(m: &Message, mux: &MuxRole) -> String {
+    match mux {
+        MuxRole::Plain => "-".to_string(),
+        MuxRole::Multiplexor => "M".to_string(),
+        MuxRole::Unreachable => "never (switch chain broken)".to_string(),
+        MuxRole::Multiplexed {
+            switch,
+            values,
+            is_switch,
+        } => {
+            let v: Vec<String> = values
+                .iter()
+                .map(|&(lo, hi)| {
+                    if lo == hi {
+                        lo.to_string()
+                    } else {
+                        format!("{lo}-{hi}")
+                    }
+                })
+                .collect();
+            let of = if m
+                .multiplexor()
+                .is_some_and(|r| std::ptr::eq(r, &m.signals[*switch]))
+            {
+                String::new()
+            } else {
+                format!(" of {}", m.signals[*switch].name)
+            };
+            format!("m{}{}{of}", v.join(","), if *is_switch { "M" } else { "" })
+        }
+    }
 }
 
 /// Left-aligned columns separated by two spaces.
@@ -188,24 +265,40 @@ fn table(s: &mut String, rows: &[Vec<String>], indent: &str) {
     }
 }
 
-fn format_bus_load(db: &Database, l: &BusLoad, rates: &[u64]) -> String {
+fn format_bus_load(db: &Database, l: &BusLoad, rates: &[u64], data_rate: u64) -> String {
+    let fd = l.has_fd();
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "Bus load of {} (classic CAN, periodic messages at their GenMsgCycleTime)",
-        db.origin()
+        "Bus load of {} ({}, periodic messages at their GenMsgCycleTime)",
+        db.origin(),
+        if fd {
+            "classic and CAN FD"
+        } else {
+            "classic CAN"
+        }
     );
     let _ = writeln!(
         s,
         "frame bits  = 47 + 8*DLC (11-bit id), 67 + 8*DLC (29-bit id), without stuff bits"
     );
     let _ = writeln!(s, "stuff bits <= floor((34 + 8*DLC - 1) / 4) (11-bit), floor((54 + 8*DLC - 1) / 4) (29-bit), worst case");
+    if fd {
+        let _ = writeln!(
+            s,
+            "CAN FD: nominal-rate bits = 30 (11-bit id) or 49 (29-bit id); data-rate bits = 5 + 8*n + 4 + CRC 17 (n <= 16) or 21 + fixed stuff 6 or 7;"
+        );
+        let _ = writeln!(
+            s,
+            "        dynamic stuff bits <= floor((17 or 36 + 5 + 8*n - 1) / 4), 4 or 8 of them at the nominal rate; n = DBC length padded to a CAN FD length"
+        );
+    }
     let _ = writeln!(
         s,
         "multiplexed messages: one frame per multiplexor value per cycle"
     );
     let _ = writeln!(s);
-    let mut rows = vec![[
+    let mut header = vec![
         "message",
         "id",
         "dlc",
@@ -215,13 +308,19 @@ fn format_bus_load(db: &Database, l: &BusLoad, rates: &[u64]) -> String {
         "bits+stuff",
         "kbit/s",
         "kbit/s+stuff",
-    ]
-    .iter()
-    .map(|h| h.to_string())
-    .collect::<Vec<_>>()];
+    ];
+    if fd {
+        header.extend([
+            "data bits",
+            "data bits+stuff",
+            "data kbit/s",
+            "data kbit/s+stuff",
+        ]);
+    }
+    let mut rows = vec![header.iter().map(|h| h.to_string()).collect::<Vec<_>>()];
     for m in &l.messages {
         let per_s = m.frames_per_cycle as f64 * 1000.0 / m.cycle_ms as f64;
-        rows.push(vec![
+        let mut row = vec![
             m.name.clone(),
             if m.extended {
                 format!("0x{:08X}", m.id)
@@ -235,38 +334,60 @@ fn format_bus_load(db: &Database, l: &BusLoad, rates: &[u64]) -> String {
             m.bits.1.to_string(),
             format!("{:.1}", m.bit_rate.0 / 1000.0),
             format!("{:.1}", m.bit_rate.1 / 1000.0),
+        ];
+        if fd {
+            if m.fd {
+                row.extend([
+                    m.data_bits.0.to_string(),
+                    m.data_bits.1.to_string(),
+                    format!("{:.1}", m.data_bit_rate.0 / 1000.0),
+                    format!("{:.1}", m.data_bit_rate.1 / 1000.0),
+                ]);
+            } else {
+                row.extend(["-", "-", "-", "-"].map(String::from));
+            }
+        }
+        rows.push(row);
+    }
+    let mut total: Vec<String> = ["total", "", "", "", "", "", ""]
+        .iter()
+        .map(|x| x.to_string())
+        .chain([
+            format!("{:.1}", l.total.0 / 1000.0),
+            format!("{:.1}", l.total.1 / 1000.0),
+        ])
+        .collect();
+    if fd {
+        total.extend([
+            String::new(),
+            String::new(),
+            format!("{:.1}", l.total_data.0 / 1000.0),
+            format!("{:.1}", l.total_data.1 / 1000.0),
         ]);
     }
-    rows.push(
-        ["total", "", "", "", "", "", ""]
-            .iter()
-            .map(|x| x.to_string())
-            .chain([
-                format!("{:.1}", l.total.0 / 1000.0),
-                format!("{:.1}", l.total.1 / 1000.0),
-            ])
-            .collect(),
-    );
+    rows.push(total);
     table(&mut s, &rows, "");
     let _ = writeln!(s);
     for &r in rates {
+        let (u0, u1) = l.utilisation(r as f64, data_rate as f64);
+        let phase = if fd {
+            format!(
+                " (CAN FD data phase {} kbit/s)",
+                num(data_rate as f64 / 1000.0)
+            )
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             s,
-            "load at {} kbit/s: {:.1} % nominal, {:.1} % with worst-case stuffing",
+            "load at {} kbit/s{phase}: {:.1} % nominal, {:.1} % with worst-case stuffing",
             num(r as f64 / 1000.0),
-            100.0 * l.total.0 / r as f64,
-            100.0 * l.total.1 / r as f64
+            100.0 * u0,
+            100.0 * u1
         );
     }
     if !l.aperiodic.is_empty() {
         let _ = writeln!(s, "not counted (no cycle time): {}", l.aperiodic.join(", "));
-    }
-    if !l.fd.is_empty() {
-        let _ = writeln!(
-            s,
-            "not counted (CAN FD, formula does not apply): {}",
-            l.fd.join(", ")
-        );
     }
     s
 }

@@ -8,14 +8,27 @@
 //! through one locked, buffered writer, and a line's signals are written
 //! straight from the codec callback, so decoding large logs is I/O bound.
 //!
+//! Lengths: a frame longer than the DBC says is decoded when the sender padded
+//! it (classic frames up to 8 bytes, CAN FD frames to the next FD length);
+//! any other length is reported and skipped, and the run ends with a count of
+//! what was not decoded and why.
+//!
+//! `--integrity` checks each frame as the daemon would: absd's CRC-8 profile,
+//! or the vehicle family's checksum (from the DBC's file name as opendbc
+//! infers it, or `--checksum FAMILY`), and the alive counter against the
+//! previous frame of the same message. The verdict is the JSON key
+//! `integrity` ("ok", "no check", or what failed) or a `[...]` suffix in text.
+//!
 //! JSON numbers: signals whose value is an integer by construction (integer
 //! field, whole factor and offset) are printed as exact integers, so 64-bit
 //! counters survive; others use the shortest representation that reads
 //! back to the same `f64`. A float signal that is NaN or infinite is `null`.
 
 use absd::candump;
-use absd::dbc::{Database, DbcError, Message, Signal};
+use absd::dbc::{Database, DbcError, E2eSpec, Family, Message, Signal};
+use absd::e2e::{self, AliveCheck, AliveVerdict};
 use embedded_can::Frame as _;
+use std::collections::HashMap;
 use std::io::{BufRead, BufWriter, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -39,6 +52,54 @@ pub struct Args {
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Text)]
     pub format: Format,
+    /// Check each frame's checksum or CRC and alive counter and report the verdict.
+    #[arg(long)]
+    pub integrity: bool,
+    /// With --integrity: the vehicle checksum family of every message with
+    /// CHECKSUM / COUNTER signals, instead of the one the DBC's file name
+    /// implies (honda, toyota, vw-mqb-meb, vw-mlb, vw-pq, subaru, chrysler,
+    /// fca-giorgio, hyundai-canfd, tesla, psa, comma-body).
+    #[arg(long, value_name = "FAMILY", requires = "integrity", value_parser = parse_family)]
+    pub checksum: Option<Family>,
+}
+
+fn parse_family(s: &str) -> Result<Family, String> {
+    Family::parse(s).ok_or_else(|| {
+        let names: Vec<&str> = absd::dbc::integrity::FAMILIES
+            .iter()
+            .map(|(_, n)| *n)
+            .collect();
+        format!("unknown checksum family `{s}`; one of {}", names.join(", "))
+    })
+}
+
+/// The integrity verdict of one frame, from the message's spec and the
+/// previous counter of that message. Every frame's counter is compared with
+/// the previous frame's, whether that one passed its checksum or not (as
+/// opendbc's CANParser does), so one corrupted frame is one failure.
+fn integrity(
+    spec: Option<&E2eSpec>,
+    alive: &mut HashMap<(u32, bool), AliveCheck>,
+    key: (u32, bool),
+    data: &[u8],
+) -> String {
+    let Some(spec) = spec else {
+        return "no check".into();
+    };
+    let counter = spec.counter.and_then(|c| {
+        let raw = c.decode_raw(data)?;
+        let verdict = alive
+            .entry(key)
+            .or_insert_with(|| AliveCheck::for_bits(c.len()))
+            .check(raw);
+        Some((raw, verdict))
+    });
+    match (e2e::verify(spec, data), counter) {
+        (Err(e), _) => e.to_string(),
+        (Ok(_), Some((c, AliveVerdict::Repeated))) => format!("counter {c} repeated"),
+        (Ok(_), Some((c, AliveVerdict::Skipped(n)))) => format!("counter {c} skipped {n}"),
+        (Ok(_), _) => "ok".into(),
+    }
 }
 
 /// Loads a DBC for a subcommand, mapping the error to its exit code.
@@ -55,6 +116,27 @@ pub fn load_dbc(path: &std::path::Path) -> anyhow::Result<Database> {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let db = load_dbc(&args.dbc)?;
+    let specs: HashMap<(u32, bool), Option<E2eSpec>> = if args.integrity {
+        db.messages()
+            .iter()
+            .map(|m| {
+                let spec = match args.checksum {
+                    Some(f)
+                        if m.e2e
+                            .is_none_or(|e| e.checksum != absd::dbc::Checksum::AbsCrc8) =>
+                    {
+                        m.vehicle_e2e(f)
+                    }
+                    _ => m.e2e,
+                };
+                ((m.id, m.extended), spec)
+            })
+            .collect()
+    } else {
+        HashMap::new()
+    };
+    let mut alive: HashMap<(u32, bool), AliveCheck> = HashMap::new();
+    let (mut decoded, mut short, mut long) = (0u64, 0u64, 0u64);
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
     let stdout = std::io::stdout();
@@ -115,23 +197,58 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             )?;
             continue;
         }
-        if f.data().len() != msg.size {
+        let n = f.data().len();
+        if !msg.accepts_len(n) {
+            let padded = absd::dbc::fd_padded_len(msg.size);
+            let why = if n < msg.size {
+                short += 1;
+                "shorter than the DBC's length".to_string()
+            } else {
+                long += 1;
+                if msg.is_fd() && padded != msg.size {
+                    format!("longer than the DBC's length padded to {padded}")
+                } else {
+                    "longer than the DBC's length (over 8 bytes only padding to the next CAN FD length is accepted)".to_string()
+                }
+            };
             writeln!(
                 err,
-                "line {lineno}: {} (0x{}): frame has {} bytes, the DBC says {}; not decoded",
+                "line {lineno}: {} (0x{}): frame has {n} bytes, the DBC says {}: {why}; not decoded",
                 msg.name,
                 id_text(),
-                f.data().len(),
                 msg.size
             )?;
             continue;
         }
+        let verdict = args.integrity.then(|| {
+            let key = (msg.id, msg.extended);
+            integrity(
+                specs.get(&key).and_then(Option::as_ref),
+                &mut alive,
+                key,
+                f.data(),
+            )
+        });
+        decoded += 1;
         match args.format {
-            Format::Json => write_json(&mut out, rec.t, rec.iface, msg, f.data())?,
-            Format::Text => write_text(&mut out, line.trim(), msg, f.data())?,
+            Format::Json => write_json(
+                &mut out,
+                rec.t,
+                rec.iface,
+                msg,
+                f.data(),
+                verdict.as_deref(),
+            )?,
+            Format::Text => write_text(&mut out, line.trim(), msg, f.data(), verdict.as_deref())?,
         }
     }
     out.flush()?;
+    if short + long > 0 {
+        writeln!(
+            err,
+            "{decoded} frames decoded; not decoded for their length: {short} shorter than the DBC's, {long} longer"
+        )?;
+    }
     err.flush()?;
     Ok(ExitCode::SUCCESS)
 }
@@ -168,6 +285,7 @@ fn write_json(
     iface: Option<&str>,
     msg: &Message,
     data: &[u8],
+    verdict: Option<&str>,
 ) -> std::io::Result<()> {
     w.write_all(b"{\"t\":")?;
     match t {
@@ -191,7 +309,12 @@ fn write_json(
         w.write_all(b":")?;
         write_value(w, s, data, v)
     })?;
-    w.write_all(b"}}\n")
+    w.write_all(b"}")?;
+    if let Some(v) = verdict {
+        w.write_all(b",\"integrity\":")?;
+        json_str(w, v)?;
+    }
+    w.write_all(b"}\n")
 }
 
 /// Writes every decoded signal of `data` with `item`, separated by `sep`.
@@ -218,7 +341,13 @@ fn write_signals<W: Write>(
     res
 }
 
-fn write_text(w: &mut impl Write, line: &str, msg: &Message, data: &[u8]) -> std::io::Result<()> {
+fn write_text(
+    w: &mut impl Write,
+    line: &str,
+    msg: &Message,
+    data: &[u8],
+    verdict: Option<&str>,
+) -> std::io::Result<()> {
     write!(w, "{line} :: {}(", msg.name)?;
     write_signals(w, msg, data, b", ", |w, s, v| {
         write!(w, "{}: ", s.name)?;
@@ -228,5 +357,9 @@ fn write_text(w: &mut impl Write, line: &str, msg: &Message, data: &[u8]) -> std
         }
         Ok(())
     })?;
-    w.write_all(b")\n")
+    w.write_all(b")")?;
+    if let Some(v) = verdict {
+        write!(w, " [{v}]")?;
+    }
+    w.write_all(b"\n")
 }

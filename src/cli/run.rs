@@ -299,6 +299,9 @@ async fn serve(r: Resolved, exit_on_missing: bool) -> anyhow::Result<ExitCode> {
         },
     )
     .map_err(|e| coded(EXIT_SOFTWARE, e))?;
+    for n in &r.notes {
+        warn!("config: {n}");
+    }
     for w in &run.realtime_warnings {
         warn!("real-time option not applied: {w} (set realtime.require_realtime = true to refuse to start)");
     }

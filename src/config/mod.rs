@@ -180,10 +180,16 @@ pub struct InputsConfig {
     /// Ground speed in m/s (optional; without it the wheel-speed estimate is used).
     #[serde(default)]
     pub reference_speed: Option<SignalRef>,
-    /// Longitudinal acceleration in m/s^2, positive forwards (optional).
+    /// Longitudinal acceleration in m/s^2 (or g), positive forwards (optional).
     #[serde(default)]
     pub ax: Option<SignalRef>,
     pub driver: DriverInput,
+    /// Integrity check per input message, by message name: a vehicle
+    /// checksum family (`absd::dbc::integrity::FAMILIES`) or "none". Messages
+    /// not named here get what the DBC declares (absd's AbsE2e attributes, or
+    /// the family its file name implies, as opendbc infers it).
+    #[serde(default)]
+    pub checksum: HashMap<String, String>,
 }
 
 /// The driver's demand.

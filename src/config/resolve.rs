@@ -4,8 +4,13 @@
 //! that nothing on the 1 kHz path can meet a missing signal or a bad length.
 
 use super::{Config, ConfigError, Loaded, Trigger, WHEEL_NAMES};
+use crate::dbc::integrity::FAMILIES;
 use crate::dbc::units::SpeedUnit;
-use crate::dbc::{Database, E2eSpec, Message, MuxRole, SignalCodec};
+use crate::dbc::{Database, E2eSpec, Family, Message, MuxRole, SignalCodec};
+use std::collections::HashMap;
+
+/// m/s² per g (ISO 80000-3), for accelerometers that report in g.
+const STANDARD_GRAVITY: f64 = 9.80665;
 
 /// Most distinct input messages absd listens to.
 pub const MAX_SLOTS: usize = 8;
@@ -109,6 +114,9 @@ pub struct Resolved {
     pub command: CommandSpec,
     pub status: Option<StatusSpec>,
     pub period_ns: u64,
+    /// Things the operator should know that are not errors (a short name
+    /// used where the DBC has a long one, an integrity check switched off).
+    pub notes: Vec<String>,
 }
 
 impl Resolved {
@@ -124,9 +132,12 @@ struct Ctx<'a> {
     fd: bool,
     slots: Vec<RxMessage>,
     cycles: Vec<Option<f64>>,
+    notes: Vec<String>,
+    checksum: &'a HashMap<String, String>,
+    used_checksum_keys: Vec<String>,
 }
 
-impl Ctx<'_> {
+impl<'a> Ctx<'a> {
     fn err(&self, key: &str, reason: impl Into<String>) -> ConfigError {
         ConfigError::Invalid {
             origin: self.origin.into(),
@@ -135,18 +146,36 @@ impl Ctx<'_> {
         }
     }
 
-    fn message(&self, key: &str, name: &str) -> Result<&Message, ConfigError> {
-        // Files are searched in order: the first that defines the name wins.
-        let m = self
-            .dbs
-            .iter()
-            .find_map(|db| db.message_by_name(name))
-            .ok_or_else(|| {
-                self.err(
-                    &format!("{key}.message"),
-                    format!("message `{name}` is not in the DBC file(s)"),
-                )
-            })?;
+    fn message(&mut self, key: &str, name: &str) -> Result<&'a Message, ConfigError> {
+        // Files are searched in order: the first that defines the name wins;
+        // long names (SystemMessageLongSymbol) before short ones.
+        let dbs = self.dbs;
+        let m = match dbs.iter().find_map(|db| db.message_by_name(name)) {
+            Some(m) => m,
+            None => {
+                let m = dbs
+                    .iter()
+                    .find_map(|db| db.message_by_short_name(name))
+                    .ok_or_else(|| {
+                        self.err(
+                            &format!("{key}.message"),
+                            format!("message `{name}` is not in the DBC file(s)"),
+                        )
+                    })?;
+                self.notes.push(format!(
+                    "{key}.message: `{name}` is the short name of `{}` \
+                     (SystemMessageLongSymbol); absd reports it by the long name",
+                    m.name
+                ));
+                m
+            }
+        };
+        if let Some(why) = &m.unsupported {
+            return Err(self.err(
+                &format!("{key}.message"),
+                format!("`{}` cannot be decoded: {why}", m.name),
+            ));
+        }
         if m.size > 64 || (m.size > 8 && !self.fd) {
             return Err(self.err(
                 &format!("{key}.message"),
@@ -170,22 +199,26 @@ impl Ctx<'_> {
         sna_all_ones: bool,
     ) -> Result<(usize, usize), ConfigError> {
         let m = self.message(key, msg_name)?;
-        let sig = m.signal(signal).ok_or_else(|| {
-            self.err(
-                &format!("{key}.signal"),
-                format!("message `{msg_name}` has no signal `{signal}`"),
-            )
-        })?;
-        let mux = match sig.mux {
-            MuxRole::Plain | MuxRole::Multiplexor => None,
-            MuxRole::Multiplexed(v) => {
-                let mx = m.multiplexor().ok_or_else(|| {
-                    self.err(
-                        &format!("{key}.signal"),
-                        "multiplexed signal without multiplexor",
-                    )
-                })?;
-                Some((mx.codec, v))
+        let sig = self.signal(&format!("{key}.signal"), m, signal)?;
+        let plain_switch = match &sig.mux {
+            MuxRole::Multiplexed { switch, .. } => {
+                let sw = &m.signals[*switch];
+                (sw.mux == MuxRole::Multiplexor).then_some(sw.codec)
+            }
+            _ => None,
+        };
+        let mux = match (&sig.mux, plain_switch, sig.mux.single_value()) {
+            (MuxRole::Plain | MuxRole::Multiplexor, _, _) => None,
+            (MuxRole::Multiplexed { .. }, Some(codec), Some(v)) => Some((codec, v)),
+            _ => {
+                return Err(self.err(
+                    &format!("{key}.signal"),
+                    format!(
+                        "`{}` is under extended multiplexing (a nested switch or value ranges); \
+                         absd's inputs take plain or plainly multiplexed signals",
+                        sig.name
+                    ),
+                ))
             }
         };
         let spec = ValueSpec {
@@ -195,7 +228,7 @@ impl Ctx<'_> {
             mux,
         };
         let cycle = cycle_ms.or(m.cycle_time_ms.filter(|&c| c > 0).map(f64::from));
-        let (id, ext, size, e2e, name) = (m.id, m.extended, m.size, m.e2e, m.name.clone());
+        let (id, ext, size, name) = (m.id, m.extended, m.size, m.name.clone());
         let slot = match self
             .slots
             .iter()
@@ -215,6 +248,7 @@ impl Ctx<'_> {
                 if self.slots.len() == super::resolve::MAX_SLOTS {
                     return Err(self.err(key, format!("more than {MAX_SLOTS} input messages")));
                 }
+                let e2e = self.integrity(m)?;
                 self.slots.push(RxMessage {
                     name,
                     id,
@@ -241,6 +275,61 @@ impl Ctx<'_> {
         Ok((slot, values.len() - 1))
     }
 
+    /// The integrity check of an input message: `inputs.checksum.<name>`
+    /// if given, else what the DBC declares. A message with checksum or
+    /// counter signals but no known family is an error: absd would otherwise
+    /// accept anything in them without saying so.
+    fn integrity(&mut self, m: &Message) -> Result<Option<E2eSpec>, ConfigError> {
+        let chosen = [m.name.as_str(), m.short_name.as_str()]
+            .into_iter()
+            .find_map(|n| self.checksum.get(n).map(|v| (n, v.as_str())));
+        let Some((written, value)) = chosen else {
+            if m.e2e.is_none() {
+                if let Some(s) = m
+                    .signals
+                    .iter()
+                    .find(|s| looks_like_integrity(&s.short_name))
+                {
+                    return Err(self.err(
+                        &format!("inputs.checksum.{}", m.name),
+                        format!(
+                            "`{}` has a signal `{}` but its DBC names no checksum family \
+                             (absd infers it from the file name as opendbc does); set \
+                             inputs.checksum.{} to a family or \"none\"",
+                            m.name, s.name, m.name
+                        ),
+                    ));
+                }
+            }
+            return Ok(m.e2e);
+        };
+        self.used_checksum_keys.push(written.to_string());
+        let key = format!("inputs.checksum.{written}");
+        if value == "none" {
+            self.notes.push(format!(
+                "{key} = \"none\": frames of `{}` are taken without an integrity check",
+                m.name
+            ));
+            return Ok(None);
+        }
+        let family = Family::parse(value).ok_or_else(|| {
+            let names: Vec<&str> = FAMILIES.iter().map(|(_, n)| *n).collect();
+            self.err(
+                &key,
+                format!("`{value}` is not one of \"none\", {}", names.join(", ")),
+            )
+        })?;
+        m.vehicle_e2e(family).map(Some).ok_or_else(|| {
+            self.err(
+                &key,
+                format!(
+                    "`{}` has no checksum or counter signal as the {value} family names them",
+                    m.name
+                ),
+            )
+        })
+    }
+
     fn timeout(&self, key: &str, slot: usize, periods: u32) -> Result<u64, ConfigError> {
         let cycle = self.cycles[slot].ok_or_else(|| {
             self.err(
@@ -257,11 +346,43 @@ impl Ctx<'_> {
         Ok((cycle * 1e6 * periods as f64) as u64)
     }
 
-    fn out_signal(&self, key: &str, m: &Message, name: &str) -> Result<SignalCodec, ConfigError> {
-        m.signal(name)
-            .map(|s| s.codec)
-            .ok_or_else(|| self.err(key, format!("message `{}` has no signal `{name}`", m.name)))
+    /// A signal by its long name, else by its short name with a note.
+    fn signal(
+        &mut self,
+        key: &str,
+        m: &'a Message,
+        name: &str,
+    ) -> Result<&'a crate::dbc::Signal, ConfigError> {
+        if let Some(s) = m.signal(name) {
+            return Ok(s);
+        }
+        let s = m
+            .signal_by_short_name(name)
+            .ok_or_else(|| self.err(key, format!("message `{}` has no signal `{name}`", m.name)))?;
+        self.notes.push(format!(
+            "{key}: `{name}` is the short name of `{}` (SystemSignalLongSymbol); \
+             absd reports it by the long name",
+            s.name
+        ));
+        Ok(s)
     }
+
+    fn out_signal(
+        &mut self,
+        key: &str,
+        m: &'a Message,
+        name: &str,
+    ) -> Result<SignalCodec, ConfigError> {
+        self.signal(key, m, name).map(|s| s.codec)
+    }
+}
+
+/// Signal names that carry a checksum or counter in the vehicle families
+/// absd knows (`CHECKSUM`, `COUNTER`, Tesla's `…Checksum` / `…Counter`).
+fn looks_like_integrity(name: &str) -> bool {
+    [Family::Toyota, Family::Tesla]
+        .iter()
+        .any(|f| f.role_of(name).is_some())
 }
 
 fn is_unit(u: &str, allowed: &[&str]) -> bool {
@@ -288,6 +409,9 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         fd: cfg.can.fd,
         slots: vec![],
         cycles: vec![],
+        notes: vec![],
+        checksum: &cfg.inputs.checksum,
+        used_checksum_keys: vec![],
     };
     let sup = &cfg.supervisor;
     let params = cfg.wheels.as_array();
@@ -345,7 +469,11 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
                     ),
                 ));
             }
-            Ok(Conversion::Linear { scale })
+            // An accelerometer in standard gravities (Hyundai's IMU).
+            let g = allowed.contains(&"g") && sig.unit.trim().eq_ignore_ascii_case("g");
+            Ok(Conversion::Linear {
+                scale: if g { scale * STANDARD_GRAVITY } else { scale },
+            })
         }
     };
     let plain = |cx: &mut Ctx,
@@ -400,7 +528,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             &mut cx,
             "inputs.ax",
             s,
-            &["m/s^2", "m/s2", "m/s²"],
+            &["m/s^2", "m/s2", "m/s²", "g"],
             sup.ax_timeout_periods,
         )?),
         None => None,
@@ -417,6 +545,19 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             value,
             timeout_ns: cx.timeout(&key, slot, sup.wheel_speed_timeout_periods)?,
         };
+    }
+    let mut unused: Vec<&String> = cfg
+        .inputs
+        .checksum
+        .keys()
+        .filter(|k| !cx.used_checksum_keys.contains(k))
+        .collect();
+    unused.sort();
+    if let Some(k) = unused.first() {
+        return Err(cx.err(
+            &format!("inputs.checksum.{k}"),
+            format!("`{k}` is not an input message"),
+        ));
     }
     let trigger_slot = match &cfg.loop_.trigger_message {
         None => wheels[0].slot,
@@ -445,9 +586,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             .ok_or_else(|| cx.err("outputs.command.message", "has no signals"))?; 4];
     for (k, name) in c.pressure.as_array().into_iter().enumerate() {
         let key = format!("outputs.command.pressure.{}", WHEEL_NAMES[k]);
-        let sig = cm
-            .signal(name)
-            .ok_or_else(|| cx.err(&key, format!("`{}` has no signal `{name}`", cm.name)))?;
+        let sig = cx.signal(&key, cm, name)?;
         if !is_unit(&sig.unit, &["bar"]) {
             return Err(cx.err(&key, format!("unit `{}` is not bar", sig.unit)));
         }
@@ -547,5 +686,6 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         command,
         status,
         period_ns: (cfg.loop_.period_ms * 1e6).round() as u64,
+        notes: cx.notes,
     })
 }

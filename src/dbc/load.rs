@@ -5,6 +5,7 @@
 //! linear lookups would make loading quadratic.
 
 use super::error::{line_of_definition, line_of_token};
+use super::integrity::{Checksum, Family};
 use super::{
     ByteOrder, Database, DbcError, E2eSpec, Message, MuxRole, Signal, SignalCodec, ValueKind,
 };
@@ -17,6 +18,9 @@ use std::collections::HashMap;
 const ATTR_CYCLE: &str = "GenMsgCycleTime";
 const ATTR_DATA_ID: &str = "AbsE2eDataId";
 const ATTR_ROLE: &str = "AbsE2eRole";
+const ATTR_MSG_LONG: &str = "SystemMessageLongSymbol";
+const ATTR_SIG_LONG: &str = "SystemSignalLongSymbol";
+const ATTR_NODE_LONG: &str = "SystemNodeLongSymbol";
 /// Pseudo-message that holds signals not assigned to any frame.
 const INDEPENDENT: &str = "VECTOR__INDEPENDENT_SIG_MSG";
 
@@ -58,6 +62,16 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             &a.value,
         );
     }
+    // Node long names: every place a node is named (BU_, transmitters, receivers).
+    let mut node_long: HashMap<&str, String> = HashMap::new();
+    for a in &dbc.attribute_values_node {
+        if a.name == ATTR_NODE_LONG {
+            if let Some(n) = attr_string(&a.value) {
+                node_long.insert(a.node_name.as_str(), n);
+            }
+        }
+    }
+    let node_name = |n: &str| node_long.get(n).cloned().unwrap_or_else(|| n.to_string());
     let mut value_types: HashMap<(MessageId, &str), SignalExtendedValueType> = HashMap::new();
     for v in &dbc.signal_extended_value_type_list {
         value_types.insert(
@@ -87,6 +101,7 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
         })
         .unwrap_or_default();
     let cycle_default = dbc.attribute_default(ATTR_CYCLE);
+    let family = Family::for_dbc_name(dbc_name(origin));
 
     let mut messages = Vec::with_capacity(dbc.messages.len());
     for m in &dbc.messages {
@@ -106,7 +121,6 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             ));
         }
         let mut signals = Vec::with_capacity(m.signals.len());
-        let mut mux_count = 0;
         let mut unsupported = None;
         // can-dbc truncates standard ids to 16 bits: check the number as written.
         let written = text_ids
@@ -145,20 +159,6 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                 numeric(s.max),
             )
             .map_err(|e| invalid(sig_line(), format!("signal {}.{}: {e}", m.name, s.name)))?;
-            let mux = match s.multiplexer_indicator {
-                MultiplexIndicator::Plain => MuxRole::Plain,
-                MultiplexIndicator::Multiplexor => {
-                    mux_count += 1;
-                    MuxRole::Multiplexor
-                }
-                MultiplexIndicator::MultiplexedSignal(v) => MuxRole::Multiplexed(v),
-                MultiplexIndicator::MultiplexorAndMultiplexedSignal(v) => {
-                    unsupported.get_or_insert_with(|| {
-                        format!("extended multiplexing ({} is m{v}M)", s.name)
-                    });
-                    MuxRole::Multiplexed(v)
-                }
-            };
             match sig_attrs.get(&(m.id, s.name.as_str(), ATTR_ROLE)) {
                 None => {}
                 Some(v) => {
@@ -207,66 +207,26 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                     }
                 }
             }
+            let name = sig_attrs
+                .get(&(m.id, s.name.as_str(), ATTR_SIG_LONG))
+                .and_then(|v| attr_string(v))
+                .unwrap_or_else(|| s.name.clone());
             signals.push(Signal {
-                name: s.name.clone(),
+                name,
+                short_name: s.name.clone(),
                 codec,
-                mux,
+                mux: MuxRole::Plain,
                 unit: s.unit.clone(),
                 comment: sig_comments
                     .get(&(m.id, s.name.as_str()))
                     .map(|c| c.to_string()),
-                receivers: s.receivers.clone(),
+                receivers: s.receivers.iter().map(|r| node_name(r)).collect(),
             });
         }
         let entries = ext_mux.get(&m.id).map(Vec::as_slice).unwrap_or(&[]);
-        if mux_count == 0 {
-            // A switch written as a lone `m` parses as a plain signal; the
-            // SG_MUL_VAL_ lines still name it as the multiplexor (vw_pq.dbc).
-            if let Some(first) = entries.first() {
-                let name = &first.multiplexor_signal_name;
-                if entries.iter().all(|e| &e.multiplexor_signal_name == name) {
-                    if let Some(sw) = signals
-                        .iter_mut()
-                        .find(|s| &s.name == name && s.mux == MuxRole::Plain)
-                    {
-                        sw.mux = MuxRole::Multiplexor;
-                        mux_count = 1;
-                    }
-                }
-            }
+        if let Err(why) = assign_mux(&m.signals, entries, &mut signals) {
+            unsupported.get_or_insert(why);
         }
-        let has_multiplexed = signals
-            .iter()
-            .any(|s| matches!(s.mux, MuxRole::Multiplexed(_)));
-        if mux_count > 1 {
-            unsupported.get_or_insert_with(|| format!("{mux_count} multiplexor switches"));
-        } else if mux_count == 0 && has_multiplexed {
-            unsupported
-                .get_or_insert_with(|| "multiplexed signals without a multiplexor".to_string());
-        }
-        let mux = signals.iter().position(|s| s.mux == MuxRole::Multiplexor);
-        // SG_MUL_VAL_ that only restates plain multiplexing (the one switch,
-        // single values equal to the mN of each signal) is fine.
-        let switch = mux.map(|i| signals[i].name.as_str());
-        let plain = entries.iter().all(|e| {
-            let role = signals
-                .iter()
-                .find(|s| s.name == e.signal_name)
-                .map(|s| s.mux);
-            match (role, switch) {
-                (Some(MuxRole::Multiplexed(v)), Some(sw)) => {
-                    sw == e.multiplexor_signal_name
-                        && e.mappings.len() == 1
-                        && e.mappings[0].min_value == v
-                        && e.mappings[0].max_value == v
-                }
-                _ => false,
-            }
-        });
-        if !plain {
-            unsupported.get_or_insert_with(|| "extended multiplexing (SG_MUL_VAL_)".to_string());
-        }
-        let mux = if unsupported.is_none() { mux } else { None };
 
         let data_id =
             match msg_attrs.get(&(m.id, ATTR_DATA_ID)) {
@@ -293,6 +253,8 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             data_id: data_id.unwrap_or(0),
             counter,
             crc,
+            checksum: Checksum::AbsCrc8,
+            address: dbc_id,
         });
 
         let cycle_time_ms = msg_attrs
@@ -302,16 +264,23 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             .and_then(attr_u64)
             .and_then(|c| u32::try_from(c).ok())
             .filter(|&c| c > 0);
-        let mut senders: Vec<String> = m.transmitter.iter().cloned().collect();
+        let mut senders: Vec<String> = m.transmitter.iter().map(|t| node_name(t)).collect();
         for t in tx.get(&m.id).into_iter().flatten() {
-            if !senders.contains(t) {
-                senders.push(t.clone());
+            let t = node_name(t);
+            if !senders.contains(&t) {
+                senders.push(t);
             }
         }
-        messages.push(Message {
-            name: m.name.clone(),
+        let name = msg_attrs
+            .get(&(m.id, ATTR_MSG_LONG))
+            .and_then(|v| attr_string(v))
+            .unwrap_or_else(|| m.name.clone());
+        let mut msg = Message {
+            name,
+            short_name: m.name.clone(),
             id,
             extended,
+            dbc_id,
             size: m.size as usize,
             cycle_time_ms,
             signals,
@@ -319,11 +288,160 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             senders,
             comment: msg_comments.get(&m.id).map(|c| c.to_string()),
             unsupported,
-            mux,
-        });
+        };
+        if msg.e2e.is_none() {
+            if let Some(f) = family {
+                msg.e2e = msg.vehicle_e2e(f);
+            }
+        }
+        messages.push(msg);
     }
-    let nodes = dbc.nodes.iter().map(|n| n.0.clone()).collect();
-    Ok(Database::from_parts(origin, messages, nodes, db_comment))
+    let nodes = dbc.nodes.iter().map(|n| node_name(&n.0)).collect();
+    Ok(Database::from_parts(
+        origin, messages, nodes, db_comment, family,
+    ))
+}
+
+/// The DBC's name as opendbc uses it to pick a checksum family: the file
+/// name without directory and `.dbc`.
+fn dbc_name(origin: &str) -> &str {
+    let base = origin.rsplit(['/', '\\']).next().unwrap_or(origin);
+    base.strip_suffix(".dbc")
+        .or_else(|| base.strip_suffix(".DBC"))
+        .unwrap_or(base)
+}
+
+/// Gives every signal its multiplexing role, as cantools builds its
+/// decoding tree (see the module docs of `dbc`). `ast` and `signals` are
+/// parallel. An error makes the message undecodable (its reason).
+fn assign_mux(
+    ast: &[can_dbc::Signal],
+    entries: &[&can_dbc::ExtendedMultiplex],
+    signals: &mut [Signal],
+) -> Result<(), String> {
+    use MultiplexIndicator as MI;
+    let index = |name: &str| ast.iter().position(|s| s.name == name);
+    let marked_switch = |s: &can_dbc::Signal| {
+        matches!(
+            s.multiplexer_indicator,
+            MI::Multiplexor | MI::MultiplexorAndMultiplexedSignal(_)
+        )
+    };
+    let switches: Vec<usize> = (0..ast.len()).filter(|&i| marked_switch(&ast[i])).collect();
+    // SG_MUL_VAL_ by switch, then by signal; a later line for the same pair
+    // replaces the earlier one, and a signal listed under several switches
+    // belongs to the last switch (in order of first mention), as in cantools.
+    let mut by_switch: Vec<(&str, Vec<(&str, &[can_dbc::ExtendedMultiplexMapping])>)> = Vec::new();
+    for e in entries {
+        let sw = e.multiplexor_signal_name.as_str();
+        let pos = match by_switch.iter().position(|(n, _)| *n == sw) {
+            Some(p) => p,
+            None => {
+                by_switch.push((sw, Vec::new()));
+                by_switch.len() - 1
+            }
+        };
+        let list = &mut by_switch[pos].1;
+        match list.iter_mut().find(|(n, _)| *n == e.signal_name) {
+            Some(x) => x.1 = &e.mappings,
+            None => list.push((e.signal_name.as_str(), &e.mappings)),
+        }
+    }
+    let mut switch_of: HashMap<&str, &str> = HashMap::new();
+    for (sw, list) in &by_switch {
+        for (n, _) in list {
+            switch_of.insert(n, sw);
+        }
+    }
+    let ranges_of = |sw: &str, sig: &str| -> Vec<(u64, u64)> {
+        by_switch
+            .iter()
+            .find(|(n, _)| *n == sw)
+            .and_then(|(_, l)| l.iter().find(|(n, _)| *n == sig))
+            .map(|(_, r)| r.iter().map(|m| (m.min_value, m.max_value)).collect())
+            .unwrap_or_default()
+    };
+
+    // Parent (switch index, value ranges) per signal; None = always present.
+    let mut parent: Vec<Option<(Option<usize>, Vec<(u64, u64)>)>> = vec![None; ast.len()];
+    if switches.len() == 1 {
+        let root = switches[0];
+        let root_name = ast[root].name.as_str();
+        for (i, s) in ast.iter().enumerate() {
+            if i == root {
+                continue;
+            }
+            let n = match s.multiplexer_indicator {
+                MI::MultiplexedSignal(n) | MI::MultiplexorAndMultiplexedSignal(n) => n,
+                _ => continue,
+            };
+            let mut r = vec![(n, n)];
+            r.extend(ranges_of(root_name, &s.name));
+            parent[i] = Some((Some(root), r));
+        }
+    } else {
+        for (i, s) in ast.iter().enumerate() {
+            // Any marked signal (M, mN, mNM) takes its switch from SG_MUL_VAL_
+            // (a nested switch is often written plain `M`); an mN signal that
+            // no line assigns is always present (cantools' reading: the DBC
+            // gives it no switch).
+            if s.multiplexer_indicator == MI::Plain {
+                continue;
+            }
+            if let Some(sw) = switch_of.get(s.name.as_str()) {
+                parent[i] = Some((index(sw), ranges_of(sw, &s.name)));
+            }
+        }
+        if switches.is_empty() && entries.is_empty() {
+            if ast
+                .iter()
+                .any(|s| matches!(s.multiplexer_indicator, MI::MultiplexedSignal(_)))
+            {
+                return Err("multiplexed signals without a multiplexor".into());
+            }
+        }
+    }
+    // Which signals select others.
+    let mut is_switch: Vec<bool> = ast.iter().map(marked_switch).collect();
+    for p in parent.iter().flatten() {
+        if let (Some(sw), false) = (p.0, p.1.is_empty()) {
+            is_switch[sw] = true;
+        }
+    }
+    // Reachability: walk each chain; a chain that loops or names an unknown
+    // switch never reaches an always-present signal.
+    let reachable = |start: usize| -> bool {
+        let mut i = start;
+        for _ in 0..=ast.len() {
+            match &parent[i] {
+                None => return true,
+                Some((None, _)) => return false,
+                Some((Some(_), r)) if r.is_empty() => return false,
+                Some((Some(sw), _)) => i = *sw,
+            }
+        }
+        false
+    };
+    let ok: Vec<bool> = (0..ast.len()).map(reachable).collect();
+    for (i, sig) in signals.iter_mut().enumerate() {
+        sig.mux = match &parent[i] {
+            None if is_switch[i] => MuxRole::Multiplexor,
+            None => MuxRole::Plain,
+            Some(_) if !ok[i] => MuxRole::Unreachable,
+            Some((Some(sw), ranges)) => {
+                let mut r = ranges.clone();
+                r.sort_unstable();
+                r.dedup();
+                MuxRole::Multiplexed {
+                    switch: *sw,
+                    values: r.into_boxed_slice(),
+                    is_switch: is_switch[i],
+                }
+            }
+            Some((None, _)) => MuxRole::Unreachable,
+        };
+    }
+    Ok(())
 }
 
 /// Runs the parser, turning its errors into located [`DbcError`]s.
@@ -383,6 +501,13 @@ fn numeric(v: NumericValue) -> f64 {
         NumericValue::Uint(u) => u as f64,
         NumericValue::Int(i) => i as f64,
         NumericValue::Double(d) => d,
+    }
+}
+
+fn attr_string(v: &AttributeValue) -> Option<String> {
+    match v {
+        AttributeValue::String(s) if !s.is_empty() => Some(s.clone()),
+        _ => None,
     }
 }
 

@@ -10,25 +10,66 @@
 //! payload) is rejected at load with the file and line, so that the hot path
 //! has no error cases except "payload too short".
 //!
-//! Multiplexing: plain multiplexing (one `M` switch, `mN` signals) is
-//! supported. Extended multiplexing (`mNM`, `SG_MUL_VAL_`) or several
-//! switches in one message do not fail the load (real vehicle DBCs contain
-//! them in messages absd never reads); such a message is marked
-//! [`Message::unsupported`] and only its plain signals are decoded.
-//! The multiplexor's *raw* value selects the group, as DBC semantics say.
+//! Names: Vector tools cut names at 32 characters in the `BO_`/`SG_`/`BU_`
+//! lines and keep the real name in the attributes `SystemMessageLongSymbol`,
+//! `SystemSignalLongSymbol` and `SystemNodeLongSymbol`. The long name is the
+//! name (what the tool shows, what cantools reports, what a config is
+//! written with); the short one is kept as `short_name` and still resolves.
+//!
+//! Multiplexing follows cantools, which follows the DBC specification: with
+//! exactly one switch marked `M` (or `mNM`), every `mN` signal hangs under it
+//! with the value N (plus the values `SG_MUL_VAL_` gives it); otherwise
+//! (several switches, or a switch written as a lone `m`) each multiplexed
+//! signal's switch and value ranges come from `SG_MUL_VAL_`, switches may
+//! themselves be multiplexed (`mNM`), and a signal is present when its switch
+//! is present and the switch's *raw* value lies in one of its ranges. A
+//! signal whose switch chain is broken (an unknown switch or a cycle) is never
+//! present, which is also what cantools does with it.
+//!
+//! Lengths: a frame may be longer than the DBC says when the sender pads it:
+//! classic frames up to 8 bytes (as cantools decodes them), CAN FD frames to
+//! the next length FD can carry (a 10-byte message travels in 12). Any other
+//! length is refused ([`accepts_len`]), and so is a frame shorter than the
+//! DBC length.
 //!
 //! End-to-end protection is data too: the `AbsE2eDataId` message attribute
 //! and the `AbsE2eRole` signal attribute ("AliveCounter", "Crc8SaeJ1850")
-//! compile into an [`E2eSpec`] that `absd::e2e` applies.
+//! compile into an [`E2eSpec`] that `absd::e2e` applies; a real vehicle's
+//! checksum family is inferred from the DBC's file name and its `CHECKSUM` /
+//! `COUNTER` signals, as opendbc's CANParser does (see `absd::e2e::vehicle`).
 
 pub mod busload;
 mod codec;
 mod error;
+pub mod integrity;
 mod load;
 pub mod units;
 
 pub use codec::{ByteOrder, EncodeError, LayoutError, SignalCodec, ValueKind};
 pub use error::DbcError;
+pub use integrity::{Checksum, Family};
+
+/// Payload lengths a CAN FD frame can have.
+pub const FD_LENGTHS: [usize; 16] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64];
+
+/// The length a frame carrying `dbc_len` bytes travels with on CAN FD: the
+/// smallest FD length that holds it (`dbc_len` itself up to 8).
+pub fn fd_padded_len(dbc_len: usize) -> usize {
+    FD_LENGTHS
+        .iter()
+        .copied()
+        .find(|&l| l >= dbc_len)
+        .unwrap_or(dbc_len)
+}
+
+/// Whether a frame of `len` bytes carries a message the DBC declares with
+/// `dbc_len` bytes: the exact length; a classic-sized frame (up to 8 bytes)
+/// padded beyond it, as cantools decodes; or, over 8 bytes, the CAN FD
+/// length the message is padded to. Shorter frames never qualify.
+#[inline]
+pub fn accepts_len(dbc_len: usize, len: usize) -> bool {
+    len == dbc_len || (len > dbc_len && (len <= 8 || len == fd_padded_len(dbc_len)))
+}
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -44,6 +85,10 @@ pub struct Database {
     pub nodes: Vec<String>,
     /// The file-level comment (`CM_ "...";`), if any.
     pub comment: Option<String>,
+    /// The vehicle checksum family the file name implies (as opendbc reads
+    /// it), applied to messages with `CHECKSUM` / `COUNTER` signals.
+    pub family: Option<Family>,
+    by_short_name: HashMap<String, usize>,
 }
 
 /// Key of the id map: raw id with bit 31 set for extended identifiers.
@@ -86,13 +131,18 @@ impl Database {
         messages: Vec<Message>,
         nodes: Vec<String>,
         comment: Option<String>,
+        family: Option<Family>,
     ) -> Self {
         let mut by_id = HashMap::with_capacity(messages.len());
         let mut by_name = HashMap::with_capacity(messages.len());
+        let mut by_short_name = HashMap::new();
         for (i, m) in messages.iter().enumerate() {
             // Later definitions win, as in cantools.
             by_id.insert(id_key(m.id, m.extended), i);
             by_name.insert(m.name.clone(), i);
+            if m.short_name != m.name {
+                by_short_name.insert(m.short_name.clone(), i);
+            }
         }
         Database {
             origin: origin.to_string(),
@@ -101,6 +151,8 @@ impl Database {
             by_name,
             nodes,
             comment,
+            family,
+            by_short_name,
         }
     }
 
@@ -121,21 +173,31 @@ impl Database {
             .map(|&i| &self.messages[i])
     }
 
-    /// Looks a message up by name.
+    /// Looks a message up by name (the long name where the DBC gives one).
     pub fn message_by_name(&self, name: &str) -> Option<&Message> {
         self.by_name.get(name).map(|&i| &self.messages[i])
+    }
+
+    /// Looks a message up by the name of its `BO_` line when that differs
+    /// from its long name (`SystemMessageLongSymbol`).
+    pub fn message_by_short_name(&self, name: &str) -> Option<&Message> {
+        self.by_short_name.get(name).map(|&i| &self.messages[i])
     }
 }
 
 /// One frame definition (`BO_`).
 #[derive(Clone, Debug)]
 pub struct Message {
-    /// Message name.
+    /// Message name: `SystemMessageLongSymbol` if given, else the `BO_` name.
     pub name: String,
+    /// The name on the `BO_` line (at most 32 characters in Vector's tools).
+    pub short_name: String,
     /// Identifier without the extended flag.
     pub id: u32,
     /// 29-bit identifier.
     pub extended: bool,
+    /// The identifier as the DBC writes it (bit 31 set for extended ones).
+    pub dbc_id: u32,
     /// Payload length in bytes (over 8: CAN FD).
     pub size: usize,
     /// `GenMsgCycleTime` in ms; `None` when absent or 0.
@@ -148,22 +210,37 @@ pub struct Message {
     pub senders: Vec<String>,
     /// Message comment.
     pub comment: Option<String>,
-    /// Why this message cannot be fully decoded (extended multiplexing, a
-    /// standard identifier over 11 bits), if so; only its plain signals are
-    /// then decoded, and `absd decode` skips it with a message.
+    /// Why this message cannot be decoded (a standard identifier over 11
+    /// bits, multiplexed signals without any switch), if so; `absd decode`
+    /// skips it with that reason and the config refuses it.
     pub unsupported: Option<String>,
-    mux: Option<usize>,
 }
 
 impl Message {
-    /// A signal by name.
+    /// A signal by name (the long name where the DBC gives one).
     pub fn signal(&self, name: &str) -> Option<&Signal> {
         self.signals.iter().find(|s| s.name == name)
     }
 
-    /// The multiplexor switch, for plainly multiplexed messages.
+    /// A signal by the name of its `SG_` line, when that differs from its
+    /// long name (`SystemSignalLongSymbol`).
+    pub fn signal_by_short_name(&self, name: &str) -> Option<&Signal> {
+        self.signals
+            .iter()
+            .find(|s| s.short_name == name && s.short_name != s.name)
+    }
+
+    /// The one switch nothing else selects, for plainly multiplexed
+    /// messages (`None` without a switch or with several).
     pub fn multiplexor(&self) -> Option<&Signal> {
-        self.mux.map(|i| &self.signals[i])
+        let mut it = self
+            .signals
+            .iter()
+            .filter(|s| s.mux == MuxRole::Multiplexor);
+        match (it.next(), it.next()) {
+            (Some(s), None) => Some(s),
+            _ => None,
+        }
     }
 
     /// True for CAN FD messages (payload over 8 bytes).
@@ -171,8 +248,35 @@ impl Message {
         self.size > 8
     }
 
+    /// Whether a frame of `len` bytes carries this message ([`accepts_len`]).
+    pub fn accepts_len(&self, len: usize) -> bool {
+        accepts_len(self.size, len)
+    }
+
+    /// The integrity check of a vehicle checksum family for this message:
+    /// its checksum and counter signals named as that family names them
+    /// (`CHECKSUM` / `COUNTER`; Tesla: `…Checksum` / `…Counter`), or `None`
+    /// when it has neither.
+    pub fn vehicle_e2e(&self, family: Family) -> Option<E2eSpec> {
+        let find = |role| {
+            self.signals
+                .iter()
+                .find(|s| family.role_of(&s.short_name) == Some(role))
+                .map(|s| s.codec)
+        };
+        let crc = find(integrity::Role::Checksum);
+        let counter = find(integrity::Role::Counter);
+        (crc.is_some() || counter.is_some()).then_some(E2eSpec {
+            data_id: 0,
+            counter,
+            crc,
+            checksum: Checksum::Vehicle(family),
+            address: self.dbc_id,
+        })
+    }
+
     /// Calls `f` for every signal present in `data` (plain + those the
-    /// multiplexor selects), in file order, with its physical value.
+    /// multiplexors select), in file order, with its physical value.
     /// Signals that do not fit in a short payload are skipped. No allocation.
     #[inline]
     pub fn for_each_decoded(&self, data: &[u8], mut f: impl FnMut(&Signal, f64)) {
@@ -183,17 +287,32 @@ impl Message {
         })
     }
 
-    /// Calls `f` for every signal present in `data` (plain + those the
-    /// multiplexor selects), without decoding them.
+    /// Calls `f` for every signal present in `data`, without decoding them.
     pub fn for_each_present(&self, data: &[u8], mut f: impl FnMut(&Signal)) {
-        let selected = self.multiplexor().and_then(|m| m.codec.decode_raw(data));
-        for s in &self.signals {
-            match s.mux {
-                MuxRole::Plain | MuxRole::Multiplexor => f(s),
-                MuxRole::Multiplexed(v) => {
-                    if Some(v) == selected {
-                        f(s)
+        for (i, s) in self.signals.iter().enumerate() {
+            if self.is_present(i, data) {
+                f(s)
+            }
+        }
+    }
+
+    /// Whether signal `i` is present in `data`: every switch up its chain
+    /// is present and holds a raw value its child is selected by. The load
+    /// guarantees that chains end (cycles are `Unreachable`).
+    pub fn is_present(&self, i: usize, data: &[u8]) -> bool {
+        let mut i = i;
+        loop {
+            match &self.signals[i].mux {
+                MuxRole::Plain | MuxRole::Multiplexor => return true,
+                MuxRole::Unreachable => return false,
+                MuxRole::Multiplexed { switch, values, .. } => {
+                    let Some(raw) = self.signals[*switch].codec.decode_raw(data) else {
+                        return false;
+                    };
+                    if !values.iter().any(|&(lo, hi)| lo <= raw && raw <= hi) {
+                        return false;
                     }
+                    i = *switch;
                 }
             }
         }
@@ -203,8 +322,10 @@ impl Message {
 /// One signal (`SG_`).
 #[derive(Clone, Debug)]
 pub struct Signal {
-    /// Signal name.
+    /// Signal name: `SystemSignalLongSymbol` if given, else the `SG_` name.
     pub name: String,
+    /// The name on the `SG_` line.
+    pub short_name: String,
     /// Compiled layout and scaling.
     pub codec: SignalCodec,
     /// Multiplexing role.
@@ -217,27 +338,56 @@ pub struct Signal {
     pub receivers: Vec<String>,
 }
 
-/// Where a signal stands in plain multiplexing.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Where a signal stands in the message's multiplexing.
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum MuxRole {
-    /// Always present.
+    /// Always present, selects nothing.
     Plain,
-    /// The switch (`M`).
+    /// Always present, selects other signals (`M`, or the switch that
+    /// `SG_MUL_VAL_` lines name).
     Multiplexor,
-    /// Present when the switch's raw value equals this (`mN`).
-    Multiplexed(u64),
+    /// Present when signal `switch` (an index into the message's signals) is
+    /// present and its raw value lies in one of `values` (inclusive ranges,
+    /// sorted); `is_switch` when it selects further signals itself (`mNM`).
+    Multiplexed {
+        switch: usize,
+        values: Box<[(u64, u64)]>,
+        is_switch: bool,
+    },
+    /// Never present: its switch chain names an unknown signal or loops.
+    Unreachable,
 }
 
-/// End-to-end protection a message declares: DBC attributes AbsE2eDataId (BO_)
-/// and AbsE2eRole (SG_: "AliveCounter" | "Crc8SaeJ1850").
+impl MuxRole {
+    /// The single value of a plainly multiplexed signal (`mN` under the
+    /// message's one switch, no ranges), for callers that support only that.
+    pub fn single_value(&self) -> Option<u64> {
+        match self {
+            MuxRole::Multiplexed { values, .. }
+                if values.len() == 1 && values[0].0 == values[0].1 =>
+            {
+                Some(values[0].0)
+            }
+            _ => None,
+        }
+    }
+}
+
+/// End-to-end protection of a message: absd's own profile (DBC attributes
+/// AbsE2eDataId (BO_) and AbsE2eRole (SG_: "AliveCounter" | "Crc8SaeJ1850"))
+/// or a vehicle family's checksum and counter.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct E2eSpec {
-    /// Data ID prepended to the CRC input (0 when not declared).
+    /// Data ID prepended to the CRC input (0 when not declared; absd's profile only).
     pub data_id: u8,
     /// The alive counter field.
     pub counter: Option<SignalCodec>,
-    /// The CRC-8 field (8 bits).
+    /// The CRC / checksum field.
     pub crc: Option<SignalCodec>,
+    /// The algorithm that computes `crc`.
+    pub checksum: Checksum,
+    /// The identifier as the DBC writes it, which vehicle checksums include.
+    pub address: u32,
 }
 
 #[cfg(test)]

@@ -98,7 +98,7 @@ SIG_VALTYPE_ 2566844926 F64 : 2;
 "#;
 
 #[test]
-fn extended_fd_float_and_unsupported_mux() {
+fn extended_fd_float_and_two_switches_without_sg_mul_val() {
     let db = Database::parse(EXTRA, "extra.dbc").unwrap();
     // 2566844926 = 0x98FEF1FE: bit 31 flags extended, id 0x18FEF1FE.
     let m = db.message_by_id(0x18FE_F1FE, true).unwrap();
@@ -119,12 +119,176 @@ fn extended_fd_float_and_unsupported_mux() {
     be.codec.encode(&mut data, 50.0).unwrap();
     assert_eq!(&data[4..6], &[0x00, 0x78]);
     assert!(be.codec.encode(&mut data, 100.5).is_err(), "above DBC max");
+    // Two switches (SEL M, Y m1M) and no SG_MUL_VAL_: extended multiplexing
+    // that assigns nothing, so every signal is always present (as cantools
+    // decodes it: {'SEL': 0, 'X': 0, 'Y': 0, 'Z': 0}).
     let bm = db.message_by_name("BIGMUX").unwrap();
-    assert!(bm.unsupported.is_some());
-    assert!(bm.multiplexor().is_none());
+    assert!(bm.unsupported.is_none());
     let mut names = Vec::new();
     bm.for_each_decoded(&[0; 8], |s, _| names.push(s.name.clone()));
-    assert_eq!(names, ["SEL"]);
+    assert_eq!(names, ["SEL", "X", "Y", "Z"]);
+}
+
+/// cantools' tests/files/dbc/issue_184_extended_mux_cascaded.dbc, reduced:
+/// MUX_A selects muxed_A_1 (1) or the nested switch muxed_A_2_MUX_B (2),
+/// which selects muxed_B_0 (0) or muxed_B_1 (1); plus ranges.
+const CASCADED: &str = r#"VERSION ""
+NS_ :
+BS_:
+BU_: A
+BO_ 2147483649 ext_MUX_cascaded: 8 Vector__XXX
+ SG_ muxed_B_1 m1 : 24|8@1- (1,0) [0|0] "" Vector__XXX
+ SG_ muxed_B_0 m0 : 16|8@1- (1,0) [0|0] "" Vector__XXX
+ SG_ muxed_A_2_MUX_B m2M : 8|8@1- (1,0) [0|0] "" Vector__XXX
+ SG_ muxed_A_1 m1 : 8|8@1- (1,0) [0|0] "" Vector__XXX
+ SG_ MUX_A M : 0|8@1- (1,0) [0|0] "" Vector__XXX
+ SG_ RANGED m3 : 32|8@1+ (1,0) [0|0] "" Vector__XXX
+BO_ 300 LOOP: 8 A
+ SG_ P M : 0|8@1+ (1,0) [0|0] "" A
+ SG_ Q m1M : 8|8@1+ (1,0) [0|0] "" A
+ SG_ R m1M : 16|8@1+ (1,0) [0|0] "" A
+ SG_ S m1 : 24|8@1+ (1,0) [0|0] "" A
+SG_MUL_VAL_ 2147483649 muxed_B_1 muxed_A_2_MUX_B 1-1;
+SG_MUL_VAL_ 2147483649 muxed_B_0 muxed_A_2_MUX_B 0-0;
+SG_MUL_VAL_ 2147483649 muxed_A_2_MUX_B MUX_A 2-2;
+SG_MUL_VAL_ 2147483649 muxed_A_1 MUX_A 1-1;
+SG_MUL_VAL_ 2147483649 RANGED MUX_A 3-5, 9-9;
+SG_MUL_VAL_ 300 Q R 1-1;
+SG_MUL_VAL_ 300 R Q 1-1;
+SG_MUL_VAL_ 300 S NOPE 1-1;
+"#;
+
+fn present(m: &Message, data: &[u8]) -> Vec<String> {
+    let mut out = Vec::new();
+    m.for_each_present(data, |s| out.push(s.name.clone()));
+    out
+}
+
+#[test]
+fn extended_multiplexing_nested_and_ranges() {
+    let db = Database::parse(CASCADED, "cascaded.dbc").unwrap();
+    let m = db.message_by_name("ext_MUX_cascaded").unwrap();
+    assert!(m.unsupported.is_none(), "{:?}", m.unsupported);
+    assert_eq!(m.multiplexor().unwrap().name, "MUX_A");
+    assert_eq!(
+        present(m, &[1, 0, 0, 0, 0, 0, 0, 0]),
+        ["muxed_A_1", "MUX_A"]
+    );
+    assert_eq!(
+        present(m, &[2, 0, 0, 0, 0, 0, 0, 0]),
+        ["muxed_B_0", "muxed_A_2_MUX_B", "MUX_A"]
+    );
+    assert_eq!(
+        present(m, &[2, 1, 0, 0, 0, 0, 0, 0]),
+        ["muxed_B_1", "muxed_A_2_MUX_B", "MUX_A"]
+    );
+    // The nested switch selects nothing with 7; MUX_A 7 selects nothing.
+    assert_eq!(
+        present(m, &[2, 7, 0, 0, 0, 0, 0, 0]),
+        ["muxed_A_2_MUX_B", "MUX_A"]
+    );
+    assert_eq!(present(m, &[7, 0, 0, 0, 0, 0, 0, 0]), ["MUX_A"]);
+    // Ranges 3-5 and 9 (plus its own m3).
+    for v in [3u8, 4, 5, 9] {
+        assert_eq!(
+            present(m, &[v, 0, 0, 0, 0, 0, 0, 0]),
+            ["MUX_A", "RANGED"],
+            "{v}"
+        );
+    }
+    assert_eq!(present(m, &[6, 0, 0, 0, 0, 0, 0, 0]), ["MUX_A"]);
+    let nested = m.signal("muxed_A_2_MUX_B").unwrap();
+    assert!(matches!(
+        nested.mux,
+        MuxRole::Multiplexed {
+            is_switch: true,
+            ..
+        }
+    ));
+    assert_eq!(nested.mux.single_value(), Some(2));
+    assert_eq!(m.signal("RANGED").unwrap().mux.single_value(), None);
+    // A cycle (Q selects R selects Q) and an unknown switch: never present.
+    let l = db.message_by_name("LOOP").unwrap();
+    assert_eq!(l.signal("Q").unwrap().mux, MuxRole::Unreachable);
+    assert_eq!(l.signal("S").unwrap().mux, MuxRole::Unreachable);
+    assert_eq!(present(l, &[1, 1, 1, 1, 0, 0, 0, 0]), ["P"]);
+}
+
+#[test]
+fn long_names_of_messages_signals_and_nodes() {
+    let text = r#"VERSION ""
+NS_ :
+BS_:
+BU_: N1234567890123456789012345_0000 RX
+BO_ 1 M1234567890123456789012345_0000: 8 N1234567890123456789012345_0000
+ SG_ S1234567890123456789012345_0000 : 0|8@1+ (1,0) [0|0] "" RX
+ SG_ SHORT : 8|8@1+ (1,0) [0|0] "" RX
+BA_DEF_ SG_  "SystemSignalLongSymbol" STRING ;
+BA_DEF_ BO_  "SystemMessageLongSymbol" STRING ;
+BA_DEF_ BU_  "SystemNodeLongSymbol" STRING ;
+BA_DEF_DEF_  "SystemSignalLongSymbol" "";
+BA_DEF_DEF_  "SystemMessageLongSymbol" "";
+BA_DEF_DEF_  "SystemNodeLongSymbol" "";
+BA_ "SystemNodeLongSymbol" BU_ N1234567890123456789012345_0000 "N123456789012345678901234567890123_node";
+BA_ "SystemNodeLongSymbol" BU_ RX "RECEIVER_WITH_A_VERY_LONG_NAME_OVER_32";
+BA_ "SystemMessageLongSymbol" BO_ 1 "M123456789012345678901234567890123_message";
+BA_ "SystemSignalLongSymbol" SG_ 1 S1234567890123456789012345_0000 "S123456789012345678901234567890123_signal";
+"#;
+    let db = Database::parse(text, "long.dbc").unwrap();
+    let m = db
+        .message_by_name("M123456789012345678901234567890123_message")
+        .unwrap();
+    assert_eq!(m.short_name, "M1234567890123456789012345_0000");
+    assert!(db
+        .message_by_name("M1234567890123456789012345_0000")
+        .is_none());
+    assert_eq!(
+        db.message_by_short_name("M1234567890123456789012345_0000")
+            .unwrap()
+            .name,
+        m.name
+    );
+    assert_eq!(m.senders, ["N123456789012345678901234567890123_node"]);
+    assert_eq!(
+        db.nodes,
+        [
+            "N123456789012345678901234567890123_node",
+            "RECEIVER_WITH_A_VERY_LONG_NAME_OVER_32"
+        ]
+    );
+    let s = m
+        .signal("S123456789012345678901234567890123_signal")
+        .unwrap();
+    assert_eq!(s.short_name, "S1234567890123456789012345_0000");
+    assert_eq!(s.receivers, ["RECEIVER_WITH_A_VERY_LONG_NAME_OVER_32"]);
+    assert_eq!(
+        m.signal_by_short_name("S1234567890123456789012345_0000")
+            .unwrap()
+            .name,
+        s.name
+    );
+    // A signal without a long name is found by its one name only.
+    assert!(m.signal("SHORT").is_some() && m.signal_by_short_name("SHORT").is_none());
+}
+
+#[test]
+fn padded_lengths() {
+    // Exact, classic padding up to 8, FD padding to the next FD length.
+    assert!(accepts_len(5, 5) && accepts_len(5, 8) && !accepts_len(5, 4));
+    assert!(
+        !accepts_len(5, 12),
+        "5 bytes fit a 5-byte FD frame: 12 is no padding"
+    );
+    assert!(accepts_len(10, 12) && !accepts_len(10, 16) && !accepts_len(10, 10 - 1));
+    assert!(
+        accepts_len(10, 10),
+        "a 10-byte frame cannot exist, but exact is exact"
+    );
+    assert!(accepts_len(33, 48) && !accepts_len(33, 64) && accepts_len(64, 64));
+    assert!(!accepts_len(8, 12) && !accepts_len(12, 16));
+    assert_eq!(fd_padded_len(10), 12);
+    assert_eq!(fd_padded_len(49), 64);
+    assert_eq!(fd_padded_len(7), 7);
 }
 
 #[test]

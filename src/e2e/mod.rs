@@ -9,7 +9,9 @@
 //! attributes compiled into [`E2eSpec`]), so the same code protects every
 //! message. Everything here is allocation-free and runs in the 1 kHz loop.
 
-use crate::dbc::E2eSpec;
+pub mod vehicle;
+
+use crate::dbc::{Checksum, E2eSpec};
 
 const CRC8: crc::Crc<u8> = crc::Crc::<u8>::new(&crc::CRC_8_SAE_J1850);
 
@@ -52,9 +54,28 @@ pub enum E2eError {
         /// CRC found in the frame.
         got: u8,
     },
+    /// A vehicle family's checksum does not match the payload.
+    #[error("checksum mismatch: frame carries {got:#x}, payload gives {expected:#x}")]
+    ChecksumMismatch {
+        /// Checksum computed over the payload (the field's width applied).
+        expected: u16,
+        /// Checksum found in the frame.
+        got: u16,
+    },
     /// The payload is too short to hold the counter or CRC field.
     #[error("payload too short for the protection fields")]
     TooShort,
+}
+
+/// The value a vehicle family's checksum field must hold for this payload.
+#[inline]
+fn vehicle_checksum(
+    spec: &E2eSpec,
+    family: crate::dbc::Family,
+    field: &crate::dbc::SignalCodec,
+    data: &[u8],
+) -> u64 {
+    vehicle::checksum(family, spec.address, field, data) & field.raw_max()
 }
 
 /// Writes the counter (modulo the field width), then the CRC. A payload too
@@ -67,23 +88,39 @@ pub fn protect(spec: &E2eSpec, data: &mut [u8], counter: u8) {
         let _ = c.encode_raw(data, counter as u64 & c.raw_max());
     }
     if let Some(c) = spec.crc {
-        let crc = compute_crc(spec, data);
-        let _ = c.encode_raw(data, crc as u64);
+        let crc = match spec.checksum {
+            Checksum::AbsCrc8 => compute_crc(spec, data) as u64,
+            Checksum::Vehicle(f) => vehicle_checksum(spec, f, &c, data),
+        };
+        let _ = c.encode_raw(data, crc);
     }
 }
 
 /// Checks the CRC (if the spec has one) and returns the alive counter (if it has one).
 #[inline]
-pub fn verify(spec: &E2eSpec, data: &[u8]) -> Result<Option<u8>, E2eError> {
+pub fn verify(spec: &E2eSpec, data: &[u8]) -> Result<Option<u64>, E2eError> {
     if let Some(c) = spec.crc {
-        let got = c.decode_raw(data).ok_or(E2eError::TooShort)? as u8;
-        let expected = compute_crc(spec, data);
-        if got != expected {
-            return Err(E2eError::CrcMismatch { expected, got });
+        let raw = c.decode_raw(data).ok_or(E2eError::TooShort)?;
+        match spec.checksum {
+            Checksum::AbsCrc8 => {
+                let (got, expected) = (raw as u8, compute_crc(spec, data));
+                if got != expected {
+                    return Err(E2eError::CrcMismatch { expected, got });
+                }
+            }
+            Checksum::Vehicle(f) => {
+                let expected = vehicle_checksum(spec, f, &c, data);
+                if raw != expected {
+                    return Err(E2eError::ChecksumMismatch {
+                        expected: expected as u16,
+                        got: raw as u16,
+                    });
+                }
+            }
         }
     }
     match spec.counter {
-        Some(c) => Ok(Some(c.decode_raw(data).ok_or(E2eError::TooShort)? as u8)),
+        Some(c) => Ok(Some(c.decode_raw(data).ok_or(E2eError::TooShort)?)),
         None => Ok(None),
     }
 }
@@ -98,14 +135,15 @@ pub enum AliveVerdict {
     /// Same as the last: a stale or repeated frame.
     Repeated,
     /// This many counter values were skipped (frames lost or a sender reset).
-    Skipped(u8),
+    Skipped(u64),
 }
 
 /// Tracks one sender's alive counter (4 bits, mod 16, unless told otherwise).
 #[derive(Clone, Copy, Debug)]
 pub struct AliveCheck {
-    last: Option<u8>,
-    modulus: u8,
+    last: Option<u64>,
+    /// Counter values 0..=mask, wrapping to 0 (mask = 2^bits - 1).
+    mask: u64,
 }
 
 impl Default for AliveCheck {
@@ -117,31 +155,28 @@ impl Default for AliveCheck {
 impl AliveCheck {
     /// A checker for a 4-bit counter (mod 16).
     pub fn new() -> Self {
-        Self::with_modulus(16)
+        Self::for_bits(4)
     }
 
-    /// A checker for a counter that counts 0..modulus-1 and wraps (modulus
-    /// 2..=255; smaller values are raised to 2).
-    pub fn with_modulus(modulus: u8) -> Self {
+    /// A checker for a counter field of `bits` bits (mod 2^bits, 1..=64).
+    pub fn for_bits(bits: u8) -> Self {
+        let bits = bits.clamp(1, 64) as u32;
         AliveCheck {
             last: None,
-            modulus: modulus.max(2),
+            mask: u64::MAX >> (64 - bits),
         }
     }
 
     /// Classifies `counter` against the previous one and remembers it.
-    pub fn check(&mut self, counter: u8) -> AliveVerdict {
-        let counter = counter % self.modulus;
+    pub fn check(&mut self, counter: u64) -> AliveVerdict {
+        let counter = counter & self.mask;
         let verdict = match self.last {
             None => AliveVerdict::First,
-            Some(last) => {
-                let step = (counter + self.modulus - last) % self.modulus;
-                match step {
-                    0 => AliveVerdict::Repeated,
-                    1 => AliveVerdict::Ok,
-                    n => AliveVerdict::Skipped(n - 1),
-                }
-            }
+            Some(last) => match counter.wrapping_sub(last) & self.mask {
+                0 => AliveVerdict::Repeated,
+                1 => AliveVerdict::Ok,
+                n => AliveVerdict::Skipped(n - 1),
+            },
         };
         self.last = Some(counter);
         verdict
@@ -191,7 +226,7 @@ mod tests {
 
     #[test]
     fn protect_verify_command_frame() {
-        let db = Database::parse(include_str!("../dbc/abs.dbc"), "abs.dbc").unwrap();
+        let db = Database::parse(include_str!("../../dbc/abs.dbc"), "abs.dbc").unwrap();
         let cmd = db.message_by_name("BRAKE_PRESSURE_CMD").unwrap();
         let spec = cmd.e2e.unwrap();
         let mut data = [0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x00, 0x00];
@@ -229,5 +264,16 @@ mod tests {
         assert_eq!(a.check(2), AliveVerdict::Skipped(14)); // went backwards: 15 steps ahead mod 16
         a.reset();
         assert_eq!(a.check(9), AliveVerdict::First);
+        // A 16-bit counter (Chrysler's TRIP) wraps at 65536, not at 256.
+        let mut w = AliveCheck::for_bits(16);
+        w.check(0x01FF);
+        assert_eq!(w.check(0x0200), AliveVerdict::Ok);
+        assert_eq!(w.check(0x0301), AliveVerdict::Skipped(0x100));
+        w.check(0xFFFF);
+        assert_eq!(w.check(0), AliveVerdict::Ok);
+        let mut b = AliveCheck::for_bits(2);
+        b.check(3);
+        assert_eq!(b.check(0), AliveVerdict::Ok);
+        assert_eq!(b.check(2), AliveVerdict::Skipped(1));
     }
 }

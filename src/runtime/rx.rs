@@ -1,8 +1,9 @@
 //! Receive side: turns frames into published input samples.
 //!
 //! Everything a single frame can be judged by is judged here, before the loop
-//! sees it: payload length, CRC and alive counter (where the DBC declares
-//! them), SNA and the DBC's value range. A frame failing a message-level check
+//! sees it: payload length (the DBC's, or padded as `dbc::accepts_len`
+//! allows), CRC or vehicle checksum and alive counter (where the DBC or the
+//! config declares them), SNA and the DBC's value range. A frame failing a message-level check
 //! (length, CRC, counter) is dropped and counted; a signal failing a value
 //! check is published as NaN so that the other signals of the frame (the other
 //! wheels) stay usable and the loop's supervisor counts the bad sample for
@@ -50,9 +51,9 @@ struct MsgState {
 
 /// An alive-counter checker for the counter's width (4 bits in abs.dbc).
 fn alive_for(spec: &RxMessage) -> AliveCheck {
-    match spec.e2e.and_then(|e| e.counter).map(|c| c.len()) {
-        Some(n @ 1..=7) => AliveCheck::with_modulus(1 << n),
-        _ => AliveCheck::new(),
+    match spec.e2e.and_then(|e| e.counter) {
+        Some(c) => AliveCheck::for_bits(c.len()),
+        None => AliveCheck::new(),
     }
 }
 
@@ -122,7 +123,7 @@ impl RxDecoder {
         };
         let m = &mut self.msgs[slot];
         let data = frame.data();
-        if data.len() < m.spec.size || frame.is_remote_frame() {
+        if !crate::dbc::accepts_len(m.spec.size, data.len()) || frame.is_remote_frame() {
             return Verdict::Rejected {
                 slot,
                 reason: Reject::Length,
@@ -143,7 +144,7 @@ impl RxDecoder {
                     let gap = std::mem::take(&mut m.crc_gap);
                     match m.alive.check(counter) {
                         AliveVerdict::First | AliveVerdict::Ok => {}
-                        AliveVerdict::Skipped(n) if n == gap => {}
+                        AliveVerdict::Skipped(n) if n == gap as u64 => {}
                         AliveVerdict::Repeated | AliveVerdict::Skipped(_) => {
                             return Verdict::Rejected {
                                 slot,

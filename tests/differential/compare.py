@@ -132,6 +132,7 @@ class Report:
     """Outcome of comparing one log."""
 
     compared: int = 0
+    short_refused: int = 0
     cantools_failed: int = 0
     per_signal: int = 0
     cantools_errors: Counter = field(default_factory=Counter)
@@ -159,6 +160,14 @@ def compare_log(db, dbc_path: Path | str, log_text: str, absd: Path | None = Non
             rep.unknown += 1
             if by_t.get(t):
                 rep.disagreements.append(f"t={t}: cantools knows no {frame_id:#x}, absd decoded it")
+            continue
+        if len(data) < msg.length:
+            # cantools refuses frames shorter than the DBC length (allow_truncated=False);
+            # absd must refuse them too (and count them).
+            if by_t.get(t):
+                rep.disagreements.append(f"t={t} {msg.name}: absd decoded a {len(data)}-byte frame, the DBC says {msg.length}")
+            else:
+                rep.short_refused += 1
             continue
         try:
             expected = msg.decode(data, decode_choices=False, scaling=True)
