@@ -297,3 +297,211 @@ fn extended_fd_motorola_and_float_signals() {
         "{err}"
     );
 }
+
+/// A DBC with long names, an FD message of 10 bytes, nested multiplexing,
+/// Toyota checksums (the file name makes the family) and cycle times.
+const VEHICLE: &str = r#"VERSION ""
+NS_ :
+BS_:
+BU_: N1234567890123456789012345_0000
+BO_ 300 M1234567890123456789012345_0000: 10 N1234567890123456789012345_0000
+ SG_ S1234567890123456789012345_0000 : 0|8@1+ (1,0) [0|0] "" Vector__XXX
+ SG_ TAIL : 72|8@1+ (1,0) [0|0] "" Vector__XXX
+BO_ 400 NESTED: 8 Vector__XXX
+ SG_ A M : 0|8@1+ (1,0) [0|0] "" Vector__XXX
+ SG_ B m1M : 8|8@1+ (1,0) [0|0] "" Vector__XXX
+ SG_ C m2 : 16|8@1+ (1,0) [0|0] "" Vector__XXX
+ SG_ D m3 : 24|8@1+ (1,0) [0|0] "" Vector__XXX
+BO_ 180 SPEED: 8 Vector__XXX
+ SG_ COUNTER : 55|8@0+ (1,0) [0|255] "" Vector__XXX
+ SG_ CHECKSUM : 63|8@0+ (1,0) [0|255] "" Vector__XXX
+BA_DEF_ SG_  "SystemSignalLongSymbol" STRING ;
+BA_DEF_ BO_  "SystemMessageLongSymbol" STRING ;
+BA_DEF_ BU_  "SystemNodeLongSymbol" STRING ;
+BA_DEF_ BO_  "GenMsgCycleTime" INT 0 10000;
+BA_DEF_DEF_  "SystemSignalLongSymbol" "";
+BA_DEF_DEF_  "SystemMessageLongSymbol" "";
+BA_DEF_DEF_  "SystemNodeLongSymbol" "";
+BA_ "SystemNodeLongSymbol" BU_ N1234567890123456789012345_0000 "NODE_WITH_A_NAME_LONGER_THAN_32_CHARACTERS";
+BA_ "SystemMessageLongSymbol" BO_ 300 "MESSAGE_WITH_A_NAME_LONGER_THAN_32_CHARACTERS";
+BA_ "SystemSignalLongSymbol" SG_ 300 S1234567890123456789012345_0000 "SIGNAL_WITH_A_NAME_LONGER_THAN_32_CHARACTERS";
+BA_ "GenMsgCycleTime" BO_ 300 10;
+SG_MUL_VAL_ 400 B A 1-1;
+SG_MUL_VAL_ 400 C B 2-2;
+SG_MUL_VAL_ 400 D B 3-5;
+"#;
+
+fn vehicle_dbc(dir: &std::path::Path) -> PathBuf {
+    let p = dir.join("toyota_cli_test.dbc");
+    std::fs::write(&p, VEHICLE).unwrap();
+    p
+}
+
+#[test]
+fn long_names_padding_and_nested_multiplexing() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = vehicle_dbc(dir.path());
+    // 300: 10 bytes travel in a 12-byte FD frame: decoded; 16 bytes and 8 bytes are not.
+    // 400: A=1 selects B; B=4 lies in D's range 3-5: A, B, D present.
+    let input = "(1.0) can0 12C##070000000000000000055AAAA\n\
+                 (2.0) can0 12C##000000000000000000000000000000000\n\
+                 (3.0) can0 12C#0000000000000000\n\
+                 (4.0) can0 190#0104070900000000\n";
+    let out = absd(
+        &["decode", "--dbc", dbc.to_str().unwrap(), "--format", "json"],
+        input,
+    );
+    assert!(out.status.success());
+    let v = json_lines(&out);
+    assert_eq!(v.len(), 2, "{v:?}");
+    assert_eq!(
+        v[0]["name"],
+        "MESSAGE_WITH_A_NAME_LONGER_THAN_32_CHARACTERS"
+    );
+    assert_eq!(
+        v[0]["signals"]["SIGNAL_WITH_A_NAME_LONGER_THAN_32_CHARACTERS"],
+        0x70
+    );
+    assert_eq!(v[0]["signals"]["TAIL"], 0x55);
+    let names: Vec<&str> = v[1]["signals"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(|k| k.as_str())
+        .collect();
+    assert_eq!(names.len(), 3, "{names:?}");
+    assert_eq!(v[1]["signals"]["D"], 9);
+    assert!(v[1]["signals"].get("C").is_none());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("line 2:") && err.contains("padded to 12"),
+        "{err}"
+    );
+    assert!(
+        err.contains("line 3:") && err.contains("shorter than the DBC's length"),
+        "{err}"
+    );
+    assert!(
+        err.contains(
+            "2 frames decoded; not decoded for their length: 1 shorter than the DBC's, 1 longer"
+        ),
+        "{err}"
+    );
+    // The listing shows long and short names, padding, the nested switch and the family.
+    let out = absd(&["dbc", dbc.to_str().unwrap()], "");
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        s.contains("short name: M1234567890123456789012345_0000"),
+        "{s}"
+    );
+    assert!(s.contains("S1234567890123456789012345_0000"), "{s}");
+    assert!(
+        s.contains("NODE_WITH_A_NAME_LONGER_THAN_32_CHARACTERS"),
+        "{s}"
+    );
+    assert!(s.contains("(CAN FD, padded to 12 on the bus)"), "{s}");
+    assert!(s.contains("m1M"), "{s}");
+    assert!(s.contains("m3-5 of B"), "{s}");
+    assert!(
+        s.contains("toyota checksum CHECKSUM, counter COUNTER"),
+        "{s}"
+    );
+}
+
+#[test]
+fn integrity_verdicts() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = vehicle_dbc(dir.path());
+    // Toyota checksum of SPEED (0xB4): 8 (length) + 0xB4 + the first 7 bytes.
+    // Frame 1: counter 5 in byte 6: 8 + 180 + 5 = 193 = 0xC1. Frame 2: counter 6 -> 0xC2.
+    // Frame 3: counter 6 again (0xC2): repeated. Frame 4: counter 7, checksum wrong.
+    let input = "(1.0) can0 0B4#00000000000005C1\n\
+                 (2.0) can0 0B4#00000000000006C2\n\
+                 (3.0) can0 0B4#00000000000006C2\n\
+                 (4.0) can0 0B4#00000000000007C2\n\
+                 (5.0) can0 190#0000000000000000\n";
+    let out = absd(
+        &[
+            "decode",
+            "--dbc",
+            dbc.to_str().unwrap(),
+            "--format",
+            "json",
+            "--integrity",
+        ],
+        input,
+    );
+    assert!(out.status.success());
+    let v: Vec<String> = json_lines(&out)
+        .iter()
+        .map(|o| o["integrity"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(v[0], "ok");
+    assert_eq!(v[1], "ok");
+    assert_eq!(v[2], "counter 6 repeated");
+    assert!(
+        v[3].contains("checksum mismatch") && v[3].contains("0xc3"),
+        "{v:?}"
+    );
+    assert_eq!(v[4], "no check");
+    // The same frames read as another family: every checksum fails.
+    let out = absd(
+        &[
+            "decode",
+            "--dbc",
+            dbc.to_str().unwrap(),
+            "--integrity",
+            "--checksum",
+            "subaru",
+        ],
+        "(1.0) can0 0B4#00000000000005C1\n",
+    );
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("[checksum mismatch"), "{s}");
+    let out = absd(
+        &[
+            "decode",
+            "--dbc",
+            dbc.to_str().unwrap(),
+            "--integrity",
+            "--checksum",
+            "nope",
+        ],
+        "",
+    );
+    assert_eq!(out.status.code(), Some(64));
+}
+
+#[test]
+fn fd_bus_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = vehicle_dbc(dir.path());
+    // 300: 10 bytes padded to 12, every 10 ms: 100 x 30 = 3000 bit/s nominal (3400 stuffed),
+    // 100 x 128 = 12800 bit/s data (15300 stuffed): at 500 k / 2 M: 0.6 % + 0.64 % = 1.24 %,
+    // stuffed 0.68 % + 0.765 % = 1.445 % -> 1.4 %.
+    let out = absd(
+        &[
+            "dbc",
+            dbc.to_str().unwrap(),
+            "--bus-load",
+            "--bitrate",
+            "500000",
+        ],
+        "",
+    );
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        s.contains("load at 500 kbit/s (CAN FD data phase 2000 kbit/s): 1.2 % nominal, 1.4 % with worst-case stuffing"),
+        "{s}"
+    );
+    let row: Vec<&str> = s
+        .lines()
+        .find(|l| l.starts_with("MESSAGE_WITH"))
+        .unwrap()
+        .split_whitespace()
+        .collect();
+    assert_eq!(
+        row[2..],
+        ["12", "10", "ms", "100", "30", "34", "3.0", "3.4", "128", "153", "12.8", "15.3"]
+    );
+}

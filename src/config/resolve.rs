@@ -385,8 +385,15 @@ fn looks_like_integrity(name: &str) -> bool {
         .any(|f| f.role_of(name).is_some())
 }
 
+/// Whether a DBC unit is one of `allowed` (or empty); Vector's `Unit_`
+/// prefix (`Unit_Bar`, as in VW's DBCs) is ignored.
 fn is_unit(u: &str, allowed: &[&str]) -> bool {
-    u.is_empty() || allowed.iter().any(|a| a.eq_ignore_ascii_case(u.trim()))
+    let u = u.trim();
+    let bare = u
+        .get(..5)
+        .filter(|p| p.eq_ignore_ascii_case("unit_"))
+        .map_or(u, |_| &u[5..]);
+    u.is_empty() || allowed.iter().any(|a| a.eq_ignore_ascii_case(bare))
 }
 
 /// Loads the DBC files named by the config and compiles the mapping.
@@ -528,7 +535,8 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             &mut cx,
             "inputs.ax",
             s,
-            &["m/s^2", "m/s2", "m/s²", "g"],
+            // Vector's spelling, as in VW's DBCs: Unit_MeterPerSeconSquar.
+            &["m/s^2", "m/s2", "m/s²", "MeterPerSeconSquar", "g"],
             sup.ax_timeout_periods,
         )?),
         None => None,

@@ -311,6 +311,12 @@ fn dbc_name(origin: &str) -> &str {
         .unwrap_or(base)
 }
 
+/// The `SG_MUL_VAL_` lines under one switch: (signal, its value ranges).
+type SwitchEntries<'a> = Vec<(&'a str, &'a [can_dbc::ExtendedMultiplexMapping])>;
+/// A signal's switch (an index; `None` when the named switch does not exist)
+/// and the value ranges that select it.
+type Parent = (Option<usize>, Vec<(u64, u64)>);
+
 /// Gives every signal its multiplexing role, as cantools builds its
 /// decoding tree (see the module docs of `dbc`). `ast` and `signals` are
 /// parallel. An error makes the message undecodable (its reason).
@@ -331,7 +337,7 @@ fn assign_mux(
     // SG_MUL_VAL_ by switch, then by signal; a later line for the same pair
     // replaces the earlier one, and a signal listed under several switches
     // belongs to the last switch (in order of first mention), as in cantools.
-    let mut by_switch: Vec<(&str, Vec<(&str, &[can_dbc::ExtendedMultiplexMapping])>)> = Vec::new();
+    let mut by_switch: Vec<(&str, SwitchEntries)> = Vec::new();
     for e in entries {
         let sw = e.multiplexor_signal_name.as_str();
         let pos = match by_switch.iter().position(|(n, _)| *n == sw) {
@@ -363,7 +369,7 @@ fn assign_mux(
     };
 
     // Parent (switch index, value ranges) per signal; None = always present.
-    let mut parent: Vec<Option<(Option<usize>, Vec<(u64, u64)>)>> = vec![None; ast.len()];
+    let mut parent: Vec<Option<Parent>> = vec![None; ast.len()];
     if switches.len() == 1 {
         let root = switches[0];
         let root_name = ast[root].name.as_str();
@@ -392,13 +398,13 @@ fn assign_mux(
                 parent[i] = Some((index(sw), ranges_of(sw, &s.name)));
             }
         }
-        if switches.is_empty() && entries.is_empty() {
-            if ast
+        if switches.is_empty()
+            && entries.is_empty()
+            && ast
                 .iter()
                 .any(|s| matches!(s.multiplexer_indicator, MI::MultiplexedSignal(_)))
-            {
-                return Err("multiplexed signals without a multiplexor".into());
-            }
+        {
+            return Err("multiplexed signals without a multiplexor".into());
         }
     }
     // Which signals select others.

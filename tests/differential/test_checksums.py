@@ -170,7 +170,12 @@ def test_vehicle_checksums_against_opendbc():
             if exp != (got == "ok"):
                 disagreements.append(f"{name} {mname} frame {j} bit {b}: opendbc {'accepts' if exp else 'rejects'}, absd: {got}")
     elapsed = time.monotonic() - started
-    print(f"\nchecksum families vs opendbc {len(dbcs)} DBCs, {elapsed:.1f} s, {len(disagreements)} disagreements")
+    total = Counter()
+    for st in per_family.values():
+        total.update(st)
+    print(f"\nchecksum families vs opendbc: {len(dbcs)} DBCs, {total['messages']} messages, "
+          f"{total['frames packed by CANPacker']} frames packed, {total['single-bit corruptions']} single-bit "
+          f"corruptions, {len(disagreements)} disagreements, {elapsed:.1f} s")
     for fam, st in sorted(per_family.items()):
         print(f"  {fam}: {dict(st)}")
     print(f"  messages excluded: {dict(skipped)}")

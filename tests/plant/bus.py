@@ -15,6 +15,9 @@ import struct
 import time
 
 _FMT = struct.Struct("=IB3x8s")
+_FD = struct.Struct("=IBB2x64s")
+_SOL_CAN_RAW = 101
+_CAN_RAW_FD_FRAMES = 5
 _EFF = 0x80000000
 _RTR = 0x40000000
 _ERR = 0x20000000
@@ -30,7 +33,7 @@ class PyCanIO:
         self._msg = can.Message
 
     def send(self, fid: int, data: bytes) -> None:
-        self.bus.send(self._msg(arbitration_id=fid, data=data, is_extended_id=False))
+        self.bus.send(self._msg(arbitration_id=fid, data=data, is_extended_id=False, is_fd=len(data) > 8))
 
     def recv(self, timeout: float):
         m = self.bus.recv(timeout)
@@ -45,8 +48,15 @@ class RawSocketcanIO:
     def __init__(self, bus):
         self.bus = bus
         self.sock = bus.socket
+        self._fd = False
 
     def send(self, fid: int, data: bytes) -> None:
+        if len(data) > 8:  # a vehicle's CAN FD frame (vehicle_codec.py): struct canfd_frame
+            if not self._fd:
+                self.sock.setsockopt(_SOL_CAN_RAW, _CAN_RAW_FD_FRAMES, 1)
+                self._fd = True
+            self.sock.send(_FD.pack(fid, len(data), 0, bytes(data).ljust(64, b"\x00")))
+            return
         self.sock.send(_FMT.pack(fid, len(data), bytes(data).ljust(8, b"\x00")))
 
     def recv(self, timeout: float):

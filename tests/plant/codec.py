@@ -93,6 +93,9 @@ class AliveCheck:
 class Codec:
     """Encoders for the plant's frames and decoders for absd's, all driven by the DBC."""
 
+    # The frame that triggers absd's step in lockstep (a vehicle codec has its own).
+    ID_WHEEL_SPEEDS = ID_WHEEL_SPEEDS
+
     def __init__(self, dbc_path: Path | str = DBC_PATH):
         self.db = cantools.database.load_file(str(dbc_path))
         self.msgs = {m.frame_id: m for m in self.db.messages}

@@ -92,6 +92,10 @@ class Plant:
         t, f, c, v = self.t, self.scn.faults, self.codec, self.veh
         if self.k_stop is not None and self.k >= self.k_stop:
             return []
+        if hasattr(c, "sensor_frames"):  # a vehicle's own frames (vehicle_codec.py)
+            out = c.sensor_frames(self)
+            self.st["sensor_frames_sent"] += len(out)
+            return out
         out = []
         if slow if slow is not None else self.k % 10 == 0:
             corrupt = (self.k_crc is not None and self.k >= self.k_crc
@@ -180,7 +184,7 @@ def _result(plant: Plant, mode: str, daemon: bool) -> RunResult:
 
 
 def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
-                 wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005) -> RunResult:
+                 wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005, codec=None) -> RunResult:
     """Lockstep (tests/BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
 
     The plant counts the WHEEL_SPEEDS frames it sent and the command frames it received (valid
@@ -190,7 +194,7 @@ def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
     bus may be None with daemon=False (a pure run with no frames at all). on_step(plant) is
     called before every step (fault tests use it to signal absd at a chosen plant time).
     """
-    plant = Plant(scn)
+    plant = Plant(scn, codec)
     io = frame_io(bus) if bus is not None else None
     st = plant.st
     expected = 0
@@ -202,7 +206,7 @@ def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
         if io is not None:
             for fid, data in plant.sensor_frames():
                 io.send(fid, data)
-                sent_ws = sent_ws or fid == cc.ID_WHEEL_SPEEDS
+                sent_ws = sent_ws or fid == plant.codec.ID_WHEEL_SPEEDS
         if daemon:
             expected += sent_ws
             before = st["commands"] + st["commands_rejected"]
@@ -287,7 +291,7 @@ def open_bus(interface: str = "socketcan", channel: str = "vcan0"):
 
 
 def run(scn: Scenario, mode: str = "lockstep", interface: str = "socketcan", channel: str = "vcan0",
-        daemon: bool = True, on_step=None, bus=None) -> RunResult:
+        daemon: bool = True, on_step=None, bus=None, codec=None) -> RunResult:
     """Open a bus (unless given), run the scenario in the mode, close the bus."""
     if mode not in ("lockstep", "realtime"):
         raise ValueError(f"unknown mode {mode!r} (lockstep, realtime)")
@@ -296,7 +300,7 @@ def run(scn: Scenario, mode: str = "lockstep", interface: str = "socketcan", cha
         bus = open_bus(interface, channel)
     try:
         if mode == "lockstep":
-            return run_lockstep(scn, bus, daemon, on_step)
+            return run_lockstep(scn, bus, daemon, on_step, codec=codec)
         return run_realtime(scn, bus, daemon, on_step)
     finally:
         if own:
