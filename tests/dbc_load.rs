@@ -60,7 +60,7 @@ fn opendbc_files_load() {
         }
     }
     eprintln!(
-        "{} opendbc files, {} failed, {unsupported} messages absd does not decode (extended multiplexing, standard ids over 11 bits)",
+        "{} opendbc files, {} failed, {unsupported} messages absd does not decode (standard ids over 11 bits, multiplexed signals without a switch)",
         files.len(),
         failed.len()
     );
@@ -75,4 +75,31 @@ fn opendbc_files_load() {
         "only {} opendbc files found",
         files.len()
     );
+}
+
+/// The rest of the differential tests' corpus (opendbc's generated DBCs and
+/// cantools' test DBCs, written to target/dbc-corpus by
+/// tests/differential/corpus.py): absd loads every one of them too.
+#[test]
+fn differential_corpus_loads() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/dbc-corpus");
+    let mut files = Vec::new();
+    for sub in ["opendbc-generated", "cantools-45.1.0-tests"] {
+        if let Ok(rd) = std::fs::read_dir(dir.join(sub)) {
+            files.extend(rd.flatten().map(|e| e.path()).filter(|p| {
+                p.extension()
+                    .is_some_and(|e| e.eq_ignore_ascii_case("dbc"))
+            }));
+        }
+    }
+    if files.is_empty() {
+        eprintln!("target/dbc-corpus not written yet (tests/differential); skipped");
+        return;
+    }
+    let failed: Vec<String> = files
+        .iter()
+        .filter_map(|f| Database::from_file(f).err().map(|e| e.to_string()))
+        .collect();
+    eprintln!("{} corpus files, {} failed", files.len(), failed.len());
+    assert!(failed.is_empty(), "{failed:#?}");
 }

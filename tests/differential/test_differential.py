@@ -41,7 +41,7 @@ from compare import compare_log, find_absd  # noqa: E402
 from corpus import corpus  # noqa: E402
 
 SEED = 20261215
-FRAMES_PER_MESSAGE = 8  # plain messages: 7 random payloads + all ones
+FRAMES_PER_MESSAGE = 10  # plain messages: 9 random payloads + all ones
 FRAMES_PER_MUX_VALUE = 3
 MAX_VALUES_IN_TURN = 16
 FD_LENGTHS = [0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64]

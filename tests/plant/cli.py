@@ -25,7 +25,12 @@ def _run(a) -> int:
             return 69
     try:
         if a.mode == "lockstep":
-            res = runner.run_lockstep(scn, bus, daemon=not a.no_daemon)
+            codec = None
+            if a.vehicle:  # a real car's frames (vehicle_codec.py; absd with its example config)
+                from . import vehicle_codec as vc
+
+                codec = vc.VehicleCodec(vc.CARS[a.vehicle], scn.vehicle.wheel_radius_m)
+            res = runner.run_lockstep(scn, bus, daemon=not a.no_daemon, codec=codec)
         else:
             res = runner.run_realtime(scn, bus, daemon=not a.no_daemon)
     finally:
@@ -85,6 +90,8 @@ def main(argv=None) -> int:
     r.add_argument("--out", help="directory for <name>-<tag>.json/.csv (and .png with --plot)")
     r.add_argument("--tag", help="file-name tag (default absd / noabs)")
     r.add_argument("--plot", action="store_true")
+    r.add_argument("--vehicle", choices=("ford_fusion_2018", "hyundai_kia_generic", "hyundai_canfd"),
+                   help="lockstep: send this car's frames (systemd/examples/<name>.toml) instead of abs.dbc's")
     sub.add_parser("list", help="list the scenarios")
     sd = sub.add_parser("standin", help="the Python pass-through stand-in for absd (a test double)")
     sd.add_argument("--interface", default="socketcan")
