@@ -86,10 +86,11 @@ fn differential_corpus_loads() {
     let mut files = Vec::new();
     for sub in ["opendbc-generated", "cantools-45.1.0-tests"] {
         if let Ok(rd) = std::fs::read_dir(dir.join(sub)) {
-            files.extend(rd.flatten().map(|e| e.path()).filter(|p| {
-                p.extension()
-                    .is_some_and(|e| e.eq_ignore_ascii_case("dbc"))
-            }));
+            files.extend(
+                rd.flatten()
+                    .map(|e| e.path())
+                    .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("dbc"))),
+            );
         }
     }
     if files.is_empty() {
