@@ -40,12 +40,22 @@ fn every_family_verifies_without_allocating() {
             let before = ALLOCS.with(|a| a.get());
             let first = absd::e2e::verify(&spec, payload);
             for _ in 0..100 {
-                assert_eq!(absd::e2e::verify(&spec, payload), first, "{name} {}", m.name);
+                assert_eq!(
+                    absd::e2e::verify(&spec, payload),
+                    first,
+                    "{name} {}",
+                    m.name
+                );
                 payload[m.size - 1] ^= 1;
                 let _ = absd::e2e::verify(&spec, payload);
                 payload[m.size - 1] ^= 1;
             }
-            assert_eq!(ALLOCS.with(|a| a.get()), before, "{name} {} allocated", m.name);
+            assert_eq!(
+                ALLOCS.with(|a| a.get()),
+                before,
+                "{name} {} allocated",
+                m.name
+            );
         }
     }
 }

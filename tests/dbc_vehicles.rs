@@ -208,6 +208,37 @@ fn family_from_the_dbc_name_checks_frames_in_the_receive_path() {
 }
 
 #[test]
+fn checksum_choice_from_the_environment() {
+    // The environment's keys arrive lowercased and override the file's.
+    let env = [(
+        "ABSD__INPUTS__CHECKSUM__WHEEL_SPEEDS".to_string(),
+        "none".to_string(),
+    )]
+    .into_iter()
+    .collect();
+    let cfg = config::parse(
+        &config_text(
+            LONG.0,
+            LONG.1,
+            "[inputs.checksum]\nWHEEL_SPEEDS = \"toyota\"\n",
+        ),
+        "test.toml",
+        EnvSource::Map(env),
+    )
+    .unwrap();
+    let car = Database::parse(CAR, "toyota_test_car.dbc").unwrap();
+    let r = resolve_with(&cfg, &[car, abs()], "test.toml").unwrap();
+    assert!(r.slots[r.wheels[0].slot].e2e.is_none());
+    assert!(
+        r.notes
+            .iter()
+            .any(|n| n.contains("without an integrity check")),
+        "{:?}",
+        r.notes
+    );
+}
+
+#[test]
 fn checksum_config_errors() {
     // CHECKSUM / COUNTER signals but no family known: refused, naming the key.
     let e = resolve("renamed_car.dbc", LONG, "").unwrap_err();

@@ -280,9 +280,22 @@ impl<'a> Ctx<'a> {
     /// counter signals but no known family is an error: absd would otherwise
     /// accept anything in them without saying so.
     fn integrity(&mut self, m: &Message) -> Result<Option<E2eSpec>, ConfigError> {
-        let chosen = [m.name.as_str(), m.short_name.as_str()]
-            .into_iter()
-            .find_map(|n| self.checksum.get(n).map(|v| (n, v.as_str())));
+        // Keys set from the environment (ABSD__INPUTS__CHECKSUM__NAME) arrive
+        // lowercased, beside the file's key in its own case: keys match
+        // ignoring ASCII case, and the lowercased one (the environment's
+        // override) wins over the file's.
+        let names = [m.name.as_str(), m.short_name.as_str()];
+        let mut matching: Vec<(&str, &str)> = self
+            .checksum
+            .iter()
+            .filter(|(k, _)| names.iter().any(|n| n.eq_ignore_ascii_case(k)))
+            .map(|(k, v)| (k.as_str(), v.as_str()))
+            .collect();
+        matching.sort_by_key(|(k, _)| (!names.contains(k), *k == k.to_ascii_lowercase()));
+        for (k, _) in &matching {
+            self.used_checksum_keys.push(k.to_string());
+        }
+        let chosen = matching.last().copied();
         let Some((written, value)) = chosen else {
             if m.e2e.is_none() {
                 if let Some(s) = m
@@ -303,7 +316,6 @@ impl<'a> Ctx<'a> {
             }
             return Ok(m.e2e);
         };
-        self.used_checksum_keys.push(written.to_string());
         let key = format!("inputs.checksum.{written}");
         if value == "none" {
             self.notes.push(format!(
