@@ -362,6 +362,21 @@ fn every_vehicle_example_validates() {
         let loaded = config::load(&path, EnvSource::Map(env))
             .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let r = config::resolve(&loaded).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        // The integrity checks the README's table of examples states.
+        let checked: Vec<String> = r
+            .slots
+            .iter()
+            .filter_map(|s| match s.e2e.map(|e| e.checksum) {
+                Some(absd::dbc::Checksum::Vehicle(f)) => Some(format!("{}:{}", s.name, f.name())),
+                _ => None,
+            })
+            .collect();
+        let want: &[&str] = match path.file_stem().unwrap().to_str().unwrap() {
+            "vw_mqb" => &["ESP_05:vw-mqb-meb", "ESP_02:vw-mqb-meb"],
+            "hyundai_canfd" => &["WHEEL_SPEEDS:hyundai-canfd"],
+            _ => &[],
+        };
+        assert_eq!(checked, want, "{}", path.display());
         // Notes only for checks switched off on purpose (inputs.checksum = "none").
         assert!(
             r.notes
