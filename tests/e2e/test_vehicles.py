@@ -11,8 +11,10 @@ drive lockstep (the examples give the cars' real cycles). What the car lacks (gr
 all three, master-cylinder pressure on two) is what its example config says; the abs.dbc run
 has a ground-speed signal, so the comparison includes the reference-speed estimator.
 
-Asserted per car: absd answered every step, the stop ended, no wheel locked above 15 km/h,
-every status frame decoded, and the stopping distance is within 2 % of the abs.dbc run's.
+Asserted per car: absd answered every step, rejected none of the car's frames (its status
+counter CNT_RX_REJECTED: checksums, counters, lengths, ranges), the stop ended, no wheel locked
+above 15 km/h, every status frame decoded, and the stopping distance is within 2 % of the
+abs.dbc run's.
 """
 
 from __future__ import annotations
@@ -99,6 +101,9 @@ def stop(binary: Path, config: Path, codec) -> dict:
         d.stop(timeout=2.0)
     m = dict(res.metrics)
     m["log"] = d.log_text()[-3000:]
+    # absd's own count of input frames it rejected (status page 0), at the end of the stop.
+    rej = [x for x in res.column("cnt_rx_rejected") if x == x]
+    m["rx_rejected"] = rej[-1] if rej else None
     return m
 
 
@@ -112,6 +117,8 @@ def check(m: dict, what: str) -> list[str]:
         bad.append(f"{what}: wheel lock above 15 km/h: {m['lock_time_s']} s")
     if m["status_rejected"]:
         bad.append(f"{what}: {m['status_rejected']} status frames rejected")
+    if m["rx_rejected"] != 0:
+        bad.append(f"{what}: absd rejected {m['rx_rejected']} of the plant's frames (status CNT_RX_REJECTED)")
     return bad
 
 
