@@ -8,6 +8,11 @@
 //! fields play which role is data (the `AbsE2eDataId` and `AbsE2eRole` DBC
 //! attributes compiled into [`E2eSpec`]), so the same code protects every
 //! message. Everything here is allocation-free and runs in the 1 kHz loop.
+//!
+//! Real vehicles protect their frames with their makers' checksums instead;
+//! [`verify`] and [`protect`] dispatch on the message's [`Checksum`] to those
+//! (`vehicle`, one file per family), and the alive counter works the same for
+//! both, at the counter field's width (Honda's 2 bits to Chrysler's 16).
 
 pub mod vehicle;
 
