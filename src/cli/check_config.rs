@@ -43,5 +43,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             }
         },
     );
+    for n in &r.notes {
+        eprintln!("note: {n}");
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -32,7 +32,7 @@ class PyCanIO:
         self._msg = can.Message
 
     def send(self, fid: int, data: bytes) -> None:
-        self.bus.send(self._msg(arbitration_id=fid, data=data, is_extended_id=False))
+        self.bus.send(self._msg(arbitration_id=fid, data=data, is_extended_id=False, is_fd=len(data) > 8))
 
     def recv(self, timeout: float):
         m = self.bus.recv(timeout)

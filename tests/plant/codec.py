@@ -94,6 +94,9 @@ class AliveCheck:
 class Codec:
     """Encoders for the plant's frames and decoders for absd's, all driven by the DBC."""
 
+    # The frame that triggers absd's step in lockstep (a vehicle codec has its own).
+    ID_WHEEL_SPEEDS = ID_WHEEL_SPEEDS
+
     def __init__(self, dbc_path: Path | str | None = None, secoc_key: bytes | None = None):
         # The SecOC variant (dbc/abs-secoc.dbc) is chosen the way absd is: by the DBC, with the key
         # from a file; ABSD_PLANT_DBC / ABSD_PLANT_SECOC_KEY let a test switch the default plant.

@@ -431,6 +431,9 @@ impl WaitLog {
 /// the memory figures; returns what the STATUS= line should keep saying.
 fn report_realtime(r: &Resolved, run: &Running) -> String {
     let rt = &r.config.realtime;
+    for n in &r.notes {
+        warn!(event = "config", "config: {n}");
+    }
     for w in &run.realtime_warnings {
         error!(
             event = "realtime",
