@@ -39,7 +39,8 @@ fn dbc() -> Database {
 /// the first frame); for multiplexed signals, only frames of their page.
 fn last(cap: &capture::Capture, db: &Database, message: &str, signal: &str, until: f64) -> f64 {
     let m = db.message_by_name(message).unwrap();
-    let s = m.signal(signal).unwrap();
+    let i = m.signals.iter().position(|s| s.name == signal).unwrap();
+    let s = &m.signals[i];
     let t0 = cap.frames[0].t.unwrap();
     let mut v = f64::NAN;
     for c in &cap.frames {
@@ -50,10 +51,8 @@ fn last(cap: &capture::Capture, db: &Database, message: &str, signal: &str, unti
             continue;
         }
         let d = c.frame.data();
-        if let absd::dbc::MuxRole::Multiplexed(page) = s.mux {
-            if m.multiplexor().unwrap().codec.decode_raw(d) != Some(page) {
-                continue;
-            }
+        if !m.is_present(i, d) {
+            continue;
         }
         v = s.codec.decode(d).unwrap();
     }
