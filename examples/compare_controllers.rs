@@ -13,9 +13,9 @@
 //! "adaptive+aware" combines both. "10ms" = first-order lag of 10 ms,
 //! "20+2ms" = 20 ms lag plus 2 ms dead time, between command and wheel.
 
+use absd::actuator::ActuatorConfig;
 use absd::control::presets::{self, adaptive, paper, pid, rule_based};
 use absd::control::{ControllerConfig, PassThroughConfig, SlipRef};
-use absd::sim::actuator::ActuatorConfig;
 use absd::sim::tyre::Surface;
 use absd::sim::{run_with, Scenario};
 

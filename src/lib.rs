@@ -13,6 +13,9 @@ pub mod e2e;
 // Parsing candump output (log and human formats).
 pub mod candump;
 
+// The brake actuator model (dead time, lag, rate limits), shared by the
+// actuator-aware controller and the simulators' plants.
+pub mod actuator;
 // Per-wheel slip controllers behind one interface; no I/O.
 pub mod control;
 // Estimators: vehicle reference speed, slip of peak friction.

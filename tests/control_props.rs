@@ -35,8 +35,8 @@ fn kinds() -> Vec<(ControllerConfig, f64)> {
         k1: 300.0,
         epsilon: 0.003,
         actuator_aware: true,
-        actuator_lag_s: 0.02,
-        actuator_dead_time_s: 0.002,
+        actuator_lag_s: Some(0.02),
+        actuator_dead_time_s: Some(0.002),
         actuator_rise_rate_nm_per_s: Some(20000.0),
         actuator_fall_rate_nm_per_s: Some(30000.0),
         ..TwoTimeScaleConfig::default()
@@ -98,6 +98,7 @@ fn params() -> impl Strategy<Value = WheelParams> {
             inertia_kgm2: j,
             normal_load_n: fz,
             torque_per_bar: k,
+            actuator: None,
         }
     })
 }
@@ -151,6 +152,7 @@ fn step_does_not_allocate() {
         inertia_kgm2: 0.6,
         normal_load_n: 3016.6,
         torque_per_bar: 20.0,
+        actuator: None,
     };
     // The counter works: an allocation is seen.
     let seen = ALLOCS.with(|a| a.get());

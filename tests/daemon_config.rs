@@ -289,3 +289,82 @@ fn vehicle_frames_decode_to_rad_per_s() {
     );
     assert!(close(w[3], 0.0));
 }
+
+/// The test config with the `[wheels.<w>.actuator]` tables removed.
+fn without_actuator_tables(text: &str) -> String {
+    let mut out = String::new();
+    let mut skip = false;
+    for line in text.lines() {
+        if line.starts_with('[') {
+            skip = line.ends_with(".actuator]");
+        }
+        if !skip {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+#[test]
+fn actuator_aware_needs_a_per_wheel_model_in_bar_per_s() {
+    let base = base_text();
+    // The test config models each wheel's modulator, converted per axle.
+    let c = config::parse(&base, "t", EnvSource::None).unwrap();
+    let front = c.wheels.fl.params().actuator.unwrap();
+    let rear = c.wheels.rl.params().actuator.unwrap();
+    assert_eq!(front.rise_rate_nm_per_s, Some(1000.0 * 20.0));
+    assert_eq!(rear.rise_rate_nm_per_s, Some(1000.0 * 12.0));
+    assert_eq!(rear.fall_rate_nm_per_s, Some(1500.0 * 12.0));
+    assert!(c.warnings.is_empty(), "{:?}", c.warnings);
+    // Aware without a model is an error naming the wheel, not a zero-lag model.
+    let e = parse_err(&without_actuator_tables(&base), &[]);
+    assert!(
+        e.contains("wheels.fl.actuator") && e.contains("actuator_aware"),
+        "{e}"
+    );
+    // Every key of the table is required; bounds are checked.
+    let e = parse_err(&base.replacen("dead_time_s = 0.0\n", "", 1), &[]);
+    assert!(e.contains("dead_time_s"), "{e}");
+    let e = parse_err(&base, &[("ABSD__WHEELS__RR__ACTUATOR__LAG_S", "0.5")]);
+    assert!(e.contains("wheels.rr.actuator.lag_s"), "{e}");
+    let e = parse_err(
+        &base,
+        &[("ABSD__WHEELS__FR__ACTUATOR__DUMP_RATE_BAR_PER_S", "0")],
+    );
+    assert!(e.contains("wheels.fr.actuator.dump_rate_bar_per_s"), "{e}");
+    // The scenario-style controller-level model is refused in the daemon.
+    let e = parse_err(&base, &[("ABSD__CONTROLLER__ACTUATOR_LAG_S", "0.01")]);
+    assert!(
+        e.contains("controller.actuator_lag_s") && e.contains("[wheels.<w>.actuator]"),
+        "{e}"
+    );
+    // A model that no controller uses is accepted with a warning.
+    let m: HashMap<String, String> = [(
+        "ABSD__CONTROLLER__ACTUATOR_AWARE".to_string(),
+        "false".to_string(),
+    )]
+    .into();
+    let c = config::parse(&base, "t", EnvSource::Map(m)).unwrap();
+    assert!(
+        c.warnings.iter().any(|w| w.contains("is not used")),
+        "{:?}",
+        c.warnings
+    );
+}
+
+#[test]
+fn switching_kind_ignores_the_other_kinds_keys_with_a_warning() {
+    let m: HashMap<String, String> =
+        [("ABSD__CONTROLLER__KIND".to_string(), "pid".to_string())].into();
+    let c = config::parse(&base_text(), "t", EnvSource::Map(m)).unwrap();
+    assert_eq!(c.controller.kind(), "pid");
+    let w = c.warnings.join("\n");
+    assert!(
+        w.contains("k1") && w.contains("epsilon") && w.contains("actuator_aware"),
+        "{w}"
+    );
+    // A typo is still an error.
+    let e = parse_err(&base_text(), &[("ABSD__CONTROLLER__EPSILLON", "0.003")]);
+    assert!(e.contains("epsillon"), "{e}");
+}

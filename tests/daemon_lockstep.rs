@@ -41,7 +41,7 @@ fn commands_are_min_of_controller_and_driver() {
     let params = cfg.wheels.as_array();
     let mut ctrls: Vec<_> = params
         .iter()
-        .map(|p| cfg.controller.build(**p, 0.001).unwrap())
+        .map(|p| cfg.controller.build(p.params(), 0.001).unwrap())
         .collect();
     let mut est = ReferenceSpeed::new(&cfg.reference_speed);
     let driver = 80.0;

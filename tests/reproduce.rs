@@ -5,9 +5,9 @@
 //! computed here independently of the simulator; run with
 //! `cargo test --release --test reproduce`.
 
+use absd::actuator::ActuatorConfig;
 use absd::control::presets::{actuator_aware, adaptive, paper};
 use absd::control::{ControllerConfig, PassThroughConfig, SlipRef};
-use absd::sim::actuator::ActuatorConfig;
 use absd::sim::tyre::Surface;
 use absd::sim::{run, run_with, Scenario, SimResult, TraceRow};
 use std::path::PathBuf;

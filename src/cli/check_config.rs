@@ -15,6 +15,9 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let r = super::run::load_resolved(&args.config)?;
     let c = &r.config;
+    for w in &c.warnings {
+        eprintln!("warning: {w}");
+    }
     println!(
         "{}: ok: interface {}, trigger \"{}\" every {} ms, {} input message(s): {}; command 0x{:X}{}",
         args.config.display(),

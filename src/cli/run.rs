@@ -230,6 +230,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         cfg.loop_.period_ms,
         resolved.slots.len()
     );
+    for w in &cfg.warnings {
+        warn!("{w}");
+    }
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()

@@ -23,6 +23,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .map_err(|e| coded(EXIT_NOINPUT, format!("{}: {e}", args.file.display())))?;
     let origin = args.file.display().to_string();
     let sc = Scenario::from_toml(&text, &origin).map_err(|e| coded(EXIT_DATAERR, e))?;
+    for w in &sc.warnings {
+        eprintln!("warning: {w}");
+    }
     let res = quarter_car::run_with(&sc, args.csv.is_some())
         .map_err(|e: ScenarioError| coded(EXIT_DATAERR, e))?;
     if let Some(path) = &args.csv {

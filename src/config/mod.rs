@@ -61,6 +61,38 @@ impl<T> Wheels<T> {
     }
 }
 
+/// `[wheels.<w>]`: one wheel's data sheet.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WheelConfig {
+    /// Rolling radius r (m).
+    pub radius_m: f64,
+    /// Wheel inertia J (kg m^2).
+    pub inertia_kgm2: f64,
+    /// Nominal vertical load Fz (N), for the friction estimate.
+    pub normal_load_n: f64,
+    /// Brake torque per bar (N m/bar).
+    pub torque_per_bar: f64,
+    /// The wheel's brake modulator (`[wheels.<w>.actuator]`), in bar/s;
+    /// required by `controller.actuator_aware = true`.
+    #[serde(default)]
+    pub actuator: Option<crate::actuator::PressureActuatorConfig>,
+}
+
+impl WheelConfig {
+    /// The controller's view of this wheel: the actuator converted to
+    /// torque units with this wheel's brake gain.
+    pub fn params(&self) -> crate::control::WheelParams {
+        crate::control::WheelParams {
+            radius_m: self.radius_m,
+            inertia_kgm2: self.inertia_kgm2,
+            normal_load_n: self.normal_load_n,
+            torque_per_bar: self.torque_per_bar,
+            actuator: self.actuator.map(|a| a.torque_model(self.torque_per_bar)),
+        }
+    }
+}
+
 /// Wheel names in index order, for messages and keys.
 pub const WHEEL_NAMES: [&str; 4] = ["fl", "fr", "rl", "rr"];
 
@@ -72,7 +104,7 @@ pub struct Config {
     pub dbc: DbcConfig,
     pub inputs: InputsConfig,
     pub outputs: OutputsConfig,
-    pub wheels: Wheels<crate::control::WheelParams>,
+    pub wheels: Wheels<WheelConfig>,
     pub controller: crate::control::ControllerConfig,
     /// The reference-speed estimator (`[reference_speed]`; every key optional).
     #[serde(default)]
@@ -88,6 +120,11 @@ pub struct Config {
     /// Whole-vehicle data for the friction estimate's load transfer (optional).
     #[serde(default)]
     pub vehicle: Option<VehicleConfig>,
+    /// Things the loader accepted but the operator should know (keys of
+    /// another controller kind that were ignored, an actuator model no
+    /// controller uses); `absd run` logs them, `absd check-config` prints them.
+    #[serde(skip)]
+    pub warnings: Vec<String>,
 }
 
 /// `[vehicle]`: refers the reported friction estimate to the dynamic vertical
@@ -498,8 +535,43 @@ pub fn parse(text: &str, origin: &str, env: EnvSource) -> Result<Config, ConfigE
         message: describe(&e),
     };
     let raw = b.build().map_err(load_err)?;
-    let config: Config = raw.try_deserialize().map_err(load_err)?;
+    let ignored = raw
+        .get_table("controller")
+        .ok()
+        .and_then(|t| {
+            let kind = t.get("kind")?.clone().into_string().ok()?;
+            Some(crate::control::ControllerConfig::foreign_keys(
+                &kind,
+                t.keys().map(String::as_str),
+            ))
+        })
+        .unwrap_or_default();
+    let mut config: Config = raw.try_deserialize().map_err(load_err)?;
     config.validate(origin)?;
+    if !ignored.is_empty() {
+        config.warnings.push(format!(
+            "{origin}: [controller] keys of other kinds ignored for kind = \"{}\": {}",
+            config.controller.kind(),
+            ignored.join(", ")
+        ));
+    }
+    let aware = matches!(&config.controller,
+        crate::control::ControllerConfig::TwoTimeScale(t) if t.actuator_aware);
+    let modelled: Vec<&str> = config
+        .wheels
+        .as_array()
+        .iter()
+        .zip(WHEEL_NAMES)
+        .filter(|(w, _)| w.actuator.is_some())
+        .map(|(_, n)| n)
+        .collect();
+    if !aware && !modelled.is_empty() {
+        config.warnings.push(format!(
+            "{origin}: [wheels.{{{}}}.actuator] is not used: the controller is not actuator-aware \
+             (kind = \"two-time-scale\" with actuator_aware = true uses it)",
+            modelled.join(",")
+        ));
+    }
     Ok(config)
 }
 
@@ -632,6 +704,21 @@ impl Config {
                 );
             }
         }
+        let aware = match &self.controller {
+            crate::control::ControllerConfig::TwoTimeScale(t) => {
+                if t.has_own_model() {
+                    return bad(
+                        "controller.actuator_lag_s",
+                        "the daemon models each wheel's actuator from [wheels.<w>.actuator] \
+                         (lag_s, dead_time_s, build_rate_bar_per_s, dump_rate_bar_per_s); \
+                         remove the actuator_* keys from [controller]"
+                            .into(),
+                    );
+                }
+                t.actuator_aware
+            }
+            _ => false,
+        };
         for (i, w) in self.wheels.as_array().into_iter().enumerate() {
             let key = |f: &str| format!("wheels.{}.{f}", WHEEL_NAMES[i]);
             for (f, v) in [
@@ -643,6 +730,35 @@ impl Config {
                 if !(v.is_finite() && v > 0.0) {
                     return bad(&key(f), format!("{v} must be a positive number"));
                 }
+            }
+            match &w.actuator {
+                Some(a) => {
+                    if let Err(e) = a.validate() {
+                        return bad(&key(&format!("actuator.{}", e.key)), e.to_string());
+                    }
+                    if (a.dead_time_s / self.period_s()).round()
+                        > crate::actuator::MAX_DELAY_STEPS as f64
+                    {
+                        return bad(
+                            &key("actuator.dead_time_s"),
+                            format!(
+                                "{} s is longer than the model's delay line ({} periods)",
+                                a.dead_time_s,
+                                crate::actuator::MAX_DELAY_STEPS
+                            ),
+                        );
+                    }
+                }
+                None if aware => {
+                    return bad(
+                        &key("actuator"),
+                        "controller.actuator_aware = true needs every wheel's actuator model: \
+                         [wheels.<w>.actuator] with lag_s, dead_time_s, build_rate_bar_per_s, \
+                         dump_rate_bar_per_s"
+                            .into(),
+                    )
+                }
+                None => {}
             }
         }
         let scales = self

@@ -34,8 +34,7 @@ pub use two_time_scale::{TwoTimeScale, TwoTimeScaleConfig};
 use serde::Deserialize;
 
 /// Physical parameters of one wheel.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WheelParams {
     /// Rolling radius r (m).
     pub radius_m: f64,
@@ -45,6 +44,10 @@ pub struct WheelParams {
     pub normal_load_n: f64,
     /// Brake torque per bar of brake pressure (N m / bar).
     pub torque_per_bar: f64,
+    /// This wheel's brake actuator in torque units, if known (the daemon's
+    /// `[wheels.<w>.actuator]` converted with `torque_per_bar`, a scenario's
+    /// `[actuator]`); the actuator-aware controller models it.
+    pub actuator: Option<crate::actuator::ActuatorConfig>,
 }
 
 impl WheelParams {
@@ -54,8 +57,9 @@ impl WheelParams {
         WheelParams {
             radius_m: 0.31,
             inertia_kgm2: 0.6,
-            normal_load_n: 1230.0 / 4.0 * crate::sim::G,
+            normal_load_n: 1230.0 / 4.0 * G,
             torque_per_bar: 20.0,
+            actuator: None,
         }
     }
 
@@ -130,6 +134,9 @@ pub enum ControlConfigError {
     },
 }
 
+/// Gravitational acceleration used throughout (m/s^2), as in the sheet.
+pub const G: f64 = 9.81;
+
 /// The paper's reference slip λr: the default wherever a fixed λr is configured.
 pub const PAPER_SLIP_REF: f64 = 0.15;
 
@@ -187,25 +194,143 @@ pub struct ConstantTorqueConfig {
 
 /// The `[controller]` table (without `period_s`, which belongs to the caller).
 ///
-/// Internally tagged by `kind`; unknown keys are rejected.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(tag = "kind", deny_unknown_fields)]
+/// Internally tagged by `kind`. A key that no kind knows is rejected (a
+/// typo); a key of another kind is ignored and reported by
+/// [`ControllerConfig::from_table`], so that switching `kind` does not mean
+/// deleting the other kinds' keys.
+#[derive(Clone, Debug, PartialEq)]
 pub enum ControllerConfig {
     /// The paper's two-time-scale law, optionally actuator-aware and with an adaptive slip reference.
-    #[serde(rename = "two-time-scale")]
     TwoTimeScale(TwoTimeScaleConfig),
     /// PID on slip.
-    #[serde(rename = "pid")]
     Pid(PidConfig),
     /// Threshold ABS with build / hold / dump phases.
-    #[serde(rename = "rule-based")]
     RuleBased(RuleBasedConfig),
     /// No ABS: the driver's demand passes through.
-    #[serde(rename = "none")]
     PassThrough(PassThroughConfig),
     /// No ABS: a constant torque.
+    ConstantTorque(ConstantTorqueConfig),
+}
+
+/// The tagged form serde derives; [`ControllerConfig`]'s own
+/// `Deserialize` removes other kinds' keys before handing the table to it.
+#[derive(Deserialize)]
+#[serde(tag = "kind", deny_unknown_fields)]
+enum Tagged {
+    #[serde(rename = "two-time-scale")]
+    TwoTimeScale(TwoTimeScaleConfig),
+    #[serde(rename = "pid")]
+    Pid(PidConfig),
+    #[serde(rename = "rule-based")]
+    RuleBased(RuleBasedConfig),
+    #[serde(rename = "none")]
+    PassThrough(PassThroughConfig),
     #[serde(rename = "constant-torque")]
     ConstantTorque(ConstantTorqueConfig),
+}
+
+impl From<Tagged> for ControllerConfig {
+    fn from(t: Tagged) -> Self {
+        match t {
+            Tagged::TwoTimeScale(c) => ControllerConfig::TwoTimeScale(c),
+            Tagged::Pid(c) => ControllerConfig::Pid(c),
+            Tagged::RuleBased(c) => ControllerConfig::RuleBased(c),
+            Tagged::PassThrough(c) => ControllerConfig::PassThrough(c),
+            Tagged::ConstantTorque(c) => ControllerConfig::ConstantTorque(c),
+        }
+    }
+}
+
+/// The kinds and their keys, read from the serde derive itself (so the
+/// lists cannot drift from the structs).
+fn kinds() -> [(&'static str, &'static [&'static str]); 5] {
+    [
+        ("two-time-scale", struct_fields::<TwoTimeScaleConfig>()),
+        ("pid", struct_fields::<PidConfig>()),
+        ("rule-based", struct_fields::<RuleBasedConfig>()),
+        ("none", struct_fields::<PassThroughConfig>()),
+        ("constant-torque", struct_fields::<ConstantTorqueConfig>()),
+    ]
+}
+
+/// The field names a derived `Deserialize` of a struct asks for: a
+/// deserializer that records them from `deserialize_struct` and fails.
+fn struct_fields<T: serde::de::DeserializeOwned>() -> &'static [&'static str] {
+    use serde::de::{self, Visitor};
+    struct Probe<'a>(&'a mut &'static [&'static str]);
+    impl<'de> serde::Deserializer<'de> for Probe<'_> {
+        type Error = de::value::Error;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
+            Err(de::Error::custom("probe"))
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Self::Error> {
+            *self.0 = fields;
+            Err(de::Error::custom("probe"))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string
+            bytes byte_buf option unit unit_struct newtype_struct seq tuple
+            tuple_struct map enum identifier ignored_any
+        }
+    }
+    let mut fields: &'static [&'static str] = &[];
+    let _ = T::deserialize(Probe(&mut fields));
+    fields
+}
+
+impl ControllerConfig {
+    /// Keys of `table` that belong to a kind other than its `kind` (and not
+    /// to it): ignored when the table is parsed. Empty if `kind` is missing
+    /// or unknown (then parsing reports that).
+    pub fn foreign_keys<'a>(kind: &str, keys: impl IntoIterator<Item = &'a str>) -> Vec<String> {
+        let all = kinds();
+        let Some((_, own)) = all.iter().find(|(k, _)| *k == kind) else {
+            return Vec::new();
+        };
+        keys.into_iter()
+            .filter(|key| {
+                *key != "kind"
+                    && !own.contains(key)
+                    && all.iter().any(|(_, fields)| fields.contains(key))
+            })
+            .map(str::to_string)
+            .collect()
+    }
+
+    /// Parses a `[controller]` table; returns the configuration and the keys
+    /// of other kinds that were ignored (for a warning).
+    pub fn from_table(mut table: toml::Table) -> Result<(ControllerConfig, Vec<String>), String> {
+        let kind = table
+            .get("kind")
+            .and_then(|v| v.as_str())
+            .unwrap_or_default()
+            .to_string();
+        let ignored = Self::foreign_keys(&kind, table.keys().map(String::as_str));
+        for k in &ignored {
+            table.remove(k);
+        }
+        let tagged: Tagged = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| e.message().trim_end().to_string())?;
+        Ok((tagged.into(), ignored))
+    }
+}
+
+impl<'de> Deserialize<'de> for ControllerConfig {
+    /// Other kinds' keys are dropped silently here; callers that can warn
+    /// use [`ControllerConfig::foreign_keys`] (the daemon's config loader,
+    /// the scenario loader).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let table = toml::Table::deserialize(d)?;
+        Self::from_table(table)
+            .map(|(c, _)| c)
+            .map_err(serde::de::Error::custom)
+    }
 }
 
 impl Default for ControllerConfig {
@@ -246,7 +371,10 @@ impl ControllerConfig {
         period_s: f64,
     ) -> Result<Controller, ControlConfigError> {
         params.validate()?;
-        self.validate(period_s)?;
+        match self {
+            ControllerConfig::TwoTimeScale(c) => c.validate_for(&params, period_s)?,
+            other => other.validate(period_s)?,
+        }
         Ok(match self {
             ControllerConfig::TwoTimeScale(c) => {
                 Controller::TwoTimeScale(TwoTimeScale::new(c, params, period_s))
@@ -446,8 +574,23 @@ mod tests {
         }
         let e = parse("kind = \"two-time-scale\"\nk2 = 5.0\n").unwrap_err();
         assert!(e.to_string().contains("k2"), "{e}");
-        let e = parse("kind = \"none\"\nk1 = 5.0\n").unwrap_err();
-        assert!(e.to_string().contains("k1"), "{e}");
+        // Another kind's key is ignored (and reported), a key of no kind is not.
+        let e = parse("kind = \"none\"\nk2 = 5.0\n").unwrap_err();
+        assert!(e.to_string().contains("k2"), "{e}");
+        assert_eq!(
+            parse("kind = \"none\"\nk1 = 5.0\nkp = 3\n").unwrap(),
+            ControllerConfig::PassThrough(PassThroughConfig {})
+        );
+        let table: toml::Table = toml::from_str(
+            "kind = \"pid\"\nk1 = 5.0\nkp = 3.0\nslip_ref = 0.1\nactuator_aware = true\n",
+        )
+        .unwrap();
+        let (c, ignored) = ControllerConfig::from_table(table).unwrap();
+        assert_eq!(c.kind(), "pid");
+        assert_eq!(ignored, ["actuator_aware", "k1"]);
+        let table: toml::Table = toml::from_str("kind = \"pid\"\nk1 = 5.0\nkpp = 3.0\n").unwrap();
+        let e = ControllerConfig::from_table(table).unwrap_err();
+        assert!(e.contains("kpp"), "{e}");
         let e = parse("kind = \"fuzzy\"\n").unwrap_err();
         assert!(e.to_string().contains("fuzzy"), "{e}");
         assert_eq!(

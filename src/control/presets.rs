@@ -25,8 +25,8 @@ pub fn actuator_aware(lag_s: f64, dead_time_s: f64, slip_ref: SlipRef) -> Contro
         epsilon: 0.003,
         slip_ref,
         actuator_aware: true,
-        actuator_lag_s: lag_s,
-        actuator_dead_time_s: dead_time_s,
+        actuator_lag_s: Some(lag_s),
+        actuator_dead_time_s: Some(dead_time_s),
         ..TwoTimeScaleConfig::default()
     })
 }

@@ -24,7 +24,7 @@
 //! **Actuator-aware variant** (`actuator_aware = true`): the paper assumes the
 //! torque acts at once; real hydraulics lag and delay it, and the estimator
 //! then attributes the lag to the road. The controller carries a model of the
-//! actuator ([`crate::sim::actuator::Actuator`] at the control period) and
+//! actuator ([`crate::actuator::Actuator`] at the control period) and
 //! 1. feeds the estimator the *modelled applied* torque (mean over the period)
 //!    instead of the command, so δ̂ sees the torque the wheel really gets;
 //! 2. predicts the slip over the dead time with the slip model driven by the
@@ -37,7 +37,7 @@
 use super::slip_ref::{AdaptiveSlipConfig, SlipRef, SlipRefState};
 use super::{envelope, invalid, non_negative, positive, sample, ControlConfigError};
 use super::{StepInput, StepOutput, WheelController, WheelParams};
-use crate::sim::actuator::{Actuator, ActuatorConfig, MAX_DELAY_STEPS};
+use crate::actuator::{Actuator, ActuatorConfig, MAX_DELAY_STEPS};
 use serde::Deserialize;
 
 fn d_k1() -> f64 {
@@ -84,19 +84,24 @@ pub struct TwoTimeScaleConfig {
     /// Below this speed (m/s) the driver's demand passes through.
     #[serde(default = "super::default_off_below_mps")]
     pub off_below_mps: f64,
-    /// Model the actuator inside the estimator and compensate it.
+    /// Model the actuator inside the estimator and compensate it. The model
+    /// is the controller's own (`actuator_lag_s` and the keys below, a
+    /// scenario's experiment with a model that differs from the plant) or
+    /// else the wheel's ([`WheelParams::actuator`]: the daemon's
+    /// `[wheels.<w>.actuator]`, the scenario's `[actuator]`); with neither,
+    /// building the controller is an error, never a silent ideal actuator.
     #[serde(default)]
     pub actuator_aware: bool,
-    /// Modelled actuator lag τ (s), used when `actuator_aware`.
+    /// The controller's own model: lag τ (s). Required for an own model.
     #[serde(default)]
-    pub actuator_lag_s: f64,
-    /// Modelled actuator dead time (s), used when `actuator_aware`.
+    pub actuator_lag_s: Option<f64>,
+    /// The controller's own model: dead time (s); absent = 0.
     #[serde(default)]
-    pub actuator_dead_time_s: f64,
-    /// Modelled torque rise-rate limit (N m/s), used when `actuator_aware`.
+    pub actuator_dead_time_s: Option<f64>,
+    /// The controller's own model: torque rise-rate limit (N m/s); absent = unlimited.
     #[serde(default)]
     pub actuator_rise_rate_nm_per_s: Option<f64>,
-    /// Modelled torque fall-rate limit (N m/s), used when `actuator_aware`.
+    /// The controller's own model: torque fall-rate limit (N m/s); absent = unlimited.
     #[serde(default)]
     pub actuator_fall_rate_nm_per_s: Option<f64>,
     /// Time over which the lag inversion brings the applied torque to the
@@ -141,8 +146,8 @@ impl Default for TwoTimeScaleConfig {
             slip_ref: SlipRef::default(),
             off_below_mps: super::PAPER_OFF_BELOW_MPS,
             actuator_aware: false,
-            actuator_lag_s: 0.0,
-            actuator_dead_time_s: 0.0,
+            actuator_lag_s: None,
+            actuator_dead_time_s: None,
             actuator_rise_rate_nm_per_s: None,
             actuator_fall_rate_nm_per_s: None,
             lag_horizon_s: 0.0,
@@ -159,42 +164,66 @@ impl Default for TwoTimeScaleConfig {
 }
 
 impl TwoTimeScaleConfig {
-    /// The modelled actuator of the actuator-aware variant.
-    pub fn actuator_model(&self) -> ActuatorConfig {
-        ActuatorConfig {
-            lag_s: self.actuator_lag_s,
-            dead_time_s: self.actuator_dead_time_s,
+    /// True when any key of the controller's own actuator model is set.
+    pub fn has_own_model(&self) -> bool {
+        self.actuator_lag_s.is_some()
+            || self.actuator_dead_time_s.is_some()
+            || self.actuator_rise_rate_nm_per_s.is_some()
+            || self.actuator_fall_rate_nm_per_s.is_some()
+    }
+
+    /// The controller's own actuator model, if `actuator_lag_s` is given.
+    pub fn own_model(&self) -> Option<ActuatorConfig> {
+        self.actuator_lag_s.map(|lag_s| ActuatorConfig {
+            lag_s,
+            dead_time_s: self.actuator_dead_time_s.unwrap_or(0.0),
             rise_rate_nm_per_s: self.actuator_rise_rate_nm_per_s,
             fall_rate_nm_per_s: self.actuator_fall_rate_nm_per_s,
             min_torque_nm: 0.0,
             max_torque_nm: None,
-        }
-    }
-
-    /// The dither half-period in use (explicit or derived from the gains).
-    pub fn half_period(&self) -> f64 {
-        self.slip_ref_half_period_s.unwrap_or_else(|| {
-            let dead = if self.actuator_aware {
-                self.actuator_dead_time_s
-            } else {
-                0.0
-            };
-            4.0 * (1.0 / self.k1).max(self.epsilon) + dead
         })
     }
 
-    /// The adaptive search's tuning for a wheel with `params`.
-    pub fn adaptive(&self, params: &WheelParams) -> AdaptiveSlipConfig {
+    /// The actuator model the controller of a wheel with `params` uses:
+    /// `None` unless actuator-aware; the own model before the wheel's.
+    pub fn model_for(
+        &self,
+        params: &WheelParams,
+    ) -> Result<Option<ActuatorConfig>, ControlConfigError> {
+        if !self.actuator_aware {
+            return Ok(None);
+        }
+        match self.own_model().or(params.actuator) {
+            Some(m) => Ok(Some(m)),
+            None => Err(invalid(
+                "actuator_aware",
+                1.0,
+                "needs an actuator model: the wheel's ([wheels.<w>.actuator] in the daemon, \
+                 [actuator] in a scenario) or the controller's own actuator_lag_s",
+            )),
+        }
+    }
+
+    /// The dither half-period in use with an actuator model of `dead_time_s`
+    /// (explicit or derived from the gains).
+    pub fn half_period(&self, dead_time_s: f64) -> f64 {
+        self.slip_ref_half_period_s
+            .unwrap_or_else(|| 4.0 * (1.0 / self.k1).max(self.epsilon) + dead_time_s)
+    }
+
+    /// The adaptive search's tuning for a wheel with `params` and the
+    /// modelled dead time `dead_time_s`.
+    pub fn adaptive(&self, params: &WheelParams, dead_time_s: f64) -> AdaptiveSlipConfig {
         AdaptiveSlipConfig {
             min: self.slip_ref_min,
             max: self.slip_ref_max,
             start: self.slip_ref_start,
             dither_rel: self.slip_ref_dither,
-            half_period_s: self.half_period(),
+            half_period_s: self.half_period(dead_time_s),
             cost: self.slip_ref_cost,
             gain: self.slip_ref_gain,
             max_step_rel: self.slip_ref_max_step,
-            decel_coupling: params.inertia_kgm2 * crate::sim::G
+            decel_coupling: params.inertia_kgm2 * super::G
                 / (params.radius_m * params.radius_m * params.normal_load_n),
         }
     }
@@ -277,7 +306,7 @@ impl TwoTimeScaleConfig {
                         "must be < 1",
                     ));
                 }
-                let half = self.half_period();
+                let half = self.half_period(0.0);
                 positive("slip_ref_half_period_s", half)?;
                 if half < 3.0 * period_s {
                     return Err(invalid(
@@ -289,9 +318,39 @@ impl TwoTimeScaleConfig {
             }
         }
         non_negative("lag_horizon_s", self.lag_horizon_s)?;
-        if self.actuator_aware {
-            self.actuator_model()
+        if self.has_own_model() {
+            if !self.actuator_aware {
+                return Err(invalid(
+                    "actuator_lag_s",
+                    self.actuator_lag_s.unwrap_or(f64::NAN),
+                    "an actuator model is used only with actuator_aware = true",
+                ));
+            }
+            let Some(model) = self.own_model() else {
+                return Err(invalid(
+                    "actuator_lag_s",
+                    f64::NAN,
+                    "the controller's own actuator model needs actuator_lag_s \
+                     (the dead time and rates alone are not a model)",
+                ));
+            };
+            model
                 .validate(period_s)
+                .map_err(|e| invalid(actuator_key(e.key), e.value, e.reason))?;
+        }
+        Ok(())
+    }
+
+    /// Everything [`Self::validate`] checks plus what needs the wheel: the
+    /// actuator model, and its dead time against the adaptive half-period.
+    pub fn validate_for(
+        &self,
+        params: &WheelParams,
+        period_s: f64,
+    ) -> Result<(), ControlConfigError> {
+        self.validate(period_s)?;
+        if let Some(m) = self.model_for(params)? {
+            m.validate(period_s)
                 .map_err(|e| invalid(actuator_key(e.key), e.value, e.reason))?;
         }
         Ok(())
@@ -337,24 +396,22 @@ pub struct TwoTimeScale {
 impl TwoTimeScale {
     /// Builds from a configuration already validated for `period_s`.
     pub fn new(cfg: &TwoTimeScaleConfig, params: WheelParams, period_s: f64) -> Self {
-        let model = if cfg.actuator_aware {
-            Actuator::new(&cfg.actuator_model(), period_s, 0.0).ok()
-        } else {
-            None
-        };
+        // Validated by `validate_for`: an aware controller has a model here.
+        let model_cfg = cfg.model_for(&params).ok().flatten();
+        let model = model_cfg.and_then(|m| Actuator::new(&m, period_s, 0.0).ok());
         let horizon = cfg.lag_horizon_s.max(period_s);
-        let inv_gain = if cfg.actuator_aware && cfg.actuator_lag_s > 0.0 {
-            1.0 / -(-horizon / cfg.actuator_lag_s).exp_m1()
-        } else {
-            1.0
+        let inv_gain = match model_cfg {
+            Some(m) if m.lag_s > 0.0 => 1.0 / -(-horizon / m.lag_s).exp_m1(),
+            _ => 1.0,
         };
+        let dead = model_cfg.map_or(0.0, |m| m.dead_time_s);
         TwoTimeScale {
             params,
             k1: cfg.k1,
             eps: cfg.epsilon,
             off_below: cfg.off_below_mps,
             period: period_s,
-            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params)),
+            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params, dead)),
             model,
             inv_gain,
             r_over_j: params.radius_m / params.inertia_kgm2,

@@ -191,7 +191,7 @@ mod tests {
 
     #[test]
     fn protect_verify_command_frame() {
-        let db = Database::parse(include_str!("../dbc/abs.dbc"), "abs.dbc").unwrap();
+        let db = Database::parse(include_str!("../../dbc/abs.dbc"), "abs.dbc").unwrap();
         let cmd = db.message_by_name("BRAKE_PRESSURE_CMD").unwrap();
         let spec = cmd.e2e.unwrap();
         let mut data = [0x11, 0x22, 0x33, 0x44, 0x55, 0x66, 0x00, 0x00];

@@ -140,7 +140,7 @@ impl Core {
         let period_s = cfg.period_s();
         let params: [WheelParams; 4] = {
             let w = cfg.wheels.as_array();
-            [*w[0], *w[1], *w[2], *w[3]]
+            [w[0].params(), w[1].params(), w[2].params(), w[3].params()]
         };
         let mut built = Vec::with_capacity(4);
         for (i, p) in params.iter().enumerate() {

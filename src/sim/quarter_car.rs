@@ -26,9 +26,9 @@
 //! sheet's re-simulation. The ideal distance v0²/(2 g μ_peak) is the
 //! physical limit for a uniform road.
 
-use super::actuator::Actuator;
 use super::scenario::{RoadSegment, Scenario, ScenarioError, SegmentStart};
 use super::tyre::Burckhardt;
+use crate::actuator::Actuator;
 use crate::control::{StepInput, WheelController};
 use serde::Serialize;
 
@@ -218,7 +218,7 @@ pub fn run(sc: &Scenario) -> Result<SimResult, ScenarioError> {
 /// Runs the scenario, recording traces only if `trace` (faster for sweeps).
 pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> {
     sc.validate("scenario")?;
-    let params = sc.vehicle.wheel_params();
+    let params = sc.wheel_params();
     let mut ctl =
         sc.controller
             .build(params, sc.period_s)

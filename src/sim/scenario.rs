@@ -14,9 +14,9 @@
 //! last one whose condition holds). A segment is either a named `surface` or
 //! explicit Burckhardt `c1`, `c2`, `c3`.
 
-use super::actuator::{ActuatorConfig, ActuatorError};
 use super::tyre::{Burckhardt, Surface};
 use super::G;
+use crate::actuator::{ActuatorConfig, ActuatorError};
 use crate::control::{ControlConfigError, ControllerConfig, WheelParams};
 use serde::Deserialize;
 
@@ -102,6 +102,7 @@ impl Vehicle {
             inertia_kgm2: self.wheel_inertia_kgm2,
             normal_load_n: self.normal_load_n(),
             torque_per_bar: self.torque_per_bar,
+            actuator: None,
         }
     }
 }
@@ -259,9 +260,21 @@ pub struct Scenario {
     pub period_s: f64,
     /// Integration and stop settings.
     pub sim: SimSettings,
+    /// What the loader ignored (keys of other controller kinds), for a warning.
+    pub warnings: Vec<String>,
 }
 
 impl Scenario {
+    /// The controller's view of the wheel: the quarter car's parameters
+    /// with the plant's `[actuator]` as the wheel's actuator, which an
+    /// actuator-aware controller without a model of its own uses.
+    pub fn wheel_params(&self) -> WheelParams {
+        WheelParams {
+            actuator: self.actuator,
+            ..self.vehicle.wheel_params()
+        }
+    }
+
     /// The paper's numerical set-up on one surface: quarter car from 10 m/s,
     /// 2000 N m demand, ideal actuator, 1 ms control period.
     pub fn paper(surface: Surface, controller: ControllerConfig) -> Scenario {
@@ -277,6 +290,7 @@ impl Scenario {
             controller,
             period_s: 0.001,
             sim: SimSettings::default(),
+            warnings: Vec::new(),
         }
     }
 
@@ -304,13 +318,20 @@ impl Scenario {
                 ))
             }
         };
-        let controller: ControllerConfig =
-            table
-                .try_into()
-                .map_err(|e: toml::de::Error| ScenarioError::Toml {
-                    origin: origin.to_string(),
-                    message: format!("[controller]: {}", e.to_string().trim_end()),
-                })?;
+        let (controller, ignored) =
+            ControllerConfig::from_table(table).map_err(|message| ScenarioError::Toml {
+                origin: origin.to_string(),
+                message: format!("[controller]: {message}"),
+            })?;
+        let warnings = if ignored.is_empty() {
+            Vec::new()
+        } else {
+            vec![format!(
+                "{origin}: [controller] keys of other kinds ignored for kind = \"{}\": {}",
+                controller.kind(),
+                ignored.join(", ")
+            )]
+        };
         let mut road = Vec::with_capacity(file.road.len());
         for (i, r) in file.road.iter().enumerate() {
             let key = |k: &str| format!("[[road]] #{} {k}", i + 1);
@@ -362,6 +383,7 @@ impl Scenario {
             controller,
             period_s,
             sim: file.sim,
+            warnings,
         };
         s.validate(origin)?;
         Ok(s)
@@ -479,7 +501,7 @@ impl Scenario {
                 })?;
         }
         self.controller
-            .build(self.vehicle.wheel_params(), self.period_s)
+            .build(self.wheel_params(), self.period_s)
             .map_err(|source| ScenarioError::Controller {
                 origin: origin.to_string(),
                 source,
@@ -559,8 +581,34 @@ off_below_mps = 0.2
     fn errors_name_the_key() {
         let e = err(&BASE.replace("mass_kg", "mass"));
         assert!(e.contains("t.toml") && e.contains("mass"), "{e}");
-        let e = err(&BASE.replace("k1 = 1000.0", "k1 = 1000.0\nkp = 3.0"));
-        assert!(e.contains("[controller]") && e.contains("kp"), "{e}");
+        let e = err(&BASE.replace("k1 = 1000.0", "k1 = 1000.0\nkq = 3.0"));
+        assert!(e.contains("[controller]") && e.contains("kq"), "{e}");
+        // A key of another kind is ignored with a warning.
+        let s = Scenario::from_toml(
+            &BASE.replace("k1 = 1000.0", "k1 = 1000.0\nkp = 3.0"),
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(s.warnings.len(), 1);
+        assert!(s.warnings[0].contains("kp"), "{:?}", s.warnings);
+        // actuator_aware takes the scenario's [actuator]; without one it is an error.
+        let aware = BASE.replace("actuator_aware = false", "actuator_aware = true");
+        let e = err(&aware);
+        assert!(
+            e.contains("actuator_aware") && e.contains("needs an actuator model"),
+            "{e}"
+        );
+        let s =
+            Scenario::from_toml(&format!("{aware}\n[actuator]\nlag_s = 0.01\n"), "t.toml").unwrap();
+        assert_eq!(s.wheel_params().actuator.map(|a| a.lag_s), Some(0.01));
+        // An own model only with actuator_aware, and only with a lag.
+        let e = err(&BASE.replace("k1 = 1000.0", "k1 = 1000.0\nactuator_lag_s = 0.01"));
+        assert!(
+            e.contains("actuator_lag_s") && e.contains("only with actuator_aware"),
+            "{e}"
+        );
+        let e = err(&aware.replace("k1 = 1000.0", "k1 = 1000.0\nactuator_dead_time_s = 0.002"));
+        assert!(e.contains("needs actuator_lag_s"), "{e}");
         let e = err(&BASE.replace("k1 = 1000.0", "k1 = 3000.0"));
         assert!(
             e.contains("[controller]") && e.contains("k1*period_s"),

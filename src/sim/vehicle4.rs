@@ -533,6 +533,7 @@ pub fn controllers(
             inertia_kgm2: vehicle.wheel_inertia_kgm2,
             normal_load_n: loads[i],
             torque_per_bar: TORQUE_PER_BAR[i],
+            actuator: None,
         };
         cfg.build(params, period_s)
     };

@@ -3,7 +3,15 @@
 //! One discrete model stepped at a fixed step, used three ways: by the
 //! quarter-car plant (at the plant rate), by the 4-wheel simulator, and inside
 //! the actuator-aware controller (at the control period) as its model of the
-//! hydraulics. The lag uses the exact zero-order-hold discretisation
+//! hydraulics. It lives outside `sim` because the daemon's controllers carry
+//! it: the daemon must not depend on the simulators.
+//!
+//! Two forms of the parameters: [`ActuatorConfig`] is the model in torque
+//! units (N m, N m/s), what the model steps in; [`PressureActuatorConfig`] is
+//! how a modulator is specified on its data sheet, in pressure units (bar/s),
+//! per wheel (`[wheels.<w>.actuator]` of the daemon). The brake gain (N m/bar)
+//! differs per axle, so one torque-rate limit cannot fit both axles: the
+//! pressure form is converted per wheel with that wheel's gain. The lag uses the exact zero-order-hold discretisation
 //! (a = 1 - e^{-h/τ}) so the model is right at any step; the dead time is a
 //! fixed-capacity delay line (no allocation; [`MAX_DELAY_STEPS`] steps), and
 //! is rounded to a whole number of steps. Limits apply in the order a real
@@ -125,6 +133,69 @@ impl ActuatorConfig {
             && self.fall_rate_nm_per_s.is_none()
             && self.min_torque_nm == 0.0
             && self.max_torque_nm.is_none()
+    }
+}
+
+/// Bounds of the pressure-form keys (documented in systemd/absd.toml).
+pub const MAX_LAG_S: f64 = 0.2;
+/// Largest modelled dead time (s).
+pub const MAX_DEAD_TIME_S: f64 = 0.05;
+/// Largest build or dump rate (bar/s).
+pub const MAX_RATE_BAR_PER_S: f64 = 100_000.0;
+
+/// A wheel's brake modulator as its data sheet gives it (the daemon's
+/// `[wheels.<w>.actuator]` table): every key is required, so that no part of
+/// the model is silently ideal.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PressureActuatorConfig {
+    /// First-order lag time constant τ (s), 0..=0.2; 0 = no lag.
+    pub lag_s: f64,
+    /// Pure delay between command and lag input (s), 0..=0.05.
+    pub dead_time_s: f64,
+    /// Largest pressure build rate (bar/s), > 0 and <= 100 000.
+    pub build_rate_bar_per_s: f64,
+    /// Largest pressure dump rate (bar/s), > 0 and <= 100 000.
+    pub dump_rate_bar_per_s: f64,
+}
+
+impl PressureActuatorConfig {
+    /// Checks the bounds; the error names the key.
+    pub fn validate(&self) -> Result<(), ActuatorError> {
+        let err = |key, value, reason: String| ActuatorError { key, value, reason };
+        for (key, v, max) in [
+            ("lag_s", self.lag_s, MAX_LAG_S),
+            ("dead_time_s", self.dead_time_s, MAX_DEAD_TIME_S),
+        ] {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err(err(key, v, format!("must be a number in 0..={max} s")));
+            }
+        }
+        for (key, v) in [
+            ("build_rate_bar_per_s", self.build_rate_bar_per_s),
+            ("dump_rate_bar_per_s", self.dump_rate_bar_per_s),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= MAX_RATE_BAR_PER_S) {
+                return Err(err(
+                    key,
+                    v,
+                    format!("must be a number > 0 and <= {MAX_RATE_BAR_PER_S} bar/s"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The model in torque units for a wheel with `torque_per_bar` (N m/bar).
+    pub fn torque_model(&self, torque_per_bar: f64) -> ActuatorConfig {
+        ActuatorConfig {
+            lag_s: self.lag_s,
+            dead_time_s: self.dead_time_s,
+            rise_rate_nm_per_s: Some(self.build_rate_bar_per_s * torque_per_bar),
+            fall_rate_nm_per_s: Some(self.dump_rate_bar_per_s * torque_per_bar),
+            min_torque_nm: 0.0,
+            max_torque_nm: None,
+        }
     }
 }
 
@@ -310,5 +381,52 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(bad.validate(1e-3).unwrap_err().key, "lag_s");
+    }
+
+    #[test]
+    fn pressure_form_converts_rates_with_the_wheels_gain() {
+        let p = PressureActuatorConfig {
+            lag_s: 0.015,
+            dead_time_s: 0.003,
+            build_rate_bar_per_s: 1500.0,
+            dump_rate_bar_per_s: 2500.0,
+        };
+        p.validate().unwrap();
+        let front = p.torque_model(20.0);
+        let rear = p.torque_model(12.0);
+        assert_eq!(front.rise_rate_nm_per_s, Some(30_000.0));
+        assert_eq!(front.fall_rate_nm_per_s, Some(50_000.0));
+        assert_eq!(rear.rise_rate_nm_per_s, Some(18_000.0));
+        assert_eq!((rear.lag_s, rear.dead_time_s), (0.015, 0.003));
+        for (bad, key) in [
+            (PressureActuatorConfig { lag_s: 0.3, ..p }, "lag_s"),
+            (PressureActuatorConfig { lag_s: -0.001, ..p }, "lag_s"),
+            (
+                PressureActuatorConfig {
+                    dead_time_s: 0.06,
+                    ..p
+                },
+                "dead_time_s",
+            ),
+            (
+                PressureActuatorConfig {
+                    build_rate_bar_per_s: 0.0,
+                    ..p
+                },
+                "build_rate_bar_per_s",
+            ),
+            (
+                PressureActuatorConfig {
+                    dump_rate_bar_per_s: f64::NAN,
+                    ..p
+                },
+                "dump_rate_bar_per_s",
+            ),
+        ] {
+            assert_eq!(bad.validate().unwrap_err().key, key);
+        }
+        let e = toml::from_str::<PressureActuatorConfig>("lag_s = 0.01\ndead_time_s = 0.0\n")
+            .unwrap_err();
+        assert!(e.to_string().contains("build_rate_bar_per_s"), "{e}");
     }
 }
