@@ -290,6 +290,14 @@ impl Actuator {
         }
     }
 
+    /// The lag inputs beyond which, from applied torque `from`, one step is
+    /// rate limited: a command outside `[lo, hi]` moves the torque no
+    /// further than the bound does. (±infinity without rate limits.)
+    #[inline]
+    pub fn effective_range(&self, from: f64) -> (f64, f64) {
+        (from - self.fall / self.a, from + self.rise / self.a)
+    }
+
     /// The torque after one step from `from` towards the lag input `input`.
     #[inline]
     pub fn lag_step(&self, from: f64, input: f64) -> f64 {

@@ -117,6 +117,9 @@ pub struct Config {
     pub realtime: RealtimeConfig,
     #[serde(default)]
     pub telemetry: TelemetryConfig,
+    /// Yaw-moment control across the wheels (`[yaw_control]`; every key optional).
+    #[serde(default)]
+    pub yaw_control: crate::control::CrossWheelConfig,
     /// Whole-vehicle data for the friction estimate's load transfer (optional).
     #[serde(default)]
     pub vehicle: Option<VehicleConfig>,
@@ -786,6 +789,9 @@ impl Config {
         self.controller
             .validate(self.period_s())
             .or_else(|e| bad("controller", e.to_string()))?;
+        if let Err(e) = self.yaw_control.validate() {
+            return bad("yaw_control", e.to_string());
+        }
         if let Err(e) = self.reference_speed.validate() {
             return bad(&format!("reference_speed.{}", e.key), e.reason.to_string());
         }

@@ -20,12 +20,14 @@
 //!   would be unstable in discrete time with a message saying why, so a bad
 //!   gain is a configuration error, not a wheel lock.
 
+pub mod cross_wheel;
 pub mod pid;
 pub mod presets;
 pub mod rule_based;
 pub mod slip_ref;
 pub mod two_time_scale;
 
+pub use cross_wheel::{CrossWheel, CrossWheelConfig};
 pub use pid::{Pid, PidConfig};
 pub use rule_based::{RuleBased, RuleBasedConfig};
 pub use slip_ref::{AdaptiveSlipConfig, SlipRef};
@@ -112,9 +114,26 @@ pub struct StepOutput {
 }
 
 /// One wheel's controller.
+///
+/// A period is two calls: [`propose`](Self::propose) decides the torque,
+/// [`commit`](Self::commit) tells the controller the torque actually
+/// commanded, which cross-wheel logic ([`cross_wheel`]) may have lowered; a
+/// controller with an estimator feeds it the committed torque, so that its
+/// estimate never attributes a torque it did not apply to the road.
+/// [`step`](Self::step) is both, for a wheel on its own.
 pub trait WheelController {
-    /// One control period. Never allocates, never returns NaN/inf.
-    fn step(&mut self, input: &StepInput) -> StepOutput;
+    /// One control period's decision. Never allocates, never returns NaN/inf.
+    fn propose(&mut self, input: &StepInput) -> StepOutput;
+    /// The torque commanded this period, in `[0, proposed]` (values outside
+    /// are clamped). Must follow every `propose`.
+    fn commit(&mut self, torque_nm: f64);
+    /// `propose` and `commit` of the proposed torque.
+    #[inline]
+    fn step(&mut self, input: &StepInput) -> StepOutput {
+        let out = self.propose(input);
+        self.commit(out.torque_nm);
+        out
+    }
     /// Back to the state after construction (e.g. after a supervisor fallback).
     fn reset(&mut self);
 }
@@ -411,13 +430,24 @@ pub enum Controller {
 
 impl WheelController for Controller {
     #[inline]
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         match self {
-            Controller::TwoTimeScale(c) => c.step(input),
-            Controller::Pid(c) => c.step(input),
-            Controller::RuleBased(c) => c.step(input),
-            Controller::PassThrough(c) => c.step(input),
-            Controller::ConstantTorque(c) => c.step(input),
+            Controller::TwoTimeScale(c) => c.propose(input),
+            Controller::Pid(c) => c.propose(input),
+            Controller::RuleBased(c) => c.propose(input),
+            Controller::PassThrough(c) => c.propose(input),
+            Controller::ConstantTorque(c) => c.propose(input),
+        }
+    }
+
+    #[inline]
+    fn commit(&mut self, torque_nm: f64) {
+        match self {
+            Controller::TwoTimeScale(c) => c.commit(torque_nm),
+            Controller::Pid(c) => c.commit(torque_nm),
+            Controller::RuleBased(c) => c.commit(torque_nm),
+            Controller::PassThrough(c) => c.commit(torque_nm),
+            Controller::ConstantTorque(c) => c.commit(torque_nm),
         }
     }
 
@@ -530,10 +560,11 @@ pub struct PassThrough {
 }
 
 impl WheelController for PassThrough {
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         let s = sample(input, self.params.radius_m, 0.0, 1.0);
         envelope(s.driver, &s, 1.0 / self.params.torque_per_bar)
     }
+    fn commit(&mut self, _: f64) {}
     fn reset(&mut self) {}
 }
 
@@ -545,10 +576,11 @@ pub struct ConstantTorque {
 }
 
 impl WheelController for ConstantTorque {
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         let s = sample(input, self.params.radius_m, 0.0, 1.0);
         envelope(self.torque_nm, &s, 1.0 / self.params.torque_per_bar)
     }
+    fn commit(&mut self, _: f64) {}
     fn reset(&mut self) {}
 }
 

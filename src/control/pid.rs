@@ -146,7 +146,7 @@ impl Pid {
 }
 
 impl WheelController for Pid {
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         let p = self.params;
         let s = sample(input, p.radius_m, self.cfg.off_below_mps, 1e-3);
         if !s.active {
@@ -182,6 +182,9 @@ impl WheelController for Pid {
         out.slip_ref = c.slip_ref;
         out
     }
+
+    /// Nothing to feed: the integral is bounded by the driver's demand already.
+    fn commit(&mut self, _: f64) {}
 
     fn reset(&mut self) {
         self.integral = 0.0;

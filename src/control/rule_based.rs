@@ -167,7 +167,7 @@ impl RuleBased {
 }
 
 impl WheelController for RuleBased {
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         let p = self.params;
         let c = &self.cfg;
         let s = sample(input, p.radius_m, c.off_below_mps, 1e-3);
@@ -207,6 +207,13 @@ impl WheelController for RuleBased {
         }
         .clamp(0.0, s.driver);
         envelope(self.torque, &s, 1.0 / p.torque_per_bar)
+    }
+
+    /// The pressure ramps continue from what was commanded, if lower.
+    fn commit(&mut self, torque_nm: f64) {
+        if torque_nm.is_finite() && torque_nm < self.torque {
+            self.torque = torque_nm.max(0.0);
+        }
     }
 
     fn reset(&mut self) {

@@ -96,8 +96,11 @@ pub struct AdaptiveSlipConfig {
     pub start: f64,
     /// Dither amplitude as a fraction of the centre slip.
     pub dither_rel: f64,
-    /// Duration of one dither half-cycle (s).
+    /// Duration of one dither half-cycle (s) near the peak (fine search).
     pub half_period_s: f64,
+    /// Duration of one half-cycle while the slope is steep (coarse search;
+    /// at most `half_period_s`).
+    pub coarse_half_period_s: f64,
     /// Cost κ per unit slip, relative to μ: the objective is ln μ - κ λ.
     pub cost: f64,
     /// Gradient gain: centre move per half-cycle per unit relative slope.
@@ -119,11 +122,25 @@ pub(crate) struct SlipRefState {
     phase: f64,
     /// Time spent in the current half-cycle.
     t_in_half: f64,
-    /// Sums over the settled part of the current half-cycle: λ, μ̂, count.
-    acc: [f64; 3],
-    /// Mean (λ, μ̂) of the previous half-cycle, if complete.
-    prev: Option<(f64, f64)>,
+    /// Sums over the settled part of the current half-cycle: λ, μ̂, count,
+    /// steps with the controller intervening.
+    acc: [f64; 4],
+    /// Mean (λ, μ̂) and reference of the previous half-cycle, if it was
+    /// usable (see [`SlipRefState::update`]).
+    prev: Option<(f64, f64, f64)>,
+    /// Coarse search (short half-cycles) while far from the peak.
+    coarse: bool,
+    /// Consecutive unusable pairs of coarse half-cycles.
+    coarse_misses: u8,
 }
+
+/// Relative slope |d ln μ/dλ| above which the search is coarse (enter) and
+/// below which it turns fine (leave). Far from the peak the slope is steep
+/// and a short half-cycle's transient bias (about 0.4 in relative slope,
+/// measured on the matrix with 15 + 3 ms hydraulics) cannot change the
+/// direction of the move; near the peak only the long half-cycle is unbiased.
+const COARSE_ENTER: f64 = 2.0;
+const COARSE_LEAVE: f64 = 1.0;
 
 impl SlipRefState {
     pub(crate) fn new(slip_ref: SlipRef, cfg: AdaptiveSlipConfig) -> Self {
@@ -136,8 +153,10 @@ impl SlipRefState {
             centre: 0.0,
             phase: 1.0,
             t_in_half: 0.0,
-            acc: [0.0; 3],
+            acc: [0.0; 4],
             prev: None,
+            coarse: true,
+            coarse_misses: 0,
         };
         s.reset();
         s
@@ -147,8 +166,10 @@ impl SlipRefState {
         self.centre = self.cfg.start;
         self.phase = 1.0;
         self.t_in_half = 0.0;
-        self.acc = [0.0; 3];
+        self.acc = [0.0; 4];
         self.prev = None;
+        self.coarse = true;
+        self.coarse_misses = 0;
     }
 
     /// The centre of the search (the fixed value when not adaptive).
@@ -156,49 +177,83 @@ impl SlipRefState {
         self.fixed.unwrap_or(self.centre)
     }
 
-    /// The reference for this step, given the measured slip and the current μ̂.
-    pub(crate) fn update(&mut self, slip: f64, mu_hat: f64, dt: f64) -> f64 {
+    /// The reference this half-cycle.
+    fn level(&self) -> f64 {
+        let c = &self.cfg;
+        let amp = (c.dither_rel * self.centre).min(0.5 * (c.max - c.min));
+        super::clampf(self.centre + self.phase * amp, c.min, c.max)
+    }
+
+    /// The reference for this step, given the measured slip, the current μ̂
+    /// and whether the controller's last torque was below the driver's
+    /// demand (`intervening`).
+    ///
+    /// A half-cycle is used for the slope only if the controller intervened
+    /// throughout its settled part: otherwise the slip is the driver's (the
+    /// pedal ramp at brake onset raises slip and μ̂ together whatever the
+    /// reference does, which reads as a rising friction curve and, before
+    /// this rule, drove the centre to its upper bound before the first
+    /// intervention).
+    pub(crate) fn update(&mut self, slip: f64, mu_hat: f64, dt: f64, intervening: bool) -> f64 {
         if let Some(x) = self.fixed {
             return x;
         }
         let c = self.cfg;
+        let half = if self.coarse {
+            c.coarse_half_period_s
+        } else {
+            c.half_period_s
+        };
         // Skip the first third of each half-cycle: the slip loop and the
         // estimator are still settling on the new level.
-        if self.t_in_half >= c.half_period_s / 3.0 {
+        if self.t_in_half >= half / 3.0 {
             self.acc[0] += slip;
             self.acc[1] += mu_hat;
             self.acc[2] += 1.0;
+            self.acc[3] += f64::from(u8::from(intervening));
         }
         self.t_in_half += dt;
-        if self.t_in_half >= c.half_period_s {
-            if self.acc[2] > 0.0 {
-                let cur = (self.acc[0] / self.acc[2], self.acc[1] / self.acc[2]);
-                if let Some(prev) = self.prev {
-                    self.move_centre(prev, cur);
+        if self.t_in_half >= half {
+            let n = self.acc[2];
+            let cur = (n > 0.0 && self.acc[3] >= 0.9 * n)
+                .then(|| (self.acc[0] / n, self.acc[1] / n, self.level()));
+            let used = match (self.prev, cur) {
+                (Some(prev), Some(cur)) => self.move_centre(prev, cur),
+                _ => false,
+            };
+            // Half-cycles too short for this wheel's hydraulics (the slip did
+            // not follow the dither three times running, after the first
+            // intervention): search with the long ones.
+            if self.coarse && self.prev.is_some() {
+                self.coarse_misses = if used { 0 } else { self.coarse_misses + 1 };
+                if self.coarse_misses >= 3 {
+                    self.coarse = false;
                 }
-                self.prev = Some(cur);
             }
+            self.prev = cur;
             self.phase = -self.phase;
             self.t_in_half = 0.0;
-            self.acc = [0.0; 3];
+            self.acc = [0.0; 4];
         }
-        let amp = (c.dither_rel * self.centre).min(0.5 * (c.max - c.min));
-        super::clampf(self.centre + self.phase * amp, c.min, c.max)
+        self.level()
     }
 
     /// One move from two consecutive half-cycle means: a gradient step on
     /// the relative slope (dμ/dλ - κ)/μ̂, bounded to ±`max_step_rel` of the
     /// centre per half-cycle.
-    fn move_centre(&mut self, a: (f64, f64), b: (f64, f64)) {
+    /// Returns false if the pair was unusable (no move).
+    fn move_centre(&mut self, a: (f64, f64, f64), b: (f64, f64, f64)) -> bool {
         let dl = b.0 - a.0;
-        // Too little slip difference to estimate a slope (the loop did not
-        // follow the dither, e.g. during the braking onset): no move.
-        if dl.abs() < 0.25 * self.cfg.dither_rel * self.centre {
-            return;
+        // The slip must have followed the dither (moved the way and about
+        // as far as the reference did); otherwise the difference is the
+        // loop's own transient, not a point pair on the friction curve.
+        let dref = b.2 - a.2;
+        if dref == 0.0 || !(0.5..=1.5).contains(&(dl / dref)) {
+            return false;
         }
         let mu = 0.5 * (a.1 + b.1);
         if mu <= 1e-3 {
-            return;
+            return false;
         }
         // μ̂ = μ (1 + c (1 - λ)) (the degraded model drops the vehicle
         // deceleration term of dλ/dt), so d ln μ̂/dλ is biased by about -c.
@@ -206,10 +261,16 @@ impl SlipRefState {
         let lam = 0.5 * (a.0 + b.0);
         let slope = (b.1 - a.1) / dl / mu + c / (1.0 + c * (1.0 - lam)) - self.cfg.cost;
         if !slope.is_finite() {
-            return;
+            return false;
+        }
+        if self.coarse && slope.abs() < COARSE_LEAVE {
+            self.coarse = false;
+        } else if !self.coarse && slope.abs() > COARSE_ENTER {
+            self.coarse = true;
         }
         let limit = self.cfg.max_step_rel * self.centre;
         let step = (self.cfg.gain * slope).clamp(-limit, limit);
         self.centre = (self.centre + step).clamp(self.cfg.min, self.cfg.max);
+        true
     }
 }

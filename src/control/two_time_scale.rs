@@ -120,10 +120,12 @@ pub struct TwoTimeScaleConfig {
     /// Adaptive search: dither amplitude relative to the centre slip.
     #[serde(default = "d_dither")]
     pub slip_ref_dither: f64,
-    /// Adaptive search: dither half-period (s). Absent: 4 time constants of
-    /// the slower of the two loops plus the modelled dead time,
-    /// 4 max(1/k1, ε) + dead time (4 ms with the paper's gains), so the
-    /// slip has settled on each dither level before it is measured.
+    /// Adaptive search: dither half-period near the peak (s). Absent:
+    /// 4 max(1/k1, ε) + modelled dead time + 3 × modelled lag (4 ms with the
+    /// paper's gains and no actuator model; 61 ms for k1 300, ε 0.003 and
+    /// 15 ms + 3 ms hydraulics), so that the slip and the hydraulics have
+    /// settled on each dither level before it is measured. Far from the peak
+    /// (steep slope) the search uses 4 max(1/k1, ε) + dead time.
     #[serde(default)]
     pub slip_ref_half_period_s: Option<f64>,
     /// Adaptive search: cost κ per unit slip (prefer less slip when μ is flat).
@@ -204,22 +206,38 @@ impl TwoTimeScaleConfig {
         }
     }
 
-    /// The dither half-period in use with an actuator model of `dead_time_s`
-    /// (explicit or derived from the gains).
-    pub fn half_period(&self, dead_time_s: f64) -> f64 {
+    /// The coarse search's half-period with an actuator model of
+    /// `dead_time_s` dead time: 4 time constants of the slower of the two
+    /// loops plus the dead time.
+    pub fn coarse_half_period(&self, dead_time_s: f64) -> f64 {
+        4.0 * (1.0 / self.k1).max(self.epsilon) + dead_time_s
+    }
+
+    /// The dither half-period near the peak (explicit, or the coarse one
+    /// plus three modelled lag time constants: the rate-limited hydraulics
+    /// take about that long to settle on a new dither level, and a slope
+    /// measured before they have is biased upwards).
+    pub fn half_period(&self, lag_s: f64, dead_time_s: f64) -> f64 {
         self.slip_ref_half_period_s
-            .unwrap_or_else(|| 4.0 * (1.0 / self.k1).max(self.epsilon) + dead_time_s)
+            .unwrap_or_else(|| self.coarse_half_period(dead_time_s) + 3.0 * lag_s)
     }
 
     /// The adaptive search's tuning for a wheel with `params` and the
-    /// modelled dead time `dead_time_s`.
-    pub fn adaptive(&self, params: &WheelParams, dead_time_s: f64) -> AdaptiveSlipConfig {
+    /// modelled actuator `lag_s` and `dead_time_s`.
+    pub fn adaptive(
+        &self,
+        params: &WheelParams,
+        lag_s: f64,
+        dead_time_s: f64,
+    ) -> AdaptiveSlipConfig {
+        let fine = self.half_period(lag_s, dead_time_s);
         AdaptiveSlipConfig {
             min: self.slip_ref_min,
             max: self.slip_ref_max,
             start: self.slip_ref_start,
             dither_rel: self.slip_ref_dither,
-            half_period_s: self.half_period(dead_time_s),
+            half_period_s: fine,
+            coarse_half_period_s: self.coarse_half_period(dead_time_s).min(fine),
             cost: self.slip_ref_cost,
             gain: self.slip_ref_gain,
             max_step_rel: self.slip_ref_max_step,
@@ -306,7 +324,7 @@ impl TwoTimeScaleConfig {
                         "must be < 1",
                     ));
                 }
-                let half = self.half_period(0.0);
+                let half = self.half_period(0.0, 0.0);
                 positive("slip_ref_half_period_s", half)?;
                 if half < 3.0 * period_s {
                     return Err(invalid(
@@ -391,6 +409,24 @@ pub struct TwoTimeScale {
     lambda_hat: f64,
     prev_ref: f64,
     active: bool,
+    /// What `propose` left for `commit`.
+    pending: Pending,
+    /// The last committed torque was below the driver's demand.
+    intervening: bool,
+}
+
+/// The part of a period's state `commit` needs from `propose`.
+#[derive(Clone, Copy, Debug, Default)]
+struct Pending {
+    /// The estimator runs this period (false: below switch-off).
+    active: bool,
+    /// Input gain r/(v J), measured slip and period of the sample.
+    b: f64,
+    slip: f64,
+    dt: f64,
+    /// The proposed torque (upper bound of the committed one) and the demand.
+    proposed: f64,
+    driver: f64,
 }
 
 impl TwoTimeScale {
@@ -404,14 +440,14 @@ impl TwoTimeScale {
             Some(m) if m.lag_s > 0.0 => 1.0 / -(-horizon / m.lag_s).exp_m1(),
             _ => 1.0,
         };
-        let dead = model_cfg.map_or(0.0, |m| m.dead_time_s);
+        let (lag, dead) = model_cfg.map_or((0.0, 0.0), |m| (m.lag_s, m.dead_time_s));
         TwoTimeScale {
             params,
             k1: cfg.k1,
             eps: cfg.epsilon,
             off_below: cfg.off_below_mps,
             period: period_s,
-            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params, dead)),
+            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params, lag, dead)),
             model,
             inv_gain,
             r_over_j: params.radius_m / params.inertia_kgm2,
@@ -423,6 +459,8 @@ impl TwoTimeScale {
             lambda_hat: 0.0,
             prev_ref: 0.0,
             active: false,
+            pending: Pending::default(),
+            intervening: false,
         }
     }
 
@@ -446,15 +484,18 @@ impl TwoTimeScale {
 }
 
 impl WheelController for TwoTimeScale {
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         let p = self.params;
         let s = sample(input, p.radius_m, self.off_below, self.period);
         if !s.active {
             self.active = false;
             let mut out = envelope(s.driver, &s, self.inv_tpb);
-            if let Some(m) = self.model.as_mut() {
-                m.step(out.torque_nm);
-            }
+            self.pending = Pending {
+                active: false,
+                proposed: out.torque_nm,
+                driver: s.driver,
+                ..Pending::default()
+            };
             out.slip_ref = self.slip_ref.centre();
             return out;
         }
@@ -474,38 +515,34 @@ impl WheelController for TwoTimeScale {
         };
         let delta_hat = -(self.lambda_hat - s.slip) * g * self.inv_eps;
         let mu_hat = -delta_hat * self.inv_r_fz;
-        let lr = self.slip_ref.update(s.slip, mu_hat, dt);
+        let lr = self.slip_ref.update(s.slip, mu_hat, dt, self.intervening);
         let dlr = (lr - self.prev_ref) * inv_dt;
         self.prev_ref = lr;
 
-        let (out, applied) = match self.model.as_mut() {
+        let out = match self.model.as_ref() {
             None => {
                 let tb = (dlr - self.k1 * (s.slip - lr)) * g - delta_hat;
-                let out = envelope(tb, &s, self.inv_tpb);
-                (out, out.torque_nm)
+                envelope(tb, &s, self.inv_tpb)
             }
             Some(m) => {
                 let (lam_pred, t_pred) = Self::predict(m, s.slip, b, delta_hat, dt);
                 let want = (dlr - self.k1 * (lam_pred - lr)) * g - delta_hat;
                 let cmd = t_pred + (want - t_pred) * self.inv_gain;
-                let out = envelope(cmd, &s, self.inv_tpb);
-                let before = m.applied();
-                let after = m.step(out.torque_nm);
-                (out, 0.5 * (before + after))
+                // A command beyond what the rate limit lets the actuator use
+                // this step moves the torque no faster, but it would sit in
+                // the delay line and act later: keep it to the useful range.
+                let (lo, hi) = m.effective_range(t_pred);
+                envelope(super::clampf(cmd, lo, hi), &s, self.inv_tpb)
             }
         };
-
-        let ratio = dt * self.inv_eps;
-        let alpha = if ratio < 1.9 { ratio } else { 1.0 };
-        let lh = self.lambda_hat + alpha * (-(self.lambda_hat - s.slip) + self.eps * b * applied);
-        // Bounded state: a slip estimate beyond ±10 is meaningless and would
-        // only arise from inputs outside the guarantees (keeps μ̂ finite).
-        self.lambda_hat = if lh.is_finite() {
-            super::clampf(lh, -10.0, 10.0)
-        } else {
-            s.slip
+        self.pending = Pending {
+            active: true,
+            b,
+            slip: s.slip,
+            dt,
+            proposed: out.torque_nm,
+            driver: s.driver,
         };
-
         StepOutput {
             slip_hat: self.lambda_hat,
             delta_hat,
@@ -513,6 +550,38 @@ impl WheelController for TwoTimeScale {
             slip_ref: lr,
             ..out
         }
+    }
+
+    fn commit(&mut self, torque_nm: f64) {
+        let pd = self.pending;
+        let t = if torque_nm.is_finite() {
+            super::clampf(torque_nm, 0.0, pd.proposed)
+        } else {
+            pd.proposed
+        };
+        self.intervening = t < pd.driver;
+        let applied = match self.model.as_mut() {
+            None => t,
+            Some(m) => {
+                let before = m.applied();
+                let after = m.step(t);
+                0.5 * (before + after)
+            }
+        };
+        if !pd.active {
+            return;
+        }
+        let ratio = pd.dt * self.inv_eps;
+        let alpha = if ratio < 1.9 { ratio } else { 1.0 };
+        let lh =
+            self.lambda_hat + alpha * (-(self.lambda_hat - pd.slip) + self.eps * pd.b * applied);
+        // Bounded state: a slip estimate beyond ±10 is meaningless and would
+        // only arise from inputs outside the guarantees (keeps μ̂ finite).
+        self.lambda_hat = if lh.is_finite() {
+            super::clampf(lh, -10.0, 10.0)
+        } else {
+            pd.slip
+        };
     }
 
     fn reset(&mut self) {
@@ -523,6 +592,8 @@ impl WheelController for TwoTimeScale {
         self.lambda_hat = 0.0;
         self.prev_ref = 0.0;
         self.active = false;
+        self.pending = Pending::default();
+        self.intervening = false;
     }
 }
 

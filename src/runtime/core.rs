@@ -21,7 +21,7 @@
 use super::snapshot::Snapshot;
 use super::telemetry::{Event, InputId};
 use crate::config::resolve::{CommandSpec, InputRef, Resolved, StatusSpec, MAX_SLOTS, MAX_VALUES};
-use crate::control::{Controller, StepInput, StepOutput, WheelController, WheelParams};
+use crate::control::{Controller, CrossWheel, StepInput, StepOutput, WheelController, WheelParams};
 use crate::dbc::SignalCodec;
 use crate::estimate::{RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
@@ -99,6 +99,7 @@ pub struct Core {
     /// Load moved to each front wheel (from each rear wheel) per m/s^2 of deceleration.
     load_shift_per_mps2: Option<f64>,
     controllers: [Controller; 4],
+    cross_wheel: CrossWheel,
     refspeed: ReferenceSpeed,
     command: CommandSpec,
     status: Option<StatusSpec>,
@@ -189,6 +190,11 @@ impl Core {
                 pressure_max: sup.max_driver_pressure_bar,
             },
             controllers,
+            cross_wheel: CrossWheel::new(
+                &cfg.yaw_control,
+                params[0].torque_per_bar,
+                params[2].torque_per_bar,
+            ),
             refspeed: ReferenceSpeed::new(&cfg.reference_speed),
             command: r.command,
             status: r.status,
@@ -347,37 +353,55 @@ impl Core {
             0.0
         };
 
-        // Four wheels.
+        // Four wheels: each law proposes, the cross-wheel (yaw-moment)
+        // rules may lower the proposals, each controller is told what was
+        // commanded (its estimator integrates that torque).
+        let mut outs = [StepOutput::default(); 4];
+        let mut controlled = [false; 4];
         for k in 0..4 {
             let p = self.params[k];
             let usable = self.wheel_mon[k].usable();
             let omega = self.value(self.wheels[k]);
-            let rep = &mut self.report[k];
-            rep.usable = usable;
-            if !driver_ok {
+            if !driver_ok || !usable || ctx.handback {
                 self.controllers[k].reset();
-                *rep = WheelReport {
-                    usable,
-                    pressure_bar: f64::NAN,
-                    ..Default::default()
-                };
                 continue;
             }
-            if !usable || ctx.handback {
-                self.controllers[k].reset();
-                *rep = WheelReport {
-                    usable,
-                    pressure_bar: driver_bar,
-                    ..Default::default()
-                };
-                continue;
-            }
-            let out: StepOutput = self.controllers[k].step(&StepInput {
+            controlled[k] = true;
+            outs[k] = self.controllers[k].propose(&StepInput {
                 omega_radps: omega,
                 v_ref_mps: self.v_ref,
                 driver_torque_nm: driver_bar * p.torque_per_bar,
                 dt_s: self.period_s,
             });
+        }
+        if controlled.iter().any(|&c| c) {
+            let mut torque = outs.map(|o| o.torque_nm);
+            self.cross_wheel
+                .apply(&mut torque, controlled, self.period_s);
+            for k in 0..4 {
+                if controlled[k] && torque[k] < outs[k].torque_nm {
+                    outs[k].torque_nm = torque[k];
+                    outs[k].intervening = true;
+                }
+            }
+        } else {
+            self.cross_wheel.reset();
+        }
+        for k in 0..4 {
+            let p = self.params[k];
+            let usable = self.wheel_mon[k].usable();
+            let rep = &mut self.report[k];
+            rep.usable = usable;
+            if !controlled[k] {
+                *rep = WheelReport {
+                    usable,
+                    pressure_bar: if driver_ok { driver_bar } else { f64::NAN },
+                    ..Default::default()
+                };
+                continue;
+            }
+            let out = outs[k];
+            self.controllers[k].commit(out.torque_nm);
             let ctrl_bar = out.torque_nm / p.torque_per_bar;
             let pressure = if ctrl_bar.is_finite() {
                 ctrl_bar.clamp(0.0, driver_bar)

@@ -1,0 +1,360 @@
+//! Yaw-moment control across the wheels, applied after the four per-wheel
+//! laws: what production ABS adds so that a car braking on split μ stays
+//! straight, and what the paper's per-wheel law has nothing of.
+//!
+//! With each wheel at its own friction limit, a split-μ road (one side
+//! icy) gives the high-μ side several times the braking force of the other
+//! side, and that yaw moment turns the car faster than a driver can
+//! counter-steer. Two rules, both of which only ever *lower* a torque:
+//! - **Yaw-moment build-up limit per axle**: the torque difference across
+//!   an axle may exceed a free margin (`free_ratio` of the lower torque)
+//!   only by an allowance that grows at `front_build_rate_bar_per_s` /
+//!   `rear_build_rate_bar_per_s` (times that axle's brake gain). The high-μ
+//!   wheel's pressure so builds up slowly while the driver counter-steers;
+//!   on a uniform road the two wheels of an axle propose about the same
+//!   torque and the limit never acts. The allowance follows the proposed
+//!   difference downwards at once, so a later split (a μ jump under one
+//!   side) starts from the difference then in force.
+//! - **Rear axle select-low** is the rear limit with a build rate of 0: the
+//!   rear wheels then differ by at most the free margin, the rear axle adds
+//!   almost no yaw moment and keeps its lateral grip. Production ABS does
+//!   that; on the test matrix it costs 18-25 % of stopping distance on
+//!   split μ 0.9/0.3 (the high-μ rear wheel brakes at 0.3), so the default
+//!   lets the rear difference build up slowly instead (measured figures in
+//!   the README).
+//!
+//! Why torques and not μ̂: every controller kind proposes a torque, and a
+//! torque difference is what makes the yaw moment. The module keeps one
+//! allowed difference as its state and is stepped once per control period.
+
+use serde::Deserialize;
+
+use super::ControlConfigError;
+
+/// `[yaw_control]` of the daemon (every key optional; the defaults are the
+/// recommended configuration).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CrossWheelConfig {
+    /// Both rules on (true) or the four wheels independent (false).
+    #[serde(default = "yes")]
+    pub enabled: bool,
+    /// Largest growth rate of the front torque difference (bar/s of front
+    /// brake pressure), 0..=100 000.
+    #[serde(default = "d_front")]
+    pub front_build_rate_bar_per_s: f64,
+    /// Largest growth rate of the rear torque difference (bar/s of rear
+    /// brake pressure), 0..=100 000; 0 = strict select-low.
+    #[serde(default = "d_rear")]
+    pub rear_build_rate_bar_per_s: f64,
+    /// Difference across an axle always allowed, as a fraction of the lower
+    /// torque (0..=1): the axle counts as split beyond it.
+    #[serde(default = "d_free")]
+    pub free_ratio: f64,
+}
+
+fn yes() -> bool {
+    true
+}
+fn d_front() -> f64 {
+    300.0
+}
+fn d_rear() -> f64 {
+    50.0
+}
+fn d_free() -> f64 {
+    0.2
+}
+
+impl Default for CrossWheelConfig {
+    fn default() -> Self {
+        CrossWheelConfig {
+            enabled: true,
+            front_build_rate_bar_per_s: d_front(),
+            rear_build_rate_bar_per_s: d_rear(),
+            free_ratio: d_free(),
+        }
+    }
+}
+
+/// Largest build rate accepted (bar/s).
+pub const MAX_BUILD_RATE_BAR_PER_S: f64 = 100_000.0;
+
+impl CrossWheelConfig {
+    /// Checks the bounds; the error names the key.
+    pub fn validate(&self) -> Result<(), ControlConfigError> {
+        if !(self.free_ratio.is_finite() && (0.0..=1.0).contains(&self.free_ratio)) {
+            return Err(super::invalid(
+                "free_ratio",
+                self.free_ratio,
+                "must be a number in 0..=1",
+            ));
+        }
+        for (key, r) in [
+            (
+                "front_build_rate_bar_per_s",
+                self.front_build_rate_bar_per_s,
+            ),
+            ("rear_build_rate_bar_per_s", self.rear_build_rate_bar_per_s),
+        ] {
+            if !(r.is_finite() && (0.0..=MAX_BUILD_RATE_BAR_PER_S).contains(&r)) {
+                return Err(super::invalid(
+                    key,
+                    r,
+                    format!("must be a number in 0..={MAX_BUILD_RATE_BAR_PER_S} bar/s"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Time constant of the low wheel's torque as the reference of the cap (s).
+/// The low wheel's own law modulates its torque (dither, limit cycles) at
+/// 10-60 ms; a cap that followed it would modulate the high wheel in phase,
+/// and the adaptive search of the low wheel would see its own dither in the
+/// car's deceleration and load transfer and drift.
+pub const LOW_FILTER_S: f64 = 0.05;
+
+/// One axle's allowed torque difference.
+#[derive(Clone, Copy, Debug, Default)]
+struct Axle {
+    /// Growth of the allowed difference per second (N m/s).
+    rate_nm_per_s: f64,
+    /// Allowed difference beyond the free margin (N m).
+    allowed: f64,
+    /// The lower torque of the axle, low-pass filtered (N m); None = not yet.
+    low: Option<f64>,
+}
+
+impl Axle {
+    /// Limits the higher of `torque[a]`, `torque[b]` to the (filtered)
+    /// lower plus the free margin plus the allowance; grows the allowance at
+    /// the rate limit, lets it follow a smaller wish at once.
+    fn apply(&mut self, torque: &mut [f64; 4], a: usize, b: usize, free_ratio: f64, dt: f64) {
+        let (lo, hi) = if torque[a] <= torque[b] {
+            (a, b)
+        } else {
+            (b, a)
+        };
+        let now = torque[lo].max(0.0);
+        let k = dt / (LOW_FILTER_S + dt);
+        let low = self.low.map_or(now, |f| f + k * (now - f));
+        self.low = Some(low);
+        let free = free_ratio * low;
+        let wanted = (torque[hi] - low - free).max(0.0);
+        self.allowed = wanted.min(self.allowed + self.rate_nm_per_s * dt);
+        // Never below the low wheel's own torque: the cap only evens out.
+        let cap = (low + free + self.allowed).max(torque[lo]);
+        if torque[hi] > cap {
+            torque[hi] = cap;
+        }
+    }
+
+    fn reset(&mut self) {
+        self.allowed = 0.0;
+        self.low = None;
+    }
+}
+
+/// The cross-wheel state: the allowed torque difference of each axle.
+#[derive(Clone, Debug)]
+pub struct CrossWheel {
+    enabled: bool,
+    free_ratio: f64,
+    front: Axle,
+    rear: Axle,
+}
+
+/// Wheel indices, FL FR RL RR as everywhere.
+const FL: usize = 0;
+const FR: usize = 1;
+const RL: usize = 2;
+const RR: usize = 3;
+
+impl CrossWheel {
+    /// For a car whose front and rear brakes give `front_torque_per_bar`
+    /// and `rear_torque_per_bar` N m/bar.
+    pub fn new(
+        cfg: &CrossWheelConfig,
+        front_torque_per_bar: f64,
+        rear_torque_per_bar: f64,
+    ) -> CrossWheel {
+        let axle = |rate: f64, gain: f64| Axle {
+            rate_nm_per_s: rate * gain,
+            ..Axle::default()
+        };
+        CrossWheel {
+            enabled: cfg.enabled,
+            free_ratio: cfg.free_ratio,
+            front: axle(cfg.front_build_rate_bar_per_s, front_torque_per_bar),
+            rear: axle(cfg.rear_build_rate_bar_per_s, rear_torque_per_bar),
+        }
+    }
+
+    /// Back to the state at construction.
+    pub fn reset(&mut self) {
+        self.front.reset();
+        self.rear.reset();
+    }
+
+    /// Limits the proposed torques (N m, FL FR RL RR) of one period `dt_s`
+    /// in place. `controlled[k]` is false for a wheel that is not under
+    /// control (unusable sensor, hand-back): such a wheel is neither changed
+    /// nor used as a reference, and its axle is left alone. Never raises a
+    /// torque, never lowers one below the lower of its axle.
+    pub fn apply(&mut self, torque: &mut [f64; 4], controlled: [bool; 4], dt_s: f64) {
+        if !self.enabled {
+            return;
+        }
+        let dt = if dt_s.is_finite() && dt_s > 0.0 {
+            dt_s
+        } else {
+            0.0
+        };
+        for (axle, a, b) in [(&mut self.front, FL, FR), (&mut self.rear, RL, RR)] {
+            if controlled[a] && controlled[b] {
+                axle.apply(torque, a, b, self.free_ratio, dt);
+            } else {
+                axle.reset();
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cw(front: f64, rear: f64) -> CrossWheel {
+        CrossWheel::new(
+            &CrossWheelConfig {
+                front_build_rate_bar_per_s: front,
+                rear_build_rate_bar_per_s: rear,
+                ..CrossWheelConfig::default()
+            },
+            20.0,
+            12.0,
+        )
+    }
+
+    #[test]
+    fn uniform_road_is_left_alone() {
+        let mut c = cw(300.0, 50.0);
+        for k in 0..1000 {
+            let t = 1500.0 + 10.0 * (k % 7) as f64;
+            let mut q = [t, t + 30.0, 900.0, 880.0 + (k % 3) as f64];
+            let before = q;
+            c.apply(&mut q, [true; 4], 0.001);
+            assert_eq!(q, before);
+        }
+    }
+
+    #[test]
+    fn rate_zero_is_select_low_within_the_free_margin() {
+        let mut c = cw(300.0, 0.0);
+        for _ in 0..100 {
+            let mut q = [1000.0, 1000.0, 300.0, 900.0];
+            c.apply(&mut q, [true; 4], 0.001);
+            assert_eq!([q[2], q[3]], [300.0, 360.0]);
+            let mut q = [1000.0, 1000.0, 900.0, 300.0];
+            c.apply(&mut q, [true; 4], 0.001);
+            assert_eq!([q[2], q[3]], [360.0, 300.0]);
+        }
+        // A wheel not under control is neither a reference nor limited.
+        let mut q = [1000.0, 1000.0, 300.0, 900.0];
+        c.apply(&mut q, [true, true, false, true], 0.001);
+        assert_eq!([q[2], q[3]], [300.0, 900.0]);
+    }
+
+    #[test]
+    fn the_difference_builds_at_the_rate_limit() {
+        let mut c = cw(100.0, 50.0);
+        // Split from the start: left (FL, RL) low, right high.
+        let mut last = 0.0;
+        for k in 1..=500 {
+            let mut q = [500.0, 3000.0, 300.0, 1800.0];
+            c.apply(&mut q, [true; 4], 0.001);
+            assert_eq!(
+                (q[0], q[2]),
+                (500.0, 300.0),
+                "the low wheels are never changed"
+            );
+            let t = 0.001 * k as f64;
+            let front = 500.0 + 0.2 * 500.0 + 100.0 * 20.0 * t;
+            let rear = 300.0 + 0.2 * 300.0 + 50.0 * 12.0 * t;
+            assert!((q[1] - front).abs() < 1e-9, "step {k}: {} vs {front}", q[1]);
+            assert!((q[3] - rear).abs() < 1e-9, "step {k}: {} vs {rear}", q[3]);
+            assert!(q[1] >= last);
+            last = q[1];
+        }
+        // The wish shrinks: the allowance follows it down at once...
+        let mut q = [500.0, 700.0, 300.0, 300.0];
+        c.apply(&mut q, [true; 4], 0.001);
+        assert_eq!(q[1], 700.0);
+        // ...and grows again only at the rate limit.
+        let mut q = [500.0, 3000.0, 300.0, 300.0];
+        c.apply(&mut q, [true; 4], 0.001);
+        assert!((q[1] - (700.0 + 2.0)).abs() < 1e-9, "{}", q[1]);
+    }
+
+    #[test]
+    fn never_raises_a_torque_and_can_be_disabled() {
+        let mut c = cw(300.0, 0.0);
+        for k in 0..2000u32 {
+            let x = |i: u32| f64::from((k * 7919 + i * 104_729) % 3000);
+            let mut q = [x(1), x(2), x(3), x(4)];
+            let before = q;
+            c.apply(&mut q, [k % 3 != 0, true, k % 5 != 0, true], 0.001);
+            for (i, pair) in [(0, 1), (1, 0), (2, 3), (3, 2)] {
+                assert!(q[i] <= before[i], "{k}: {q:?} vs {before:?}");
+                assert!(
+                    q[i] >= before[i].min(before[pair]),
+                    "{k}: {q:?} vs {before:?}"
+                );
+            }
+        }
+        let mut off = CrossWheel::new(
+            &CrossWheelConfig {
+                enabled: false,
+                ..CrossWheelConfig::default()
+            },
+            20.0,
+            12.0,
+        );
+        let mut q = [500.0, 3000.0, 300.0, 1800.0];
+        off.apply(&mut q, [true; 4], 0.001);
+        assert_eq!(q, [500.0, 3000.0, 300.0, 1800.0]);
+    }
+
+    #[test]
+    fn bounds_are_checked() {
+        let ok = CrossWheelConfig::default();
+        assert!(ok.validate().is_ok());
+        for (bad, key) in [
+            (
+                CrossWheelConfig {
+                    free_ratio: 1.5,
+                    ..ok
+                },
+                "free_ratio",
+            ),
+            (
+                CrossWheelConfig {
+                    front_build_rate_bar_per_s: -1.0,
+                    ..ok
+                },
+                "front_build_rate_bar_per_s",
+            ),
+            (
+                CrossWheelConfig {
+                    rear_build_rate_bar_per_s: f64::NAN,
+                    ..ok
+                },
+                "rear_build_rate_bar_per_s",
+            ),
+        ] {
+            assert!(bad.validate().unwrap_err().to_string().contains(key));
+        }
+    }
+}
