@@ -88,6 +88,7 @@ fn input() -> impl Strategy<Value = StepInput> {
         v_ref_mps: v,
         driver_torque_nm: driver,
         dt_s: dt,
+        load_ratio: 0.0,
     })
 }
 
@@ -137,6 +138,8 @@ proptest! {
             let mut omega = v / p.radius_m;
             for _ in 0..2000 {
                 let o = c.step(&StepInput { omega_radps: omega, v_ref_mps: v,
+                    driver_torque_nm: 2000.0, dt_s: 0.001,
+                    driver_torque_nm: 2000.0, dt_s: 0.001     load_ratio: 0.0,
                     driver_torque_nm: 2000.0, dt_s: 0.001 });
                 prop_assert!(o.torque_nm.is_finite() && o.mu_hat.is_finite() && o.slip_hat.is_finite());
                 omega = (omega * (1.0 - 0.01 * rate)).max(0.0);
@@ -175,6 +178,7 @@ fn step_does_not_allocate() {
                     v_ref_mps: v,
                     driver_torque_nm: 2000.0,
                     dt_s: 0.001,
+                    load_ratio: 0.0,
                 });
             }
             if k == 2500 {

@@ -73,6 +73,7 @@ fn commands_are_min_of_controller_and_driver() {
                 v_ref_mps: v,
                 driver_torque_nm: driver * params[i].torque_per_bar,
                 dt_s: 0.001,
+                load_ratio: 0.0,
             });
             let expect = (o.torque_nm / params[i].torque_per_bar)
                 .min(driver)

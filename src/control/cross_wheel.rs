@@ -57,10 +57,10 @@ fn yes() -> bool {
     true
 }
 fn d_front() -> f64 {
-    300.0
+    600.0
 }
 fn d_rear() -> f64 {
-    50.0
+    100.0
 }
 fn d_free() -> f64 {
     0.2

@@ -90,6 +90,11 @@ pub struct StepInput {
     pub driver_torque_nm: f64,
     /// Time since the previous step (s).
     pub dt_s: f64,
+    /// The wheel's vertical load now over its nominal `normal_load_n`
+    /// (load transfer under braking, from the daemon's `[vehicle]` and
+    /// accelerometer); the friction estimate μ̂ is referred to it. A value
+    /// that is not finite and > 0 (the default 0) means "nominal".
+    pub load_ratio: f64,
 }
 
 /// What a controller decides each control period, with its internal signals.
@@ -479,6 +484,8 @@ pub(crate) struct Sample {
     pub dt: f64,
     /// False below the switch-off speed or for non-finite input: pass the demand through.
     pub active: bool,
+    /// 1 / load ratio (1 for a nominal or unusable ratio).
+    pub inv_load: f64,
 }
 
 /// Sanitises the input: slip computation, switch-off, non-finite fallbacks.
@@ -508,7 +515,13 @@ pub(crate) fn sample(input: &StepInput, radius: f64, off_below: f64, period: f64
     let active = finite && v >= off_below && v > 0.0;
     let inv_v = if active { 1.0 / v } else { 0.0 };
     let slip = clampf((v - wheel_mps) * inv_v, -1.0, 1.0);
+    let inv_load = if input.load_ratio.is_finite() && input.load_ratio > 0.0 {
+        1.0 / input.load_ratio
+    } else {
+        1.0
+    };
     Sample {
+        inv_load,
         driver,
         v,
         slip,
@@ -657,6 +670,7 @@ mod tests {
             v_ref_mps: 10.0,
             driver_torque_nm: 1500.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
         };
         let out = c.step(&input);
         assert_eq!(out.torque_nm, 1500.0);

@@ -238,6 +238,7 @@ mod tests {
                 v_ref_mps: v,
                 driver_torque_nm: 2000.0,
                 dt_s: 0.001,
+                load_ratio: 0.0,
             });
             c.phase()
         };

@@ -132,7 +132,68 @@ pub(crate) struct SlipRefState {
     coarse: bool,
     /// Consecutive unusable pairs of coarse half-cycles.
     coarse_misses: u8,
+    /// The braking onset, before the first intervention: the driver's ramp
+    /// takes the wheel through the lower part of its friction curve, and
+    /// the controller's own (λ, μ̂) there place the first centre.
+    onset: Onset,
 }
+
+/// What the onset scan keeps: least-squares sums of μ̂ against λ over the
+/// upper part of the scanned range, and the highest μ̂ with its slip.
+#[derive(Clone, Copy, Debug, Default)]
+struct Onset {
+    /// The first intervention has happened (the scan is over).
+    done: bool,
+    /// n, Σλ, Σμ̂, Σλ², Σλμ̂ over λ in [ONSET_FROM × start, start].
+    sums: [f64; 5],
+    /// Highest μ̂ seen and the slip where it was.
+    best: (f64, f64),
+}
+
+/// Lower end of the onset regression, relative to the starting slip.
+const ONSET_FROM: f64 = 0.6;
+
+impl Onset {
+    fn add(&mut self, slip: f64, mu: f64, start: f64) {
+        if mu > self.best.0 {
+            self.best = (mu, slip);
+        }
+        if slip >= ONSET_FROM * start && slip <= start {
+            let s = &mut self.sums;
+            s[0] += 1.0;
+            s[1] += slip;
+            s[2] += mu;
+            s[3] += slip * slip;
+            s[4] += slip * mu;
+        }
+    }
+
+    /// The first centre, from the scan and the slip and μ̂ now: the slip of
+    /// the highest μ̂ if the curve has clearly fallen since; two coarse steps
+    /// up if it still rose steeply at the end of the scan; else `start`.
+    fn first_centre(&self, slip: f64, mu: f64, cfg: &AdaptiveSlipConfig) -> f64 {
+        let (best_mu, best_slip) = self.best;
+        if best_mu > 1e-3 && mu < ONSET_FALL * best_mu && slip > 1.3 * best_slip {
+            return super::clampf(best_slip, cfg.min, cfg.max);
+        }
+        let [n, sl, sm, sll, slm] = self.sums;
+        let den = n * sll - sl * sl;
+        if n >= 5.0 && den > 0.0 && sm > 0.0 {
+            let slope = (n * slm - sl * sm) / den;
+            // Relative to μ̂ at the top of the range (the mean would
+            // overstate it on a concave curve).
+            let mu_top = sm / n + slope * (cfg.start - sl / n);
+            if mu_top > 1e-3 && slope / mu_top > COARSE_ENTER {
+                let up = (1.0 + cfg.max_step_rel) * (1.0 + cfg.max_step_rel);
+                return super::clampf(cfg.start * up, cfg.min, cfg.max);
+            }
+        }
+        cfg.start
+    }
+}
+
+/// μ̂ below this fraction of the onset's highest counts as past the peak.
+const ONSET_FALL: f64 = 0.98;
 
 /// Relative slope |d ln μ/dλ| above which the search is coarse (enter) and
 /// below which it turns fine (leave). Far from the peak the slope is steep
@@ -140,6 +201,9 @@ pub(crate) struct SlipRefState {
 /// measured on the matrix with 15 + 3 ms hydraulics) cannot change the
 /// direction of the move; near the peak only the long half-cycle is unbiased.
 const COARSE_ENTER: f64 = 2.0;
+/// Relative change of the half-cycle mean of μ̂ that counts as a friction
+/// jump (a ±3 % dither moves μ̂ by a few per cent at most).
+const JUMP_REL: f64 = 0.25;
 const COARSE_LEAVE: f64 = 1.0;
 
 impl SlipRefState {
@@ -157,6 +221,7 @@ impl SlipRefState {
             prev: None,
             coarse: true,
             coarse_misses: 0,
+            onset: Onset::default(),
         };
         s.reset();
         s
@@ -170,6 +235,7 @@ impl SlipRefState {
         self.prev = None;
         self.coarse = true;
         self.coarse_misses = 0;
+        self.onset = Onset::default();
     }
 
     /// The centre of the search (the fixed value when not adaptive).
@@ -199,6 +265,14 @@ impl SlipRefState {
             return x;
         }
         let c = self.cfg;
+        if !self.onset.done {
+            if intervening {
+                self.onset.done = true;
+                self.centre = self.onset.first_centre(slip, mu_hat, &c);
+            } else if slip.is_finite() && mu_hat.is_finite() {
+                self.onset.add(slip, mu_hat, c.start);
+            }
+        }
         let half = if self.coarse {
             c.coarse_half_period_s
         } else {
@@ -217,6 +291,21 @@ impl SlipRefState {
             let n = self.acc[2];
             let cur = (n > 0.0 && self.acc[3] >= 0.9 * n)
                 .then(|| (self.acc[0] / n, self.acc[1] / n, self.level()));
+            // A friction jump (μ̂ of consecutive usable half-cycles differs by
+            // more than a dither could make it): the curve under the wheel is
+            // another one; search again from the start, coarsely.
+            if let (Some(p), Some(c)) = (self.prev, cur) {
+                if (c.1 - p.1).abs() > JUMP_REL * p.1.abs().max(c.1.abs()) {
+                    self.centre = self.cfg.start;
+                    self.coarse = true;
+                    self.coarse_misses = 0;
+                    self.prev = None;
+                    self.phase = -self.phase;
+                    self.t_in_half = 0.0;
+                    self.acc = [0.0; 4];
+                    return self.level();
+                }
+            }
             let used = match (self.prev, cur) {
                 (Some(prev), Some(cur)) => self.move_centre(prev, cur),
                 _ => false,

@@ -125,7 +125,7 @@ pub struct TwoTimeScaleConfig {
     /// paper's gains and no actuator model; 61 ms for k1 300, ε 0.003 and
     /// 15 ms + 3 ms hydraulics), so that the slip and the hydraulics have
     /// settled on each dither level before it is measured. Far from the peak
-    /// (steep slope) the search uses 4 max(1/k1, ε) + dead time.
+    /// (steep slope) the search uses 4 max(1/k1, ε) + dead time + 1 × lag.
     #[serde(default)]
     pub slip_ref_half_period_s: Option<f64>,
     /// Adaptive search: cost κ per unit slip (prefer less slip when μ is flat).
@@ -206,20 +206,21 @@ impl TwoTimeScaleConfig {
         }
     }
 
-    /// The coarse search's half-period with an actuator model of
-    /// `dead_time_s` dead time: 4 time constants of the slower of the two
-    /// loops plus the dead time.
-    pub fn coarse_half_period(&self, dead_time_s: f64) -> f64 {
-        4.0 * (1.0 / self.k1).max(self.epsilon) + dead_time_s
+    /// The coarse search's half-period with an actuator model of `lag_s`
+    /// lag and `dead_time_s` dead time: 4 time constants of the slower of
+    /// the two loops plus the dead time plus one lag.
+    pub fn coarse_half_period(&self, lag_s: f64, dead_time_s: f64) -> f64 {
+        4.0 * (1.0 / self.k1).max(self.epsilon) + dead_time_s + lag_s
     }
 
-    /// The dither half-period near the peak (explicit, or the coarse one
-    /// plus three modelled lag time constants: the rate-limited hydraulics
-    /// take about that long to settle on a new dither level, and a slope
-    /// measured before they have is biased upwards).
+    /// The dither half-period near the peak (explicit, or 4 max(1/k1, ε)
+    /// plus the dead time plus three modelled lag time constants: the
+    /// rate-limited hydraulics take about that long to settle on a new
+    /// dither level, and a slope measured before they have is biased
+    /// upwards).
     pub fn half_period(&self, lag_s: f64, dead_time_s: f64) -> f64 {
         self.slip_ref_half_period_s
-            .unwrap_or_else(|| self.coarse_half_period(dead_time_s) + 3.0 * lag_s)
+            .unwrap_or_else(|| self.coarse_half_period(0.0, dead_time_s) + 3.0 * lag_s)
     }
 
     /// The adaptive search's tuning for a wheel with `params` and the
@@ -237,7 +238,7 @@ impl TwoTimeScaleConfig {
             start: self.slip_ref_start,
             dither_rel: self.slip_ref_dither,
             half_period_s: fine,
-            coarse_half_period_s: self.coarse_half_period(dead_time_s).min(fine),
+            coarse_half_period_s: self.coarse_half_period(lag_s, dead_time_s).min(fine),
             cost: self.slip_ref_cost,
             gain: self.slip_ref_gain,
             max_step_rel: self.slip_ref_max_step,
@@ -411,7 +412,8 @@ pub struct TwoTimeScale {
     active: bool,
     /// What `propose` left for `commit`.
     pending: Pending,
-    /// The last committed torque was below the driver's demand.
+    /// The last committed torque was the law's own and below the driver's
+    /// demand (the adaptive search learns only then).
     intervening: bool,
 }
 
@@ -514,7 +516,7 @@ impl WheelController for TwoTimeScale {
             1.0 / dt
         };
         let delta_hat = -(self.lambda_hat - s.slip) * g * self.inv_eps;
-        let mu_hat = -delta_hat * self.inv_r_fz;
+        let mu_hat = -delta_hat * self.inv_r_fz * s.inv_load;
         let lr = self.slip_ref.update(s.slip, mu_hat, dt, self.intervening);
         let dlr = (lr - self.prev_ref) * inv_dt;
         self.prev_ref = lr;
@@ -559,7 +561,10 @@ impl WheelController for TwoTimeScale {
         } else {
             pd.proposed
         };
-        self.intervening = t < pd.driver;
+        // The law is in control when it brakes below the driver and nothing
+        // downstream (the cross-wheel limit) cut its torque: only then does
+        // the slip answer to its own reference.
+        self.intervening = t < pd.driver && t >= pd.proposed;
         let applied = match self.model.as_mut() {
             None => t,
             Some(m) => {
@@ -683,6 +688,7 @@ mod tests {
             v_ref_mps: v,
             driver_torque_nm: 2000.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
         };
         let mut out = c.step(&at(0.10));
         for _ in 0..50 {
@@ -717,6 +723,7 @@ mod tests {
             v_ref_mps: 0.19,
             driver_torque_nm: 1234.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
         });
         assert_eq!(out.torque_nm, 1234.0);
         assert!(!out.intervening);
@@ -730,6 +737,7 @@ mod tests {
             v_ref_mps: 10.0,
             driver_torque_nm: 2000.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
         });
         assert_eq!(out.torque_nm, 0.0);
         assert!(out.intervening);

@@ -367,11 +367,22 @@ impl Core {
                 continue;
             }
             controlled[k] = true;
+            // The dynamic vertical load over the nominal one: m ax h / L
+            // moves from the rear wheels to the front ones.
+            let load_ratio = match (self.load_shift_per_mps2, ax) {
+                (Some(per), Some(ax)) => {
+                    let fz0 = p.normal_load_n;
+                    let shift = per * -ax * if k < 2 { 1.0 } else { -1.0 };
+                    ((fz0 + shift) / fz0).max(0.1)
+                }
+                _ => 1.0,
+            };
             outs[k] = self.controllers[k].propose(&StepInput {
                 omega_radps: omega,
                 v_ref_mps: self.v_ref,
                 driver_torque_nm: driver_bar * p.torque_per_bar,
                 dt_s: self.period_s,
+                load_ratio,
             });
         }
         if controlled.iter().any(|&c| c) {
@@ -411,14 +422,7 @@ impl Core {
             rep.pressure_bar = pressure;
             rep.intervening = out.intervening && pressure < driver_bar;
             rep.slip = out.slip;
-            rep.mu_hat = match (self.load_shift_per_mps2, ax) {
-                (Some(per), Some(ax)) => {
-                    let fz0 = p.normal_load_n;
-                    let shift = per * -ax * if k < 2 { 1.0 } else { -1.0 };
-                    out.mu_hat * fz0 / (fz0 + shift).max(0.1 * fz0)
-                }
-                _ => out.mu_hat,
-            };
+            rep.mu_hat = out.mu_hat;
         }
 
         let any_wheel_bad = self.report.iter().any(|r| !r.usable);

@@ -280,6 +280,7 @@ pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> 
             v_ref_mps: st.v,
             driver_torque_nm: driver,
             dt_s: sc.period_s,
+            load_ratio: 0.0,
         });
         let slip = plant.slip(st.v, st.omega);
         let road = &sc.road[seg];

@@ -554,6 +554,7 @@ pub fn run_with_controllers(
                 v_ref_mps: i.v_ref_mps,
                 driver_torque_nm: i.driver_torque_nm,
                 dt_s: i.dt_s,
+                load_ratio: 0.0,
             })
             .torque_nm
     }))
