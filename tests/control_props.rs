@@ -89,6 +89,7 @@ fn input() -> impl Strategy<Value = StepInput> {
         driver_torque_nm: driver,
         dt_s: dt,
         load_ratio: 0.0,
+        slip_ref_max: 0.0,
     })
 }
 
@@ -140,7 +141,7 @@ proptest! {
                 let o = c.step(&StepInput { omega_radps: omega, v_ref_mps: v,
                     driver_torque_nm: 2000.0, dt_s: 0.001,
                     driver_torque_nm: 2000.0, dt_s: 0.001     load_ratio: 0.0,
-                    driver_torque_nm: 2000.0, dt_s: 0.001 });
+__SRM__                    driver_torque_nm: 2000.0, dt_s: 0.001 });
                 prop_assert!(o.torque_nm.is_finite() && o.mu_hat.is_finite() && o.slip_hat.is_finite());
                 omega = (omega * (1.0 - 0.01 * rate)).max(0.0);
             }
@@ -179,6 +180,7 @@ fn step_does_not_allocate() {
                     driver_torque_nm: 2000.0,
                     dt_s: 0.001,
                     load_ratio: 0.0,
+                    slip_ref_max: 0.0,
                 });
             }
             if k == 2500 {

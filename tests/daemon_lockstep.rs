@@ -74,6 +74,7 @@ fn commands_are_min_of_controller_and_driver() {
                 driver_torque_nm: driver * params[i].torque_per_bar,
                 dt_s: 0.001,
                 load_ratio: 0.0,
+                slip_ref_max: 0.0,
             });
             let expect = (o.torque_nm / params[i].torque_per_bar)
                 .min(driver)

@@ -134,7 +134,9 @@ pub struct Config {
 /// load. The paper's estimate (eq. 20) divides by the nominal load of
 /// `[wheels.*]`; under braking the front wheels carry more and the rear less
 /// (m * ax * h / L per axle), so without this the status page reports a
-/// front mu too high and a rear mu too low by that ratio. Control is unaffected.
+/// front mu too high and a rear mu too low by that ratio. The adaptive
+/// reference searches on the same load-referred estimate; the braking law
+/// (δ̂, in torque) is unaffected.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleConfig {

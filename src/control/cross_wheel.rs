@@ -51,6 +51,13 @@ pub struct CrossWheelConfig {
     /// torque (0..=1): the axle counts as split beyond it.
     #[serde(default = "d_free")]
     pub free_ratio: f64,
+    /// While an axle is split (and for `SPLIT_HOLD_S` after), every wheel's
+    /// reference slip is at most this (0.02..=1; 1 = no bound): past the
+    /// friction peak a tyre trades lateral grip for little braking, and on
+    /// split friction the low side's lateral grip is what keeps the car
+    /// straight.
+    #[serde(default = "d_split_slip")]
+    pub split_slip_max: f64,
 }
 
 fn yes() -> bool {
@@ -65,6 +72,12 @@ fn d_rear() -> f64 {
 fn d_free() -> f64 {
     0.2
 }
+fn d_split_slip() -> f64 {
+    crate::control::PAPER_SLIP_REF
+}
+
+/// How long an axle counts as split after its limit last acted (s).
+pub const SPLIT_HOLD_S: f64 = 0.5;
 
 impl Default for CrossWheelConfig {
     fn default() -> Self {
@@ -73,6 +86,7 @@ impl Default for CrossWheelConfig {
             front_build_rate_bar_per_s: d_front(),
             rear_build_rate_bar_per_s: d_rear(),
             free_ratio: d_free(),
+            split_slip_max: d_split_slip(),
         }
     }
 }
@@ -83,6 +97,13 @@ pub const MAX_BUILD_RATE_BAR_PER_S: f64 = 100_000.0;
 impl CrossWheelConfig {
     /// Checks the bounds; the error names the key.
     pub fn validate(&self) -> Result<(), ControlConfigError> {
+        if !(self.split_slip_max.is_finite() && (0.02..=1.0).contains(&self.split_slip_max)) {
+            return Err(super::invalid(
+                "split_slip_max",
+                self.split_slip_max,
+                "must be a slip in 0.02..=1",
+            ));
+        }
         if !(self.free_ratio.is_finite() && (0.0..=1.0).contains(&self.free_ratio)) {
             return Err(super::invalid(
                 "free_ratio",
@@ -130,8 +151,16 @@ struct Axle {
 impl Axle {
     /// Limits the higher of `torque[a]`, `torque[b]` to the (filtered)
     /// lower plus the free margin plus the allowance; grows the allowance at
-    /// the rate limit, lets it follow a smaller wish at once.
-    fn apply(&mut self, torque: &mut [f64; 4], a: usize, b: usize, free_ratio: f64, dt: f64) {
+    /// the rate limit, lets it follow a smaller wish at once. True when the
+    /// limit acted.
+    fn apply(
+        &mut self,
+        torque: &mut [f64; 4],
+        a: usize,
+        b: usize,
+        free_ratio: f64,
+        dt: f64,
+    ) -> bool {
         let (lo, hi) = if torque[a] <= torque[b] {
             (a, b)
         } else {
@@ -148,6 +177,9 @@ impl Axle {
         let cap = (low + free + self.allowed).max(torque[lo]);
         if torque[hi] > cap {
             torque[hi] = cap;
+            true
+        } else {
+            false
         }
     }
 
@@ -162,8 +194,11 @@ impl Axle {
 pub struct CrossWheel {
     enabled: bool,
     free_ratio: f64,
+    split_slip_max: f64,
     front: Axle,
     rear: Axle,
+    /// Time left in the split state (s).
+    split_left: f64,
 }
 
 /// Wheel indices, FL FR RL RR as everywhere.
@@ -187,6 +222,8 @@ impl CrossWheel {
         CrossWheel {
             enabled: cfg.enabled,
             free_ratio: cfg.free_ratio,
+            split_slip_max: cfg.split_slip_max,
+            split_left: 0.0,
             front: axle(cfg.front_build_rate_bar_per_s, front_torque_per_bar),
             rear: axle(cfg.rear_build_rate_bar_per_s, rear_torque_per_bar),
         }
@@ -196,6 +233,14 @@ impl CrossWheel {
     pub fn reset(&mut self) {
         self.front.reset();
         self.rear.reset();
+        self.split_left = 0.0;
+    }
+
+    /// The bound of every wheel's reference slip for the next period
+    /// (`None` unless an axle was split within the last `SPLIT_HOLD_S`).
+    pub fn slip_ref_max(&self) -> Option<f64> {
+        (self.enabled && self.split_left > 0.0 && self.split_slip_max < 1.0)
+            .then_some(self.split_slip_max)
     }
 
     /// Limits the proposed torques (N m, FL FR RL RR) of one period `dt_s`
@@ -212,13 +257,19 @@ impl CrossWheel {
         } else {
             0.0
         };
+        let mut split = false;
         for (axle, a, b) in [(&mut self.front, FL, FR), (&mut self.rear, RL, RR)] {
             if controlled[a] && controlled[b] {
-                axle.apply(torque, a, b, self.free_ratio, dt);
+                split |= axle.apply(torque, a, b, self.free_ratio, dt);
             } else {
                 axle.reset();
             }
         }
+        self.split_left = if split {
+            SPLIT_HOLD_S
+        } else {
+            (self.split_left - dt).max(0.0)
+        };
     }
 }
 

@@ -95,6 +95,10 @@ pub struct StepInput {
     /// accelerometer); the friction estimate μ̂ is referred to it. A value
     /// that is not finite and > 0 (the default 0) means "nominal".
     pub load_ratio: f64,
+    /// Upper bound of the reference slip this period (cross-wheel logic on
+    /// split friction); a value that is not finite and > 0 (the default 0)
+    /// means "none".
+    pub slip_ref_max: f64,
 }
 
 /// What a controller decides each control period, with its internal signals.
@@ -486,6 +490,8 @@ pub(crate) struct Sample {
     pub active: bool,
     /// 1 / load ratio (1 for a nominal or unusable ratio).
     pub inv_load: f64,
+    /// Upper bound of the reference slip (infinity: none).
+    pub slip_ref_max: f64,
 }
 
 /// Sanitises the input: slip computation, switch-off, non-finite fallbacks.
@@ -520,8 +526,14 @@ pub(crate) fn sample(input: &StepInput, radius: f64, off_below: f64, period: f64
     } else {
         1.0
     };
+    let slip_ref_max = if input.slip_ref_max.is_finite() && input.slip_ref_max > 0.0 {
+        input.slip_ref_max
+    } else {
+        f64::INFINITY
+    };
     Sample {
         inv_load,
+        slip_ref_max,
         driver,
         v,
         slip,
@@ -671,6 +683,7 @@ mod tests {
             driver_torque_nm: 1500.0,
             dt_s: 0.001,
             load_ratio: 0.0,
+            slip_ref_max: 0.0,
         };
         let out = c.step(&input);
         assert_eq!(out.torque_nm, 1500.0);

@@ -67,6 +67,7 @@ pub fn braking_inputs(k: u32) -> [super::StepInput; 4] {
             driver_torque_nm: 2000.0,
             dt_s: 0.001,
             load_ratio: 0.0,
+            slip_ref_max: 0.0,
         }
     })
 }

@@ -239,6 +239,7 @@ mod tests {
                 driver_torque_nm: 2000.0,
                 dt_s: 0.001,
                 load_ratio: 0.0,
+                slip_ref_max: 0.0,
             });
             c.phase()
         };

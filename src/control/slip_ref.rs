@@ -260,11 +260,24 @@ impl SlipRefState {
     /// reference does, which reads as a rising friction curve and, before
     /// this rule, drove the centre to its upper bound before the first
     /// intervention).
-    pub(crate) fn update(&mut self, slip: f64, mu_hat: f64, dt: f64, intervening: bool) -> f64 {
+    ///
+    /// `max` bounds the reference (and the search's centre) this step: the
+    /// cross-wheel logic lowers it on split friction.
+    pub(crate) fn update(
+        &mut self,
+        slip: f64,
+        mu_hat: f64,
+        dt: f64,
+        intervening: bool,
+        max: f64,
+    ) -> f64 {
         if let Some(x) = self.fixed {
-            return x;
+            return x.min(max);
         }
         let c = self.cfg;
+        if self.centre > max {
+            self.centre = max.max(c.min);
+        }
         if !self.onset.done {
             if intervening {
                 self.onset.done = true;

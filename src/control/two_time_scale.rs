@@ -517,7 +517,9 @@ impl WheelController for TwoTimeScale {
         };
         let delta_hat = -(self.lambda_hat - s.slip) * g * self.inv_eps;
         let mu_hat = -delta_hat * self.inv_r_fz * s.inv_load;
-        let lr = self.slip_ref.update(s.slip, mu_hat, dt, self.intervening);
+        let lr = self
+            .slip_ref
+            .update(s.slip, mu_hat, dt, self.intervening, s.slip_ref_max);
         let dlr = (lr - self.prev_ref) * inv_dt;
         self.prev_ref = lr;
 
@@ -689,6 +691,7 @@ mod tests {
             driver_torque_nm: 2000.0,
             dt_s: 0.001,
             load_ratio: 0.0,
+            slip_ref_max: 0.0,
         };
         let mut out = c.step(&at(0.10));
         for _ in 0..50 {
@@ -724,6 +727,7 @@ mod tests {
             driver_torque_nm: 1234.0,
             dt_s: 0.001,
             load_ratio: 0.0,
+            slip_ref_max: 0.0,
         });
         assert_eq!(out.torque_nm, 1234.0);
         assert!(!out.intervening);
@@ -738,6 +742,7 @@ mod tests {
             driver_torque_nm: 2000.0,
             dt_s: 0.001,
             load_ratio: 0.0,
+            slip_ref_max: 0.0,
         });
         assert_eq!(out.torque_nm, 0.0);
         assert!(out.intervening);

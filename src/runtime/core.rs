@@ -357,6 +357,7 @@ impl Core {
         // rules may lower the proposals, each controller is told what was
         // commanded (its estimator integrates that torque).
         let mut outs = [StepOutput::default(); 4];
+        let split_slip_max = self.cross_wheel.slip_ref_max().unwrap_or(0.0);
         let mut controlled = [false; 4];
         for k in 0..4 {
             let p = self.params[k];
@@ -383,6 +384,7 @@ impl Core {
                 driver_torque_nm: driver_bar * p.torque_per_bar,
                 dt_s: self.period_s,
                 load_ratio,
+                slip_ref_max: split_slip_max,
             });
         }
         if controlled.iter().any(|&c| c) {

@@ -281,6 +281,7 @@ pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> 
             driver_torque_nm: driver,
             dt_s: sc.period_s,
             load_ratio: 0.0,
+            slip_ref_max: 0.0,
         });
         let slip = plant.slip(st.v, st.omega);
         let road = &sc.road[seg];

@@ -555,6 +555,7 @@ pub fn run_with_controllers(
                 driver_torque_nm: i.driver_torque_nm,
                 dt_s: i.dt_s,
                 load_ratio: 0.0,
+                slip_ref_max: 0.0,
             })
             .torque_nm
     }))
