@@ -139,9 +139,7 @@ proptest! {
             let mut omega = v / p.radius_m;
             for _ in 0..2000 {
                 let o = c.step(&StepInput { omega_radps: omega, v_ref_mps: v,
-                    driver_torque_nm: 2000.0, dt_s: 0.001,
-                    driver_torque_nm: 2000.0, dt_s: 0.001     load_ratio: 0.0,
-__SRM__                    driver_torque_nm: 2000.0, dt_s: 0.001 });
+                    driver_torque_nm: 2000.0, dt_s: 0.001, ..StepInput::default() });
                 prop_assert!(o.torque_nm.is_finite() && o.mu_hat.is_finite() && o.slip_hat.is_finite());
                 omega = (omega * (1.0 - 0.01 * rate)).max(0.0);
             }

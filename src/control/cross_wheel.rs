@@ -379,6 +379,27 @@ mod tests {
     }
 
     #[test]
+    fn a_split_axle_bounds_the_reference_slip_for_a_while() {
+        let mut c = cw(100.0, 50.0);
+        let mut q = [1000.0, 1000.0, 900.0, 880.0];
+        c.apply(&mut q, [true; 4], 0.001);
+        assert_eq!(c.slip_ref_max(), None);
+        let mut q = [500.0, 3000.0, 300.0, 1800.0];
+        c.apply(&mut q, [true; 4], 0.001);
+        assert_eq!(c.slip_ref_max(), Some(0.15));
+        for _ in 0..((SPLIT_HOLD_S / 0.001) as usize - 2) {
+            let mut q = [1000.0, 1000.0, 900.0, 880.0];
+            c.apply(&mut q, [true; 4], 0.001);
+        }
+        assert_eq!(c.slip_ref_max(), Some(0.15));
+        for _ in 0..3 {
+            let mut q = [1000.0, 1000.0, 900.0, 880.0];
+            c.apply(&mut q, [true; 4], 0.001);
+        }
+        assert_eq!(c.slip_ref_max(), None);
+    }
+
+    #[test]
     fn bounds_are_checked() {
         let ok = CrossWheelConfig::default();
         assert!(ok.validate().is_ok());

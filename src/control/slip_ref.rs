@@ -376,3 +376,123 @@ impl SlipRefState {
         true
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg() -> AdaptiveSlipConfig {
+        AdaptiveSlipConfig {
+            min: 0.03,
+            max: 0.5,
+            start: 0.15,
+            dither_rel: 0.03,
+            half_period_s: 0.06,
+            coarse_half_period_s: 0.016,
+            cost: 0.005,
+            gain: 0.04,
+            max_step_rel: 0.3,
+            decel_coupling: 0.0,
+        }
+    }
+
+    /// A wheel that follows its reference exactly on the curve `mu`.
+    fn follow(s: &mut SlipRefState, mu: impl Fn(f64) -> f64, seconds: f64, intervening: bool) {
+        let mut lr = s.centre();
+        for _ in 0..(seconds * 1000.0) as usize {
+            lr = s.update(lr, mu(lr), 0.001, intervening, f64::INFINITY);
+        }
+    }
+
+    #[test]
+    fn the_pedal_ramp_does_not_move_the_search() {
+        // Before the first intervention slip and μ̂ rise together with the
+        // driver's pedal whatever the reference does: no move (this drove the
+        // centre to its upper bound before the rule).
+        let mut s = SlipRefState::new(SlipRef::Adaptive, cfg());
+        for k in 0..300 {
+            let slip = 0.0005 * k as f64;
+            s.update(slip, 8.0 * slip, 0.001, false, f64::INFINITY);
+        }
+        assert_eq!(s.centre(), 0.15);
+    }
+
+    #[test]
+    fn finds_the_peak_and_stays_there() {
+        // A parabola peaking at 0.25: the onset scan and the coarse search
+        // climb, the fine search settles within the dither of the peak.
+        let mu = |l: f64| 1.0 - 8.0 * (l - 0.25) * (l - 0.25);
+        let mut s = SlipRefState::new(SlipRef::Adaptive, cfg());
+        follow(&mut s, mu, 3.0, true);
+        assert!((s.centre() - 0.25).abs() < 0.02, "{}", s.centre());
+        let mu = |l: f64| 1.0 - 8.0 * (l - 0.08) * (l - 0.08);
+        let mut s = SlipRefState::new(SlipRef::Adaptive, cfg());
+        follow(&mut s, mu, 3.0, true);
+        assert!((s.centre() - 0.08).abs() < 0.01, "{}", s.centre());
+    }
+
+    #[test]
+    fn no_learning_while_something_else_holds_the_wheel() {
+        // The cross-wheel limit (or the driver) holds the torque: the slip
+        // does not answer to the reference and the centre stays.
+        let mut s = SlipRefState::new(SlipRef::Adaptive, cfg());
+        follow(&mut s, |l| 1.0 - 8.0 * (l - 0.25) * (l - 0.25), 0.05, true);
+        let c = s.centre();
+        for _ in 0..2000 {
+            s.update(0.05, 0.6, 0.001, false, f64::INFINITY);
+        }
+        assert_eq!(s.centre(), c);
+        // The slip ignores the dither (intervening, but something else holds it).
+        for _ in 0..2000 {
+            s.update(0.12, 0.9, 0.001, true, f64::INFINITY);
+        }
+        assert_eq!(s.centre(), c);
+    }
+
+    #[test]
+    fn the_onset_scan_places_the_first_centre() {
+        // Past the peak during the ramp (peak at 0.08, slip now 0.15).
+        let peaked = |l: f64| 1.0 - 8.0 * (l - 0.08) * (l - 0.08);
+        let mut s = SlipRefState::new(SlipRef::Adaptive, cfg());
+        for k in 0..=150 {
+            let l = 0.001 * k as f64;
+            s.update(l, peaked(l), 0.001, false, f64::INFINITY);
+        }
+        s.update(0.15, peaked(0.15), 0.001, true, f64::INFINITY);
+        assert!((s.centre() - 0.08).abs() < 0.002, "{}", s.centre());
+        // Still rising steeply at the end of the ramp: two coarse steps up.
+        let rising = |l: f64| 4.0 * l;
+        let mut s = SlipRefState::new(SlipRef::Adaptive, cfg());
+        for k in 0..=150 {
+            let l = 0.001 * k as f64;
+            s.update(l, rising(l), 0.001, false, f64::INFINITY);
+        }
+        s.update(0.15, rising(0.15), 0.001, true, f64::INFINITY);
+        assert!((s.centre() - 0.15 * 1.3 * 1.3).abs() < 1e-9, "{}", s.centre());
+        // Near the peak (gentle slope): the configured start.
+        let gentle = |l: f64| 1.0 - 8.0 * (l - 0.18) * (l - 0.18);
+        let mut s = SlipRefState::new(SlipRef::Adaptive, cfg());
+        for k in 0..=150 {
+            let l = 0.001 * k as f64;
+            s.update(l, gentle(l), 0.001, false, f64::INFINITY);
+        }
+        s.update(0.15, gentle(0.15), 0.001, true, f64::INFINITY);
+        assert_eq!(s.centre(), 0.15);
+    }
+
+    #[test]
+    fn a_friction_jump_restarts_the_search_and_the_bound_holds() {
+        let mut s = SlipRefState::new(SlipRef::Adaptive, cfg());
+        follow(&mut s, |l| 1.0 - 8.0 * (l - 0.3) * (l - 0.3), 2.0, true);
+        assert!(s.centre() > 0.25, "{}", s.centre());
+        // μ drops to a fifth: back to the start, then down to the new peak.
+        follow(&mut s, |l| 0.2 * (1.0 - 8.0 * (l - 0.1) * (l - 0.1)), 0.2, true);
+        assert!(s.centre() <= 0.15 + 1e-9, "{}", s.centre());
+        // The split-friction bound caps reference and centre.
+        let r = s.update(0.1, 0.2, 0.001, true, 0.05);
+        assert!(r <= 0.05 * (1.0 + 0.03) + 1e-12 && s.centre() <= 0.05, "{r}");
+        let mut fixed = SlipRefState::new(SlipRef::Fixed(0.2), cfg());
+        assert_eq!(fixed.update(0.1, 0.5, 0.001, true, 0.15), 0.15);
+        assert_eq!(fixed.update(0.1, 0.5, 0.001, true, f64::INFINITY), 0.2);
+    }
+}
