@@ -17,6 +17,9 @@ pub mod candump;
 // Whole captures (candump, Vector ASC) for replay, report and monitor.
 pub mod capture;
 
+// The brake actuator model (dead time, lag, rate limits), shared by the
+// actuator-aware controller and the simulators' plants.
+pub mod actuator;
 // Per-wheel slip controllers behind one interface; no I/O.
 pub mod control;
 // Estimators: vehicle reference speed, slip of peak friction.

@@ -35,8 +35,8 @@ fn kinds() -> Vec<(ControllerConfig, f64)> {
         k1: 300.0,
         epsilon: 0.003,
         actuator_aware: true,
-        actuator_lag_s: 0.02,
-        actuator_dead_time_s: 0.002,
+        actuator_lag_s: Some(0.02),
+        actuator_dead_time_s: Some(0.002),
         actuator_rise_rate_nm_per_s: Some(20000.0),
         actuator_fall_rate_nm_per_s: Some(30000.0),
         ..TwoTimeScaleConfig::default()
@@ -88,6 +88,8 @@ fn input() -> impl Strategy<Value = StepInput> {
         v_ref_mps: v,
         driver_torque_nm: driver,
         dt_s: dt,
+        load_ratio: 0.0,
+        slip_ref_max: 0.0,
     })
 }
 
@@ -98,6 +100,7 @@ fn params() -> impl Strategy<Value = WheelParams> {
             inertia_kgm2: j,
             normal_load_n: fz,
             torque_per_bar: k,
+            actuator: None,
         }
     })
 }
@@ -136,7 +139,7 @@ proptest! {
             let mut omega = v / p.radius_m;
             for _ in 0..2000 {
                 let o = c.step(&StepInput { omega_radps: omega, v_ref_mps: v,
-                    driver_torque_nm: 2000.0, dt_s: 0.001 });
+                    driver_torque_nm: 2000.0, dt_s: 0.001, ..StepInput::default() });
                 prop_assert!(o.torque_nm.is_finite() && o.mu_hat.is_finite() && o.slip_hat.is_finite());
                 omega = (omega * (1.0 - 0.01 * rate)).max(0.0);
             }
@@ -151,6 +154,7 @@ fn step_does_not_allocate() {
         inertia_kgm2: 0.6,
         normal_load_n: 3016.6,
         torque_per_bar: 20.0,
+        actuator: None,
     };
     // The counter works: an allocation is seen.
     let seen = ALLOCS.with(|a| a.get());
@@ -173,6 +177,8 @@ fn step_does_not_allocate() {
                     v_ref_mps: v,
                     driver_torque_nm: 2000.0,
                     dt_s: 0.001,
+                    load_ratio: 0.0,
+                    slip_ref_max: 0.0,
                 });
             }
             if k == 2500 {

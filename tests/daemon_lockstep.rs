@@ -41,7 +41,7 @@ fn commands_are_min_of_controller_and_driver() {
     let params = cfg.wheels.as_array();
     let mut ctrls: Vec<_> = params
         .iter()
-        .map(|p| cfg.controller.build(**p, 0.001).unwrap())
+        .map(|p| cfg.controller.build(p.params(), 0.001).unwrap())
         .collect();
     let mut est = ReferenceSpeed::new(&cfg.reference_speed);
     let driver = 80.0;
@@ -73,6 +73,8 @@ fn commands_are_min_of_controller_and_driver() {
                 v_ref_mps: v,
                 driver_torque_nm: driver * params[i].torque_per_bar,
                 dt_s: 0.001,
+                load_ratio: 0.0,
+                slip_ref_max: 0.0,
             });
             let expect = (o.torque_nm / params[i].torque_per_bar)
                 .min(driver)

@@ -63,6 +63,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         })?;
     let sc = Scenario::from_toml(&text, &origin).map_err(|e| coded(EXIT_DATAERR, e))?;
     check_bounds(&sc, &origin).map_err(|e| coded(EXIT_DATAERR, e))?;
+    for w in &sc.warnings {
+        eprintln!("warning: {w}");
+    }
     let res = quarter_car::run_with(&sc, args.csv.is_some())
         .map_err(|e: ScenarioError| coded(EXIT_DATAERR, e))?;
     if let Some(path) = &args.csv {

@@ -146,7 +146,7 @@ impl Pid {
 }
 
 impl WheelController for Pid {
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         let p = self.params;
         let s = sample(input, p.radius_m, self.cfg.off_below_mps, 1e-3);
         if !s.active {
@@ -183,6 +183,9 @@ impl WheelController for Pid {
         out
     }
 
+    /// Nothing to feed: the integral is bounded by the driver's demand already.
+    fn commit(&mut self, _: f64) {}
+
     fn reset(&mut self) {
         self.integral = 0.0;
         self.prev_e = 0.0;
@@ -205,6 +208,8 @@ mod tests {
             v_ref_mps: v,
             driver_torque_nm: 5000.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
+            slip_ref_max: 0.0,
         };
         let gain = v * p.inertia_kgm2 / p.radius_m;
         // First step at λ = 0.10: e = -0.05, ∫e = -5e-5, de/dt = 0.

@@ -25,8 +25,8 @@ pub fn actuator_aware(lag_s: f64, dead_time_s: f64, slip_ref: SlipRef) -> Contro
         epsilon: 0.003,
         slip_ref,
         actuator_aware: true,
-        actuator_lag_s: lag_s,
-        actuator_dead_time_s: dead_time_s,
+        actuator_lag_s: Some(lag_s),
+        actuator_dead_time_s: Some(dead_time_s),
         ..TwoTimeScaleConfig::default()
     })
 }
@@ -66,6 +66,8 @@ pub fn braking_inputs(k: u32) -> [super::StepInput; 4] {
             v_ref_mps: v,
             driver_torque_nm: 2000.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
+            slip_ref_max: 0.0,
         }
     })
 }

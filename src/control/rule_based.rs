@@ -167,7 +167,7 @@ impl RuleBased {
 }
 
 impl WheelController for RuleBased {
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         let p = self.params;
         let c = &self.cfg;
         let s = sample(input, p.radius_m, c.off_below_mps, 1e-3);
@@ -209,6 +209,13 @@ impl WheelController for RuleBased {
         envelope(self.torque, &s, 1.0 / p.torque_per_bar)
     }
 
+    /// The pressure ramps continue from what was commanded, if lower.
+    fn commit(&mut self, torque_nm: f64) {
+        if torque_nm.is_finite() && torque_nm < self.torque {
+            self.torque = torque_nm.max(0.0);
+        }
+    }
+
     fn reset(&mut self) {
         self.phase = Phase::Follow;
         self.torque = 0.0;
@@ -231,6 +238,8 @@ mod tests {
                 v_ref_mps: v,
                 driver_torque_nm: 2000.0,
                 dt_s: 0.001,
+                load_ratio: 0.0,
+                slip_ref_max: 0.0,
             });
             c.phase()
         };

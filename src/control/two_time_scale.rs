@@ -24,7 +24,7 @@
 //! **Actuator-aware variant** (`actuator_aware = true`): the paper assumes the
 //! torque acts at once; real hydraulics lag and delay it, and the estimator
 //! then attributes the lag to the road. The controller carries a model of the
-//! actuator ([`crate::sim::actuator::Actuator`] at the control period) and
+//! actuator ([`crate::actuator::Actuator`] at the control period) and
 //! 1. feeds the estimator the *modelled applied* torque (mean over the period)
 //!    instead of the command, so δ̂ sees the torque the wheel really gets;
 //! 2. predicts the slip over the dead time with the slip model driven by the
@@ -37,7 +37,7 @@
 use super::slip_ref::{AdaptiveSlipConfig, SlipRef, SlipRefState};
 use super::{envelope, invalid, non_negative, positive, sample, ControlConfigError};
 use super::{StepInput, StepOutput, WheelController, WheelParams};
-use crate::sim::actuator::{Actuator, ActuatorConfig, MAX_DELAY_STEPS};
+use crate::actuator::{Actuator, ActuatorConfig, MAX_DELAY_STEPS};
 use serde::Deserialize;
 
 fn d_k1() -> f64 {
@@ -84,19 +84,24 @@ pub struct TwoTimeScaleConfig {
     /// Below this speed (m/s) the driver's demand passes through.
     #[serde(default = "super::default_off_below_mps")]
     pub off_below_mps: f64,
-    /// Model the actuator inside the estimator and compensate it.
+    /// Model the actuator inside the estimator and compensate it. The model
+    /// is the controller's own (`actuator_lag_s` and the keys below, a
+    /// scenario's experiment with a model that differs from the plant) or
+    /// else the wheel's ([`WheelParams::actuator`]: the daemon's
+    /// `[wheels.<w>.actuator]`, the scenario's `[actuator]`); with neither,
+    /// building the controller is an error, never a silent ideal actuator.
     #[serde(default)]
     pub actuator_aware: bool,
-    /// Modelled actuator lag τ (s), used when `actuator_aware`.
+    /// The controller's own model: lag τ (s). Required for an own model.
     #[serde(default)]
-    pub actuator_lag_s: f64,
-    /// Modelled actuator dead time (s), used when `actuator_aware`.
+    pub actuator_lag_s: Option<f64>,
+    /// The controller's own model: dead time (s); absent = 0.
     #[serde(default)]
-    pub actuator_dead_time_s: f64,
-    /// Modelled torque rise-rate limit (N m/s), used when `actuator_aware`.
+    pub actuator_dead_time_s: Option<f64>,
+    /// The controller's own model: torque rise-rate limit (N m/s); absent = unlimited.
     #[serde(default)]
     pub actuator_rise_rate_nm_per_s: Option<f64>,
-    /// Modelled torque fall-rate limit (N m/s), used when `actuator_aware`.
+    /// The controller's own model: torque fall-rate limit (N m/s); absent = unlimited.
     #[serde(default)]
     pub actuator_fall_rate_nm_per_s: Option<f64>,
     /// Time over which the lag inversion brings the applied torque to the
@@ -115,10 +120,12 @@ pub struct TwoTimeScaleConfig {
     /// Adaptive search: dither amplitude relative to the centre slip.
     #[serde(default = "d_dither")]
     pub slip_ref_dither: f64,
-    /// Adaptive search: dither half-period (s). Absent: 4 time constants of
-    /// the slower of the two loops plus the modelled dead time,
-    /// 4 max(1/k1, ε) + dead time (4 ms with the paper's gains), so the
-    /// slip has settled on each dither level before it is measured.
+    /// Adaptive search: dither half-period near the peak (s). Absent:
+    /// 4 max(1/k1, ε) + modelled dead time + 3 × modelled lag (4 ms with the
+    /// paper's gains and no actuator model; 61 ms for k1 300, ε 0.003 and
+    /// 15 ms + 3 ms hydraulics), so that the slip and the hydraulics have
+    /// settled on each dither level before it is measured. Far from the peak
+    /// (steep slope) the search uses 4 max(1/k1, ε) + dead time + 1 × lag.
     #[serde(default)]
     pub slip_ref_half_period_s: Option<f64>,
     /// Adaptive search: cost κ per unit slip (prefer less slip when μ is flat).
@@ -141,8 +148,8 @@ impl Default for TwoTimeScaleConfig {
             slip_ref: SlipRef::default(),
             off_below_mps: super::PAPER_OFF_BELOW_MPS,
             actuator_aware: false,
-            actuator_lag_s: 0.0,
-            actuator_dead_time_s: 0.0,
+            actuator_lag_s: None,
+            actuator_dead_time_s: None,
             actuator_rise_rate_nm_per_s: None,
             actuator_fall_rate_nm_per_s: None,
             lag_horizon_s: 0.0,
@@ -159,42 +166,83 @@ impl Default for TwoTimeScaleConfig {
 }
 
 impl TwoTimeScaleConfig {
-    /// The modelled actuator of the actuator-aware variant.
-    pub fn actuator_model(&self) -> ActuatorConfig {
-        ActuatorConfig {
-            lag_s: self.actuator_lag_s,
-            dead_time_s: self.actuator_dead_time_s,
+    /// True when any key of the controller's own actuator model is set.
+    pub fn has_own_model(&self) -> bool {
+        self.actuator_lag_s.is_some()
+            || self.actuator_dead_time_s.is_some()
+            || self.actuator_rise_rate_nm_per_s.is_some()
+            || self.actuator_fall_rate_nm_per_s.is_some()
+    }
+
+    /// The controller's own actuator model, if `actuator_lag_s` is given.
+    pub fn own_model(&self) -> Option<ActuatorConfig> {
+        self.actuator_lag_s.map(|lag_s| ActuatorConfig {
+            lag_s,
+            dead_time_s: self.actuator_dead_time_s.unwrap_or(0.0),
             rise_rate_nm_per_s: self.actuator_rise_rate_nm_per_s,
             fall_rate_nm_per_s: self.actuator_fall_rate_nm_per_s,
             min_torque_nm: 0.0,
             max_torque_nm: None,
-        }
-    }
-
-    /// The dither half-period in use (explicit or derived from the gains).
-    pub fn half_period(&self) -> f64 {
-        self.slip_ref_half_period_s.unwrap_or_else(|| {
-            let dead = if self.actuator_aware {
-                self.actuator_dead_time_s
-            } else {
-                0.0
-            };
-            4.0 * (1.0 / self.k1).max(self.epsilon) + dead
         })
     }
 
-    /// The adaptive search's tuning for a wheel with `params`.
-    pub fn adaptive(&self, params: &WheelParams) -> AdaptiveSlipConfig {
+    /// The actuator model the controller of a wheel with `params` uses:
+    /// `None` unless actuator-aware; the own model before the wheel's.
+    pub fn model_for(
+        &self,
+        params: &WheelParams,
+    ) -> Result<Option<ActuatorConfig>, ControlConfigError> {
+        if !self.actuator_aware {
+            return Ok(None);
+        }
+        match self.own_model().or(params.actuator) {
+            Some(m) => Ok(Some(m)),
+            None => Err(invalid(
+                "actuator_aware",
+                1.0,
+                "needs an actuator model: the wheel's ([wheels.<w>.actuator] in the daemon, \
+                 [actuator] in a scenario) or the controller's own actuator_lag_s",
+            )),
+        }
+    }
+
+    /// The coarse search's half-period with an actuator model of `lag_s`
+    /// lag and `dead_time_s` dead time: 4 time constants of the slower of
+    /// the two loops plus the dead time plus one lag.
+    pub fn coarse_half_period(&self, lag_s: f64, dead_time_s: f64) -> f64 {
+        4.0 * (1.0 / self.k1).max(self.epsilon) + dead_time_s + lag_s
+    }
+
+    /// The dither half-period near the peak (explicit, or 4 max(1/k1, ε)
+    /// plus the dead time plus three modelled lag time constants: the
+    /// rate-limited hydraulics take about that long to settle on a new
+    /// dither level, and a slope measured before they have is biased
+    /// upwards).
+    pub fn half_period(&self, lag_s: f64, dead_time_s: f64) -> f64 {
+        self.slip_ref_half_period_s
+            .unwrap_or_else(|| self.coarse_half_period(0.0, dead_time_s) + 3.0 * lag_s)
+    }
+
+    /// The adaptive search's tuning for a wheel with `params` and the
+    /// modelled actuator `lag_s` and `dead_time_s`.
+    pub fn adaptive(
+        &self,
+        params: &WheelParams,
+        lag_s: f64,
+        dead_time_s: f64,
+    ) -> AdaptiveSlipConfig {
+        let fine = self.half_period(lag_s, dead_time_s);
         AdaptiveSlipConfig {
             min: self.slip_ref_min,
             max: self.slip_ref_max,
             start: self.slip_ref_start,
             dither_rel: self.slip_ref_dither,
-            half_period_s: self.half_period(),
+            half_period_s: fine,
+            coarse_half_period_s: self.coarse_half_period(lag_s, dead_time_s).min(fine),
             cost: self.slip_ref_cost,
             gain: self.slip_ref_gain,
             max_step_rel: self.slip_ref_max_step,
-            decel_coupling: params.inertia_kgm2 * crate::sim::G
+            decel_coupling: params.inertia_kgm2 * super::G
                 / (params.radius_m * params.radius_m * params.normal_load_n),
         }
     }
@@ -277,7 +325,7 @@ impl TwoTimeScaleConfig {
                         "must be < 1",
                     ));
                 }
-                let half = self.half_period();
+                let half = self.half_period(0.0, 0.0);
                 positive("slip_ref_half_period_s", half)?;
                 if half < 3.0 * period_s {
                     return Err(invalid(
@@ -289,9 +337,39 @@ impl TwoTimeScaleConfig {
             }
         }
         non_negative("lag_horizon_s", self.lag_horizon_s)?;
-        if self.actuator_aware {
-            self.actuator_model()
+        if self.has_own_model() {
+            if !self.actuator_aware {
+                return Err(invalid(
+                    "actuator_lag_s",
+                    self.actuator_lag_s.unwrap_or(f64::NAN),
+                    "an actuator model is used only with actuator_aware = true",
+                ));
+            }
+            let Some(model) = self.own_model() else {
+                return Err(invalid(
+                    "actuator_lag_s",
+                    f64::NAN,
+                    "the controller's own actuator model needs actuator_lag_s \
+                     (the dead time and rates alone are not a model)",
+                ));
+            };
+            model
                 .validate(period_s)
+                .map_err(|e| invalid(actuator_key(e.key), e.value, e.reason))?;
+        }
+        Ok(())
+    }
+
+    /// Everything [`Self::validate`] checks plus what needs the wheel: the
+    /// actuator model, and its dead time against the adaptive half-period.
+    pub fn validate_for(
+        &self,
+        params: &WheelParams,
+        period_s: f64,
+    ) -> Result<(), ControlConfigError> {
+        self.validate(period_s)?;
+        if let Some(m) = self.model_for(params)? {
+            m.validate(period_s)
                 .map_err(|e| invalid(actuator_key(e.key), e.value, e.reason))?;
         }
         Ok(())
@@ -332,29 +410,46 @@ pub struct TwoTimeScale {
     lambda_hat: f64,
     prev_ref: f64,
     active: bool,
+    /// What `propose` left for `commit`.
+    pending: Pending,
+    /// The last committed torque was the law's own and below the driver's
+    /// demand (the adaptive search learns only then).
+    intervening: bool,
+}
+
+/// The part of a period's state `commit` needs from `propose`.
+#[derive(Clone, Copy, Debug, Default)]
+struct Pending {
+    /// The estimator runs this period (false: below switch-off).
+    active: bool,
+    /// Input gain r/(v J), measured slip and period of the sample.
+    b: f64,
+    slip: f64,
+    dt: f64,
+    /// The proposed torque (upper bound of the committed one) and the demand.
+    proposed: f64,
+    driver: f64,
 }
 
 impl TwoTimeScale {
     /// Builds from a configuration already validated for `period_s`.
     pub fn new(cfg: &TwoTimeScaleConfig, params: WheelParams, period_s: f64) -> Self {
-        let model = if cfg.actuator_aware {
-            Actuator::new(&cfg.actuator_model(), period_s, 0.0).ok()
-        } else {
-            None
-        };
+        // Validated by `validate_for`: an aware controller has a model here.
+        let model_cfg = cfg.model_for(&params).ok().flatten();
+        let model = model_cfg.and_then(|m| Actuator::new(&m, period_s, 0.0).ok());
         let horizon = cfg.lag_horizon_s.max(period_s);
-        let inv_gain = if cfg.actuator_aware && cfg.actuator_lag_s > 0.0 {
-            1.0 / -(-horizon / cfg.actuator_lag_s).exp_m1()
-        } else {
-            1.0
+        let inv_gain = match model_cfg {
+            Some(m) if m.lag_s > 0.0 => 1.0 / -(-horizon / m.lag_s).exp_m1(),
+            _ => 1.0,
         };
+        let (lag, dead) = model_cfg.map_or((0.0, 0.0), |m| (m.lag_s, m.dead_time_s));
         TwoTimeScale {
             params,
             k1: cfg.k1,
             eps: cfg.epsilon,
             off_below: cfg.off_below_mps,
             period: period_s,
-            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params)),
+            slip_ref: SlipRefState::new(cfg.slip_ref, cfg.adaptive(&params, lag, dead)),
             model,
             inv_gain,
             r_over_j: params.radius_m / params.inertia_kgm2,
@@ -366,6 +461,8 @@ impl TwoTimeScale {
             lambda_hat: 0.0,
             prev_ref: 0.0,
             active: false,
+            pending: Pending::default(),
+            intervening: false,
         }
     }
 
@@ -389,15 +486,18 @@ impl TwoTimeScale {
 }
 
 impl WheelController for TwoTimeScale {
-    fn step(&mut self, input: &StepInput) -> StepOutput {
+    fn propose(&mut self, input: &StepInput) -> StepOutput {
         let p = self.params;
         let s = sample(input, p.radius_m, self.off_below, self.period);
         if !s.active {
             self.active = false;
             let mut out = envelope(s.driver, &s, self.inv_tpb);
-            if let Some(m) = self.model.as_mut() {
-                m.step(out.torque_nm);
-            }
+            self.pending = Pending {
+                active: false,
+                proposed: out.torque_nm,
+                driver: s.driver,
+                ..Pending::default()
+            };
             out.slip_ref = self.slip_ref.centre();
             return out;
         }
@@ -416,39 +516,37 @@ impl WheelController for TwoTimeScale {
             1.0 / dt
         };
         let delta_hat = -(self.lambda_hat - s.slip) * g * self.inv_eps;
-        let mu_hat = -delta_hat * self.inv_r_fz;
-        let lr = self.slip_ref.update(s.slip, mu_hat, dt);
+        let mu_hat = -delta_hat * self.inv_r_fz * s.inv_load;
+        let lr = self
+            .slip_ref
+            .update(s.slip, mu_hat, dt, self.intervening, s.slip_ref_max);
         let dlr = (lr - self.prev_ref) * inv_dt;
         self.prev_ref = lr;
 
-        let (out, applied) = match self.model.as_mut() {
+        let out = match self.model.as_ref() {
             None => {
                 let tb = (dlr - self.k1 * (s.slip - lr)) * g - delta_hat;
-                let out = envelope(tb, &s, self.inv_tpb);
-                (out, out.torque_nm)
+                envelope(tb, &s, self.inv_tpb)
             }
             Some(m) => {
                 let (lam_pred, t_pred) = Self::predict(m, s.slip, b, delta_hat, dt);
                 let want = (dlr - self.k1 * (lam_pred - lr)) * g - delta_hat;
                 let cmd = t_pred + (want - t_pred) * self.inv_gain;
-                let out = envelope(cmd, &s, self.inv_tpb);
-                let before = m.applied();
-                let after = m.step(out.torque_nm);
-                (out, 0.5 * (before + after))
+                // A command beyond what the rate limit lets the actuator use
+                // this step moves the torque no faster, but it would sit in
+                // the delay line and act later: keep it to the useful range.
+                let (lo, hi) = m.effective_range(t_pred);
+                envelope(super::clampf(cmd, lo, hi), &s, self.inv_tpb)
             }
         };
-
-        let ratio = dt * self.inv_eps;
-        let alpha = if ratio < 1.9 { ratio } else { 1.0 };
-        let lh = self.lambda_hat + alpha * (-(self.lambda_hat - s.slip) + self.eps * b * applied);
-        // Bounded state: a slip estimate beyond ±10 is meaningless and would
-        // only arise from inputs outside the guarantees (keeps μ̂ finite).
-        self.lambda_hat = if lh.is_finite() {
-            super::clampf(lh, -10.0, 10.0)
-        } else {
-            s.slip
+        self.pending = Pending {
+            active: true,
+            b,
+            slip: s.slip,
+            dt,
+            proposed: out.torque_nm,
+            driver: s.driver,
         };
-
         StepOutput {
             slip_hat: self.lambda_hat,
             delta_hat,
@@ -456,6 +554,41 @@ impl WheelController for TwoTimeScale {
             slip_ref: lr,
             ..out
         }
+    }
+
+    fn commit(&mut self, torque_nm: f64) {
+        let pd = self.pending;
+        let t = if torque_nm.is_finite() {
+            super::clampf(torque_nm, 0.0, pd.proposed)
+        } else {
+            pd.proposed
+        };
+        // The law is in control when it brakes below the driver and nothing
+        // downstream (the cross-wheel limit) cut its torque: only then does
+        // the slip answer to its own reference.
+        self.intervening = t < pd.driver && t >= pd.proposed;
+        let applied = match self.model.as_mut() {
+            None => t,
+            Some(m) => {
+                let before = m.applied();
+                let after = m.step(t);
+                0.5 * (before + after)
+            }
+        };
+        if !pd.active {
+            return;
+        }
+        let ratio = pd.dt * self.inv_eps;
+        let alpha = if ratio < 1.9 { ratio } else { 1.0 };
+        let lh =
+            self.lambda_hat + alpha * (-(self.lambda_hat - pd.slip) + self.eps * pd.b * applied);
+        // Bounded state: a slip estimate beyond ±10 is meaningless and would
+        // only arise from inputs outside the guarantees (keeps μ̂ finite).
+        self.lambda_hat = if lh.is_finite() {
+            super::clampf(lh, -10.0, 10.0)
+        } else {
+            pd.slip
+        };
     }
 
     fn reset(&mut self) {
@@ -466,6 +599,8 @@ impl WheelController for TwoTimeScale {
         self.lambda_hat = 0.0;
         self.prev_ref = 0.0;
         self.active = false;
+        self.pending = Pending::default();
+        self.intervening = false;
     }
 }
 
@@ -555,6 +690,8 @@ mod tests {
             v_ref_mps: v,
             driver_torque_nm: 2000.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
+            slip_ref_max: 0.0,
         };
         let mut out = c.step(&at(0.10));
         for _ in 0..50 {
@@ -589,6 +726,8 @@ mod tests {
             v_ref_mps: 0.19,
             driver_torque_nm: 1234.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
+            slip_ref_max: 0.0,
         });
         assert_eq!(out.torque_nm, 1234.0);
         assert!(!out.intervening);
@@ -602,6 +741,8 @@ mod tests {
             v_ref_mps: 10.0,
             driver_torque_nm: 2000.0,
             dt_s: 0.001,
+            load_ratio: 0.0,
+            slip_ref_max: 0.0,
         });
         assert_eq!(out.torque_nm, 0.0);
         assert!(out.intervening);

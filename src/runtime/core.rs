@@ -26,7 +26,7 @@
 use super::snapshot::Snapshot;
 use super::telemetry::{Event, InputId};
 use crate::config::resolve::{CommandSpec, InputRef, Resolved, StatusSpec, MAX_SLOTS, MAX_VALUES};
-use crate::control::{Controller, StepInput, StepOutput, WheelController, WheelParams};
+use crate::control::{Controller, CrossWheel, StepInput, StepOutput, WheelController, WheelParams};
 use crate::dbc::SignalCodec;
 use crate::estimate::{RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
@@ -118,6 +118,7 @@ pub struct Core {
     /// Load moved to each front wheel (from each rear wheel) per m/s^2 of deceleration.
     load_shift_per_mps2: Option<f64>,
     controllers: [Controller; 4],
+    cross_wheel: CrossWheel,
     refspeed: ReferenceSpeed,
     command: CommandSpec,
     status: Option<StatusSpec>,
@@ -165,7 +166,7 @@ impl Core {
         let period_s = cfg.period_s();
         let params: [WheelParams; 4] = {
             let w = cfg.wheels.as_array();
-            [*w[0], *w[1], *w[2], *w[3]]
+            [w[0].params(), w[1].params(), w[2].params(), w[3].params()]
         };
         let mut built = Vec::with_capacity(4);
         for (i, p) in params.iter().enumerate() {
@@ -242,6 +243,11 @@ impl Core {
                 pressure_max: sup.max_driver_pressure_bar,
             },
             controllers,
+            cross_wheel: CrossWheel::new(
+                &cfg.yaw_control,
+                params[0].torque_per_bar,
+                params[2].torque_per_bar,
+            ),
             refspeed: ReferenceSpeed::new(&cfg.reference_speed),
             command: r.command,
             status: r.status,
@@ -472,37 +478,68 @@ impl Core {
             0.0
         };
 
-        // Four wheels.
+        // Four wheels: each law proposes, the cross-wheel (yaw-moment)
+        // rules may lower the proposals, each controller is told what was
+        // commanded (its estimator integrates that torque).
+        let mut outs = [StepOutput::default(); 4];
+        let split_slip_max = self.cross_wheel.slip_ref_max().unwrap_or(0.0);
+        let mut controlled = [false; 4];
         for k in 0..4 {
             let p = self.params[k];
             let usable = self.wheel_mon[k].usable();
             let omega = self.wheel_val[k];
-            let rep = &mut self.report[k];
-            rep.usable = usable;
-            if !driver_ok {
+            if !driver_ok || !usable || ctx.handback {
                 self.controllers[k].reset();
-                *rep = WheelReport {
-                    usable,
-                    pressure_bar: f64::NAN,
-                    ..Default::default()
-                };
                 continue;
             }
-            if !usable || ctx.handback {
-                self.controllers[k].reset();
-                *rep = WheelReport {
-                    usable,
-                    pressure_bar: driver_bar,
-                    ..Default::default()
-                };
-                continue;
-            }
-            let out: StepOutput = self.controllers[k].step(&StepInput {
+            controlled[k] = true;
+            // The dynamic vertical load over the nominal one: m ax h / L
+            // moves from the rear wheels to the front ones.
+            let load_ratio = match (self.load_shift_per_mps2, ax) {
+                (Some(per), Some(ax)) => {
+                    let fz0 = p.normal_load_n;
+                    let shift = per * -ax * if k < 2 { 1.0 } else { -1.0 };
+                    ((fz0 + shift) / fz0).max(0.1)
+                }
+                _ => 1.0,
+            };
+            outs[k] = self.controllers[k].propose(&StepInput {
                 omega_radps: omega,
                 v_ref_mps: self.v_ref,
                 driver_torque_nm: driver_bar * p.torque_per_bar,
                 dt_s: self.period_s,
+                load_ratio,
+                slip_ref_max: split_slip_max,
             });
+        }
+        if controlled.iter().any(|&c| c) {
+            let mut torque = outs.map(|o| o.torque_nm);
+            self.cross_wheel
+                .apply(&mut torque, controlled, self.period_s);
+            for k in 0..4 {
+                if controlled[k] && torque[k] < outs[k].torque_nm {
+                    outs[k].torque_nm = torque[k];
+                    outs[k].intervening = true;
+                }
+            }
+        } else {
+            self.cross_wheel.reset();
+        }
+        for k in 0..4 {
+            let p = self.params[k];
+            let usable = self.wheel_mon[k].usable();
+            let rep = &mut self.report[k];
+            rep.usable = usable;
+            if !controlled[k] {
+                *rep = WheelReport {
+                    usable,
+                    pressure_bar: if driver_ok { driver_bar } else { f64::NAN },
+                    ..Default::default()
+                };
+                continue;
+            }
+            let out = outs[k];
+            self.controllers[k].commit(out.torque_nm);
             let ctrl_bar = out.torque_nm / p.torque_per_bar;
             let pressure = if ctrl_bar.is_finite() {
                 ctrl_bar.clamp(0.0, driver_bar)
@@ -512,14 +549,7 @@ impl Core {
             rep.pressure_bar = pressure;
             rep.intervening = out.intervening && pressure < driver_bar;
             rep.slip = out.slip;
-            rep.mu_hat = match (self.load_shift_per_mps2, ax) {
-                (Some(per), Some(ax)) => {
-                    let fz0 = p.normal_load_n;
-                    let shift = per * -ax * if k < 2 { 1.0 } else { -1.0 };
-                    out.mu_hat * fz0 / (fz0 + shift).max(0.1 * fz0)
-                }
-                _ => out.mu_hat,
-            };
+            rep.mu_hat = out.mu_hat;
         }
 
         let any_wheel_bad = self.report.iter().any(|r| !r.usable);

@@ -26,9 +26,9 @@
 //! sheet's re-simulation. The ideal distance v0²/(2 g μ_peak) is the
 //! physical limit for a uniform road.
 
-use super::actuator::Actuator;
 use super::scenario::{RoadSegment, Scenario, ScenarioError, SegmentStart};
 use super::tyre::Burckhardt;
+use crate::actuator::Actuator;
 use crate::control::{StepInput, WheelController};
 use serde::Serialize;
 
@@ -218,7 +218,7 @@ pub fn run(sc: &Scenario) -> Result<SimResult, ScenarioError> {
 /// Runs the scenario, recording traces only if `trace` (faster for sweeps).
 pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> {
     sc.validate("scenario")?;
-    let params = sc.vehicle.wheel_params();
+    let params = sc.wheel_params();
     let mut ctl =
         sc.controller
             .build(params, sc.period_s)
@@ -280,6 +280,8 @@ pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> 
             v_ref_mps: st.v,
             driver_torque_nm: driver,
             dt_s: sc.period_s,
+            load_ratio: 0.0,
+            slip_ref_max: 0.0,
         });
         let slip = plant.slip(st.v, st.omega);
         let road = &sc.road[seg];

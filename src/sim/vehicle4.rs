@@ -533,6 +533,7 @@ pub fn controllers(
             inertia_kgm2: vehicle.wheel_inertia_kgm2,
             normal_load_n: loads[i],
             torque_per_bar: TORQUE_PER_BAR[i],
+            actuator: None,
         };
         cfg.build(params, period_s)
     };
@@ -553,6 +554,8 @@ pub fn run_with_controllers(
                 v_ref_mps: i.v_ref_mps,
                 driver_torque_nm: i.driver_torque_nm,
                 dt_s: i.dt_s,
+                load_ratio: 0.0,
+                slip_ref_max: 0.0,
             })
             .torque_nm
     }))

@@ -434,6 +434,9 @@ fn report_realtime(r: &Resolved, run: &Running) -> String {
     for n in &r.notes {
         warn!(event = "config", "config: {n}");
     }
+    for w in &r.config.warnings {
+        warn!(event = "config", "{w}");
+    }
     for w in &run.realtime_warnings {
         error!(
             event = "realtime",
