@@ -60,9 +60,9 @@ fn mostly_u32(lo: u32, hi: u32, wide_hi: u32) -> BoxedStrategy<u32> {
 
 fn gen() -> impl Strategy<Value = Gen> {
     let ctrl = prop_oneof![
-        (10.0..1000.0f64, 0.002..0.05f64, 0.05..0.4f64, any::<bool>(), 0.0..0.05f64).prop_map(
-            |(k1, eps, lr, aware, lag)| format!(
-                "kind = \"two-time-scale\"\nk1 = {k1}\nepsilon = {eps}\nslip_ref = {lr}\nactuator_aware = {aware}\nactuator_lag_s = {lag}\n"
+        (10.0..1000.0f64, 0.002..0.05f64, 0.05..0.4f64, any::<bool>()).prop_map(
+            |(k1, eps, lr, aware)| format!(
+                "kind = \"two-time-scale\"\nk1 = {k1}\nepsilon = {eps}\nslip_ref = {lr}\nactuator_aware = {aware}\n"
             )
         ),
         (0.0..5000.0f64, 0.0..5000.0f64).prop_map(|(kp, ki)| format!(

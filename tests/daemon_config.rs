@@ -355,8 +355,15 @@ fn actuator_aware_needs_a_per_wheel_model_in_bar_per_s() {
 
 #[test]
 fn switching_kind_ignores_the_other_kinds_keys_with_a_warning() {
-    let m: HashMap<String, String> =
-        [("ABSD__CONTROLLER__KIND".to_string(), "pid".to_string())].into();
+    // PID has a slip_ref of its own, a number: the recommended "adaptive"
+    // is no PID setting and an error, not ignored.
+    let e = parse_err(&base_text(), &[("ABSD__CONTROLLER__KIND", "pid")]);
+    assert!(e.contains("controller.slip_ref"), "{e}");
+    let m: HashMap<String, String> = [
+        ("ABSD__CONTROLLER__KIND".to_string(), "pid".to_string()),
+        ("ABSD__CONTROLLER__SLIP_REF".to_string(), "0.15".to_string()),
+    ]
+    .into();
     let c = config::parse(&base_text(), "t", EnvSource::Map(m)).unwrap();
     assert_eq!(c.controller.kind(), "pid");
     let w = c.warnings.join("\n");

@@ -43,6 +43,10 @@ fn split_config() -> absd::config::Resolved {
         ("inputs.wheel_speed.rr.cycle_ms", "1"),
         ("loop.trigger_message", "WHEELS_FRONT"),
         ("loop.idle_timeout_periods", "5000"),
+        // One front wheel free, the other at 50 % slip is split friction to
+        // the yaw-moment limit, which would hold the free wheel down too;
+        // these tests are about decoding, so the four laws act alone.
+        ("yaw_control.enabled", "false"),
     ]);
     assert_eq!(
         r.slots

@@ -535,7 +535,12 @@ impl WheelController for TwoTimeScale {
                 // A command beyond what the rate limit lets the actuator use
                 // this step moves the torque no faster, but it would sit in
                 // the delay line and act later: keep it to the useful range.
+                // Except where the law asks for the driver's torque or more:
+                // then the driver's pressure passes unchanged (conventional
+                // braking; the brake system's own rate limits apply), never a
+                // model's estimate of how fast it can follow.
                 let (lo, hi) = m.effective_range(t_pred);
+                let hi = if cmd >= s.driver { f64::INFINITY } else { hi };
                 envelope(super::clampf(cmd, lo, hi), &s, self.inv_tpb)
             }
         };

@@ -93,15 +93,21 @@ pub(super) fn loop_params(cfg: &Config) -> LoopParams {
 pub fn needs_restart(old: &Resolved, new: &Resolved) -> Option<&'static str> {
     let (o, n) = (&old.config, &new.config);
     let dbg = |x: &dyn std::fmt::Debug| format!("{x:?}");
-    let named: [(&'static str, String, String); 9] = [
+    // The receive thread keeps the slots it started with; what the core
+    // takes from them (silence for the integrity check) is rebuilt anyway.
+    let layout = |r: &Resolved| {
+        let mut s = r.slots.clone();
+        for m in &mut s {
+            m.silence_ns = 0;
+            m.rx_rate = None;
+        }
+        dbg(&s)
+    };
+    let rx_rate = |r: &Resolved| dbg(&r.slots.iter().map(|m| m.rx_rate).collect::<Vec<_>>());
+    let named: [(&'static str, String, String); 10] = [
         ("[can]", dbg(&o.can), dbg(&n.can)),
         ("[dbc]", dbg(&o.dbc), dbg(&n.dbc)),
         ("[inputs]", dbg(&o.inputs), dbg(&n.inputs)),
-        (
-            "the decoding of the input messages (DBC layout, units, wheel radii)",
-            dbg(&old.slots),
-            dbg(&new.slots),
-        ),
         (
             "loop.period_ms",
             dbg(&o.loop_.period_ms),
@@ -112,6 +118,16 @@ pub fn needs_restart(old: &Resolved, new: &Resolved) -> Option<&'static str> {
             "loop.trigger_message",
             dbg(&(&o.loop_.trigger_message, old.trigger_slot)),
             dbg(&(&n.loop_.trigger_message, new.trigger_slot)),
+        ),
+        (
+            "the decoding of the input messages (DBC layout, units, wheel radii)",
+            layout(old),
+            layout(new),
+        ),
+        (
+            "supervisor.rate_tolerance / rate_burst_ms (timer mode: the receive thread's rate check)",
+            rx_rate(old),
+            rx_rate(new),
         ),
         ("[realtime]", dbg(&o.realtime), dbg(&n.realtime)),
         ("[telemetry]", dbg(&o.telemetry), dbg(&n.telemetry)),
