@@ -305,10 +305,23 @@ fn error_frame_id(raw: &str) -> Option<u32> {
 impl Capture {
     /// Keeps only the frames of one interface: `iface` if given, else the only one there is.
     pub fn select_iface(&mut self, iface: Option<&str>, origin: &str) -> Result<(), CaptureError> {
+        // Each name quoted (a stray byte in a name shows) with the line it
+        // first appears on.
         let list = || {
             self.ifaces
                 .iter()
-                .map(|s| if s.is_empty() { "(none)" } else { s.as_str() })
+                .enumerate()
+                .map(|(k, s)| {
+                    let name = if s.is_empty() {
+                        "(none)".to_string()
+                    } else {
+                        format!("{s:?}")
+                    };
+                    match self.frames.iter().find(|c| usize::from(c.iface) == k) {
+                        Some(c) => format!("{name} from line {}", c.line),
+                        None => name,
+                    }
+                })
                 .collect::<Vec<_>>()
                 .join(", ")
         };
@@ -402,7 +415,10 @@ mod tests {
         let text = "(1.0) vcan0 0A0#01\n(1.1) vcan1 0A0#02\n(1.2) vcan0 0A0#03\n";
         let mut c = parse_text(text, "c", None).unwrap();
         let e = c.clone().select_iface(None, "c").unwrap_err().to_string();
-        assert!(e.contains("vcan0, vcan1") && e.contains("--iface"), "{e}");
+        assert!(
+            e.contains("\"vcan0\" from line 1, \"vcan1\" from line 2") && e.contains("--iface"),
+            "{e}"
+        );
         assert!(c.clone().select_iface(Some("can9"), "c").is_err());
         c.select_iface(Some("vcan1"), "c").unwrap();
         assert_eq!(c.frames.len(), 1);
