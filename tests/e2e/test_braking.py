@@ -117,7 +117,9 @@ UNIFORM = [s.name for s in all_scenarios() if s.road.kind == "uniform"]
 #: uniform scenarios that miss the 1.03 x oracle target today: the figure measured when marked
 #: (`tests/run_scenarios.py --all`, absd with tests/e2e/absd-test.toml); strict, so meeting the
 #: target fails the suite until the mark is removed
-ORACLE_XFAIL = {"snow": "1.0307 x oracle (51.90 m): fixed slip 0.15 against snow's 0.06 peak"}
+# Uniform roads absd is known to miss, with the figure measured (strict). Empty since the adaptive
+# reference slip (snow was 1.0307 x oracle with the fixed 0.15 against its 0.06 peak).
+ORACLE_XFAIL: dict[str, str] = {}
 
 
 @pytest.mark.parametrize("name", [pytest.param(

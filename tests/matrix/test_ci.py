@@ -14,15 +14,11 @@ import pytest
 
 from tests.matrix import cells, judge, run, transport
 
-# (cell id, target) -> the figure measured when the mark was set
-# (tests/matrix/run --transport pipe --subset ci, 2026-12-15, base tests/e2e/absd-test.toml)
-XFAIL = {
-    ("suv/mf/15+3ms/mf_wet", "distance"): "1.061 x oracle (limit 1.03): fixed slip 0.15 above the 0.088 peak",
-    ("suv/mf/15+3ms/mf_gravel", "distance"): "1.324 x oracle (limit 1.03): fixed slip 0.15 far below the 0.40 peak",
-    ("suv/mf/15+3ms/mf_gravel", "mu_hat"): "23.5 % below the peak mu (limit 5 %): friction at slip 0.15, not at the peak",
-    ("suv/mf/15+3ms/mf split 0.9/0.3", "yaw"): "12.8 deg (limit 10): no yaw-moment control",
-    ("suv/mf/15+3ms/mf split 0.9/0.3", "steering"): "175 deg in the first 2 s (limit 120): no yaw-moment control",
-}
+# (cell id, target) -> the figure measured and its cause, for targets absd is known to miss
+# (tests/matrix/run --transport pipe --subset ci, base tests/e2e/absd-test.toml); strict, so a
+# target that starts to pass fails until its mark is removed. Empty since the merged controller
+# (per-wheel actuator models, adaptive search, yaw-moment control) met every CI target.
+XFAIL: dict[tuple[str, str], str] = {}
 
 _TARGETS = {"uniform": ("distance", "mu_hat"), "split": ("yaw", "lateral", "steering"), "jump": ("lock",)}
 
