@@ -220,13 +220,17 @@ fn parse_compact(s: &str) -> Result<Frame, CandumpError> {
 /// FD frames are written `123##0...` (flags nibble 0: absd's frames carry no BRS/ESI).
 pub fn format_log_line(t: f64, iface: &str, frame: &Frame) -> String {
     use std::fmt::Write;
+    // Sign and magnitude apart: -0.1 s is "(-0000000000.100000)", not floor and
+    // remainder ("-1.900000"). candump itself never writes a negative time, but
+    // a plant clock that starts before brake onset does.
     let micros = (t * 1e6).round() as i64;
+    let (sign, mag) = if micros < 0 { ("-", micros.unsigned_abs()) } else { ("", micros as u64) };
     let mut s = String::with_capacity(40 + 2 * frame.data().len());
     let _ = write!(
         s,
-        "({:010}.{:06}) {iface} ",
-        micros.div_euclid(1_000_000),
-        micros.rem_euclid(1_000_000)
+        "({sign}{:010}.{:06}) {iface} ",
+        mag / 1_000_000,
+        mag % 1_000_000
     );
     let width = if frame.is_extended() { 8 } else { 3 };
     let _ = write!(s, "{:0width$X}", frame.raw_id());
@@ -321,6 +325,14 @@ mod tests {
                 "{bad_line}"
             );
         }
+    }
+
+    #[test]
+    fn negative_times_keep_their_value() {
+        let f = Frame::data_frame(make_id(0x100, false).unwrap(), &[1]).unwrap();
+        let line = format_log_line(-0.1, "vcan0", &f);
+        assert!(line.starts_with("(-0000000000.100000) "), "{line}");
+        assert_eq!(rec(&line).t, Some(-0.1));
     }
 
     #[test]

@@ -3,8 +3,10 @@
 1. Lockstep: a candump -L capture of a whole wet-cobblestone stop against the live absd
    (trigger = "frame"); `absd replay --compare` on it must reproduce every command and status
    frame the daemon sent, bit for bit.
-2. Timer mode: the input frames of that capture played back with canplayer at their recorded
-   pace to an absd with trigger = "timer", captured again; the replay of that capture (recorded
+2. Timer mode: the input frames of that capture played back with canplayer to an absd with
+   trigger = "timer", at the sensors' nominal pace (the lockstep run's clock, the guest's
+   virtual one, ran faster than 1 kHz, and a timer-mode absd takes inputs arriving at 1.9x their
+   cycle for a flood: supervisor::integrity), captured again; the replay of that capture (recorded
    timestamps as the clock) is compared and its closeness reported, not required to be exact.
 3. The capture also feeds `absd report` and `absd monitor --capture` (one frame as text), the
    README's figures.
@@ -141,9 +143,15 @@ def test_timer_mode_replay_closeness(lockstep_capture, start_absd, out_dir, resu
         pytest.skip("canplayer (can-utils) not installed")
     log = lockstep_capture[0]
     inputs = tmp_path / "inputs.log"
-    # the plant's sensor frames only, at their recorded pace
-    inputs.write_text("".join(ln + "\n" for ln in log.read_text().splitlines()
-                              if len(ln.split()) == 3 and ln.split()[2].startswith(INPUT_IDS)))
+    # the plant's sensor frames only, their timeline stretched so that WHEEL_SPEEDS (1 ms cycle)
+    # arrive 1 ms apart on average: the pace of a real-time plant
+    lines = [ln for ln in log.read_text().splitlines()
+             if len(ln.split()) == 3 and ln.split()[2].startswith(INPUT_IDS)]
+    t = [float(ln.split()[0][1:-1]) for ln in lines]
+    n_ws = sum(ln.split()[2].startswith("0A0#") for ln in lines)
+    stretch = max(1.0, (n_ws - 1) * 1e-3 / (t[-1] - t[0]))
+    inputs.write_text("".join(f"({t[0] + (ti - t[0]) * stretch:.6f}) {ln.split(None, 1)[1]}\n"
+                              for ti, ln in zip(t, lines)))
     tlog = out_dir / "replay-timer.log"
     dump = Candump(tlog)
     try:
@@ -155,7 +163,7 @@ def test_timer_mode_replay_closeness(lockstep_capture, start_absd, out_dir, resu
     # the daemon ran with ABSD__LOOP__TRIGGER=timer: the replay reads the same environment
     r = _absd("replay", "--config", absd_mod.DEFAULT_CONFIG, "--compare", tlog,
               env={"ABSD__LOOP__TRIGGER": "timer"})
-    print(f"\n{r.stderr.strip()}")
+    print(f"\ninputs played back with their timeline stretched x{stretch:.3f}\n{r.stderr.strip()}")
     s = _summary(r.stderr)
     m = re.search(r"largest pressure difference ([0-9.]+) bar", r.stderr)
     results["replay_timer"] = {**s, "max_dp_bar": float(m[1]) if m else None}
