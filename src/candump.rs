@@ -224,7 +224,11 @@ pub fn format_log_line(t: f64, iface: &str, frame: &Frame) -> String {
     // remainder ("-1.900000"). candump itself never writes a negative time, but
     // a plant clock that starts before brake onset does.
     let micros = (t * 1e6).round() as i64;
-    let (sign, mag) = if micros < 0 { ("-", micros.unsigned_abs()) } else { ("", micros as u64) };
+    let (sign, mag) = if micros < 0 {
+        ("-", micros.unsigned_abs())
+    } else {
+        ("", micros as u64)
+    };
     let mut s = String::with_capacity(40 + 2 * frame.data().len());
     let _ = write!(
         s,

@@ -113,5 +113,8 @@ fn timer_mode_flood_withholds_commands() {
     // The first status of the attack may go out before the receive thread
     // has counted enough frames over the rate (timer mode, real threads);
     // every one after it reports the flood.
-    assert!(flags.len() > 5 && flags[1..].iter().all(|&f| f), "{flags:?}");
+    assert!(
+        flags.len() > 5 && flags[1..].iter().all(|&f| f),
+        "{flags:?}"
+    );
 }
