@@ -4,30 +4,14 @@
 //! demand passed through below the switch-off speed, and no heap
 //! allocation in `step`.
 
+mod alloc_count;
+
 use absd::control::{
     ConstantTorqueConfig, Controller, ControllerConfig, PassThroughConfig, PidConfig,
     RuleBasedConfig, SlipRef, StepInput, TwoTimeScaleConfig, WheelController, WheelParams,
 };
+use alloc_count::allocations;
 use proptest::prelude::*;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-/// Counts allocations per thread (tests run in parallel threads).
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.with(|a| a.set(a.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 /// Every kind, including both improvements, with off_below_mps (if any).
 fn kinds() -> Vec<(ControllerConfig, f64)> {
@@ -157,9 +141,9 @@ fn step_does_not_allocate() {
         actuator: None,
     };
     // The counter works: an allocation is seen.
-    let seen = ALLOCS.with(|a| a.get());
+    let seen = allocations();
     drop(std::hint::black_box(Vec::<u8>::with_capacity(16)));
-    assert!(ALLOCS.with(|a| a.get()) > seen);
+    assert!(allocations() > seen);
     for (cfg, _) in kinds() {
         let mut wheels = [
             build(&cfg, p),
@@ -167,7 +151,7 @@ fn step_does_not_allocate() {
             build(&cfg, p),
             build(&cfg, p),
         ];
-        let before = ALLOCS.with(|a| a.get());
+        let before = allocations();
         for k in 0..5000 {
             for (i, w) in wheels.iter_mut().enumerate() {
                 let v = 30.0 - k as f64 * 0.005;
@@ -185,7 +169,7 @@ fn step_does_not_allocate() {
                 wheels[0].reset();
             }
         }
-        let after = ALLOCS.with(|a| a.get());
+        let after = allocations();
         assert_eq!(after, before, "{} allocated in step", cfg.kind());
     }
 }

@@ -1,26 +1,11 @@
 //! The vehicle checksum families verify a frame without allocating (they run
 //! in the receive path): counted with a global allocator, per thread.
 
+mod alloc_count;
+
 use absd::dbc::integrity::FAMILIES;
 use absd::dbc::Database;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-
-struct Counting;
-thread_local! {
-    static ALLOCS: Cell<usize> = const { Cell::new(0) };
-}
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCS.with(|a| a.set(a.get() + 1));
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+use alloc_count::allocations;
 
 #[test]
 fn every_family_verifies_without_allocating() {
@@ -37,7 +22,7 @@ fn every_family_verifies_without_allocating() {
             let spec = m.vehicle_e2e(family).unwrap();
             let payload = &mut data[..m.size];
             absd::e2e::protect(&spec, payload, 3);
-            let before = ALLOCS.with(|a| a.get());
+            let before = allocations();
             let first = absd::e2e::verify(&spec, payload);
             for _ in 0..100 {
                 assert_eq!(
@@ -50,12 +35,7 @@ fn every_family_verifies_without_allocating() {
                 let _ = absd::e2e::verify(&spec, payload);
                 payload[m.size - 1] ^= 1;
             }
-            assert_eq!(
-                ALLOCS.with(|a| a.get()),
-                before,
-                "{name} {} allocated",
-                m.name
-            );
+            assert_eq!(allocations(), before, "{name} {} allocated", m.name);
         }
     }
 }
