@@ -266,24 +266,26 @@ mod tests {
     use super::*;
     use crate::dbc::{ByteOrder, ValueKind};
 
+    /// An unsigned Intel field of `len` bits at `start`, raw value = physical.
+    fn raw(start: u64, len: u64) -> SignalCodec {
+        SignalCodec::new(
+            start,
+            len,
+            ByteOrder::Intel,
+            ValueKind::Unsigned,
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+        )
+        .unwrap()
+    }
+
     fn spec(fresh_bits: u64, mac_bits: u64) -> SecOcSpec {
-        let c = |start, len| {
-            SignalCodec::new(
-                start,
-                len,
-                ByteOrder::Intel,
-                ValueKind::Unsigned,
-                1.0,
-                0.0,
-                0.0,
-                0.0,
-            )
-            .unwrap()
-        };
         SecOcSpec {
             data_id: 0x0A0,
-            freshness: c(64, fresh_bits),
-            mac: c(96, mac_bits),
+            freshness: raw(64, fresh_bits),
+            mac: raw(96, mac_bits),
         }
     }
 
@@ -361,33 +363,9 @@ mod tests {
         let auth = Authenticator::new(&SecOcKey([1; 16]));
         for bits in [24u64, 32, 48, 64] {
             let s = SecOcSpec {
-                mac: SignalCodec::new(
-                    64,
-                    bits,
-                    ByteOrder::Intel,
-                    ValueKind::Unsigned,
-                    1.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                )
-                .unwrap(),
-                freshness: spec(8, 32).freshness,
+                mac: raw(64, bits),
+                freshness: raw(0, 8),
                 data_id: 1,
-            };
-            let s = SecOcSpec {
-                freshness: SignalCodec::new(
-                    0,
-                    8,
-                    ByteOrder::Intel,
-                    ValueKind::Unsigned,
-                    1.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                )
-                .unwrap(),
-                ..s
             };
             let mut d = [0u8; 16];
             protect(&auth, &s, None, &mut d, 5);
