@@ -74,6 +74,7 @@ fn input() -> impl Strategy<Value = StepInput> {
         dt_s: dt,
         load_ratio: 0.0,
         slip_ref_max: 0.0,
+        held: false,
     })
 }
 
@@ -163,6 +164,7 @@ fn step_does_not_allocate() {
                     dt_s: 0.001,
                     load_ratio: 0.0,
                     slip_ref_max: 0.0,
+                    held: false,
                 });
             }
             if k == 2500 {

@@ -8,7 +8,7 @@ mod daemon_support;
 use absd::control::{StepInput, WheelController};
 use absd::estimate::{RefSpeedInput, ReferenceSpeed};
 use absd::runtime::telemetry::{Event, InputId};
-use absd::supervisor::{FaultReason, Transition};
+use absd::supervisor::{FaultReason, SensorFault, Transition};
 use daemon_support::*;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Duration;
@@ -75,6 +75,7 @@ fn commands_are_min_of_controller_and_driver() {
                 dt_s: 0.001,
                 load_ratio: 0.0,
                 slip_ref_max: 0.0,
+                held: false,
             });
             let expect = (o.torque_nm / params[i].torque_per_bar)
                 .min(driver)
@@ -108,14 +109,14 @@ fn commands_are_min_of_controller_and_driver() {
 }
 
 #[test]
-fn status_every_tenth_step_three_pages_after_the_command() {
+fn status_every_tenth_step_four_pages_after_the_command() {
     let mut h = Harness::start(&frame_config());
     let mut status_counter = None;
     for k in 0..35u64 {
         let out = h.step([Some(free()); 4], Some(V), Some(50.0));
         if k % 10 == 0 {
             let pages: Vec<u8> = out.status.iter().map(|f| decode_status(f).0).collect();
-            assert_eq!(pages, [0, 1, 2], "step {k}");
+            assert_eq!(pages, [0, 1, 2, 3], "step {k}");
             for f in &out.status {
                 let c = absd_counter(f);
                 if let Some(p) = status_counter {
@@ -222,32 +223,59 @@ fn sna_wheel_gets_driver_pressure_and_fault_bit_others_keep_control() {
 }
 
 #[test]
-fn wheel_acceleration_spike_is_rejected() {
+fn a_wheel_acceleration_spike_costs_one_sample_and_repeated_ones_fault() {
     let mut h = Harness::start(&frame_config());
     for _ in 0..5 {
         h.step([Some(free()); 4], Some(V), Some(40.0));
     }
     // +30 rad/s in 1 ms on a 0.31 m wheel is 9300 m/s^2, far above the 2500 m/s^2 bound.
+    let spike = [
+        Some(free() + 30.0),
+        Some(free()),
+        Some(free()),
+        Some(free()),
+    ];
     let before = h.run().counters.implausible.load(Relaxed);
-    h.step(
-        [
-            Some(free() + 30.0),
-            Some(free()),
-            Some(free()),
-            Some(free()),
-        ],
-        Some(V),
-        Some(40.0),
-    );
-    h.step([Some(free()); 4], Some(V), Some(40.0)); // the jump back is rejected too
-    assert_eq!(h.run().counters.implausible.load(Relaxed) - before, 2);
+    h.step(spike, Some(V), Some(40.0));
+    // The next sample is judged against the last accepted one: back to normal.
+    h.step([Some(free()); 4], Some(V), Some(40.0));
+    assert_eq!(h.run().counters.implausible.load(Relaxed) - before, 1);
     let p0 = loop {
         if let Some(p) = h.step([Some(free()); 4], Some(V), Some(40.0)).page0() {
             break p;
         }
     };
-    assert_eq!(p0.flt_wss, [true, false, false, false]);
-    assert!(p0.flt_rx_reject);
+    assert_eq!(
+        p0.flt_wss, [false; 4],
+        "a single glitch is not a sensor fault"
+    );
+    assert!(p0.flt_rx_reject, "but it is a counted rejection");
+    // Three spikes within the 100 ms window: an erratic sensor, faulted until
+    // `recovery_samples` (10) good ones; the status in between says so.
+    let mut flagged = false;
+    for k in 0..40 {
+        let w = if k % 4 == 0 && k < 12 {
+            spike
+        } else {
+            [Some(free()); 4]
+        };
+        let out = h.step(w, Some(V), Some(40.0));
+        flagged |= out
+            .page0()
+            .is_some_and(|p| p.flt_wss == [true, false, false, false]);
+    }
+    assert!(flagged, "FLT_WSS_FL reported while faulted");
+    let erratic = events(&h).iter().any(|e| {
+        matches!(
+            e,
+            Event::Input {
+                input: InputId::Wheel(0),
+                transition: Transition::Fault(FaultReason::Sensor(SensorFault::Erratic)),
+                ..
+            }
+        )
+    });
+    assert!(erratic, "reported as an erratic sensor");
 }
 
 #[test]
@@ -516,6 +544,11 @@ fn mu_estimate_is_referred_to_the_dynamic_load() {
     // 1230 kg * 5 * 0.55 m / 2.6 m / 2 = 650.5 N moves to each front wheel from each rear one.
     let run = |with_vehicle: bool| {
         let mut r = frame_config();
+        if let Some(v) = r.config.vehicle.as_mut() {
+            // The harness's deceleration is not its brakes' (a constant -5
+            // m/s^2): the gain learnt from it would scale the estimate.
+            v.learn_brake_gain = Some(false);
+        }
         if !with_vehicle {
             r.config.vehicle = None;
         }

@@ -220,8 +220,8 @@ fn dbc_listing() {
 
 #[test]
 fn dbc_bus_load_matches_hand_computation() {
-    // Hand computation (see src/dbc/busload.rs): 274.3 kbit/s nominal,
-    // 333.5 kbit/s with worst-case stuffing.
+    // Hand computation (see src/dbc/busload.rs): 285.4 kbit/s nominal,
+    // 347.0 kbit/s with worst-case stuffing (ABS_STATUS in four pages).
     let dbc = abs_dbc();
     let out = absd(&["dbc", dbc.to_str().unwrap(), "--bus-load"], "");
     assert!(out.status.success());
@@ -232,13 +232,13 @@ fn dbc_bus_load_matches_hand_computation() {
         .unwrap()
         .split_whitespace()
         .collect();
-    assert_eq!(total, ["total", "274.3", "333.5"]);
+    assert_eq!(total, ["total", "285.4", "347.0"]);
     assert!(
-        s.contains("load at 500 kbit/s: 54.9 % nominal, 66.7 % with worst-case stuffing"),
+        s.contains("load at 500 kbit/s: 57.1 % nominal, 69.4 % with worst-case stuffing"),
         "{s}"
     );
     assert!(
-        s.contains("load at 1000 kbit/s: 27.4 % nominal, 33.4 % with worst-case stuffing"),
+        s.contains("load at 1000 kbit/s: 28.5 % nominal, 34.7 % with worst-case stuffing"),
         "{s}"
     );
     assert!(s.contains("47 + 8*DLC"));
@@ -253,9 +253,9 @@ fn dbc_bus_load_matches_hand_computation() {
         "",
     );
     let s = String::from_utf8_lossy(&out.stdout);
-    // 274300 / 250000 = 109.7 %: the matrix does not fit a 250 kbit/s bus.
+    // 285400 / 250000 = 114.2 %: the matrix does not fit a 250 kbit/s bus.
     assert!(
-        s.contains("load at 250 kbit/s: 109.7 % nominal, 133.4 % with worst-case stuffing"),
+        s.contains("load at 250 kbit/s: 114.2 % nominal, 138.8 % with worst-case stuffing"),
         "{s}"
     );
 }

@@ -333,6 +333,24 @@ fn every_numeric_key_is_bounded_documented_and_refused_outside() {
     }
 }
 
+/// Publishes `vals` (value index, value) into `slot` of the loop's inputs at `t`,
+/// as the receive thread would.
+fn publish(snap: &absd::runtime::snapshot::Snapshot, slot: usize, vals: &[(usize, f64)], t: u64) {
+    let mut a = [f64::NAN; absd::config::resolve::MAX_VALUES];
+    for &(i, x) in vals {
+        a[i] = x;
+    }
+    snap.slots[slot].publish(&a, t);
+}
+
+/// A step context with the bus up and nothing else going on.
+fn step_context() -> absd::runtime::core::StepContext {
+    absd::runtime::core::StepContext {
+        bus_up: true,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn glitch_after_a_gap_is_never_used() {
     // Timer mode, the step driven directly: WHEEL_SPEEDS every 1 ms at 20 m/s,
@@ -340,24 +358,14 @@ fn glitch_after_a_gap_is_never_used() {
     // frame with the front-left wheel 8 m/s slow (40 % slip: within the
     // 2500 m/s^2 x 4 ms bound, so the acceleration check alone passes it), then
     // normal frames. Used, the glitch would release the front-left brake.
-    use absd::runtime::core::{Core, StepContext};
+    use absd::runtime::core::Core;
     use absd::runtime::snapshot::Snapshot;
     let r = load_with(&[("loop.trigger", "timer")]).unwrap();
     let mut core = Core::new(&r).unwrap();
     let snap = Snapshot::default();
     let v = 20.0;
     let free = v / 0.31;
-    let publish = |snap: &Snapshot, slot: usize, vals: &[(usize, f64)], t: u64| {
-        let mut a = [f64::NAN; absd::config::resolve::MAX_VALUES];
-        for &(i, x) in vals {
-            a[i] = x;
-        }
-        snap.slots[slot].publish(&a, t);
-    };
-    let ctx = StepContext {
-        bus_up: true,
-        ..Default::default()
-    };
+    let ctx = step_context();
     let (ws, drv, vm) = (
         r.wheels[0].slot,
         r.driver_pressure,
@@ -397,5 +405,60 @@ fn glitch_after_a_gap_is_never_used() {
             p >= 100.0 - 1e-9,
             "step {k}: front-left {p} bar, below the driver's 100: the glitch was used"
         );
+    }
+}
+
+#[test]
+fn samples_count_as_held_only_where_the_message_is_slower_than_the_loop() {
+    // Timer mode at 1 ms. With abs.dbc's 1 ms WHEEL_SPEEDS cycle a step
+    // without a frame is clock jitter: the last value stands as a sample
+    // (held = false). With `cycle_ms = 10` (a 100 Hz car) the 9 steps between
+    // frames are held (the law predicts the slip between samples).
+    use absd::runtime::core::Core;
+    use absd::runtime::snapshot::Snapshot;
+    let run = |overrides: &[(&str, &str)], every: u64| -> Vec<[bool; 4]> {
+        let r = load_with(overrides).unwrap();
+        let mut core = Core::new(&r).unwrap();
+        let snap = Snapshot::default();
+        let put = |slot: usize, vals: &[(usize, f64)], t: u64| publish(&snap, slot, vals, t);
+        let ctx = step_context();
+        let (drv, pedal, vm, ax) = (
+            r.driver_pressure,
+            r.pedal.unwrap(),
+            r.reference_speed.unwrap(),
+            r.ax.unwrap(),
+        );
+        let free = 20.0 / 0.31;
+        let mut held = vec![];
+        for k in 0..60u64 {
+            let t = k * 1_000_000;
+            if k % 10 == 0 {
+                put(drv.slot, &[(drv.value, 100.0), (pedal.value, 1.0)], t);
+                put(vm.slot, &[(vm.value, 20.0), (ax.value, -5.0)], t);
+            }
+            if k % every == 0 {
+                let w: Vec<(usize, f64)> = (0..4).map(|i| (r.wheels[i].value, free)).collect();
+                put(r.wheels[0].slot, &w, t);
+            }
+            core.read_inputs(&snap);
+            core.step(t, ctx, &mut |_| {});
+            held.push(core.wheels_held());
+        }
+        held
+    };
+    // 1 ms cycle, a frame only every 2nd step (jitter, and within the timeout).
+    let fast = run(&[("loop.trigger", "timer")], 2);
+    assert!(fast.iter().all(|h| *h == [false; 4]), "{fast:?}");
+    let slow: Vec<(&str, &str)> = vec![
+        ("loop.trigger", "timer"),
+        ("inputs.wheel_speed.fl.cycle_ms", "10"),
+        ("inputs.wheel_speed.fr.cycle_ms", "10"),
+        ("inputs.wheel_speed.rl.cycle_ms", "10"),
+        ("inputs.wheel_speed.rr.cycle_ms", "10"),
+    ];
+    let slow = run(&slow, 10);
+    for (k, h) in slow.iter().enumerate().skip(10) {
+        let want = k % 10 != 0;
+        assert_eq!(*h, [want; 4], "step {k}: {slow:?}");
     }
 }

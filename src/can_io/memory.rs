@@ -16,6 +16,11 @@ use std::time::Duration;
 struct Shared {
     up: AtomicBool,
     opens: AtomicU64,
+    /// A stall of the receive side to act out once (ns; 0: none).
+    stall_ns: AtomicU64,
+    /// Stamp frames when the daemon reads them, as a socket without kernel
+    /// receive timestamps does (a backlog then reads as a burst).
+    stamp_on_read: AtomicBool,
     to_daemon_rx: Mutex<Option<Receiver<RxEvent>>>,
 }
 
@@ -31,6 +36,8 @@ pub struct TestPort {
     shared: Arc<Shared>,
     to_daemon: Sender<RxEvent>,
     from_daemon: Receiver<Frame>,
+    /// For further daemon-side connectors ([`TestPort::bus`]).
+    daemon_tx: Sender<Frame>,
 }
 
 /// Creates a connected bus / test-port pair (interface up).
@@ -40,18 +47,21 @@ pub fn pair() -> (MemoryBus, TestPort) {
     let shared = Arc::new(Shared {
         up: AtomicBool::new(true),
         opens: AtomicU64::new(0),
+        stall_ns: AtomicU64::new(0),
+        stamp_on_read: AtomicBool::new(false),
         to_daemon_rx: Mutex::new(Some(to_daemon_rx)),
     });
     (
         MemoryBus {
             shared: shared.clone(),
-            from_daemon,
+            from_daemon: from_daemon.clone(),
             name: "mem0".into(),
         },
         TestPort {
             shared,
             to_daemon,
             from_daemon: from_daemon_rx,
+            daemon_tx: from_daemon,
         },
     )
 }
@@ -129,8 +139,26 @@ impl CanRx for MemoryRx {
         if !self.shared.up.load(Ordering::Acquire) {
             return Err(down_error());
         }
+        let stall = self.shared.stall_ns.swap(0, Ordering::AcqRel);
+        if stall > 0 {
+            // A receive thread that was not scheduled: frames queue meanwhile.
+            std::thread::sleep(Duration::from_nanos(stall));
+        }
         let rx = self.rx.as_ref().ok_or(BusError::Closed)?;
         match rx.recv_timeout(timeout) {
+            Ok(RxEvent::Frame(f)) => {
+                let read_ns = monotonic_ns();
+                let mono_ns = if self.shared.stamp_on_read.load(Ordering::Acquire) {
+                    read_ns
+                } else {
+                    f.mono_ns
+                };
+                Ok(Some(RxEvent::Frame(RxFrame {
+                    mono_ns,
+                    read_ns,
+                    ..f
+                })))
+            }
             Ok(ev) => Ok(Some(ev)),
             Err(RecvTimeoutError::Timeout) => Ok(None),
             Err(RecvTimeoutError::Disconnected) => Err(BusError::Closed),
@@ -146,15 +174,60 @@ impl Drop for MemoryRx {
     }
 }
 
-impl TestPort {
-    /// Delivers a frame to the daemon, stamped with the current monotonic time.
+/// A sending end of a [`TestPort`] that another thread can own (a feeder
+/// that keeps the bus live while the test watches what the daemon sends).
+#[derive(Clone)]
+pub struct Injector {
+    to_daemon: Sender<RxEvent>,
+}
+
+impl Injector {
+    /// Delivers a frame, stamped with the current monotonic time (the
+    /// kernel's receive stamp of a socket).
     pub fn send(&self, frame: Frame) {
+        self.send_stamped(frame, monotonic_ns());
+    }
+
+    /// Delivers a frame that arrived at `mono_ns` (CLOCK_MONOTONIC): frames
+    /// the daemon reads later than they arrived, as from a socket's queue.
+    pub fn send_stamped(&self, frame: Frame, mono_ns: u64) {
         let ev = RxEvent::Frame(RxFrame {
             frame,
-            mono_ns: monotonic_ns(),
-            kernel_ns: None,
+            mono_ns,
+            read_ns: 0,
         });
         let _ = self.to_daemon.send(ev);
+    }
+}
+
+impl TestPort {
+    /// Another daemon-side connector to the same interface: what a restarted
+    /// process opens. It opens once the previous receive half is dropped;
+    /// the frames sent meanwhile are queued for it.
+    pub fn bus(&self) -> MemoryBus {
+        MemoryBus {
+            shared: self.shared.clone(),
+            from_daemon: self.daemon_tx.clone(),
+            name: "mem0".into(),
+        }
+    }
+
+    /// A sending end for another thread.
+    pub fn injector(&self) -> Injector {
+        Injector {
+            to_daemon: self.to_daemon.clone(),
+        }
+    }
+
+    /// Delivers a frame to the daemon, stamped with the current monotonic time
+    /// (the kernel's receive stamp of a socket).
+    pub fn send(&self, frame: Frame) {
+        self.injector().send(frame);
+    }
+
+    /// Delivers a frame that arrived at `mono_ns` (see [`Injector::send_stamped`]).
+    pub fn send_stamped(&self, frame: Frame, mono_ns: u64) {
+        self.injector().send_stamped(frame, mono_ns);
     }
 
     /// Delivers a controller error frame (SocketCAN error class bits).
@@ -182,6 +255,22 @@ impl TestPort {
     /// Everything the daemon sent so far, without waiting.
     pub fn drain(&self) -> Vec<Frame> {
         self.from_daemon.try_iter().collect()
+    }
+
+    /// Makes the daemon's receive side stall for `d` at its next read (a
+    /// receive thread that is not scheduled); the frames sent meanwhile
+    /// queue and are read in one burst afterwards, with their arrival stamps.
+    pub fn stall_rx(&self, d: Duration) {
+        self.shared
+            .stall_ns
+            .store(d.as_nanos().max(1) as u64, Ordering::Release);
+    }
+
+    /// Frames get the time the daemon read them as their arrival stamp (true),
+    /// as on a socket without kernel receive timestamps, or keep the time
+    /// they were sent (false, the default: a kernel stamp).
+    pub fn stamp_on_read(&self, on: bool) {
+        self.shared.stamp_on_read.store(on, Ordering::Release);
     }
 
     /// Takes the interface down (true) or brings it back up (false).

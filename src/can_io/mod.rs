@@ -6,9 +6,13 @@
 //! dedicated receive thread blocks in `recv`. A lost interface is handled by the
 //! receive thread calling [`CanBus::open`] again with backoff and handing the new
 //! transmit half to the loop through a channel; the loop never reopens anything
-//! itself. Timestamps are monotonic nanoseconds taken at reception (what the
-//! supervisor ages inputs by) plus, where the kernel provides it, the kernel
-//! receive time (SO_TIMESTAMPNS, wall clock) for latency telemetry.
+//! itself. Each frame carries its arrival time on CLOCK_MONOTONIC: the kernel's
+//! receive stamp (SO_TIMESTAMPNS) where the socket has one, converted from the
+//! wall clock, else the time of the read. Why the kernel's: a raw socket
+//! queues every frame from the moment it is bound, so a bus that is live
+//! before absd starts, or a receive thread that stalls, leaves a backlog that
+//! the next reads return in one burst; judged on read times such a burst is a
+//! flood, judged on arrival times it is the sender's own cycle.
 
 pub mod memory;
 pub mod socketcan;
@@ -21,10 +25,12 @@ use std::time::Duration;
 pub struct RxFrame {
     /// The frame.
     pub frame: Frame,
-    /// CLOCK_MONOTONIC nanoseconds when the frame was read from the socket.
+    /// CLOCK_MONOTONIC nanoseconds when the frame arrived: the kernel's
+    /// receive stamp where there is one, else the read time.
     pub mono_ns: u64,
-    /// Kernel receive time (SO_TIMESTAMPNS), nanoseconds since the UNIX epoch.
-    pub kernel_ns: Option<u64>,
+    /// CLOCK_MONOTONIC nanoseconds when the frame was read from the socket
+    /// (`mono_ns` <= `read_ns`; the difference is the time it waited queued).
+    pub read_ns: u64,
 }
 
 /// What the receive side reports besides frames.
@@ -106,6 +112,23 @@ pub fn monotonic_ns() -> u64 {
     clock_ns(libc::CLOCK_MONOTONIC)
 }
 
+/// The longest a frame is believed to have waited in the socket's queue: a
+/// kernel stamp older than this (a wall-clock step between stamp and read)
+/// is not trusted and the frame counts as arrived when it was read.
+pub const MAX_QUEUED_NS: u64 = 10_000_000_000;
+
+/// The arrival time on CLOCK_MONOTONIC of a frame the kernel stamped at
+/// `kernel_wall_ns` (CLOCK_REALTIME) and that was read at `read_mono_ns`
+/// while the wall clock read `read_wall_ns`: the read time minus the time it
+/// waited. A stamp from the future or older than [`MAX_QUEUED_NS`] (the wall
+/// clock was stepped in between) gives the read time.
+pub fn arrival_ns(kernel_wall_ns: u64, read_wall_ns: u64, read_mono_ns: u64) -> u64 {
+    match read_wall_ns.checked_sub(kernel_wall_ns) {
+        Some(waited) if waited <= MAX_QUEUED_NS => read_mono_ns.saturating_sub(waited),
+        _ => read_mono_ns,
+    }
+}
+
 /// Reads a clock (CLOCK_MONOTONIC, CLOCK_THREAD_CPUTIME_ID, ...) in nanoseconds.
 pub fn clock_ns(clock: libc::clockid_t) -> u64 {
     let mut ts = libc::timespec {
@@ -116,4 +139,23 @@ pub fn clock_ns(clock: libc::clockid_t) -> u64 {
     // clock id leaves it zero.
     unsafe { libc::clock_gettime(clock, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn arrival_is_the_read_time_minus_the_time_queued() {
+        let (wall, mono) = (1_700_000_000_000 * MS, 5_000 * MS);
+        // Queued 120 ms (a backlog at start): arrived 120 ms before the read.
+        assert_eq!(arrival_ns(wall - 120 * MS, wall, mono), mono - 120 * MS);
+        // Stamped "after" the read (the wall clock stepped back): the read time.
+        assert_eq!(arrival_ns(wall + MS, wall, mono), mono);
+        // Older than MAX_QUEUED_NS (the wall clock stepped forward): the read time.
+        assert_eq!(arrival_ns(wall - MAX_QUEUED_NS - 1, wall, mono), mono);
+        // Never before the monotonic epoch.
+        assert_eq!(arrival_ns(wall - 3 * MS, wall, 2 * MS), 0);
+    }
 }

@@ -5,11 +5,16 @@
 //! directions, so no user-space lock is needed. Kernel filters restrict
 //! reception to the configured identifiers, so the receive thread never wakes
 //! for traffic absd does not use; SO_TIMESTAMPNS gives the kernel's receive
-//! time for each frame through `recvmsg` (one syscall, no race). Error frames
+//! time for each frame through `recvmsg` (one syscall, no race), which is
+//! converted to CLOCK_MONOTONIC as the frame's arrival time. The receive
+//! buffer is asked for [`RCVBUF_BYTES`] (the kernel caps it at
+//! `net.core.rmem_max`) so that a stall of the receive thread, or the set-up
+//! of a daemon started on a live bus, queues frames instead of dropping them
+//! (a drop is a gap in the alive-counter sequence). Error frames
 //! for bus-off, controller problems and restarts are subscribed to so the
 //! supervisor can report them.
 
-use super::{monotonic_ns, BusError, CanBus, CanRx, CanTx, RxEvent, RxFrame};
+use super::{arrival_ns, clock_ns, monotonic_ns, BusError, CanBus, CanRx, CanTx, RxEvent, RxFrame};
 use crate::frame::Frame;
 use embedded_can::Frame as _;
 use socketcan::{
@@ -24,6 +29,27 @@ use std::time::{Duration, UNIX_EPOCH};
 pub const ERROR_MASK: u32 = 0x001 | 0x004 | 0x040 | 0x100;
 /// Error class bit for bus-off.
 pub const CAN_ERR_BUSOFF: u32 = 0x040;
+
+/// Receive buffer asked for (SO_RCVBUF; the kernel doubles the value for its
+/// bookkeeping and caps it at `net.core.rmem_max`, 208 KiB by default, room
+/// for ~200 ms of a 1 kHz message and its 100 Hz companions).
+pub const RCVBUF_BYTES: libc::c_int = 1 << 20;
+
+/// Asks for a larger receive buffer; failure is not an error (the default
+/// buffer works, it only holds a shorter stall).
+fn grow_rcvbuf(fd: std::os::fd::RawFd) {
+    let v: libc::c_int = RCVBUF_BYTES;
+    // SAFETY: setsockopt reads `size_of::<c_int>()` bytes from a live local.
+    unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUF,
+            (&v as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        );
+    }
+}
 
 /// Options of the SocketCAN bus.
 #[derive(Clone, Debug)]
@@ -114,6 +140,7 @@ impl CanBus for SocketCanBus {
                     $s.set_recv_timestamp(true).map_err(err)?;
                 }
                 $s.set_write_timeout(o.send_timeout).map_err(err)?;
+                grow_rcvbuf(std::os::fd::AsRawFd::as_raw_fd($s));
             }};
         }
         match &sock {
@@ -182,7 +209,7 @@ fn convert(any: CanAnyFrame) -> Option<RxEvent> {
     Some(RxEvent::Frame(RxFrame {
         frame,
         mono_ns: 0,
-        kernel_ns: None,
+        read_ns: 0,
     }))
 }
 
@@ -209,15 +236,17 @@ impl CanRx for SocketCanRx {
         };
         match read {
             Ok((any, ts)) => {
-                let mono_ns = monotonic_ns();
-                let kernel_ns = ts
+                let read_ns = monotonic_ns();
+                let mono_ns = ts
                     .socket
                     .and_then(|t| t.duration_since(UNIX_EPOCH).ok())
-                    .map(|d| d.as_nanos() as u64);
+                    .map_or(read_ns, |d| {
+                        arrival_ns(d.as_nanos() as u64, clock_ns(libc::CLOCK_REALTIME), read_ns)
+                    });
                 Ok(convert(any).map(|ev| match ev {
                     RxEvent::Frame(f) => RxEvent::Frame(RxFrame {
                         mono_ns,
-                        kernel_ns,
+                        read_ns,
                         ..f
                     }),
                     other => other,

@@ -216,6 +216,18 @@ pub struct VehicleConfig {
     pub mass_kg: f64,
     pub cg_height_m: f64,
     pub wheelbase_m: f64,
+    /// Measure the brake gain while braking and convert the law's torques
+    /// with it (`estimate::brake_gain`). Absent: on when `[inputs.ax]` is
+    /// configured; `true` without `[inputs.ax]` is an error.
+    #[serde(default)]
+    pub learn_brake_gain: Option<bool>,
+}
+
+impl VehicleConfig {
+    /// Whether the brake gain is learnt, given whether ax is an input.
+    pub fn learns_brake_gain(&self, has_ax: bool) -> bool {
+        self.learn_brake_gain.unwrap_or(has_ax)
+    }
 }
 
 /// `[can]`: the interface.
@@ -237,7 +249,8 @@ pub struct CanConfig {
     /// Largest reopen delay.
     #[serde(default = "d_backoff_max")]
     pub reopen_backoff_max_ms: u64,
-    /// Ask the kernel for receive timestamps (SO_TIMESTAMPNS).
+    /// Ask the kernel for receive timestamps (SO_TIMESTAMPNS): frames are
+    /// judged on when they arrived, not when they were read.
     #[serde(default = "yes")]
     pub kernel_timestamps: bool,
 }
@@ -299,6 +312,10 @@ pub struct InputsConfig {
     /// Longitudinal acceleration in m/s^2 (or g), positive forwards (optional).
     #[serde(default)]
     pub ax: Option<SignalRef>,
+    /// Yaw rate in rad/s (or deg/s) (optional): `[yaw_control]` lets the
+    /// yaw-moment allowance grow faster while the car does not turn.
+    #[serde(default)]
+    pub yaw_rate: Option<SignalRef>,
     pub driver: DriverInput,
     /// Integrity check per input message, by message name: a vehicle
     /// checksum family (`absd::dbc::integrity::FAMILIES`) or "none". Messages
@@ -427,9 +444,57 @@ pub struct SupervisorConfig {
     /// Two alive-counter breaks within this many frames of a message are two senders.
     #[serde(default = "d_interleave")]
     pub interleave_window_frames: u32,
+    /// Clean traffic (every frame accepted, in sequence, at no more than the
+    /// nominal rate) that heals a flood or second-sender compromise (ms).
+    #[serde(default = "d_heal_ms")]
+    pub integrity_heal_ms: f64,
+    /// Wheel-speed sensor faults (`supervisor::wheel_sensor`): this many
+    /// jumps beyond `max_wheel_accel_mps2` ...
+    #[serde(default = "d_erratic_jumps")]
+    pub wheel_erratic_jumps: u32,
+    /// ... within this window (ms) are an erratic sensor.
+    #[serde(default = "d_sensor_ms")]
+    pub wheel_erratic_window_ms: f64,
+    /// Reading 0 while the other wheels turn for this long (ms): open or short.
+    #[serde(default = "d_sensor_ms")]
+    pub wheel_open_ms: f64,
+    /// Frozen while the other wheels change, for this long (ms): stuck.
+    #[serde(default = "d_sensor_ms")]
+    pub wheel_stuck_ms: f64,
+    /// Off the other wheels' median by more than this share ...
+    #[serde(default = "d_offset_share")]
+    pub wheel_offset_share: f64,
+    /// ... for this long (ms): an offset sensor.
+    #[serde(default = "d_sensor_ms")]
+    pub wheel_offset_ms: f64,
+    /// The fewest teeth of a tone ring on this car (a change after a held
+    /// value is judged over one edge period).
+    #[serde(default = "d_min_teeth")]
+    pub wheel_min_teeth: u32,
 }
 
 impl SupervisorConfig {
+    /// The sensor judgement of a wheel of `radius_m` sending every `cycle_ns`.
+    pub fn wheel_sensor_spec(
+        &self,
+        radius_m: f64,
+        cycle_ns: u64,
+    ) -> crate::supervisor::WheelSensorSpec {
+        let ms = |x: f64| (x * 1e6) as u64;
+        crate::supervisor::WheelSensorSpec {
+            max_speed_mps: self.max_wheel_speed_mps,
+            max_accel_mps2: self.max_wheel_accel_mps2,
+            erratic_jumps: self.wheel_erratic_jumps,
+            erratic_window_ns: ms(self.wheel_erratic_window_ms),
+            open_ns: ms(self.wheel_open_ms),
+            stuck_ns: ms(self.wheel_stuck_ms),
+            offset_share: self.wheel_offset_share,
+            offset_ns: ms(self.wheel_offset_ms),
+            min_teeth: f64::from(self.wheel_min_teeth),
+            ..crate::supervisor::WheelSensorSpec::defaults(radius_m, cycle_ns)
+        }
+    }
+
     /// The burst of a message with this cycle, in frames.
     pub fn burst_frames(&self, cycle_ns: u64) -> f64 {
         (self.rate_burst_ms * 1e6 / cycle_ns.max(1) as f64).max(4.0)
@@ -562,6 +627,21 @@ fn d_rate_burst() -> f64 {
 fn d_interleave() -> u32 {
     64
 }
+fn d_heal_ms() -> f64 {
+    250.0
+}
+fn d_erratic_jumps() -> u32 {
+    3
+}
+fn d_sensor_ms() -> f64 {
+    100.0
+}
+fn d_offset_share() -> f64 {
+    0.25
+}
+fn d_min_teeth() -> u32 {
+    40
+}
 fn d_telemetry_s() -> f64 {
     10.0
 }
@@ -603,6 +683,14 @@ impl Default for SupervisorConfig {
             rate_tolerance: d_rate_tolerance(),
             rate_burst_ms: d_rate_burst(),
             interleave_window_frames: d_interleave(),
+            integrity_heal_ms: d_heal_ms(),
+            wheel_erratic_jumps: d_erratic_jumps(),
+            wheel_erratic_window_ms: d_sensor_ms(),
+            wheel_open_ms: d_sensor_ms(),
+            wheel_stuck_ms: d_sensor_ms(),
+            wheel_offset_share: d_offset_share(),
+            wheel_offset_ms: d_sensor_ms(),
+            wheel_min_teeth: d_min_teeth(),
         }
     }
 }
@@ -1082,6 +1170,41 @@ impl Config {
             2.0,
             100_000.0,
         );
+        add(
+            "supervisor.integrity_heal_ms",
+            s.integrity_heal_ms,
+            10.0,
+            60_000.0,
+        );
+        add(
+            "supervisor.wheel_erratic_jumps",
+            f64::from(s.wheel_erratic_jumps),
+            1.0,
+            8.0,
+        );
+        for (k, v) in [
+            (
+                "supervisor.wheel_erratic_window_ms",
+                s.wheel_erratic_window_ms,
+            ),
+            ("supervisor.wheel_open_ms", s.wheel_open_ms),
+            ("supervisor.wheel_stuck_ms", s.wheel_stuck_ms),
+            ("supervisor.wheel_offset_ms", s.wheel_offset_ms),
+        ] {
+            add(k, v, 5.0, 10_000.0);
+        }
+        add(
+            "supervisor.wheel_offset_share",
+            s.wheel_offset_share,
+            0.05,
+            1.0,
+        );
+        add(
+            "supervisor.wheel_min_teeth",
+            f64::from(s.wheel_min_teeth),
+            4.0,
+            1000.0,
+        );
         if let Some(p) = self.realtime.sched_fifo_priority {
             add("realtime.sched_fifo_priority", f64::from(p), 1.0, 99.0);
         }
@@ -1116,6 +1239,9 @@ impl Config {
         }
         if let Some(s) = &i.ax {
             v.push(("inputs.ax", s));
+        }
+        if let Some(s) = &i.yaw_rate {
+            v.push(("inputs.yaw_rate", s));
         }
         v
     }

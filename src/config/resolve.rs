@@ -57,7 +57,7 @@ pub struct RxMessage {
     /// The shortest timeout of the inputs it carries: the silence that ends a
     /// compromise (a sender restart).
     pub silence_ns: u64,
-    /// Timer mode: the rate the receive thread enforces per frame.
+    /// The rate the receive thread enforces per frame.
     pub rx_rate: Option<RxRate>,
     /// SecOC verification of this message (with `[secoc]`).
     pub secoc: Option<SecOcRx>,
@@ -77,6 +77,20 @@ pub struct RxRate {
     pub cycle_ns: u64,
     pub tolerance: f64,
     pub burst_frames: f64,
+    /// The time the rate is judged in.
+    pub clock: RateClock,
+}
+
+/// The time base of the receive-side rate check.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RateClock {
+    /// Timer mode: each frame's arrival stamp (the kernel's receive time).
+    Arrival,
+    /// Frame mode: bus time as the trigger message counts it, one period per
+    /// accepted sample of slot `trigger_slot` published before the frame.
+    /// Deterministic (a lockstep plant may run at any wall-clock pace), and
+    /// a backlog read in one burst keeps the ratio of the messages in it.
+    Triggers { trigger_slot: usize, period_ns: u64 },
 }
 
 /// Where the loop finds one input.
@@ -133,6 +147,20 @@ pub struct StatusSpec {
     pub cnt_rx_rejected: Option<SignalCodec>,
     pub slip: [Option<SignalCodec>; 4],
     pub mu: [Option<SignalCodec>; 4],
+    /// Page 3 (when the DBC has it): the brake-gain estimate per wheel.
+    pub gain: [Option<SignalCodec>; 4],
+}
+
+impl StatusSpec {
+    /// Pages sent per status interval: 0 state, 1 slip, 2 μ̂, and 3 the
+    /// brake-gain estimate when the DBC declares its signals.
+    pub fn pages(&self) -> usize {
+        if self.gain.iter().any(Option::is_some) {
+            4
+        } else {
+            3
+        }
+    }
 }
 
 /// The configuration compiled against the DBC.
@@ -143,6 +171,7 @@ pub struct Resolved {
     pub wheels: [InputRef; 4],
     pub reference_speed: Option<InputRef>,
     pub ax: Option<InputRef>,
+    pub yaw_rate: Option<InputRef>,
     pub driver_pressure: InputRef,
     pub pedal: Option<InputRef>,
     /// Frame mode: the slot whose new samples trigger a step.
@@ -607,10 +636,20 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
                     ),
                 ));
             }
-            // An accelerometer in standard gravities (Hyundai's IMU).
-            let g = allowed.contains(&"g") && sig.unit.trim().eq_ignore_ascii_case("g");
+            // An accelerometer in standard gravities (Hyundai's IMU), a yaw
+            // rate in degrees per second.
+            let unit = sig.unit.trim();
+            let g = allowed.contains(&"g") && unit.eq_ignore_ascii_case("g");
+            let deg =
+                allowed.contains(&"deg/s") && (unit.eq_ignore_ascii_case("deg/s") || unit == "°/s");
             Ok(Conversion::Linear {
-                scale: if g { scale * STANDARD_GRAVITY } else { scale },
+                scale: if g {
+                    scale * STANDARD_GRAVITY
+                } else if deg {
+                    scale * std::f64::consts::PI / 180.0
+                } else {
+                    scale
+                },
             })
         }
     };
@@ -674,6 +713,35 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         )?),
         None => None,
     };
+    let yaw_rate = match &i.yaw_rate {
+        Some(s) => Some(plain(
+            &mut cx,
+            "inputs.yaw_rate",
+            s,
+            &["rad/s", "deg/s", "°/s"],
+            sup.ax_timeout_periods,
+        )?),
+        None => None,
+    };
+    if cfg.yaw_control.uses_yaw_rate() && yaw_rate.is_none() {
+        return Err(cx.err(
+            "yaw_control",
+            "yaw_rate_ok_radps, yaw_rate_max_radps and fast_build_factor need [inputs.yaw_rate] \
+             (without a measured yaw rate they would do nothing)",
+        ));
+    }
+    if cfg
+        .vehicle
+        .as_ref()
+        .is_some_and(|v| v.learn_brake_gain == Some(true))
+        && ax.is_none()
+    {
+        return Err(cx.err(
+            "vehicle.learn_brake_gain",
+            "needs [inputs.ax]: the car's deceleration is what measures the brake gain \
+             (configure inputs.ax, or set learn_brake_gain = false)",
+        ));
+    }
     let mut wheels = [InputRef {
         slot: 0,
         value: 0,
@@ -689,15 +757,6 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             timeout_ns,
             cycle_ns,
         };
-    }
-    if cfg.loop_.trigger == Trigger::Timer {
-        for s in &mut cx.slots {
-            s.rx_rate = Some(RxRate {
-                cycle_ns: s.cycle_ns,
-                tolerance: sup.rate_tolerance,
-                burst_frames: sup.burst_frames(s.cycle_ns),
-            });
-        }
     }
     let mut unused: Vec<&String> = cfg
         .inputs
@@ -727,6 +786,21 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
     };
     if cfg.loop_.trigger == Trigger::Frame && !wheels.iter().any(|w| w.slot == trigger_slot) {
         return Err(cx.err("loop.trigger_message", "must carry a wheel speed"));
+    }
+    let clock = match cfg.loop_.trigger {
+        Trigger::Timer => RateClock::Arrival,
+        Trigger::Frame => RateClock::Triggers {
+            trigger_slot,
+            period_ns: (cfg.period_s() * 1e9).round().max(1.0) as u64,
+        },
+    };
+    for s in &mut cx.slots {
+        s.rx_rate = Some(RxRate {
+            cycle_ns: s.cycle_ns,
+            tolerance: sup.rate_tolerance,
+            burst_frames: sup.burst_frames(s.cycle_ns),
+            clock,
+        });
     }
 
     // Outputs.
@@ -858,6 +932,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
                 cnt_rx_rejected: g("CNT_RX_REJECTED"),
                 slip: w("SLIP"),
                 mu: w("MU_EST"),
+                gain: w("GAIN_EST"),
             })
         }
     };
@@ -953,6 +1028,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         wheels,
         reference_speed,
         ax,
+        yaw_rate,
         driver_pressure,
         pedal,
         trigger_slot,

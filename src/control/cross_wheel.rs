@@ -23,9 +23,32 @@
 //!   lets the rear difference build up slowly instead (measured figures in
 //!   the README).
 //!
+//! - **The car's yaw rate, where it publishes one** (`[inputs.yaw_rate]`):
+//!   the build rates above are what a driver needs when nothing says how
+//!   the car responds. With the yaw rate measured, the allowance grows
+//!   `fast_build_factor` times faster while the car does not turn
+//!   (|yaw rate| below `yaw_rate_ok_radps`: the moments cancel, as on a
+//!   checkerboard of patches, or the driver holds the car), at the base rate
+//!   up to `yaw_rate_max_radps`, and not at all beyond (the car turns: only
+//!   the driver's counter-steer and time help). Measured over the test
+//!   matrix (`tests/matrix/run --compare` with and without the input): split
+//!   μ 3 % shorter (1.116 against 1.151 × the oracle, geometric mean of 18
+//!   cells) at a heading change of at most 7.7° (6.7° without), the
+//!   checkerboard 1 % shorter (1.297 against 1.310 ×); it is no cure for
+//!   patchy roads (README).
+//!
+//! The allowance follows a smaller wish at once. Tried and measured the other
+//! way (issue 23: the wish through a 3-50 ms low pass, so that the high
+//! wheel's dips in its law's cycle did not reset it): split μ got 6-8 %
+//! shorter, but the heading change rose from at most 7.7° to 14-15° and the
+//! steering from 96° to about 190° (`tests/matrix/run --road "split 0.9/0.3"
+//! --road "mf split 0.9/0.3"`), over the limits of 10° and 120°: the collapse
+//! at a dip is part of what holds the car straight.
+//!
 //! Why torques and not μ̂: every controller kind proposes a torque, and a
 //! torque difference is what makes the yaw moment. The module keeps one
-//! allowed difference as its state and is stepped once per control period.
+//! allowed difference per axle as its state and is stepped once per control
+//! period.
 
 use serde::Deserialize;
 
@@ -58,7 +81,24 @@ pub struct CrossWheelConfig {
     /// straight.
     #[serde(default = "d_split_slip")]
     pub split_slip_max: f64,
+    /// With `[inputs.yaw_rate]`: below this yaw rate (rad/s) the allowance
+    /// grows `fast_build_factor` times faster (0.001..=1; default 0.03).
+    #[serde(default)]
+    pub yaw_rate_ok_radps: Option<f64>,
+    /// With `[inputs.yaw_rate]`: above this yaw rate the allowance does not
+    /// grow (0.001..=2, above `yaw_rate_ok_radps`; default 0.10).
+    #[serde(default)]
+    pub yaw_rate_max_radps: Option<f64>,
+    /// With `[inputs.yaw_rate]`: the growth factor while the car does not
+    /// turn (1..=100; default 8).
+    #[serde(default)]
+    pub fast_build_factor: Option<f64>,
 }
+
+/// Defaults of the yaw-rate keys.
+pub const D_YAW_OK: f64 = 0.03;
+pub const D_YAW_MAX: f64 = 0.10;
+pub const D_FAST: f64 = 8.0;
 
 fn yes() -> bool {
     true
@@ -87,6 +127,9 @@ impl Default for CrossWheelConfig {
             rear_build_rate_bar_per_s: d_rear(),
             free_ratio: d_free(),
             split_slip_max: d_split_slip(),
+            yaw_rate_ok_radps: None,
+            yaw_rate_max_radps: None,
+            fast_build_factor: None,
         }
     }
 }
@@ -126,7 +169,57 @@ impl CrossWheelConfig {
                 ));
             }
         }
+        let (ok, max, fast) = self.yaw();
+        for (key, v, lo, hi) in [
+            ("yaw_rate_ok_radps", ok, 0.001, 1.0),
+            ("yaw_rate_max_radps", max, 0.001, 2.0),
+            ("fast_build_factor", fast, 1.0, 100.0),
+        ] {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(super::invalid(
+                    key,
+                    v,
+                    format!("must be a number in {lo}..={hi}"),
+                ));
+            }
+        }
+        if max <= ok {
+            return Err(super::invalid(
+                "yaw_rate_max_radps",
+                max,
+                "must be above yaw_rate_ok_radps",
+            ));
+        }
         Ok(())
+    }
+
+    /// True when a yaw-rate key is given (they need `[inputs.yaw_rate]`).
+    pub fn uses_yaw_rate(&self) -> bool {
+        self.yaw_rate_ok_radps.is_some()
+            || self.yaw_rate_max_radps.is_some()
+            || self.fast_build_factor.is_some()
+    }
+
+    /// (yaw_rate_ok, yaw_rate_max, fast_build_factor), defaults filled in.
+    pub fn yaw(&self) -> (f64, f64, f64) {
+        (
+            self.yaw_rate_ok_radps.unwrap_or(D_YAW_OK),
+            self.yaw_rate_max_radps.unwrap_or(D_YAW_MAX),
+            self.fast_build_factor.unwrap_or(D_FAST),
+        )
+    }
+
+    /// The allowance's growth factor at a measured yaw rate (none: 1).
+    pub fn growth(&self, yaw_rate_radps: Option<f64>) -> f64 {
+        let Some(r) = yaw_rate_radps.filter(|r| r.is_finite()) else {
+            return 1.0;
+        };
+        let (ok, max, fast) = self.yaw();
+        match r.abs() {
+            a if a < ok => fast,
+            a if a < max => 1.0,
+            _ => 0.0,
+        }
     }
 }
 
@@ -160,6 +253,7 @@ impl Axle {
         b: usize,
         free_ratio: f64,
         dt: f64,
+        growth: f64,
     ) -> bool {
         let (lo, hi) = if torque[a] <= torque[b] {
             (a, b)
@@ -172,7 +266,7 @@ impl Axle {
         self.low = Some(low);
         let free = free_ratio * low;
         let wanted = (torque[hi] - low - free).max(0.0);
-        self.allowed = wanted.min(self.allowed + self.rate_nm_per_s * dt);
+        self.allowed = wanted.min(self.allowed + growth * self.rate_nm_per_s * dt);
         // Never below the low wheel's own torque: the cap only evens out.
         let cap = (low + free + self.allowed).max(torque[lo]);
         if torque[hi] > cap {
@@ -192,6 +286,7 @@ impl Axle {
 /// The cross-wheel state: the allowed torque difference of each axle.
 #[derive(Clone, Debug)]
 pub struct CrossWheel {
+    cfg: CrossWheelConfig,
     enabled: bool,
     free_ratio: f64,
     split_slip_max: f64,
@@ -220,6 +315,7 @@ impl CrossWheel {
             ..Axle::default()
         };
         CrossWheel {
+            cfg: *cfg,
             enabled: cfg.enabled,
             free_ratio: cfg.free_ratio,
             split_slip_max: cfg.split_slip_max,
@@ -248,10 +344,17 @@ impl CrossWheel {
     /// control (unusable sensor, hand-back): such a wheel is neither changed
     /// nor used as a reference, and its axle is left alone. Never raises a
     /// torque, never lowers one below the lower of its axle.
-    pub fn apply(&mut self, torque: &mut [f64; 4], controlled: [bool; 4], dt_s: f64) {
+    pub fn apply(
+        &mut self,
+        torque: &mut [f64; 4],
+        controlled: [bool; 4],
+        dt_s: f64,
+        yaw_rate_radps: Option<f64>,
+    ) {
         if !self.enabled {
             return;
         }
+        let growth = self.cfg.growth(yaw_rate_radps);
         let dt = if dt_s.is_finite() && dt_s > 0.0 {
             dt_s
         } else {
@@ -260,7 +363,7 @@ impl CrossWheel {
         let mut split = false;
         for (axle, a, b) in [(&mut self.front, FL, FR), (&mut self.rear, RL, RR)] {
             if controlled[a] && controlled[b] {
-                split |= axle.apply(torque, a, b, self.free_ratio, dt);
+                split |= axle.apply(torque, a, b, self.free_ratio, dt, growth);
             } else {
                 axle.reset();
             }
@@ -296,7 +399,7 @@ mod tests {
             let t = 1500.0 + 10.0 * (k % 7) as f64;
             let mut q = [t, t + 30.0, 900.0, 880.0 + (k % 3) as f64];
             let before = q;
-            c.apply(&mut q, [true; 4], 0.001);
+            c.apply(&mut q, [true; 4], 0.001, None);
             assert_eq!(q, before);
         }
     }
@@ -306,15 +409,15 @@ mod tests {
         let mut c = cw(300.0, 0.0);
         for _ in 0..100 {
             let mut q = [1000.0, 1000.0, 300.0, 900.0];
-            c.apply(&mut q, [true; 4], 0.001);
+            c.apply(&mut q, [true; 4], 0.001, None);
             assert_eq!([q[2], q[3]], [300.0, 360.0]);
             let mut q = [1000.0, 1000.0, 900.0, 300.0];
-            c.apply(&mut q, [true; 4], 0.001);
+            c.apply(&mut q, [true; 4], 0.001, None);
             assert_eq!([q[2], q[3]], [360.0, 300.0]);
         }
         // A wheel not under control is neither a reference nor limited.
         let mut q = [1000.0, 1000.0, 300.0, 900.0];
-        c.apply(&mut q, [true, true, false, true], 0.001);
+        c.apply(&mut q, [true, true, false, true], 0.001, None);
         assert_eq!([q[2], q[3]], [300.0, 900.0]);
     }
 
@@ -325,7 +428,7 @@ mod tests {
         let mut last = 0.0;
         for k in 1..=500 {
             let mut q = [500.0, 3000.0, 300.0, 1800.0];
-            c.apply(&mut q, [true; 4], 0.001);
+            c.apply(&mut q, [true; 4], 0.001, None);
             assert_eq!(
                 (q[0], q[2]),
                 (500.0, 300.0),
@@ -341,12 +444,52 @@ mod tests {
         }
         // The wish shrinks: the allowance follows it down at once...
         let mut q = [500.0, 700.0, 300.0, 300.0];
-        c.apply(&mut q, [true; 4], 0.001);
+        c.apply(&mut q, [true; 4], 0.001, None);
         assert_eq!(q[1], 700.0);
         // ...and grows again only at the rate limit.
         let mut q = [500.0, 3000.0, 300.0, 300.0];
-        c.apply(&mut q, [true; 4], 0.001);
+        c.apply(&mut q, [true; 4], 0.001, None);
         assert!((q[1] - (700.0 + 2.0)).abs() < 1e-9, "{}", q[1]);
+    }
+
+    #[test]
+    fn the_yaw_rate_sets_how_fast_the_difference_may_grow() {
+        let cfg = CrossWheelConfig {
+            front_build_rate_bar_per_s: 100.0,
+            ..CrossWheelConfig::default()
+        };
+        let run = |yaw: Option<f64>| {
+            let mut c = CrossWheel::new(&cfg, 20.0, 12.0);
+            let mut q = [0.0; 4];
+            for _ in 0..100 {
+                q = [500.0, 3000.0, 900.0, 900.0];
+                c.apply(&mut q, [true; 4], 0.001, yaw);
+            }
+            q[1] - (500.0 + 0.2 * 500.0)
+        };
+        // 100 ms at 100 bar/s x 20 N m/bar: 200 N m without a yaw rate or at
+        // a moderate one; 8 x that while the car does not turn; nothing
+        // while it turns.
+        assert!((run(None) - 200.0).abs() < 1e-6);
+        assert!((run(Some(0.05)) - 200.0).abs() < 1e-6);
+        assert!((run(Some(-0.01)) - 1600.0).abs() < 1e-6);
+        assert!(run(Some(0.2)).abs() < 1e-6);
+        assert_eq!(
+            cfg.growth(Some(f64::NAN)),
+            1.0,
+            "a bad sample is no yaw rate"
+        );
+        assert!(!cfg.uses_yaw_rate());
+        let bad = CrossWheelConfig {
+            yaw_rate_ok_radps: Some(0.2),
+            yaw_rate_max_radps: Some(0.1),
+            ..cfg
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("yaw_rate_max_radps"));
     }
 
     #[test]
@@ -356,7 +499,7 @@ mod tests {
             let x = |i: u32| f64::from((k * 7919 + i * 104_729) % 3000);
             let mut q = [x(1), x(2), x(3), x(4)];
             let before = q;
-            c.apply(&mut q, [k % 3 != 0, true, k % 5 != 0, true], 0.001);
+            c.apply(&mut q, [k % 3 != 0, true, k % 5 != 0, true], 0.001, None);
             for (i, pair) in [(0, 1), (1, 0), (2, 3), (3, 2)] {
                 assert!(q[i] <= before[i], "{k}: {q:?} vs {before:?}");
                 assert!(
@@ -374,7 +517,7 @@ mod tests {
             12.0,
         );
         let mut q = [500.0, 3000.0, 300.0, 1800.0];
-        off.apply(&mut q, [true; 4], 0.001);
+        off.apply(&mut q, [true; 4], 0.001, None);
         assert_eq!(q, [500.0, 3000.0, 300.0, 1800.0]);
     }
 
@@ -382,19 +525,19 @@ mod tests {
     fn a_split_axle_bounds_the_reference_slip_for_a_while() {
         let mut c = cw(100.0, 50.0);
         let mut q = [1000.0, 1000.0, 900.0, 880.0];
-        c.apply(&mut q, [true; 4], 0.001);
+        c.apply(&mut q, [true; 4], 0.001, None);
         assert_eq!(c.slip_ref_max(), None);
         let mut q = [500.0, 3000.0, 300.0, 1800.0];
-        c.apply(&mut q, [true; 4], 0.001);
+        c.apply(&mut q, [true; 4], 0.001, None);
         assert_eq!(c.slip_ref_max(), Some(0.15));
         for _ in 0..((SPLIT_HOLD_S / 0.001) as usize - 2) {
             let mut q = [1000.0, 1000.0, 900.0, 880.0];
-            c.apply(&mut q, [true; 4], 0.001);
+            c.apply(&mut q, [true; 4], 0.001, None);
         }
         assert_eq!(c.slip_ref_max(), Some(0.15));
         for _ in 0..3 {
             let mut q = [1000.0, 1000.0, 900.0, 880.0];
-            c.apply(&mut q, [true; 4], 0.001);
+            c.apply(&mut q, [true; 4], 0.001, None);
         }
         assert_eq!(c.slip_ref_max(), None);
     }

@@ -99,6 +99,13 @@ pub struct StepInput {
     /// split friction); a value that is not finite and > 0 (the default 0)
     /// means "none".
     pub slip_ref_max: f64,
+    /// The wheel speed is the one of an earlier step, held: a car that sends
+    /// its wheel speeds at 50-100 Hz, or a tone ring between two edges,
+    /// against a 1 kHz loop. A controller with a model of the wheel predicts
+    /// the slip from the last new sample instead of acting on a staircase,
+    /// and updates its estimator on new samples only, over the time since
+    /// the previous one (the default, false, is a new sample every step).
+    pub held: bool,
 }
 
 /// What a controller decides each control period, with its internal signals.
@@ -684,6 +691,7 @@ mod tests {
             dt_s: 0.001,
             load_ratio: 0.0,
             slip_ref_max: 0.0,
+            held: false,
         };
         let out = c.step(&input);
         assert_eq!(out.torque_nm, 1500.0);

@@ -210,6 +210,7 @@ mod tests {
             dt_s: 0.001,
             load_ratio: 0.0,
             slip_ref_max: 0.0,
+            held: false,
         };
         let gain = v * p.inertia_kgm2 / p.radius_m;
         // First step at λ = 0.10: e = -0.05, ∫e = -5e-5, de/dt = 0.

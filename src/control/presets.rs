@@ -68,6 +68,7 @@ pub fn braking_inputs(k: u32) -> [super::StepInput; 4] {
             dt_s: 0.001,
             load_ratio: 0.0,
             slip_ref_max: 0.0,
+            held: false,
         }
     })
 }

@@ -240,6 +240,7 @@ mod tests {
                 dt_s: 0.001,
                 load_ratio: 0.0,
                 slip_ref_max: 0.0,
+                held: false,
             });
             c.phase()
         };

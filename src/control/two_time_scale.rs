@@ -21,6 +21,24 @@
 //! - if a step's dt ever makes dt/ε >= 1.9 (a late step in the daemon), that
 //!   step uses the dead-beat gain 1 instead, which is stable for any dt.
 //!
+//! **Held samples** ([`StepInput::held`]): a car sends its wheel speeds at
+//! 50-100 Hz, a tone ring changes only at its edges, and the loop runs at
+//! 1 kHz. Acting on the held value means acting on a staircase (for 9 of 10
+//! steps the slip looks constant, then it jumps), and integrating the
+//! estimator on it means attributing the whole interval's change to one
+//! step. So the law and the estimator work on the samples' own time base:
+//! - between samples the law regulates the slip *predicted* from the last
+//!   new sample with the wheel's own equation, `λ = λs + Σ b (T + δ̂) dt`
+//!   over the torques modelled as applied since (the same split into known
+//!   torque and unknown road term the estimator makes), and δ̂ is held;
+//! - at a new sample the estimator completes its update over the whole
+//!   interval I since the previous one, with the time scale `max(ε, I)`
+//!   (forward Euler is stable only for I/ε < 2; with ε below the interval
+//!   the estimate becomes the finite difference over the interval), so δ̂
+//!   and μ̂ stay what they are with a new sample every step.
+//! With a new sample every step (`held = false`) nothing of this runs: the
+//! law and the estimator are exactly the paper's.
+//!
 //! **Actuator-aware variant** (`actuator_aware = true`): the paper assumes the
 //! torque acts at once; real hydraulics lag and delay it, and the estimator
 //! then attributes the lag to the road. The controller carries a model of the
@@ -410,6 +428,17 @@ pub struct TwoTimeScale {
     lambda_hat: f64,
     prev_ref: f64,
     active: bool,
+    /// Held samples (see the module doc): steps since the last new sample,
+    /// that sample's innovation λ - λ̂ and the correction gain already
+    /// applied to it, its slip, the δ̂ held until the next one, and the
+    /// predicted slip change since.
+    held_run: u32,
+    innov: f64,
+    alpha_done: f64,
+    lam_sample: f64,
+    delta_held: f64,
+    eps_held: f64,
+    pred_acc: f64,
     /// What `propose` left for `commit`.
     pending: Pending,
     /// The last committed torque was the law's own and below the driver's
@@ -429,6 +458,9 @@ struct Pending {
     /// The proposed torque (upper bound of the committed one) and the demand.
     proposed: f64,
     driver: f64,
+    /// This step's wheel speed was held, and the δ̂ the law used.
+    held: bool,
+    delta_hat: f64,
 }
 
 impl TwoTimeScale {
@@ -461,8 +493,27 @@ impl TwoTimeScale {
             lambda_hat: 0.0,
             prev_ref: 0.0,
             active: false,
+            held_run: 0,
+            innov: 0.0,
+            alpha_done: 0.0,
+            lam_sample: 0.0,
+            delta_held: 0.0,
+            eps_held: cfg.epsilon,
+            pred_acc: 0.0,
             pending: Pending::default(),
             intervening: false,
+        }
+    }
+
+    /// The forward-Euler gain of the estimator over `dt` (dead-beat 1 when
+    /// dt/ε >= 1.9, a late step in the daemon).
+    #[inline]
+    fn alpha(&self, dt: f64) -> f64 {
+        let ratio = dt * self.inv_eps;
+        if ratio < 1.9 {
+            ratio
+        } else {
+            1.0
         }
     }
 
@@ -504,10 +555,12 @@ impl WheelController for TwoTimeScale {
         // b = r/(v J), the input gain of the slip model, and g = 1/b.
         let b = self.r_over_j * s.inv_v;
         let g = s.v * self.j_over_r;
+        let held = input.held && self.active;
         if !self.active {
             self.active = true;
             self.lambda_hat = s.slip;
             self.prev_ref = self.slip_ref.centre();
+            self.held_run = 0;
         }
         let dt = s.dt;
         let inv_dt = if dt == self.period {
@@ -515,21 +568,47 @@ impl WheelController for TwoTimeScale {
         } else {
             1.0 / dt
         };
-        let delta_hat = -(self.lambda_hat - s.slip) * g * self.inv_eps;
+        let (slip, delta_hat, inv_eps) = if held {
+            // Between samples: the slip the wheel's equation predicts, δ̂ held.
+            (
+                super::clampf(self.lam_sample + self.pred_acc, -1.0, 1.0),
+                self.delta_held,
+                1.0 / self.eps_held,
+            )
+        } else {
+            let inv_eps = if self.held_run > 0 {
+                // A new sample after held steps: the estimator's correction
+                // over the whole interval since the previous sample.
+                let interval = f64::from(self.held_run + 1) * dt;
+                let eps_e = self.eps.max(interval);
+                self.lambda_hat += (interval / eps_e - self.alpha_done) * self.innov;
+                1.0 / eps_e
+            } else {
+                self.inv_eps
+            };
+            self.held_run = 0;
+            (s.slip, -(self.lambda_hat - s.slip) * g * inv_eps, inv_eps)
+        };
+        if !held {
+            self.lam_sample = s.slip;
+            self.delta_held = delta_hat;
+            self.eps_held = 1.0 / inv_eps;
+            self.pred_acc = 0.0;
+        }
         let mu_hat = -delta_hat * self.inv_r_fz * s.inv_load;
         let lr = self
             .slip_ref
-            .update(s.slip, mu_hat, dt, self.intervening, s.slip_ref_max);
+            .update(slip, mu_hat, dt, self.intervening, s.slip_ref_max);
         let dlr = (lr - self.prev_ref) * inv_dt;
         self.prev_ref = lr;
 
         let out = match self.model.as_ref() {
             None => {
-                let tb = (dlr - self.k1 * (s.slip - lr)) * g - delta_hat;
+                let tb = (dlr - self.k1 * (slip - lr)) * g - delta_hat;
                 envelope(tb, &s, self.inv_tpb)
             }
             Some(m) => {
-                let (lam_pred, t_pred) = Self::predict(m, s.slip, b, delta_hat, dt);
+                let (lam_pred, t_pred) = Self::predict(m, slip, b, delta_hat, dt);
                 let want = (dlr - self.k1 * (lam_pred - lr)) * g - delta_hat;
                 let cmd = t_pred + (want - t_pred) * self.inv_gain;
                 // A command beyond what the rate limit lets the actuator use
@@ -551,8 +630,11 @@ impl WheelController for TwoTimeScale {
             dt,
             proposed: out.torque_nm,
             driver: s.driver,
+            held,
+            delta_hat,
         };
         StepOutput {
+            slip,
             slip_hat: self.lambda_hat,
             delta_hat,
             mu_hat,
@@ -583,10 +665,21 @@ impl WheelController for TwoTimeScale {
         if !pd.active {
             return;
         }
-        let ratio = pd.dt * self.inv_eps;
-        let alpha = if ratio < 1.9 { ratio } else { 1.0 };
-        let lh =
-            self.lambda_hat + alpha * (-(self.lambda_hat - pd.slip) + self.eps * pd.b * applied);
+        // The slip the wheel's equation predicts for the next held step.
+        self.pred_acc += pd.dt * pd.b * (applied + pd.delta_hat);
+        let lh = if pd.held {
+            // No new measurement: only the known torque moves the estimate;
+            // the correction waits for the next sample (see `propose`).
+            self.held_run = self.held_run.saturating_add(1);
+            self.lambda_hat + pd.dt * pd.b * applied
+        } else {
+            // The paper's update for one step; if the next steps are held,
+            // the rest of the interval's correction follows at the next sample.
+            let alpha = self.alpha(pd.dt);
+            self.innov = -(self.lambda_hat - pd.slip);
+            self.alpha_done = alpha;
+            self.lambda_hat + alpha * (self.innov + self.eps * pd.b * applied)
+        };
         // Bounded state: a slip estimate beyond ±10 is meaningless and would
         // only arise from inputs outside the guarantees (keeps μ̂ finite).
         self.lambda_hat = if lh.is_finite() {
@@ -604,6 +697,10 @@ impl WheelController for TwoTimeScale {
         self.lambda_hat = 0.0;
         self.prev_ref = 0.0;
         self.active = false;
+        self.held_run = 0;
+        self.innov = 0.0;
+        self.alpha_done = 0.0;
+        self.pred_acc = 0.0;
         self.pending = Pending::default();
         self.intervening = false;
     }
@@ -697,6 +794,7 @@ mod tests {
             dt_s: 0.001,
             load_ratio: 0.0,
             slip_ref_max: 0.0,
+            held: false,
         };
         let mut out = c.step(&at(0.10));
         for _ in 0..50 {
@@ -733,6 +831,7 @@ mod tests {
             dt_s: 0.001,
             load_ratio: 0.0,
             slip_ref_max: 0.0,
+            held: false,
         });
         assert_eq!(out.torque_nm, 1234.0);
         assert!(!out.intervening);
@@ -748,6 +847,7 @@ mod tests {
             dt_s: 0.001,
             load_ratio: 0.0,
             slip_ref_max: 0.0,
+            held: false,
         });
         assert_eq!(out.torque_nm, 0.0);
         assert!(out.intervening);

@@ -219,16 +219,16 @@ mod tests {
         let db = Database::parse(include_str!("../../dbc/abs.dbc"), "abs.dbc").unwrap();
         let l = bus_load(&db);
         // 1 kHz x 111 (WHEEL_SPEEDS) + 1 kHz x 111 (CMD) + 100 Hz x 111 (MOTION)
-        // + 100 Hz x 79 (DRIVER_BRAKE) + 3 pages x 100 Hz x 111 (STATUS) = 274300 bit/s;
-        // with stuffing 135000 + 135000 + 13500 + 9500 + 40500 = 333500 bit/s.
-        assert!((l.total.0 - 274_300.0).abs() < 1e-6, "{l:?}");
-        assert!((l.total.1 - 333_500.0).abs() < 1e-6, "{l:?}");
+        // + 100 Hz x 79 (DRIVER_BRAKE) + 4 pages x 100 Hz x 111 (STATUS) = 285400 bit/s;
+        // with stuffing 135000 + 135000 + 13500 + 9500 + 54000 = 347000 bit/s.
+        assert!((l.total.0 - 285_400.0).abs() < 1e-6, "{l:?}");
+        assert!((l.total.1 - 347_000.0).abs() < 1e-6, "{l:?}");
         assert_eq!(l.total_data, (0.0, 0.0));
         let st = l.messages.iter().find(|m| m.name == "ABS_STATUS").unwrap();
-        assert_eq!(st.frames_per_cycle, 3);
+        assert_eq!(st.frames_per_cycle, 4);
         assert!(l.aperiodic.is_empty() && !l.has_fd());
         let u = l.utilisation(500_000.0, 2_000_000.0);
-        assert!((u.0 - 0.5486).abs() < 1e-9, "{u:?}");
+        assert!((u.0 - 0.5708).abs() < 1e-9, "{u:?}");
     }
 
     #[test]

@@ -74,10 +74,21 @@ fn abs_status_multiplexing() {
     );
     assert_eq!(got[0].1, 1.0);
     assert!((got[1].1 - -0.005).abs() < 1e-12);
-    // Page 3 selects no group: only the switch and the plain signals.
-    let mut n = 0;
-    st.for_each_decoded(&[3, 0, 0, 0, 0, 0, 0, 0], |_, _| n += 1);
-    assert_eq!(n, 3);
+    // Page 3 is the brake-gain estimate: the switch, four gains, the plain signals.
+    let mut got = Vec::new();
+    st.for_each_decoded(&[3, 0, 0, 0, 0, 0, 0, 0], |s, _| got.push(s.name.clone()));
+    assert_eq!(
+        got,
+        [
+            "STATUS_PAGE",
+            "GAIN_EST_FL",
+            "GAIN_EST_FR",
+            "GAIN_EST_RL",
+            "GAIN_EST_RR",
+            "STATUS_ALIVE",
+            "STATUS_CRC"
+        ]
+    );
 }
 
 const EXTRA: &str = r#"VERSION ""

@@ -21,20 +21,32 @@
 //!
 //! Time is an argument (`now_ns`): the loop passes CLOCK_MONOTONIC in timer
 //! mode and step count x period in frame mode, which makes lockstep runs
-//! independent of machine speed.
+//! independent of machine speed. A sample's own time is its arrival stamp in
+//! timer mode (clamped to the step's time): a backlog read in one burst, or a
+//! loop that ran late, must not turn the spacing of samples into a jump of
+//! the wheel or of the driver's pressure. In frame mode it is the step's
+//! time, so that results depend on the frames alone.
 
 use super::snapshot::Snapshot;
 use super::telemetry::{Event, InputId};
 use crate::config::resolve::{CommandSpec, InputRef, Resolved, StatusSpec, MAX_SLOTS, MAX_VALUES};
 use crate::control::{Controller, CrossWheel, StepInput, StepOutput, WheelController, WheelParams};
 use crate::dbc::SignalCodec;
-use crate::estimate::{RefSpeedInput, ReferenceSpeed};
+use crate::estimate::{BrakeGain, GainSample, RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
 use crate::supervisor::integrity::{IntegrityEvent, IntegrityMonitor, IntegritySpec, StreamCounts};
+use crate::supervisor::wheel_sensor::{self, Verdict as WheelVerdict};
 use crate::supervisor::{
-    in_range, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, Sample, Transition,
-    WheelPlausibility,
+    in_range, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, Sample, SensorFault,
+    Transition, WheelSensor,
 };
+
+/// Timer mode: the most steps a wheel speed counts as held (64 ms at
+/// 1 kHz: longer than a 50 Hz car's cycle and a tone ring's dropout).
+pub const MAX_HELD_STEPS: u32 = 64;
+
+/// Largest plausible yaw rate (rad/s; a car spinning at 2.5 turns/s).
+const MAX_YAW_RATE: f64 = 16.0;
 
 /// ABS_MODE values.
 pub const MODE_STANDBY: u8 = 0;
@@ -63,7 +75,7 @@ pub struct StepOutputs {
     /// The command frame (None: withheld because the driver demand is unknown).
     pub command: Option<Frame>,
     /// Status pages to send after the command, in order.
-    pub status: [Option<Frame>; 3],
+    pub status: [Option<Frame>; 4],
     /// Whether the status pages were due (they were built) this step.
     pub status_due: bool,
 }
@@ -91,6 +103,10 @@ pub struct Core {
     slots_used: usize,
     seen: [u64; MAX_SLOTS],
     fresh: [bool; MAX_SLOTS],
+    /// Arrival stamp (CLOCK_MONOTONIC) of each slot's latest sample.
+    stamp: [u64; MAX_SLOTS],
+    /// Timer mode: judge samples at their arrival stamps (see the module doc).
+    stamped_samples: bool,
     vals: [[f64; MAX_VALUES]; MAX_SLOTS],
     stream: [StreamCounts; MAX_SLOTS],
     rejected_seen: [u64; MAX_SLOTS],
@@ -107,19 +123,37 @@ pub struct Core {
     ax: Option<InputRef>,
     driver: InputRef,
     pedal: Option<InputRef>,
+    yaw: Option<InputRef>,
     params: [WheelParams; 4],
     wheel_mon: [InputMonitor; 4],
-    wheel_plaus: [WheelPlausibility; 4],
+    wheel_sensor: [WheelSensor; 4],
+    /// The latest raw rim speed of each wheel (m/s; NaN when unknown): the
+    /// other wheels a sensor is judged against.
+    wheel_raw_mps: [f64; 4],
+    /// Timer mode: this step's wheel speed is an earlier step's (no new
+    /// sample accepted: a car that sends at 50-100 Hz), for at most
+    /// [`MAX_HELD_STEPS`] steps in a row.
+    wheel_held: [bool; 4],
+    held_steps: [u32; 4],
+    /// Timer mode and the wheel's message cycle is >= 2 periods: its
+    /// samples are held between frames by design (`wheel_held`).
+    wheel_slow: [bool; 4],
     ref_mon: InputMonitor,
     ax_mon: InputMonitor,
     driver_mon: InputMonitor,
     pedal_mon: InputMonitor,
+    yaw_mon: InputMonitor,
     bounds: Bounds,
     /// Load moved to each front wheel (from each rear wheel) per m/s^2 of deceleration.
     load_shift_per_mps2: Option<f64>,
     controllers: [Controller; 4],
     cross_wheel: CrossWheel,
     refspeed: ReferenceSpeed,
+    /// The brake gain the car really has (needs `[vehicle]` mass and ax),
+    /// with each wheel's actuator model for the applied pressure.
+    gain: BrakeGain,
+    gain_actuators: [Option<crate::actuator::Actuator>; 4],
+    mass_kg: Option<f64>,
     command: CommandSpec,
     status: Option<StatusSpec>,
     period_s: f64,
@@ -187,10 +221,11 @@ impl Core {
             IntegrityMonitor::new(IntegritySpec {
                 cycle_ns,
                 silence_ns: m.map_or(u64::MAX, |m| m.silence_ns),
-                local_rate: frame_mode,
+                loop_silence: frame_mode,
                 rate_tolerance: sup.rate_tolerance,
-                burst_frames: sup.burst_frames(cycle_ns),
                 interleave_window_frames: u64::from(sup.interleave_window_frames),
+                has_counter: m.is_some_and(|m| m.e2e.is_some_and(|e| e.counter.is_some())),
+                heal_ns: (sup.integrity_heal_ms * 1e6) as u64,
             })
         });
         let mon =
@@ -199,6 +234,8 @@ impl Core {
             slots_used: r.slots.len(),
             seen: [0; MAX_SLOTS],
             fresh: [false; MAX_SLOTS],
+            stamp: [0; MAX_SLOTS],
+            stamped_samples: !frame_mode,
             vals: [[f64::NAN; MAX_VALUES]; MAX_SLOTS],
             stream: [StreamCounts::default(); MAX_SLOTS],
             rejected_seen: [0; MAX_SLOTS],
@@ -217,22 +254,23 @@ impl Core {
             ax: r.ax,
             driver: r.driver_pressure,
             pedal: r.pedal,
+            yaw: r.yaw_rate,
             params,
             wheel_mon: std::array::from_fn(|i| InputMonitor::new(r.wheels[i].timeout_ns, rec)),
-            wheel_plaus: std::array::from_fn(|i| {
-                // One missed loop read is jitter, not a gap: more than 2.5
-                // cycles without a sample is.
-                WheelPlausibility::new(
-                    sup.max_wheel_speed_mps,
-                    sup.max_wheel_accel_mps2,
-                    params[i].radius_m,
-                    r.wheels[i].cycle_ns.saturating_mul(5) / 2,
-                )
+            wheel_sensor: std::array::from_fn(|i| {
+                WheelSensor::new(sup.wheel_sensor_spec(params[i].radius_m, r.wheels[i].cycle_ns))
+            }),
+            wheel_raw_mps: [f64::NAN; 4],
+            wheel_held: [false; 4],
+            held_steps: [0; 4],
+            wheel_slow: std::array::from_fn(|i| {
+                !frame_mode && r.wheels[i].cycle_ns as f64 >= 2.0 * cfg.loop_.period_ms * 1e6
             }),
             ref_mon: mon(r.reference_speed),
             ax_mon: mon(r.ax),
             driver_mon: mon(Some(r.driver_pressure)),
             pedal_mon: mon(r.pedal),
+            yaw_mon: mon(r.yaw_rate),
             load_shift_per_mps2: cfg
                 .vehicle
                 .as_ref()
@@ -249,6 +287,17 @@ impl Core {
                 params[2].torque_per_bar,
             ),
             refspeed: ReferenceSpeed::new(&cfg.reference_speed),
+            gain: BrakeGain::default(),
+            gain_actuators: std::array::from_fn(|k| {
+                params[k]
+                    .actuator
+                    .and_then(|a| crate::actuator::Actuator::new(&a, period_s, 0.0).ok())
+            }),
+            mass_kg: cfg
+                .vehicle
+                .as_ref()
+                .filter(|v| v.learns_brake_gain(r.ax.is_some()))
+                .map(|v| v.mass_kg),
             command: r.command,
             status: r.status,
             period_s,
@@ -283,6 +332,7 @@ impl Core {
                     self.seen[s] = r.samples;
                     self.fresh[s] = true;
                     self.vals[s] = r.values;
+                    self.stamp[s] = r.stamp_ns;
                 }
             }
             // After the values: whatever evidence came with them is counted.
@@ -306,6 +356,14 @@ impl Core {
         self.vals[ir.slot][ir.value]
     }
 
+    /// The time a fresh sample of `slot` stands for, at a step at `now_ns`.
+    fn sample_ns(&self, slot: usize, now_ns: u64) -> u64 {
+        match self.stamp[slot] {
+            t if self.stamped_samples && t > 0 => t.min(now_ns),
+            _ => now_ns,
+        }
+    }
+
     /// Runs one step at `now_ns` on the inputs read last (see [`Core::read_inputs`]).
     pub fn step(
         &mut self,
@@ -324,12 +382,41 @@ impl Core {
             }
         }
         let compromised = |s: &Self, ir: InputRef| s.integrity[ir.slot].compromised();
-        // This step's samples, judged but not yet applied.
-        let mut wsample = [Sample::Nothing; 4];
-        for (k, ws) in wsample.iter_mut().enumerate() {
+        // This step's samples, judged but not yet applied: each wheel's
+        // sensor against the other wheels' latest readings.
+        for k in 0..4 {
+            let ir = self.wheels[k];
+            if self.fresh[ir.slot] {
+                let v = self.value(ir) * self.params[k].radius_m;
+                self.wheel_raw_mps[k] = if v.is_finite() && compromised(self, ir).is_none() {
+                    v
+                } else {
+                    f64::NAN
+                };
+            }
+        }
+        let braking_before = self.driver_mon.usable() && self.driver_val > 0.5;
+        let mut wverdict = [None::<WheelVerdict>; 4];
+        for (k, wv) in wverdict.iter_mut().enumerate() {
             let ir = self.wheels[k];
             if self.fresh[ir.slot] && compromised(self, ir).is_none() {
-                *ws = self.wheel_plaus[k].check(self.value(ir), now_ns, self.lost[ir.slot]);
+                let t = self.sample_ns(ir.slot, now_ns);
+                let r = self.wheel_raw_mps;
+                let others = wheel_sensor::median3(std::array::from_fn(|j| r[(k + 1 + j) % 4]));
+                let released = self.report[k].pressure_bar
+                    <= (wheel_sensor::RELEASED_SHARE * self.driver_bar).max(5.0);
+                let cx = wheel_sensor::Context {
+                    others_mps: others,
+                    v_ref_mps: if self.v_ref > 0.0 {
+                        self.v_ref
+                    } else {
+                        f64::NAN
+                    },
+                    braking: braking_before,
+                    released: braking_before && released,
+                    recovering: !self.wheel_mon[k].usable(),
+                };
+                *wv = Some(self.wheel_sensor[k].check(self.value(ir), t, self.lost[ir.slot], cx));
             }
         }
         let b = self.bounds;
@@ -344,8 +431,9 @@ impl Core {
             (self.ax, InputId::Ax, -b.ax_max, b.ax_max),
             (Some(self.driver), InputId::Driver, 0.0, b.pressure_max),
             (self.pedal, InputId::Pedal, 0.0, 1.0),
+            (self.yaw, InputId::YawRate, -MAX_YAW_RATE, MAX_YAW_RATE),
         ];
-        let mut psample = [Sample::Nothing; 4];
+        let mut psample = [Sample::Nothing; 5];
         for (i, (ir, id, lo, hi)) in plain.into_iter().enumerate() {
             let Some(ir) = ir else { continue };
             if !self.fresh[ir.slot] || compromised(self, ir).is_some() {
@@ -353,7 +441,8 @@ impl Core {
             }
             let v = self.value(ir);
             psample[i] = if id == InputId::Driver {
-                self.driver_plaus.check(v, pedal_now, now_ns)
+                let t = self.sample_ns(ir.slot, now_ns);
+                self.driver_plaus.check(v, pedal_now, t)
             } else {
                 in_range(v, lo, hi)
             };
@@ -362,8 +451,13 @@ impl Core {
         // must be plausible against the last trusted one, or the sender changed.
         for sl in 0..self.slots_used {
             if self.integrity[sl].on_probation() && self.fresh[sl] {
-                let bad_wheel =
-                    (0..4).any(|k| self.wheels[k].slot == sl && wsample[k] == Sample::Bad);
+                let bad_wheel = (0..4).any(|k| {
+                    self.wheels[k].slot == sl
+                        && matches!(
+                            wverdict[k],
+                            Some(WheelVerdict::Rejected) | Some(WheelVerdict::Fault(_))
+                        )
+                });
                 let bad_plain = plain.iter().zip(psample).any(|((ir, ..), smp)| {
                     ir.is_some_and(|ir| ir.slot == sl) && smp == Sample::Bad
                 });
@@ -375,21 +469,47 @@ impl Core {
             }
         }
         // Apply: a compromised message's inputs are lost, whatever they say.
-        for (k, &sample) in wsample.iter().enumerate() {
+        for (k, &verdict) in wverdict.iter().enumerate() {
             let ir = self.wheels[k];
+            let mut accepted = false;
             let t = if let Some(c) = compromised(self, ir) {
-                self.wheel_plaus[k].reset();
+                self.wheel_sensor[k].reset();
                 self.wheel_mon[k].force_fault(FaultReason::Compromised(c))
             } else {
-                self.rejected_samples += u64::from(sample == Sample::Bad);
-                let t = self.wheel_mon[k].update(sample, now_ns);
-                if sample == Sample::Good {
-                    self.wheel_val[k] = self.value(ir);
+                self.rejected_samples += u64::from(matches!(
+                    verdict,
+                    Some(WheelVerdict::Rejected) | Some(WheelVerdict::Fault(_))
+                ));
+                let at = self.sample_ns(ir.slot, now_ns);
+                match verdict {
+                    // The sender says so, or out of range: as any input.
+                    Some(WheelVerdict::Fault(SensorFault::Signal)) => {
+                        self.wheel_mon[k].update_at(Sample::Bad, at, now_ns)
+                    }
+                    Some(WheelVerdict::Fault(f)) => {
+                        self.wheel_mon[k].force_fault(FaultReason::Sensor(f))
+                    }
+                    Some(WheelVerdict::Good) => {
+                        accepted = true;
+                        self.wheel_val[k] = self.value(ir);
+                        self.wheel_mon[k].update_at(Sample::Good, at, now_ns)
+                    }
+                    _ => self.wheel_mon[k].update_at(Sample::Nothing, at, now_ns),
                 }
-                t
             };
+            // Held: no new sample accepted this step from a wheel whose
+            // message's cycle is at least two periods (a car that sends at
+            // 50-100 Hz), for at most MAX_HELD_STEPS. Where the cycle is the
+            // period, a step without a frame is the jitter of two clocks, and
+            // the last value stands as a sample (measured in the guest: the
+            // held path there put opposite μ up to +1.2 % off lockstep). A frame that repeats
+            // the value (a tone ring between edges, a constant wheel) is a
+            // new sample: the wheel may really be at that speed.
+            let held = self.wheel_slow[k] && !accepted && self.held_steps[k] < MAX_HELD_STEPS;
+            self.held_steps[k] = if held { self.held_steps[k] + 1 } else { 0 };
+            self.wheel_held[k] = held;
             if t == Transition::Fault(FaultReason::Timeout) {
-                self.wheel_plaus[k].reset();
+                self.wheel_sensor[k].reset();
             }
             if t != Transition::None {
                 events(Event::Input {
@@ -405,6 +525,7 @@ impl Core {
                 InputId::ReferenceSpeed => &mut self.ref_mon,
                 InputId::Ax => &mut self.ax_mon,
                 InputId::Driver => &mut self.driver_mon,
+                InputId::YawRate => &mut self.yaw_mon,
                 _ => &mut self.pedal_mon,
             };
             let t = if let Some(c) = self.integrity[ir.slot].compromised() {
@@ -416,7 +537,11 @@ impl Core {
             } else {
                 let sample = psample[i];
                 self.rejected_samples += u64::from(sample == Sample::Bad);
-                let t = mon.update(sample, now_ns);
+                let at = match self.stamp[ir.slot] {
+                    t if self.stamped_samples && t > 0 => t.min(now_ns),
+                    _ => now_ns,
+                };
+                let t = mon.update_at(sample, at, now_ns);
                 if id == InputId::Driver {
                     if sample == Sample::Good {
                         self.driver_val = self.vals[ir.slot][ir.value];
@@ -506,16 +631,26 @@ impl Core {
             outs[k] = self.controllers[k].propose(&StepInput {
                 omega_radps: omega,
                 v_ref_mps: self.v_ref,
+                // The configured gain, not the learnt one: fed into the law,
+                // the learnt gain's wander during its first second moved the
+                // adaptive search (measured over the gain sweep: 148 of 297
+                // cells within 1 % of the true-gain stop against 199 with the
+                // gain used only for μ̂ below).
                 driver_torque_nm: driver_bar * p.torque_per_bar,
                 dt_s: self.period_s,
                 load_ratio,
                 slip_ref_max: split_slip_max,
+                held: self.wheel_held[k],
             });
         }
         if controlled.iter().any(|&c| c) {
             let mut torque = outs.map(|o| o.torque_nm);
+            let yaw = self
+                .yaw
+                .filter(|_| self.yaw_mon.usable())
+                .map(|r| self.value(r));
             self.cross_wheel
-                .apply(&mut torque, controlled, self.period_s);
+                .apply(&mut torque, controlled, self.period_s, yaw);
             for k in 0..4 {
                 if controlled[k] && torque[k] < outs[k].torque_nm {
                     outs[k].torque_nm = torque[k];
@@ -549,8 +684,13 @@ impl Core {
             rep.pressure_bar = pressure;
             rep.intervening = out.intervening && pressure < driver_bar;
             rep.slip = out.slip;
-            rep.mu_hat = out.mu_hat;
+            // The law's estimate is in the configured torques: a brake that
+            // gives k times the configured torque makes it about μ / k (the
+            // brake torque dominates the wheel's balance while it is held
+            // near the peak), so the reported μ̂ is scaled by the learnt k.
+            rep.mu_hat = out.mu_hat * self.gain.factor(k);
         }
+        self.update_gain(driver_ok, driver_bar, ax, ctx.handback);
 
         let any_wheel_bad = self.report.iter().any(|r| !r.usable);
         let ref_bad = self.reference.is_some() && !self.ref_mon.usable();
@@ -600,6 +740,55 @@ impl Core {
         out
     }
 
+    /// Feeds the brake-gain estimator this step's pressures (through each
+    /// wheel's actuator model), wheel speeds and deceleration.
+    fn update_gain(&mut self, driver_ok: bool, driver_bar: f64, ax: Option<f64>, handback: bool) {
+        let Some(mass_kg) = self.mass_kg else { return };
+        let mut torque_nom_nm = [0.0; 4];
+        for (k, t) in torque_nom_nm.iter_mut().enumerate() {
+            let p = self.params[k];
+            let cmd = if driver_ok {
+                self.report[k].pressure_bar * p.torque_per_bar
+            } else {
+                0.0
+            };
+            *t = match self.gain_actuators[k].as_mut() {
+                Some(a) => {
+                    let before = a.applied();
+                    0.5 * (before + a.step(cmd))
+                }
+                None => cmd,
+            };
+        }
+        let usable = (0..4).all(|k| self.wheel_mon[k].usable());
+        let valid = driver_ok
+            && !handback
+            && usable
+            && driver_bar >= crate::estimate::brake_gain::MIN_DRIVER_BAR
+            && self.v_ref >= crate::estimate::brake_gain::MIN_SPEED_MPS;
+        self.gain.update(&GainSample {
+            mass_kg,
+            ax_mps2: ax.map_or(f64::NAN, |a| a - self.refspeed.ax_offset_mps2()),
+            omega: self.wheel_val,
+            radius_m: self.params.map(|p| p.radius_m),
+            inertia: self.params.map(|p| p.inertia_kgm2),
+            torque_nom_nm,
+            valid,
+            dt_s: self.period_s,
+        });
+    }
+
+    /// Which wheels' speeds were held this step (timer mode, a slow
+    /// message between its frames; see `wheel_slow`).
+    pub fn wheels_held(&self) -> [bool; 4] {
+        self.wheel_held
+    }
+
+    /// The brake-gain factors (actual over configured) per wheel.
+    pub fn gain_factors(&self) -> [f64; 4] {
+        std::array::from_fn(|k| self.gain.factor(k))
+    }
+
     fn build_command(&mut self) -> Option<Frame> {
         let c = self.command;
         let mut f = Frame::data_frame(make_id(c.id, c.extended)?, &[0u8; 64][..c.size])?;
@@ -638,9 +827,10 @@ impl Core {
         ctx: StepContext,
         driver_ok: bool,
         ref_bad: bool,
-    ) -> [Option<Frame>; 3] {
-        let mut pages = [None; 3];
-        for (page, slot) in pages.iter_mut().enumerate() {
+    ) -> [Option<Frame>; 4] {
+        let mut pages = [None; 4];
+        let n = st.pages();
+        for (page, slot) in pages.iter_mut().enumerate().take(n) {
             let Some(id) = make_id(st.id, st.extended) else {
                 return pages;
             };
@@ -695,7 +885,8 @@ impl Core {
                     );
                 }
                 1 => (0..4).for_each(|k| opt(&st.slip[k], d, self.report[k].slip)),
-                _ => (0..4).for_each(|k| opt(&st.mu[k], d, self.report[k].mu_hat)),
+                2 => (0..4).for_each(|k| opt(&st.mu[k], d, self.report[k].mu_hat)),
+                _ => (0..4).for_each(|k| opt(&st.gain[k], d, self.gain.factor(k))),
             }
             if let Some(spec) = &st.e2e {
                 crate::e2e::protect_counter(spec, d, self.status_counter);
@@ -752,6 +943,11 @@ impl Core {
         self.status_auth_failures = old.status_auth_failures;
         self.cmd_fv = old.cmd_fv;
         self.status_fv = old.status_fv;
+        // What was learnt of the car's brakes is the car's, not the
+        // config's, as long as the configured gains it is relative to stay.
+        if self.params.map(|p| p.torque_per_bar) == old.params.map(|p| p.torque_per_bar) {
+            self.gain = old.gain;
+        }
     }
 
     /// Input messages found compromised since start (all slots).

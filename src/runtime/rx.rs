@@ -19,14 +19,25 @@
 //!
 //! Every frame on an input identifier, whatever its verdict, is counted in
 //! the slot's stream counters before its sample is published, so the loop
-//! never sees a forged sample without the evidence that came with it. In
-//! timer mode the rate is judged here, per frame, on the receive stamps (a
-//! loop that runs late would see a burst where there was none); in frame mode
-//! the loop judges it in loop time.
+//! never sees a forged sample without the evidence that came with it.
+//!
+//! Rate: a frame that continues its sender's alive-counter sequence (accepted,
+//! counter exactly one on) is the sender's own traffic and never counts
+//! towards a flood, in whatever burst it arrives: a bus that was live before
+//! absd started, or a receive thread that stalled, hands over a backlog of
+//! such frames at once. Every other frame (rejected, out of sequence, or of a
+//! message without a counter) is charged to the rate. The rate is judged
+//! here, per frame, never by the loop (a loop that runs late would see a
+//! burst where there was none): in timer mode on the frames' arrival stamps,
+//! in frame mode on bus time as the trigger message counts it
+//! ([`RateClock::Triggers`]), which a backlog keeps and a lockstep plant of
+//! any speed cannot change. On the same clock a frame that follows a silence
+//! longer than the message's timeout counts as a sender restart (`restarts`),
+//! so that a loop or receive thread that runs late never makes one up.
 
 use super::snapshot::{Slot, Snapshot};
 use super::telemetry::Counters;
-use crate::config::resolve::{Conversion, RxMessage, ValueSpec, MAX_VALUES};
+use crate::config::resolve::{Conversion, RateClock, RxMessage, ValueSpec, MAX_VALUES};
 use crate::e2e::{self, AliveCheck, AliveVerdict};
 use crate::frame::Frame;
 use crate::supervisor::integrity::RateBucket;
@@ -46,8 +57,14 @@ pub enum Reject {
 /// Result of decoding one frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Verdict {
-    /// Values decoded into the output buffer for this slot; `bad_values` of them NaN.
-    Accepted { slot: usize, bad_values: usize },
+    /// Values decoded into the output buffer for this slot; `bad_values` of
+    /// them NaN. `in_sequence`: the frame continued (or started) its
+    /// message's alive-counter sequence; false for a message without one.
+    Accepted {
+        slot: usize,
+        bad_values: usize,
+        in_sequence: bool,
+    },
     /// Dropped.
     Rejected { slot: usize, reason: Reject },
     /// Not an input message (filtered out normally).
@@ -60,7 +77,9 @@ struct MsgState {
     /// Frames rejected for their CRC since the last CRC-valid one.
     crc_gap: u8,
     last: [f64; MAX_VALUES],
-    rate: Option<RateBucket>,
+    rate: Option<(RateBucket, RateClock)>,
+    /// The rate clock's time of the previous frame (restart detection).
+    last_t: Option<u64>,
     fresh: crate::e2e::secoc::FreshnessCheck,
 }
 
@@ -113,10 +132,14 @@ impl RxDecoder {
                     alive: alive_for(s),
                     crc_gap: 0,
                     last: [f64::NAN; MAX_VALUES],
-                    rate: s
-                        .rx_rate
-                        .map(|r| RateBucket::new(r.cycle_ns, r.tolerance, r.burst_frames)),
+                    rate: s.rx_rate.map(|r| {
+                        (
+                            RateBucket::new(r.cycle_ns, r.tolerance, r.burst_frames),
+                            r.clock,
+                        )
+                    }),
                     fresh: Default::default(),
+                    last_t: None,
                 })
                 .collect(),
         }
@@ -127,7 +150,8 @@ impl RxDecoder {
         for m in &mut self.msgs {
             m.alive.reset();
             m.crc_gap = 0;
-            if let Some(b) = &mut m.rate {
+            m.last_t = None;
+            if let Some((b, _)) = &mut m.rate {
                 b.reset();
             }
         }
@@ -173,6 +197,7 @@ impl RxDecoder {
                 }
             }
         }
+        let mut in_sequence = false;
         if let Some(spec) = &m.spec.e2e {
             match e2e::verify(spec, data) {
                 Err(_) => {
@@ -187,7 +212,7 @@ impl RxDecoder {
                 Ok(Some(counter)) => {
                     let gap = std::mem::take(&mut m.crc_gap);
                     match m.alive.check(counter) {
-                        AliveVerdict::First | AliveVerdict::Ok => {}
+                        AliveVerdict::First | AliveVerdict::Ok => in_sequence = gap == 0,
                         AliveVerdict::Skipped(n) if n == gap as u64 => {}
                         AliveVerdict::Repeated | AliveVerdict::Skipped(_) => {
                             return Verdict::Rejected {
@@ -214,6 +239,7 @@ impl RxDecoder {
         Verdict::Accepted {
             slot,
             bad_values: bad,
+            in_sequence,
         }
     }
 
@@ -262,10 +288,37 @@ impl RxDecoder {
             return None;
         }
         Slot::bump(&ss.frames);
-        if let Some(b) = &mut self.msgs[slot].rate {
-            if b.admit(stamp_ns, 1) > 0 {
-                Slot::bump(&ss.excess);
-                counters.slots[slot].over_rate.fetch_add(1, Relaxed);
+        let in_sequence = matches!(
+            verdict,
+            Verdict::Accepted {
+                in_sequence: true,
+                ..
+            }
+        );
+        let m = &mut self.msgs[slot];
+        let t = match m.rate {
+            Some((
+                _,
+                RateClock::Triggers {
+                    trigger_slot,
+                    period_ns,
+                },
+            )) => snap.slots[trigger_slot].samples().saturating_mul(period_ns),
+            _ => stamp_ns,
+        };
+        if m.last_t
+            .replace(t)
+            .is_some_and(|p| t.saturating_sub(p) > m.spec.silence_ns)
+        {
+            Slot::bump(&ss.restarts);
+        }
+        if !in_sequence {
+            Slot::bump(&ss.unsequenced);
+            if let Some((b, _)) = &mut m.rate {
+                if b.admit(t, 1) > 0 {
+                    Slot::bump(&ss.excess);
+                    counters.slots[slot].over_rate.fetch_add(1, Relaxed);
+                }
             }
         }
         match verdict {
@@ -286,7 +339,9 @@ impl RxDecoder {
                 .fetch_add(1, Relaxed);
                 None
             }
-            Verdict::Accepted { slot, bad_values } => {
+            Verdict::Accepted {
+                slot, bad_values, ..
+            } => {
                 let c = &counters.slots[slot];
                 c.received.fetch_add(1, Relaxed);
                 if bad_values > 0 {

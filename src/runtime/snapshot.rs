@@ -12,8 +12,8 @@
 //! detected by the sequence number and is never undefined behaviour.
 //!
 //! Beside the values each slot carries monotonic stream counters (frames,
-//! rejections, counter breaks, frames over the rate, authentication
-//! failures) outside the seqlock: each is written by the receive thread only
+//! frames out of the alive-counter sequence, rejections, counter breaks,
+//! frames over the rate, authentication failures) outside the seqlock: each is written by the receive thread only
 //! and read on its own; the integrity monitor works on their differences, so
 //! a counter read one frame early or late shifts a verdict by one frame and
 //! never corrupts it.
@@ -30,10 +30,16 @@ pub struct Slot {
     values: [AtomicU64; MAX_VALUES],
     /// Stream counters (receive thread only).
     pub frames: AtomicU64,
+    /// Frames that did not continue the alive-counter sequence (all frames
+    /// of a message without a counter): what a flood is judged on.
+    pub unsequenced: AtomicU64,
     pub rejected: AtomicU64,
     pub breaks: AtomicU64,
     pub excess: AtomicU64,
     pub auth_failures: AtomicU64,
+    /// Frames that came after a silence longer than the message's timeout
+    /// (a sender restart), judged on the receive side's clock.
+    pub restarts: AtomicU64,
 }
 
 /// What the loop reads from a slot.
@@ -55,10 +61,12 @@ impl Default for Slot {
             stamp_ns: AtomicU64::new(0),
             values: std::array::from_fn(|_| AtomicU64::new(f64::NAN.to_bits())),
             frames: AtomicU64::new(0),
+            unsequenced: AtomicU64::new(0),
             rejected: AtomicU64::new(0),
             breaks: AtomicU64::new(0),
             excess: AtomicU64::new(0),
             auth_failures: AtomicU64::new(0),
+            restarts: AtomicU64::new(0),
         }
     }
 }
@@ -118,9 +126,12 @@ impl Slot {
         let l = |c: &AtomicU64| c.load(Ordering::Acquire);
         StreamCounts {
             frames: l(&self.frames),
+            unsequenced: l(&self.unsequenced),
+            rejected: l(&self.rejected),
             breaks: l(&self.breaks),
             excess: l(&self.excess),
             auth_failures: l(&self.auth_failures),
+            restarts: l(&self.restarts),
         }
     }
 

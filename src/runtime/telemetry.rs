@@ -83,6 +83,7 @@ pub enum InputId {
     Ax,
     Driver,
     Pedal,
+    YawRate,
 }
 
 impl std::fmt::Display for InputId {
@@ -97,6 +98,7 @@ impl std::fmt::Display for InputId {
             InputId::Ax => f.write_str("longitudinal acceleration"),
             InputId::Driver => f.write_str("driver demand"),
             InputId::Pedal => f.write_str("brake pedal switch"),
+            InputId::YawRate => f.write_str("yaw rate"),
         }
     }
 }
@@ -175,6 +177,9 @@ pub fn describe_transition(input: InputId, t: Transition) -> Option<String> {
         Transition::Fault(FaultReason::Compromised(c)) => {
             format!("{input}: not trusted, its message shows {c}; treated as lost")
         }
+        Transition::Fault(FaultReason::Sensor(f)) => {
+            format!("{input}: sensor fault, {f}; conventional braking on this wheel")
+        }
     })
 }
 
@@ -195,6 +200,7 @@ fn kind(t: Transition) -> u8 {
         Transition::Fault(FaultReason::Timeout) => 1,
         Transition::Fault(FaultReason::Implausible) => 2,
         Transition::Fault(FaultReason::Compromised(_)) => 3,
+        Transition::Fault(FaultReason::Sensor(_)) => 4,
         _ => 0,
     }
 }

@@ -282,6 +282,7 @@ pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> 
             dt_s: sc.period_s,
             load_ratio: 0.0,
             slip_ref_max: 0.0,
+            held: false,
         });
         let slip = plant.slip(st.v, st.omega);
         let road = &sc.road[seg];

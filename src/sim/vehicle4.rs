@@ -556,6 +556,7 @@ pub fn run_with_controllers(
                 dt_s: i.dt_s,
                 load_ratio: 0.0,
                 slip_ref_max: 0.0,
+                held: false,
             })
             .torque_nm
     }))

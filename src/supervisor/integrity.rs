@@ -8,11 +8,16 @@
 //! sender that starts its own counter sequence takes over after one rejection.
 //! What such traffic looks like, and what this module watches for:
 //!
-//! - **Flood**: more frames (accepted or rejected: a rejected frame still shows
-//!   that somebody sends on the identifier) than the configured cycle allows.
+//! - **Flood**: more frames than the configured cycle allows, counting every
+//!   frame that does *not* continue the sender's alive-counter sequence
+//!   (rejected ones too: a rejected frame still shows that somebody sends on
+//!   the identifier; for a message without a counter, every frame).
 //!   [`RateBucket`] is a token bucket refilled at the nominal rate times
 //!   (1 + tolerance), holding a burst of frames, so the jitter of a legitimate
-//!   sender and of absd's own receive thread never trips it.
+//!   sender and of absd's own receive thread never trips it. Frames in
+//!   sequence are the sender's own, however they arrive: a bus that was live
+//!   before absd started, or a receive thread that stalled, hands over a
+//!   backlog at once, and that is not a flood.
 //! - **Interleaved sender**: alive-counter breaks (a repeated or skipped value
 //!   that CRC rejections do not explain) close together. One break is a lost
 //!   or repeated frame; two within `interleave_window_frames` frames are two
@@ -23,17 +28,33 @@
 //!   message on probation until it does.
 //!
 //! Any of these marks the message *compromised*: every input decoded from it
-//! is treated as lost (the caller forces its monitors into a fault) and stays
-//! so until the identifier has been silent for the message's timeout, i.e.
-//! until the sender restarted. Why not recover after N clean frames like a
-//! sensor fault: a lone spoofer produces clean frames; waiting for silence
-//! means the spoofer has to stop to be trusted again. (What an attacker who
-//! stops, waits and restarts can do is the limit of any unauthenticated
-//! scheme; `e2e::secoc` is the answer to that.)
+//! is treated as lost (the caller forces its monitors into a fault). How it
+//! ends depends on what the evidence was:
 //!
-//! Time is the caller's: loop time (steps x period) in frame mode, so that
-//! lockstep runs stay deterministic, CLOCK_MONOTONIC receive stamps in timer
-//! mode. Allocation-free.
+//! - A flood or a second sender is traffic *beside* the sender's. When it
+//!   stops, what remains is one sequence again, and the compromise **heals**
+//!   after `heal_ns` of clean traffic: every frame accepted and in sequence
+//!   (for a message without a counter: none rejected and none over the rate),
+//!   at no more than the nominal rate, at least [`HEAL_MIN_FRAMES`] of them.
+//!   As a DTC heals: the attack that goes on never gives that run, so it
+//!   stays one compromise for as long as it lasts.
+//! - A sender change has no such end: the evidence is the new sequence
+//!   itself, and a lone spoofer produces clean frames. It ends only when the
+//!   identifier has been silent for the message's timeout, i.e. when the
+//!   sender restarted. (What an attacker who stops, waits and restarts can do
+//!   is the limit of any unauthenticated scheme; `e2e::secoc` is the answer.)
+//! - Silence for the timeout ends every compromise (the sender restarted).
+//!
+//! Where each thing is judged: the rate per frame on the receive side (the
+//! `excess` counter; `runtime::rx`, in bus time), everything else here, per
+//! loop step, on the stream counters. Time is the caller's: loop time in
+//! frame mode, so that lockstep runs stay deterministic, CLOCK_MONOTONIC in
+//! timer mode. Allocation-free.
+
+/// Clean frames a heal needs at least, however short `heal_ns` is: a whole
+/// cycle of a 4-bit alive counter, so that a forged frame that happens to
+/// fit the sequence cannot complete a run on its own.
+pub const HEAL_MIN_FRAMES: u64 = 16;
 
 /// Why an input message is no longer trusted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -109,6 +130,11 @@ impl RateBucket {
 pub struct StreamCounts {
     /// Frames received on the identifier (any verdict).
     pub frames: u64,
+    /// Frames that did not continue the alive-counter sequence: rejected, out
+    /// of sequence, or every frame of a message without a counter.
+    pub unsequenced: u64,
+    /// Frames rejected (length, CRC, counter).
+    pub rejected: u64,
     /// Alive-counter breaks not explained by CRC rejections or a restart.
     pub breaks: u64,
     /// Frames over the rate, as judged by the receive side (timer mode).
@@ -117,6 +143,9 @@ pub struct StreamCounts {
     /// never a compromise: with SecOC a forged frame is rejected on its own
     /// and the sender's authentic frames stay usable.
     pub auth_failures: u64,
+    /// Frames after a silence longer than the timeout, on the receive
+    /// side's clock (a sender restart).
+    pub restarts: u64,
 }
 
 /// What changed in one step.
@@ -129,6 +158,8 @@ pub enum IntegrityEvent {
     Probation,
     /// The identifier fell silent for the timeout: no longer compromised.
     Cleared,
+    /// A flood or second sender ended: clean traffic for the heal time.
+    Healed,
 }
 
 /// Settings of an [`IntegrityMonitor`].
@@ -138,50 +169,65 @@ pub struct IntegritySpec {
     pub cycle_ns: u64,
     /// Silence that ends a compromise (the message's timeout).
     pub silence_ns: u64,
-    /// Judge the rate here (frame mode) rather than on the receive side.
-    pub local_rate: bool,
+    /// Also judge silence in loop time (frame mode: the trigger message's
+    /// own silence shows only as idle steps). In timer mode only the
+    /// receive side's `restarts` count, judged on arrival stamps, so that a
+    /// late loop or receive thread never makes up a silence.
+    pub loop_silence: bool,
+    /// The rate tolerance (a heal run must stay within it).
     pub rate_tolerance: f64,
-    pub burst_frames: f64,
     /// Two breaks closer than this many frames are two senders.
     pub interleave_window_frames: u64,
+    /// The message carries an alive counter (its frames can be in sequence).
+    pub has_counter: bool,
+    /// Clean traffic that heals a flood or second-sender compromise.
+    pub heal_ns: u64,
 }
 
 /// Integrity state of one input message.
 #[derive(Clone, Copy, Debug)]
 pub struct IntegrityMonitor {
     spec: IntegritySpec,
-    bucket: RateBucket,
     seen: StreamCounts,
     state: Option<Compromise>,
     probation: bool,
     last_frame_ns: Option<u64>,
+    /// `restarts` as of the last step with frames.
+    seen_restarts: u64,
     last_break_at_frame: Option<u64>,
+    /// While compromised: the start of the current run of clean traffic and
+    /// its frames.
+    clean_since_ns: Option<u64>,
+    clean_frames: u64,
     /// Compromises since start (status counter).
     pub compromises: u64,
+    /// Compromises healed by clean traffic since start.
+    pub heals: u64,
 }
 
 impl IntegrityMonitor {
     pub fn new(spec: IntegritySpec) -> Self {
         IntegrityMonitor {
-            bucket: RateBucket::new(spec.cycle_ns, spec.rate_tolerance, spec.burst_frames),
             spec,
             seen: StreamCounts::default(),
             state: None,
             probation: false,
             last_frame_ns: None,
+            seen_restarts: 0,
             last_break_at_frame: None,
+            clean_since_ns: None,
+            clean_frames: 0,
             compromises: 0,
+            heals: 0,
         }
     }
 
     /// Takes over `old`'s history (compromise, counters seen, breaks) for a
-    /// reload, keeping this monitor's settings; the rate bucket starts full
-    /// under the new settings.
+    /// reload, keeping this monitor's settings.
     pub fn continue_from(&mut self, old: &IntegrityMonitor) {
-        let (spec, bucket) = (self.spec, self.bucket);
+        let spec = self.spec;
         *self = *old;
         self.spec = spec;
-        self.bucket = bucket;
     }
 
     /// The current compromise, if any.
@@ -196,6 +242,8 @@ impl IntegrityMonitor {
 
     fn compromise(&mut self, c: Compromise) -> IntegrityEvent {
         self.probation = false;
+        self.clean_since_ns = None;
+        self.clean_frames = 0;
         if self.state.is_some() {
             return IntegrityEvent::None;
         }
@@ -204,50 +252,96 @@ impl IntegrityMonitor {
         IntegrityEvent::Compromised(c)
     }
 
+    /// Ends the compromise (and any history that belonged to it).
+    fn clear(&mut self) {
+        self.state = None;
+        self.last_break_at_frame = None;
+        self.probation = false;
+        self.clean_since_ns = None;
+        self.clean_frames = 0;
+    }
+
+    /// While compromised by a flood or a second sender: extends or breaks the
+    /// run of clean traffic with this step's `frames` (`dirty`: any of them
+    /// was rejected, out of sequence, a break or over the rate), and heals
+    /// once the run is long enough at no more than the nominal rate.
+    fn heal_step(&mut self, frames: u64, dirty: bool, now_ns: u64) -> IntegrityEvent {
+        if !matches!(
+            self.state,
+            Some(Compromise::Flood) | Some(Compromise::Interleaved)
+        ) {
+            return IntegrityEvent::None;
+        }
+        if dirty {
+            self.clean_since_ns = None;
+            self.clean_frames = 0;
+            return IntegrityEvent::None;
+        }
+        let since = *self.clean_since_ns.get_or_insert(now_ns);
+        self.clean_frames += frames;
+        let elapsed = now_ns.saturating_sub(since);
+        // At the nominal rate: no more frames than the cycle allows over the
+        // run (with the tolerance and one cycle of phase on either end).
+        let allowed =
+            (1.0 + self.spec.rate_tolerance) * elapsed as f64 / self.spec.cycle_ns as f64 + 2.0;
+        if self.clean_frames as f64 > allowed {
+            self.clean_since_ns = Some(now_ns);
+            self.clean_frames = frames;
+            return IntegrityEvent::None;
+        }
+        if elapsed >= self.spec.heal_ns && self.clean_frames > HEAL_MIN_FRAMES {
+            self.clear();
+            self.heals += 1;
+            return IntegrityEvent::Healed;
+        }
+        IntegrityEvent::None
+    }
+
     /// Feeds this step's counters at loop time `now_ns`.
     pub fn update(&mut self, c: StreamCounts, now_ns: u64) -> IntegrityEvent {
         let d = |a: u64, b: u64| a.saturating_sub(b);
         let frames = d(c.frames, self.seen.frames);
+        let unsequenced = d(c.unsequenced, self.seen.unsequenced);
+        let rejected = d(c.rejected, self.seen.rejected);
         let breaks = d(c.breaks, self.seen.breaks);
         let excess = d(c.excess, self.seen.excess);
         self.seen = c;
-        // Silence long enough for a restart, judged in loop time before this
-        // step's frames (wall time would let a pause of the lockstep plant
-        // count as a restart).
-        let silent = match self.last_frame_ns {
-            Some(t) => now_ns.saturating_sub(t) > self.spec.silence_ns,
-            None => true,
-        };
+        // Silence long enough for a restart: on the receive side's clock
+        // (a frame after a gap), and in frame mode also in loop time before
+        // this step's frames (wall time would let a pause of the lockstep
+        // plant count as a restart).
+        let silent = self.spec.loop_silence
+            && match self.last_frame_ns {
+                Some(t) => now_ns.saturating_sub(t) > self.spec.silence_ns,
+                None => true,
+            };
         if frames == 0 {
             if self.state.is_some() && silent && self.last_frame_ns.is_some() {
-                self.state = None;
-                self.bucket.reset();
-                self.last_break_at_frame = None;
+                self.clear();
                 return IntegrityEvent::Cleared;
             }
             return IntegrityEvent::None;
         }
-        let restarted = silent && self.last_frame_ns.is_some();
+        let restarted = (silent && self.last_frame_ns.is_some()) || c.restarts > self.seen_restarts;
+        self.seen_restarts = c.restarts;
         self.last_frame_ns = Some(now_ns);
         if restarted {
-            self.bucket.reset();
-            self.last_break_at_frame = None;
-            self.probation = false;
-            if self.state.is_some() {
-                self.state = None;
+            let was = self.state.is_some();
+            self.clear();
+            if was {
                 return IntegrityEvent::Cleared;
             }
         }
-        let local_excess = if self.spec.local_rate {
-            self.bucket.admit(now_ns, frames)
-        } else {
-            0
-        };
-        if excess + local_excess > 0 {
-            return self.compromise(Compromise::Flood);
-        }
         // Breaks of a restart are the new sender's first frames, not a break.
         let breaks = if restarted { 0 } else { breaks };
+        if self.state.is_some() {
+            let dirty =
+                excess + breaks + rejected > 0 || (self.spec.has_counter && unsequenced > 0);
+            return self.heal_step(frames, dirty, now_ns);
+        }
+        if excess > 0 {
+            return self.compromise(Compromise::Flood);
+        }
         if breaks > 0 {
             let close = breaks >= 2
                 || self.last_break_at_frame.is_some_and(|f| {
@@ -257,10 +351,8 @@ impl IntegrityMonitor {
             if close {
                 return self.compromise(Compromise::Interleaved);
             }
-            if self.state.is_none() {
-                self.probation = true;
-                return IntegrityEvent::Probation;
-            }
+            self.probation = true;
+            return IntegrityEvent::Probation;
         }
         IntegrityEvent::None
     }
@@ -286,14 +378,15 @@ mod tests {
     use super::*;
     const MS: u64 = 1_000_000;
 
-    fn spec(local_rate: bool) -> IntegritySpec {
+    fn spec() -> IntegritySpec {
         IntegritySpec {
             cycle_ns: MS,
             silence_ns: 5 * MS,
-            local_rate,
+            loop_silence: true,
             rate_tolerance: 0.5,
-            burst_frames: 5.0,
             interleave_window_frames: 64,
+            has_counter: true,
+            heal_ns: 100 * MS,
         }
     }
 
@@ -323,17 +416,30 @@ mod tests {
         assert_eq!(b.admit(50 * MS, 10), 8);
     }
 
+    /// `frames` in all, `breaks` of them counter rejections (out of sequence).
     fn counts(frames: u64, breaks: u64) -> StreamCounts {
         StreamCounts {
             frames,
+            unsequenced: breaks,
+            rejected: breaks,
             breaks,
+            ..Default::default()
+        }
+    }
+
+    /// `frames` in all, `junk` of them rejected for their CRC (no break).
+    fn with_junk(frames: u64, junk: u64) -> StreamCounts {
+        StreamCounts {
+            frames,
+            unsequenced: junk,
+            rejected: junk,
             ..Default::default()
         }
     }
 
     #[test]
     fn one_break_is_probation_two_close_breaks_are_a_second_sender() {
-        let mut m = IntegrityMonitor::new(spec(true));
+        let mut m = IntegrityMonitor::new(spec());
         for k in 0..10 {
             assert_eq!(m.update(counts(k + 1, 0), k * MS), IntegrityEvent::None);
         }
@@ -345,56 +451,150 @@ mod tests {
             IntegrityEvent::Compromised(Compromise::Interleaved)
         );
         assert_eq!(m.compromises, 1);
-        // Still compromised while frames keep coming, however clean.
-        for k in 12..100 {
-            assert_eq!(m.update(counts(k + 1, 2), k * MS), IntegrityEvent::None);
+        // Still compromised while the second sender goes on (a break every
+        // other frame), for as long as it does: one compromise.
+        for k in 12..400u64 {
+            let ev = m.update(counts(k + 1, 2 + (k - 11) / 2), k * MS);
+            assert_eq!(ev, IntegrityEvent::None, "step {k}");
             assert!(m.compromised().is_some());
         }
+        assert_eq!(m.compromises, 1);
         // Silence for more than the timeout: cleared.
-        assert_eq!(m.update(counts(100, 2), 103 * MS), IntegrityEvent::None);
-        assert_eq!(m.update(counts(100, 2), 106 * MS), IntegrityEvent::Cleared);
+        let b = 2 + (399 - 11) / 2;
+        assert_eq!(m.update(counts(400, b), 403 * MS), IntegrityEvent::None);
+        assert_eq!(m.update(counts(400, b), 406 * MS), IntegrityEvent::Cleared);
         assert_eq!(m.compromised(), None);
     }
 
     #[test]
-    fn a_jump_after_a_break_is_a_sender_change() {
-        let mut m = IntegrityMonitor::new(spec(true));
+    fn a_jump_after_a_break_is_a_sender_change_that_clean_frames_do_not_heal() {
+        let mut m = IntegrityMonitor::new(spec());
         m.update(counts(1, 0), 0);
         assert_eq!(m.update(counts(2, 1), MS), IntegrityEvent::Probation);
         assert_eq!(
             m.judge_probation(false),
             IntegrityEvent::Compromised(Compromise::SenderChanged)
         );
+        // The new sender's clean, in-sequence frames at the nominal rate for
+        // ten heal times: still compromised (a lone spoofer is clean).
+        for k in 2..1000u64 {
+            assert_eq!(m.update(counts(k + 1, 1), k * MS), IntegrityEvent::None);
+        }
+        assert_eq!(m.compromised(), Some(Compromise::SenderChanged));
         // A break after a silence is a restart, not a break.
-        let mut m = IntegrityMonitor::new(spec(true));
+        let mut m = IntegrityMonitor::new(spec());
         m.update(counts(1, 0), 0);
         assert_eq!(m.update(counts(2, 1), 20 * MS), IntegrityEvent::None);
         assert!(!m.on_probation());
     }
 
     #[test]
-    fn flood_in_loop_time_and_from_the_receive_side() {
-        let mut m = IntegrityMonitor::new(spec(true));
+    fn timer_mode_takes_restarts_from_the_receive_side_not_from_a_late_loop() {
+        let timer = IntegritySpec {
+            loop_silence: false,
+            ..spec()
+        };
+        let mut m = IntegrityMonitor::new(timer);
+        m.update(counts(1, 0), 0);
+        assert!(matches!(
+            m.update(counts(3, 2), MS),
+            IntegrityEvent::Compromised(Compromise::Interleaved)
+        ));
+        // The loop saw nothing for 20 ms (it or the receive thread ran
+        // late): not a silence of the sender, still compromised.
+        assert_eq!(m.update(counts(4, 2), 21 * MS), IntegrityEvent::None);
+        assert!(m.compromised().is_some());
+        // The receive side saw a real gap before a frame: a restart.
+        let c = StreamCounts {
+            restarts: 1,
+            ..counts(5, 2)
+        };
+        assert_eq!(m.update(c, 22 * MS), IntegrityEvent::Cleared);
+        assert_eq!(m.compromised(), None);
+    }
+
+    #[test]
+    fn frames_over_the_rate_are_a_flood() {
+        let mut m = IntegrityMonitor::new(spec());
         m.update(counts(1, 0), 0);
         assert_eq!(
-            m.update(counts(40, 0), MS),
-            IntegrityEvent::Compromised(Compromise::Flood)
-        );
-        let mut m = IntegrityMonitor::new(spec(false));
-        m.update(counts(1, 0), 0);
-        assert_eq!(
-            m.update(counts(40, 0), MS),
+            m.update(with_junk(40, 39), MS),
             IntegrityEvent::None,
-            "rx judges"
+            "the receive side judges the rate, not the count per step"
         );
         let c = StreamCounts {
-            frames: 41,
             excess: 1,
-            ..Default::default()
+            ..with_junk(41, 40)
         };
         assert_eq!(
             m.update(c, 2 * MS),
             IntegrityEvent::Compromised(Compromise::Flood)
         );
+    }
+
+    /// A flood on a counter message from step 1 to `until` (10 junk frames
+    /// per step beside the sender's one, 8 of them over the rate), then the
+    /// sender alone for `after` steps at `per_step` frames each; returns the
+    /// step of each event.
+    fn flood_then(until: u64, after: u64, per_step: u64) -> Vec<(u64, IntegrityEvent)> {
+        let mut m = IntegrityMonitor::new(spec());
+        let (mut frames, mut junk, mut excess, mut ev) = (0, 0, 0, vec![]);
+        for k in 0..until + after {
+            frames += if k < until { 11 } else { per_step };
+            if k < until && k > 0 {
+                junk += 10;
+                excess += 8;
+            }
+            let c = StreamCounts {
+                excess,
+                ..with_junk(frames, junk)
+            };
+            let e = m.update(c, k * MS);
+            if e != IntegrityEvent::None {
+                ev.push((k, e));
+            }
+        }
+        ev
+    }
+
+    #[test]
+    fn a_flood_that_ends_heals_after_the_heal_time_of_clean_traffic() {
+        let ev = flood_then(300, 300, 1);
+        assert_eq!(ev[0], (1, IntegrityEvent::Compromised(Compromise::Flood)));
+        // Clean from step 300: healed 100 ms later, once.
+        assert_eq!(ev[1..], [(400, IntegrityEvent::Healed)]);
+        // Going on: one compromise for the whole flood, however long.
+        assert_eq!(flood_then(2000, 50, 1).len(), 1);
+        // After the flood the frames come at twice the cycle, in sequence:
+        // not the nominal rate of one sender, no heal.
+        assert_eq!(flood_then(300, 1000, 2).len(), 1);
+    }
+
+    #[test]
+    fn one_dirty_frame_restarts_the_heal_run() {
+        let mut m = IntegrityMonitor::new(spec());
+        m.update(counts(1, 0), 0);
+        assert!(matches!(
+            m.update(counts(3, 2), MS),
+            IntegrityEvent::Compromised(Compromise::Interleaved)
+        ));
+        let mut healed = None;
+        let mut breaks = 2;
+        for k in 2..400u64 {
+            if k == 60 {
+                breaks += 1; // the second sender once more
+            }
+            if m.update(counts(k + 2, breaks), k * MS) == IntegrityEvent::Healed {
+                healed = Some(k);
+                break;
+            }
+        }
+        assert_eq!(
+            healed,
+            Some(161),
+            "100 ms after the first clean step after the last break (60)"
+        );
+        assert_eq!(m.heals, 1);
+        assert_eq!(m.compromised(), None);
     }
 }

@@ -11,14 +11,12 @@
 //!   flickering sensor cannot toggle control on and off every frame.
 //! - Transitions are returned to the caller, which logs each one once (through
 //!   a non-blocking channel); the supervisor itself never logs.
-//! - Wheel acceleration is checked between consecutive samples, against the
-//!   previous sample even when that one was rejected: a single spike then
-//!   costs two rejected samples instead of latching the wheel out forever.
-//! - A wheel sample that follows a gap (rejected frames, or more than
-//!   `gap` since the previous sample) is not used on its own: the
-//!   acceleration bound grows with the gap, so a single-frame glitch right
-//!   after it would pass. It becomes the reference for the next sample, which
-//!   is checked over one cycle; a glitch then fails there.
+//! - A wheel-speed reading is judged by [`wheel_sensor`]: a tone-ring
+//!   sensor's held values, pitch error and low-speed lag are never a fault;
+//!   a fault is declared only on persisting evidence (signal, erratic, open,
+//!   stuck, off the other wheels), and a single glitch costs one sample. A
+//!   sample that follows a gap (rejected frames, or more than 2.5 cycles
+//!   since the previous one) is only the reference for the next.
 //! - The driver's demand is checked against the rates a master cylinder can
 //!   produce, relative to the last *accepted* value (a forged jump must not
 //!   become the reference), and against the pedal switch: pressure with the
@@ -28,8 +26,10 @@
 //!   of a compromised message into [`FaultReason::Compromised`].
 
 pub mod integrity;
+pub mod wheel_sensor;
 
 pub use integrity::Compromise;
+pub use wheel_sensor::{SensorFault, WheelSensor, WheelSensorSpec};
 
 /// Why an input is not usable.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -38,6 +38,8 @@ pub enum FaultReason {
     Timeout,
     /// Out of range, SNA, or physically impossible change.
     Implausible,
+    /// A wheel-speed sensor judged broken ([`wheel_sensor`]).
+    Sensor(SensorFault),
     /// The message carrying the input is compromised (see [`integrity`]).
     Compromised(Compromise),
 }
@@ -108,15 +110,23 @@ impl InputMonitor {
 
     /// Feeds this step's observation at time `now_ns`.
     pub fn update(&mut self, sample: Sample, now_ns: u64) -> Transition {
+        self.update_at(sample, now_ns, now_ns)
+    }
+
+    /// Feeds this step's observation at `now_ns`, a new sample standing for
+    /// time `sample_ns` (its arrival, <= `now_ns`): deadlines run from when a
+    /// sample arrived, not from when the loop got to it.
+    pub fn update_at(&mut self, sample: Sample, sample_ns: u64, now_ns: u64) -> Transition {
+        let sample_ns = sample_ns.min(now_ns);
         match (self.state, sample) {
             (InputState::Unknown, Sample::Good) => {
-                self.last_good_ns = now_ns;
+                self.last_good_ns = sample_ns;
                 self.state = InputState::Ok;
                 Transition::Acquired
             }
             (InputState::Unknown, _) => Transition::None,
             (InputState::Ok, Sample::Good) => {
-                self.last_good_ns = now_ns;
+                self.last_good_ns = self.last_good_ns.max(sample_ns);
                 Transition::None
             }
             (InputState::Ok, Sample::Bad) => self.fault(FaultReason::Implausible),
@@ -128,7 +138,7 @@ impl InputMonitor {
                 }
             }
             (InputState::Faulted { reason, good }, Sample::Good) => {
-                self.last_good_ns = now_ns;
+                self.last_good_ns = self.last_good_ns.max(sample_ns);
                 if good + 1 >= self.recovery {
                     self.state = InputState::Ok;
                     Transition::Recovered
@@ -169,62 +179,6 @@ impl InputMonitor {
     fn fault(&mut self, reason: FaultReason) -> Transition {
         self.state = InputState::Faulted { reason, good: 0 };
         Transition::Fault(reason)
-    }
-}
-
-/// Plausibility of a wheel-speed sample: range and acceleration bound.
-#[derive(Clone, Copy, Debug)]
-pub struct WheelPlausibility {
-    max_speed_mps: f64,
-    max_accel_mps2: f64,
-    radius_m: f64,
-    gap_ns: u64,
-    last: Option<(f64, u64)>,
-}
-
-impl WheelPlausibility {
-    /// Bounds in circumferential m/s and m/s^2 for a wheel of `radius_m`;
-    /// samples more than `gap_ns` apart are not contiguous.
-    pub fn new(max_speed_mps: f64, max_accel_mps2: f64, radius_m: f64, gap_ns: u64) -> Self {
-        WheelPlausibility {
-            max_speed_mps,
-            max_accel_mps2,
-            radius_m,
-            gap_ns,
-            last: None,
-        }
-    }
-
-    /// Checks a new sample `omega_radps` (NaN = rejected by the decoder) taken
-    /// at `t_ns`; `lost_frames` is whether frames of the message were rejected
-    /// since the previous sample. A plausible sample after a gap is
-    /// [`Sample::Nothing`]: not used, but the reference for the next one.
-    pub fn check(&mut self, omega_radps: f64, t_ns: u64, lost_frames: bool) -> Sample {
-        if !omega_radps.is_finite() {
-            return Sample::Bad;
-        }
-        let v = omega_radps * self.radius_m;
-        let prev = self.last.replace((v, t_ns));
-        if !(-0.01..=self.max_speed_mps).contains(&v) {
-            return Sample::Bad;
-        }
-        let Some((pv, pt)) = prev else {
-            return Sample::Good;
-        };
-        let dt_ns = t_ns.saturating_sub(pt);
-        let dt = dt_ns as f64 * 1e-9;
-        if dt > 0.0 && pv.is_finite() && ((v - pv) / dt).abs() > self.max_accel_mps2 {
-            return Sample::Bad;
-        }
-        if lost_frames || dt_ns > self.gap_ns {
-            return Sample::Nothing;
-        }
-        Sample::Good
-    }
-
-    /// Forgets the previous sample (after a timeout the next one has no reference).
-    pub fn reset(&mut self) {
-        self.last = None;
     }
 }
 
@@ -337,38 +291,6 @@ mod tests {
         assert!(!m.usable());
         assert_eq!(m.update(Sample::Good, 7 * MS), Transition::Recovered);
         assert!(m.usable());
-    }
-
-    #[test]
-    fn wheel_acceleration_bound() {
-        // r = 0.5 m, bound 1000 m/s^2: over 1 ms the rim speed may change by 1 m/s.
-        let mut p = WheelPlausibility::new(100.0, 1000.0, 0.5, 2 * MS + MS / 2);
-        assert_eq!(p.check(20.0, 0, false), Sample::Good); // 10 m/s
-        assert_eq!(p.check(21.9, MS, false), Sample::Good); // +0.95 m/s
-        assert_eq!(p.check(26.0, 2 * MS, false), Sample::Bad); // +2.05 m/s
-        assert_eq!(p.check(22.0, 3 * MS, false), Sample::Bad); // back down: -2 m/s
-        assert_eq!(p.check(22.5, 4 * MS, false), Sample::Good);
-        assert_eq!(p.check(f64::NAN, 5 * MS, false), Sample::Bad);
-        assert_eq!(
-            p.check(250.0, 6 * MS, false),
-            Sample::Bad,
-            "125 m/s above the 100 m/s bound"
-        );
-    }
-
-    #[test]
-    fn a_glitch_right_after_a_gap_is_never_good() {
-        let mut p = WheelPlausibility::new(100.0, 1000.0, 0.5, 2 * MS + MS / 2);
-        assert_eq!(p.check(20.0, 0, false), Sample::Good);
-        // 4 ms gap: the bound allows 4 m/s (8 rad/s) of change, so 27 rad/s passes
-        // the acceleration check, but is only a reference.
-        assert_eq!(p.check(27.0, 4 * MS, false), Sample::Nothing);
-        // The next (true) sample is checked over 1 ms against the glitch: bad.
-        assert_eq!(p.check(20.0, 5 * MS, false), Sample::Bad);
-        // After rejected frames, the same.
-        assert_eq!(p.check(20.1, 6 * MS, false), Sample::Good);
-        assert_eq!(p.check(20.2, 7 * MS, true), Sample::Nothing);
-        assert_eq!(p.check(20.3, 8 * MS, false), Sample::Good);
     }
 
     #[test]

@@ -249,7 +249,6 @@ def test_realtime_liveness(start_absd, results, out_dir):
 
 
 PAPER = [s.name for s in all_scenarios(paper_only=True)]
-TIMER_MIN_RATE = 900.0  # plant steps per second of (guest) clock below which 1 kHz is not carried
 TIMER_MAX_FALLBACK_STEPS = 5
 
 
@@ -259,49 +258,34 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     wall clock, the main job's four scenarios: stopping distance within 1 % of the lockstep run,
     and absd never silent long enough for the brake's fallback.
 
-    The plant stretches its time when Python cannot hold 1 kHz rather than skipping steps, which
-    makes the comparison meaningless; then the test skips with the measured step rate and the
-    distance error instead of passing. In the QEMU guest the virtual clock (tests/vm/README.md,
-    ABSD_VM_VIRTUAL_TIME) counts the plant's instructions, not the host's load.
+    The plant's time is the wall clock (runner.run_realtime): when Python cannot hold 1 kHz a pass
+    integrates the steps it missed, so absd sees a held sample but never a plant that runs slower
+    than its own clock. Issue 23: with a plant that stretched its time (about 950 steps/s), 1 of 10
+    split-mu runs took a second branch of the yaw-moment control (the high-mu rear wheel held near
+    slip 0.07 for the whole stop, +1.8 %); with the honest clock 0 of 10 did. Below TIMER_MIN_RATE wheel-speed frames per second the test skips with its
+    figures. In the QEMU guest the virtual clock (tests/vm/README.md, ABSD_VM_VIRTUAL_TIME) counts
+    the plant's instructions, not the host's load. tests/e2e/timer_spread.py repeats this run and
+    writes the spread (docs/results/timer-mode.md).
     """
     if shutil.which("candump") is None:
         pytest.skip("candump (can-utils) not installed")
+    from tests.e2e import timer_mode
+
     lock = run_pair(name, start_absd, out_dir)[0].metrics
-    log = out_dir / f"capture-timer-{name}.log"
-    f, dump = _capture(log)
-    try:
-        time.sleep(0.3)
-        d = start_absd("timer")
-        t0 = time.monotonic()
-        res = runner.run(load(name), "realtime", channel="vcan0", daemon=True)
-        wall = time.monotonic() - t0
-        d.stop(timeout=2.0)
-    finally:
-        dump.send_signal(signal.SIGINT)
-        dump.wait(10)
-        f.close()
-    _keep(res, out_dir, "absd-timer")
-    lines = [ln.split() for ln in log.read_text().splitlines()]
-    ws = [float(p[0].strip("()")) for p in lines if len(p) == 3 and p[2].startswith("0A0#")]
-    cmd = [float(p[0].strip("()")) for p in lines if len(p) == 3 and p[2].startswith("100#")]
-    rate = (len(ws) - 1) / (ws[-1] - ws[0]) if len(ws) > 1 and ws[-1] > ws[0] else 0.0
-    cmd_rate = (len(cmd) - 1) / (cmd[-1] - cmd[0]) if len(cmd) > 1 and cmd[-1] > cmd[0] else 0.0
-    m = res.metrics
-    err = m["stop_distance_m"] / lock["stop_distance_m"] - 1.0
-    fig = (f"{name}: timer {m['stop_distance_m']:.2f} m vs lockstep {lock['stop_distance_m']:.2f} m ({100 * err:+.2f} %), "
-           f"plant {len(res.rows)} steps in {wall:.1f} s, WHEEL_SPEEDS {rate:.0f}/s, commands {cmd_rate:.0f}/s, "
-           f"missed steps {m['missed_steps']}, fallback steps {sum(r[res.columns.index('fallback')] for r in res.rows)}")
-    results[f"timer_{name}"] = {"timer_distance_m": m["stop_distance_m"], "lockstep_distance_m": lock["stop_distance_m"],
-                                "rel_err": err, "wheel_speeds_per_s": rate, "commands_per_s": cmd_rate,
-                                "plant_steps": len(res.rows), "wall_s": wall, "missed_steps": m["missed_steps"]}
-    print("\n" + fig)
-    if rate < TIMER_MIN_RATE:
-        pytest.skip(f"the plant fed WHEEL_SPEEDS at {rate:.0f}/s (< {TIMER_MIN_RATE:.0f}/s): 1 kHz not carried here; {fig}")
-    assert m["stopped"], fig
+    run = timer_mode.run(name, start_absd, out_dir / f"capture-timer-{name}.log")
+    _keep(run.result, out_dir, "absd-timer")
+    fig = run.figures(lock["stop_distance_m"])
+    text = timer_mode.describe(name, fig)
+    results[f"timer_{name}"] = fig
+    print("\n" + text)
+    if run.wheel_speeds_per_s < timer_mode.TIMER_MIN_RATE:
+        pytest.skip(f"the plant fed WHEEL_SPEEDS at {run.wheel_speeds_per_s:.0f}/s (< {timer_mode.TIMER_MIN_RATE:.0f}/s): "
+                    f"1 kHz not carried here; {text}")
+    assert run.metrics["stopped"], text
     # Silence longer than the brake's 20 ms fallback window: none is the rule, but one vCPU under
     # TCG shared by the plant, absd and candump on a loaded 2-core host has stalled a whole
     # 20 ms once in a CI run (2 fallback steps of 2816, the distance +0.07 %). A few such steps
     # are the guest's scheduling, not absd's; more than that, or any in lockstep (test_scenario),
     # fails.
-    assert m["missed_steps"] <= TIMER_MAX_FALLBACK_STEPS, fig
-    assert abs(err) <= 0.01, fig
+    assert fig["missed_steps"] <= TIMER_MAX_FALLBACK_STEPS, text
+    assert abs(fig["rel_err"]) <= 0.01, text

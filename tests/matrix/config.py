@@ -17,7 +17,22 @@ and this module only writes what a data sheet says:
   gain (one model cannot fit both axles: that is the issue's point). Either form is written only
   when the base config's controller is actuator-aware; otherwise nothing about the actuator.
   ``"auto"`` (the commands' default) picks per-wheel when this absd binary accepts it
-  (`absd check-config` on a probe config) and legacy otherwise; the tables name the form used.
+  (`absd check-config` on a probe config) and legacy otherwise; the tables name the form used;
+- issue 17's slower cars (``input_rate``): how absd steps on wheel speeds that come at rate_hz
+  (what a real car's bus says, not a tuning): the "timer" variant runs absd's 1 kHz timer loop
+  on held inputs (`[loop] trigger = "timer"`, `period_ms = 1`), the "frame" variant steps on
+  each wheel-speed frame at the car's rate (`trigger = "frame"`, `period_ms = 1000 / rate`, and
+  the status interval raised to one step where the base's is shorter). Both write the
+  wheel-speed message's cycle, `cycle_ms = 1000 / rate` on each `[inputs.wheel_speed.<w>]`:
+  without it absd takes abs.dbc's GenMsgCycleTime of 1 ms, and in the frame variant every
+  wheel speed times out one 10 ms step after its frame (measured: all four wheels DEGRADED for
+  the whole stop, braking as without ABS). absd checks its law
+  against the period (k1 x period < 2, period / epsilon < 2): a base controller tuned for 1 ms
+  may be refused at 10 ms, and ``check`` reports that instead of running the cell.
+
+What a cell's variant does *not* change: the brake gains written are always the data sheet's
+(`torque_per_bar`), also when the plant's brakes are off by a factor (a gain-sweep cell: absd is
+then misconfigured, which is the point), and no `[controller]` key is ever set per cell.
 """
 
 from __future__ import annotations
@@ -53,8 +68,9 @@ def load_base(path: Path | str = DEFAULT_BASE) -> dict:
 
 
 def cell_config(base: dict, sheet: DataSheet, hyd: BrakeParams, actuator_keys: str = "legacy",
-                iface: str | None = None) -> dict:
-    """The base config with the data sheet's wheel, vehicle and actuator figures written in."""
+                iface: str | None = None, loop: tuple[str, float] | None = None) -> dict:
+    """The base config with the data sheet's wheel, vehicle and actuator figures written in;
+    loop = (trigger, rate_hz) for a car whose wheel speeds come slower (input_rate)."""
     if actuator_keys not in ACTUATOR_FORMS:
         raise ValueError(f"actuator_keys must be one of {ACTUATOR_FORMS}, not {actuator_keys!r}")
     d = copy.deepcopy(base)
@@ -85,6 +101,28 @@ def cell_config(base: dict, sheet: DataSheet, hyd: BrakeParams, actuator_keys: s
     d.setdefault("vehicle", {}).update(mass_kg=v.mass_kg, cg_height_m=v.cg_height_m, wheelbase_m=v.wheelbase_m)
     if iface is not None:
         d.setdefault("can", {})["iface"] = iface
+    if loop is not None:
+        input_rate(d, *loop)
+    return d
+
+
+LOOP_TRIGGERS = ("frame", "timer")
+
+
+def input_rate(d: dict, trigger: str, rate_hz: float) -> dict:
+    """Set (in place) how absd steps on wheel speeds at rate_hz (module doc, issue 17)."""
+    if trigger not in LOOP_TRIGGERS:
+        raise ValueError(f"trigger must be one of {LOOP_TRIGGERS}, not {trigger!r}")
+    cycle = 1000.0 / rate_hz
+    lp = d.setdefault("loop", {})
+    lp["trigger"] = trigger
+    lp["period_ms"] = 1.0 if trigger == "timer" else cycle
+    st = d.get("outputs", {}).get("status")
+    if st is not None and st.get("interval_ms", cycle) < lp["period_ms"]:
+        st["interval_ms"] = lp["period_ms"]  # status at most once per step
+    ws = d.setdefault("inputs", {}).setdefault("wheel_speed", {})
+    for w in WHEEL_KEYS:
+        ws.setdefault(w, {})["cycle_ms"] = cycle
     return d
 
 
@@ -94,10 +132,8 @@ def resolve_actuator_keys(form: str, base: dict, binary: Path | None = None) -> 
         if form not in ACTUATOR_FORMS:
             raise ValueError(f"actuator keys must be one of {ACTUATOR_CHOICES}, not {form!r}")
         return form
-    import subprocess
     import tempfile
 
-    from tests.plant.absd import absd_bin
     from tests.plant.brakes import HYDRAULICS
     from tests.plant.vehicles import DATA_SHEETS
 
@@ -105,10 +141,19 @@ def resolve_actuator_keys(form: str, base: dict, binary: Path | None = None) -> 
     probe["controller"] = {"kind": "two-time-scale", "actuator_aware": True}
     d = cell_config(probe, DATA_SHEETS["hatchback"], HYDRAULICS["15+3ms"], "per-wheel")
     with tempfile.TemporaryDirectory(prefix="absd-probe-") as tmp:
-        p = write(d, Path(tmp) / "probe.toml")
-        r = subprocess.run([str(binary or absd_bin()), "check-config", "--config", str(p)],
-                           capture_output=True, text=True)
-    return "per-wheel" if r.returncode == 0 else "legacy"
+        refused = check(write(d, Path(tmp) / "probe.toml"), binary)
+    return "per-wheel" if refused is None else "legacy"
+
+
+def check(path: Path, binary: Path | None = None) -> str | None:
+    """None if absd accepts the config file (`absd check-config`), else its error."""
+    import subprocess
+
+    from tests.plant.absd import absd_bin
+
+    r = subprocess.run([str(binary or absd_bin()), "check-config", "--config", str(path)],
+                       capture_output=True, text=True)
+    return None if r.returncode == 0 else (r.stdout + r.stderr).strip()
 
 
 _BARE = re.compile(r"^[A-Za-z0-9_-]+$")

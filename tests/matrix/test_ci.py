@@ -6,6 +6,13 @@ meets it turns the xfail into an XPASS failure, and the mark must then be remove
 themselves are never loosened here (limits: tests/matrix/judge.py). Runs `absd lockstep` with
 tests/e2e/absd-test.toml as the base config, two worker processes; about 15 s of wall time on a
 quiet host.
+
+Issue 17's sweeps have their own CI cells (cells.SWEEP_CI: a few per sweep, gain cells with
+their true-gain reference; about 10 s more), judged the same way (``SWEEP_XFAIL``). A cell absd
+cannot run is a failed target (its config refused: the reason is the figure), except a
+timer-mode cell on a binary that does not answer ticks yet, which is skipped. A cell that ran
+but not clean (absd failed, went silent, or the car did not stop) is a failure unless listed in
+``SWEEP_UNCLEAN`` with what was measured, and a listed cell that runs clean fails too.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ from __future__ import annotations
 import pytest
 
 from tests.matrix import cells, judge, run, transport
+from tests.plant import pipe
 
 # (cell id, target) -> the figure measured and its cause, for targets absd is known to miss
 # (tests/matrix/run --transport pipe --subset ci, base tests/e2e/absd-test.toml); strict, so a
@@ -20,7 +28,7 @@ from tests.matrix import cells, judge, run, transport
 # (per-wheel actuator models, adaptive search, yaw-moment control) met every CI target.
 XFAIL: dict[tuple[str, str], str] = {}
 
-_TARGETS = {"uniform": ("distance", "mu_hat"), "split": ("yaw", "lateral", "steering"), "jump": ("lock",)}
+_TARGETS = judge.BASE_TARGETS  # the issue-8 targets of each road kind
 
 
 def _params():
@@ -61,5 +69,82 @@ def test_target(rows, cell, target):
     r = rows[cell]
     c = next(c for c in cells.CI if c.id == cell)
     got = {t["target"]: t for t in judge.targets(c, r["A"])}
+    assert target in got, f"{cell}: target {target} not judged (figures {r['A']})"
+    assert got[target]["pass"], got[target]["text"]
+
+
+# ---- issue 17's sweeps ------------------------------------------------------------------------
+
+# Measured 2026-12-22 with this tree's target/release/absd: tests/matrix/run --transport pipe
+# --jobs 2 --sweep rate|sensor|gain|checkerboard (the full sweeps, docs/results/matrix-*.md; the
+# CI cells are among them and the pipe is deterministic). Causes in the closing note of issue 17.
+_REFUSED = "not run: absd refuses the config, k1*period_s = 3 must be < 2 (k1 300 at a 10 ms period)"
+SWEEP_XFAIL: dict[tuple[str, str], str] = {
+    ("hatchback/burckhardt/10ms/dry_asphalt@timer-100Hz", "mu_hat"): "6.4 %",
+    ("suv/mf/15+3ms/mf_wet@timer-50Hz", "distance"): "1.244 (limit 1.08)",
+    ("suv/mf/15+3ms/mf_wet@timer-50Hz", "mu_hat"): "17.3 %",
+    ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "distance"): _REFUSED,
+    ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "mu_hat"): _REFUSED,
+    ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "false_wss"): _REFUSED,
+    ("hatchback/burckhardt/10ms/dry_asphalt@tone_ring", "distance"): "1.051 (limit 1.03)",
+    ("hatchback/burckhardt/10ms/dry_asphalt@tone_ring", "mu_hat"): "5.8 %",
+    ("suv/mf/15+3ms/mf_wet@tone_ring", "distance"): "1.164 (limit 1.03)",
+    ("suv/mf/15+3ms/mf_wet@tone_ring", "mu_hat"): "20.7 %",
+    ("hatchback/burckhardt/10ms/dry>cobble_wet@tone_ring", "distance"): "1.147 (limit 1.04)",
+    ("suv/mf/15+3ms/mf_wet@gain0.75", "gain_distance"): "1.0174 of the true-gain cell (limit 1 %)",
+    ("suv/mf/15+3ms/mf_wet@gain0.75", "distance"): "1.036 (limit 1.03)",
+    ("hatchback/burckhardt/10ms/checker dry/snow 5m", "distance"): "1.291 (limit 1.05)",
+}
+# Sweep cells absd is known not to run clean (exit 0, never silent, stopped by t_max), measured
+# as above: none since off_below_mps 1.0 (the tone-ring cell that crept at 0.5 m/s to t_max now
+# stops). The test fails for any unclean cell, and for a listed one that runs clean.
+SWEEP_UNCLEAN: dict[str, str] = {}
+SWEEP_CELLS = [c for name in cells.SWEEPS for c in cells.SWEEP_CI[name]]
+
+
+def _sweep_params():
+    out = []
+    for c in SWEEP_CELLS:
+        for t in judge.applicable(c):
+            why = SWEEP_XFAIL.get((c.id, t))
+            marks = [pytest.mark.xfail(strict=True, reason=f"measured {why}")] if why else []
+            out.append(pytest.param(c.id, t, marks=marks, id=f"{c.id}:{t}"))
+    return out
+
+
+@pytest.fixture(scope="module")
+def sweep_rows():
+    why = transport.available("pipe")
+    if why:
+        pytest.skip(why)
+    sel = cells.select("ci", sweeps=tuple(cells.SWEEPS))
+    return {r["cell"]: r for r in run.run_matrix(sel, "pipe", jobs=2)}
+
+
+def test_sweep_xfail_marks_name_real_targets():
+    for cid, t in SWEEP_XFAIL:
+        c = next((c for c in SWEEP_CELLS if c.id == cid), None)
+        assert c is not None and t in judge.applicable(c), (cid, t)
+    assert set(SWEEP_UNCLEAN) <= {c.id for c in SWEEP_CELLS}
+
+
+def test_every_sweep_cell_that_ran_ran_clean_but_the_known_ones(sweep_rows):
+    bad = {cid: f"absd exit {r.get('A_exit_status')}, silent {r['A'].get('daemon_silent')}, "
+                f"stopped {r['A'].get('stopped')}" for cid, r in sweep_rows.items()
+           if "A" in r and (r.get("A_exit_status") != 0 or r["A"].get("daemon_silent") or not r["A"].get("stopped"))}
+    new = {c: why for c, why in bad.items() if c not in SWEEP_UNCLEAN}
+    assert not new, "\n".join(f"{c}: {why}" for c, why in new.items())
+    fixed = set(SWEEP_UNCLEAN) - set(bad)
+    assert not fixed, f"now clean, remove from SWEEP_UNCLEAN: {', '.join(sorted(fixed))}"
+
+
+@pytest.mark.parametrize("cell,target", _sweep_params())
+def test_sweep_target(sweep_rows, cell, target):
+    r = sweep_rows[cell]
+    not_run = r.get("A_not_run")
+    if not_run and not_run == pipe.speaks_ticks():
+        pytest.skip(not_run)
+    assert not not_run, f"not run: {not_run}"
+    got = {t["target"]: t for t in r.get("targets", [])}
     assert target in got, f"{cell}: target {target} not judged (figures {r['A']})"
     assert got[target]["pass"], got[target]["text"]

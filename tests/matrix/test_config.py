@@ -54,11 +54,43 @@ def test_toml_writer_round_trips(tmp_path):
         config.dumps({"n": float("nan")})
 
 
+@pytest.mark.parametrize("rate", [1000, 100, 50])
+def test_input_rate_variants_write_the_loop_and_the_wheel_speed_cycle(rate):
+    base = config.load_base()
+    sheet, hyd = DATA_SHEETS["hatchback"], HYDRAULICS["10ms"]
+    timer = config.cell_config(base, sheet, hyd, "per-wheel", loop=("timer", rate))
+    assert (timer["loop"]["trigger"], timer["loop"]["period_ms"]) == ("timer", 1.0)
+    assert timer["outputs"]["status"] == base["outputs"]["status"]
+    frame = config.cell_config(base, sheet, hyd, "per-wheel", loop=("frame", rate))
+    assert (frame["loop"]["trigger"], frame["loop"]["period_ms"]) == ("frame", 1000.0 / rate)
+    for d in (timer, frame):  # the car's wheel-speed cycle, not abs.dbc's 1 ms
+        assert [d["inputs"]["wheel_speed"][w]["cycle_ms"] for w in config.WHEEL_KEYS] == [1000.0 / rate] * 4
+        assert d["inputs"]["wheel_speed"]["fl"]["signal"] == base["inputs"]["wheel_speed"]["fl"]["signal"]
+    # status pages at most once per step: the base's 10 ms interval, or the period if longer
+    assert frame["outputs"]["status"]["interval_ms"] == max(base["outputs"]["status"]["interval_ms"], 1000.0 / rate)
+    for d in (timer, frame):  # a variant is how absd steps, never a tuning or the true gain
+        assert d["controller"] == config.cell_config(base, sheet, hyd, "per-wheel")["controller"]
+        assert [d["wheels"][w]["torque_per_bar"] for w in config.WHEEL_KEYS] == sheet.vehicle.brake_gains()
+
+
+def test_a_gain_cell_gets_the_data_sheet_config():
+    from tests.matrix import run
+
+    c = cells.Cell("suv", "mf", "15+3ms", "mf_wet")
+    assert run._config_key(c.with_variant(cells.Variant(gain=0.75))) == run._config_key(c)
+
+
 @pytest.mark.skipif(not absd_bin().exists(), reason=f"no absd binary at {absd_bin()}")
 def test_absd_accepts_every_generated_config(tmp_path):
+    """Base cells and the timer variants; the frame variants at a 10 or 20 ms period are absd's
+    to accept or refuse (its discrete-law checks against the period: the matrix reports it)."""
     base = config.load_base()
     form = config.resolve_actuator_keys("auto", base)
+    loops = [None] + [("timer", r) for r in (1000, 100, 50)]
     for v, h in sorted({(c.vehicle, c.hydraulics) for c in cells.all_cells()}):
-        p = config.write(config.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], form), tmp_path / f"{v}-{h}.toml")
-        r = subprocess.run([str(absd_bin()), "check-config", "--config", str(p)], capture_output=True, text=True)
-        assert r.returncode == 0, f"{v} {h} ({form}): {r.stdout}{r.stderr}"
+        for loop in loops:
+            d = config.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], form, loop=loop)
+            p = config.write(d, tmp_path / f"{v}-{h}-{loop}.toml")
+            r = subprocess.run([str(absd_bin()), "check-config", "--config", str(p)], capture_output=True, text=True)
+            assert r.returncode == 0, f"{v} {h} {loop} ({form}): {r.stdout}{r.stderr}"
+            assert config.check(p) is None

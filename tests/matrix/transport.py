@@ -1,9 +1,11 @@
 """How a cell's absd run reaches absd: the lockstep pipe, vcan0, or not at all.
 
 Why several: the full matrix over vcan0 in the QEMU guest takes about an hour, while
-``absd lockstep`` (the daemon's own frame-triggered step, `runtime::Core`, over candump lines on
-a pipe; tests/plant/pipe.py) gives the same frames on the host in a fraction of that. Both run
-the same binary and the same generated config; `--transport vcan` exists to cross-check them.
+``absd lockstep`` (the daemon's own step, `runtime::Core`, over candump lines on a pipe;
+tests/plant/pipe.py) gives the same frames on the host in a fraction of that. Both run the same
+binary and the same generated config; `--transport vcan` exists to cross-check them. A cell
+whose config says `trigger = "timer"` (issue 17's rate sweep) runs only over the pipe, where the
+plant is absd's clock (ticks); over vcan0 timer mode is wall-clock realtime, no lockstep.
 """
 
 from __future__ import annotations
@@ -44,12 +46,13 @@ def run_absd(scn: Scenario, config: Path, transport: str) -> runner.RunResult:
     if transport == "pipe":
         from tests.plant.pipe import AbsdPipe
 
-        p = AbsdPipe(config)
+        p = AbsdPipe(config)  # its [loop] trigger says frame or timer (ticks)
         try:
             res = runner.run_lockstep(scn, p, daemon=True)
         finally:
             rc = p.shutdown(timeout=10.0)
         res.metrics["absd_exit_status"] = rc
+        res.metrics["stale_frames"] = p.stale_frames
         if res.metrics.get("daemon_silent"):
             res.metrics["absd_log_tail"] = p.log_text()[-1500:]
         return res

@@ -6,8 +6,10 @@ tests/run_scenarios.py import it as the package ``tests.plant``.
 
 Layout: ``tyre`` (Burckhardt curves, combined slip), ``road`` (surface per wheel),
 ``vehicle`` (planar body, wheels, load transfer), ``brakes`` (hydraulic lag, rate limits,
-fallback), ``driver`` (panic pedal, lane keeper), ``codec`` (DBC frames, CRC-8, alive
-counters), ``runner`` (lockstep and realtime loops on python-can), ``metrics``, ``plot``,
-``scenario`` (TOML files), ``standin`` (a Python pass-through test double for absd),
-``cli``. Every module but ``runner``/``standin`` is pure and testable without a bus.
+fallback), ``driver`` (panic pedal, lane keeper), ``sensors`` (wheel-speed rate, ideal and
+tone-ring sensors), ``codec`` (DBC frames, CRC-8, alive counters), ``runner`` (lockstep and
+realtime loops on python-can), ``pipe`` (the same against `absd lockstep`, frame mode and
+timer-mode ticks), ``metrics``, ``plot``, ``scenario`` (TOML files), ``standin`` (a Python
+pass-through test double for absd), ``cli``. Every module but ``runner``/``pipe``/``standin``
+is pure and testable without a bus.
 """

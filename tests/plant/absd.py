@@ -57,7 +57,7 @@ class Absd:
 
     def __init__(self, config: Path = DEFAULT_CONFIG, binary: Path | None = None,
                  ready_timeout_s: float = 60.0, extra_args: tuple[str, ...] = (),
-                 trigger: str | None = None):
+                 trigger: str | None = None, env: dict[str, str] | None = None):
         self.binary = binary or absd_bin()
         self.config = config
         self.log = tempfile.NamedTemporaryFile(prefix="absd-", suffix=".log", delete=False)
@@ -67,7 +67,7 @@ class Absd:
         self.notify_path = os.path.join(tmp, "notify")
         self.notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         self.notify.bind(self.notify_path)
-        env = dict(os.environ, NOTIFY_SOCKET=self.notify_path)
+        env = dict(os.environ, NOTIFY_SOCKET=self.notify_path, **(env or {}))
         if trigger is not None:  # the config's [loop] trigger, overridden the documented way
             env["ABSD__LOOP__TRIGGER"] = trigger
         self.proc = subprocess.Popen([str(self.binary), "run", "--config", str(config), *extra_args],

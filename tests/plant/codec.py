@@ -264,7 +264,11 @@ class Codec:
         return p, f, d["CMD_ALIVE"]
 
     def decode_status(self, data: bytes) -> dict | None:
-        """Signals of one ABS_STATUS page (numeric, choices not decoded), None if rejected."""
+        """Signals of one ABS_STATUS page (numeric, choices not decoded), None if rejected.
+
+        Pages come from the DBC's multiplexer (page 3: GAIN_EST_*, tests/BUS-CONTRACT.md); a
+        page the DBC does not define decodes to STATUS_PAGE and the counter only, so a plant
+        and an absd of different DBC versions still agree (test_crc_codec.py)."""
         m = self.msgs[ID_ABS_STATUS]
         if len(data) != m.length or not self.crc_ok(ID_ABS_STATUS, data):
             return None

@@ -25,8 +25,24 @@ Definitions (all times since brake onset, speeds are the car's ground speed):
   same plant with the same driver ramp (every wheel held at its surface's peak slip, actuator
   bypassed; runner.run_oracle) and this run's distance over it: the headline figure.
 - daemon_silent / first_miss_t_s: a step got no command (lockstep: within the wait; realtime:
-  longer than the 20 ms fallback window).
+  longer than the 20 ms fallback window; timer-mode lockstep: a tick got no tock).
+- false_wss_faults (issue 17): per wheel, the steps from brake onset on where absd's status
+  (the latest decoded) reports FLT_WSS_<w> = 1 or WHL_STATE_<w> = 2 (DEGRADED) while the plant
+  has no fault injected on that wheel's sensor (trace column wss_fault_<w>; a tone ring reading
+  0.0 below its minimum edge rate is a healthy sensor); false_wss_total, first_false_wss_t_s.
+  The preroll is absd's start-up, not judged: a status page sent before absd has accepted a
+  first wheel-speed sample may report every wheel faulted.
+- mu_settled[wheel]: absd's mu estimate against the peak mu of the surface under the wheel
+  (trace mu_peak_<w>, so it applies to every road) over the last MU_SETTLED_FRACTION (50 %) of
+  the steps that mu_check uses (CONTROLLING above 15 km/h after the ramp): the estimate after
+  it settled; rel_err = (mean estimate - mean peak) / mean peak, from_t_s the first such step.
+- gain_check[wheel] (ABS_STATUS page 3, GAIN_EST_<w>: absd's estimate of the actual brake gain
+  over the configured one): the true factor (the scenario's brake_gain_factor), the final
+  estimate, calibrated_at_s = the first time from which every later estimate stays within
+  GAIN_TOL (5 %) of the true factor (None: never, or no page 3), and mu_calibrated: the
+  mu_check estimate over the steps after that time against the peak mu (rel_err).
 - realtime only: cmd_mean_period_ms, cmd_max_gap_ms from the command frames' receive timestamps.
+- timer-mode lockstep only: ticks, ticks_without_command (absd withheld the command).
 """
 
 from __future__ import annotations
@@ -41,6 +57,9 @@ from .vehicle import G, WHEELS
 LOCK_SLIP = 0.95
 LOCK_MIN_SPEED = 15.0 / 3.6
 DT = 0.001
+MU_SETTLED_FRACTION = 0.5
+GAIN_TOL = 0.05
+DEGRADED = 2  # WHL_STATE
 
 
 def _interp_distance_at_speed(t_idx, speeds, dists, target):
@@ -129,12 +148,18 @@ def compute(res) -> dict:
             slip_chk[w] = {"samples": len(sel), "slip_mean": sm, "slip_peak": pk_slip, "slip_err": sm - pk_slip}
     m["mu_check"] = mu
     m["slip_check"] = slip_chk
+    m.update(false_wss(res.columns, after))
+    m["mu_settled"] = mu_settled(res.columns, ctl)
+    m["gain_check"] = gain_check(res.columns, after, ctl, scn.vehicle.gain_factors())
     m["oracle_distance_m"] = None
     m["ratio_to_oracle"] = None
     st = res.stats
     for k in ("commands", "commands_rejected", "status_frames", "status_rejected", "missed_steps",
               "sensor_frames_sent", "crc_corrupted_sent"):
         m[k] = st.get(k, 0)
+    for k in ("ticks", "ticks_without_command"):  # timer-mode lockstep only
+        if k in st:
+            m[k] = st[k]
     m["daemon_silent"] = bool(res.daemon and st.get("missed_steps", 0) > 0)
     m["first_miss_t_s"] = st.get("first_miss_t")
     m["last_commands"] = st.get("last_commands", [])[-5:]
@@ -147,6 +172,74 @@ def compute(res) -> dict:
         m["status_cnt_rx_rejected"] = last[ci("cnt_rx_rejected")]
     res.metrics = m
     return m
+
+
+def _controlled(cols: dict, ctl: list, w: str) -> list:
+    """The rows of ctl where absd reports wheel w CONTROLLING with a mu estimate."""
+    st, mu = cols[f"state_{w}"], cols[f"mu_est_{w}"]
+    return [r for r in ctl if r[st] == 1 and not math.isnan(r[mu])]
+
+
+def _mu_vs_peak(cols: dict, sel: list, w: str) -> dict | None:
+    """Mean mu estimate over the rows sel against the mean peak mu under the wheel."""
+    if len(sel) < 20:
+        return None
+    est = sum(r[cols[f"mu_est_{w}"]] for r in sel) / len(sel)
+    peak = sum(r[cols[f"mu_peak_{w}"]] for r in sel) / len(sel)
+    return {"samples": len(sel), "from_t_s": sel[0][cols["t"]], "mu_est": est, "mu_peak": peak,
+            "rel_err": (est - peak) / peak if peak > 0 else None}
+
+
+def mu_settled(columns, ctl: list) -> dict:
+    """mu_settled (module doc): the last MU_SETTLED_FRACTION of each wheel's controlled steps."""
+    cols = {c: i for i, c in enumerate(columns)}
+    out = {}
+    for w in WHEELS:
+        sel = _controlled(cols, ctl, w)
+        r = _mu_vs_peak(cols, sel[int(len(sel) * (1.0 - MU_SETTLED_FRACTION)):], w)
+        if r is not None:
+            out[w] = r
+    return out
+
+
+def false_wss(columns, rows: list) -> dict:
+    """false_wss_faults, false_wss_total, first_false_wss_t_s (module doc)."""
+    cols = {c: i for i, c in enumerate(columns)}
+    counts, first = {}, None
+    for w in WHEELS:
+        flt, st, inj = cols[f"flt_wss_{w}"], cols[f"state_{w}"], cols[f"wss_fault_{w}"]
+        bad = [r[cols["t"]] for r in rows if not r[inj] and (r[flt] == 1 or r[st] == DEGRADED)]
+        counts[w] = len(bad)
+        if bad and (first is None or bad[0] < first):
+            first = bad[0]
+    return {"false_wss_faults": counts, "false_wss_total": sum(counts.values()), "first_false_wss_t_s": first}
+
+
+def calibrated_at(times: list[float], values: list[float], true: float, tol: float = GAIN_TOL) -> float | None:
+    """The first time from which every later value is within tol (relative) of true."""
+    at = None
+    for t, v in zip(times, values):
+        if abs(v - true) <= tol * true:
+            at = t if at is None else at
+        else:
+            at = None
+    return at
+
+
+def gain_check(columns, rows: list, ctl: list, factors: list[float]) -> dict:
+    """gain_check (module doc); empty while absd sends no GAIN_EST (page 3)."""
+    cols = {c: i for i, c in enumerate(columns)}
+    out = {}
+    for i, w in enumerate(WHEELS):
+        g = cols[f"gain_est_{w}"]
+        seen = [(r[cols["t"]], r[g]) for r in rows if not math.isnan(r[g])]
+        if not seen:
+            continue
+        at = calibrated_at([t for t, _ in seen], [v for _, v in seen], factors[i])
+        after = [r for r in _controlled(cols, ctl, w) if at is not None and r[cols["t"]] >= at]
+        out[w] = {"true": factors[i], "final": seen[-1][1], "calibrated_at_s": at,
+                  "mu_calibrated": _mu_vs_peak(cols, after, w)}
+    return out
 
 
 def with_oracle(m: dict, oracle: dict) -> dict:

@@ -19,6 +19,7 @@ from .bus import frame_io
 from .brakes import Brakes
 from .driver import Driver
 from .scenario import Scenario
+from .sensors import WheelSensors
 from .vehicle import WHEELS, Vehicle
 
 DT = 0.001
@@ -29,10 +30,14 @@ STATUS_SIGNALS = ("ABS_MODE", "CNT_RX_REJECTED", "CNT_OVERRUN", "FLT_SHUTDOWN", 
 COLUMNS = (
     ["t", "X", "Y", "psi_deg", "u", "v", "r", "ax", "ay", "distance", "mc_bar", "sw_deg",
      "fallback", "cmd_age_ms"]
-    + [f"{q}_{w}" for q in ("omega", "slip", "p", "p_cmd", "abs", "fz", "mu_true",
-                            "mu_est", "slip_est", "state", "flt_wss") for w in WHEELS]
+    + [f"{q}_{w}" for q in ("omega", "slip", "p", "p_cmd", "abs", "fz", "mu_true", "mu_peak",
+                            "wss", "wss_fault", "mu_est", "slip_est", "state", "flt_wss",
+                            "gain_est") for w in WHEELS]
     + [s.lower() for s in STATUS_SIGNALS]
 )
+#: Per-wheel status signals in the trace (columns mu_est, slip_est, state, flt_wss, gain_est);
+#: GAIN_EST_* is ABS_STATUS page 3 (NaN while absd does not send it).
+STATUS_WHEEL_PREFIXES = ("MU_EST_", "SLIP_", "WHL_STATE_", "FLT_WSS_", "GAIN_EST_")
 
 
 @dataclass
@@ -63,7 +68,11 @@ class Plant:
     hold: None (the brakes follow absd's commands or the driver through the hydraulics),
     "oracle" or a slip value: the actuator is bypassed and every wheel gets, each substep, the
     torque that holds it at the peak slip of its surface (or at the given slip), never more than
-    the driver's torque (master-cylinder pressure times the wheel's brake gain, no lag).
+    the driver's torque (master-cylinder pressure times the wheel's actual brake gain, no lag:
+    the same true gains the hydraulics brake with, vehicle.VehicleParams.actual_brake_gains).
+    Trace columns beyond the physics: ``wss_<w>`` the reading the last WHEEL_SPEEDS carried,
+    ``wss_fault_<w>`` 1 while a sensor fault is injected on that wheel (SNA, or all sensor
+    frames stopped), ``mu_peak_<w>`` the peak mu of the surface under the wheel.
     """
 
     def __init__(self, scn: Scenario, codec: cc.Codec | None = None, hold: str | float | None = None):
@@ -73,6 +82,10 @@ class Plant:
         self.scn = scn
         self.codec = codec or cc.Codec()
         self.veh = Vehicle(scn.vehicle, scn.road, scn.v0_mps)
+        self.sensors = WheelSensors(scn.sensor, scn.seed, self.veh.omega, -scn.preroll_s)
+        if self.sensors.rings is not None:
+            self.veh.substep_hook = self.sensors.substep
+        self.wss = [math.nan] * 4  # the readings of the last WHEEL_SPEEDS sent (none yet)
         self.brakes = Brakes(scn.brakes)
         self.driver = Driver(scn.driver, scn.vehicle.steering_ratio)
         self.rng = random.Random(scn.seed)
@@ -104,12 +117,15 @@ class Plant:
 
     def sensor_frames(self, slow: bool | None = None) -> list[tuple[int, bytes]]:
         """Frames to send before step k: VEHICLE_MOTION and DRIVER_BRAKE first when slow
-        (default: every 10th step), then WHEEL_SPEEDS."""
+        (default: every 10th step), then WHEEL_SPEEDS when due (every step at the default
+        1000 Hz; sensors.SensorParams.rate_hz). A vehicle codec sends its car's own frames
+        (ideal sensor, every step)."""
         t, f, c, v = self.t, self.scn.faults, self.codec, self.veh
         if self.k_stop is not None and self.k >= self.k_stop:
             return []
         if hasattr(c, "sensor_frames"):  # a vehicle's own frames (vehicle_codec.py)
             out = c.sensor_frames(self)
+            self.wss = list(v.omega)
             self.st["sensor_frames_sent"] += len(out)
             return out
         out = []
@@ -122,14 +138,26 @@ class Plant:
                 self.crc_corrupted += 1
             out.append((cc.ID_VEHICLE_MOTION, c.vehicle_motion(max(v.u, 0.0), v.ax, v.ay, v.r, cm)))
             out.append((cc.ID_DRIVER_BRAKE, c.driver_brake(self.driver.master_cylinder(t), self.driver.pedal(t), cd)))
-        om = v.omega
-        if self.scn.noise_radps > 0.0:
-            g, s = self.rng.gauss, self.scn.noise_radps
-            om = [w + g(0.0, s) for w in om]
-        sna = tuple(f.wheel_sna == i and self.k >= self.k_sna for i in range(4))
-        out.append((cc.ID_WHEEL_SPEEDS, c.wheel_speeds(om, sna)))
+        if self.sensors.due(self.k):
+            sna = tuple(f.wheel_sna == i and self.k >= self.k_sna for i in range(4))
+            out.append((cc.ID_WHEEL_SPEEDS, c.wheel_speeds(self._readings(), sna)))
         self.st["sensor_frames_sent"] += len(out)
         return out
+
+    def _readings(self) -> list[float]:
+        """The wheel speeds the next WHEEL_SPEEDS carries (the ideal sensor's with its noise)."""
+        om = self.sensors.read(self.t, self.veh.omega)
+        if self.scn.noise_radps > 0.0 and self.sensors.rings is None:
+            g, s = self.rng.gauss, self.scn.noise_radps
+            om = [w + g(0.0, s) for w in om]
+        self.wss = om
+        return om
+
+    def sensor_faults(self) -> list[int]:
+        """1 per wheel whose sensor has a fault injected at this step (SNA, or all stopped)."""
+        f = self.scn.faults
+        stopped = self.k_stop is not None and self.k >= self.k_stop
+        return [int(stopped or (f.wheel_sna == i and self.k >= self.k_sna)) for i in range(4)]
 
     def on_frame(self, frame_id: int, data: bytes, timestamp: float | None = None) -> bool:
         """Handle one received frame; True if it was a BRAKE_PRESSURE_CMD (valid or not)."""
@@ -174,7 +202,7 @@ class Plant:
             pr = self.brakes.step(mc, DT)
             v.step(pr, self.steer, t, DT)
         else:
-            gains = self.scn.vehicle.brake_gains()
+            gains = v.gains
             v.step(None, self.steer, t, DT, hold=(None if self.hold == "oracle" else self.hold,
                                                   [g * mc for g in gains]))
             pr = [tb / g for tb, g in zip(v.tb, gains)]  # equivalent pressure, for the trace
@@ -189,7 +217,10 @@ class Plant:
         row += self.last_flags
         row += v.fz
         row += v.mu_true
-        for pre in ("MU_EST_", "SLIP_", "WHL_STATE_", "FLT_WSS_"):
+        row += [c.peak()[1] for c in v.curves]
+        row += self.wss
+        row += self.sensor_faults()
+        for pre in STATUS_WHEEL_PREFIXES:
             row += [st.get(pre + w, math.nan) for w in WHEELS]
         row += [st.get(s, math.nan) for s in STATUS_SIGNALS]
         self.rows.append(tuple(row))
@@ -207,13 +238,18 @@ def _result(plant: Plant, mode: str, daemon: bool) -> RunResult:
 
 def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
                  wait_first_s: float = 0.5, wait_after_miss_s: float = 0.005,
-                 hold: str | float | None = None, codec=None) -> RunResult:
-    """Lockstep (tests/BUS-CONTRACT.md): send sensors, wait for one command, integrate, repeat.
+                 hold: str | float | None = None, codec=None, trigger: str | None = None,
+                 wait_start_s: float = 5.0) -> RunResult:
+    """Lockstep (tests/BUS-CONTRACT.md): send the step's sensor frames, wait for absd, integrate.
 
-    The plant counts the WHEEL_SPEEDS frames it sent and the command frames it received (valid
-    or not) and waits until the two agree, so a late answer is never taken for the next step's:
-    after a timeout it forgives the missing answer (counts a miss) and waits only
-    wait_after_miss_s per step until absd answers again, then the full wait_first_s again.
+    trigger says how absd steps and so what the plant waits for: "frame" (absd runs one control
+    step per WHEEL_SPEEDS frame: ``_FrameWait``) or "timer" (the plant is absd's clock: a tick
+    after every step's frames, answered by a tock: ``_TickWait``; needs a bus that carries
+    ticks, pipe.AbsdPipe). None: the bus's own ``trigger`` (AbsdPipe reads its config's), else
+    "frame". Every frame sent is stamped with the plant time k x 1 ms when the bus takes stamps
+    (``advance_time``, the pipe). Waiting: wait_start_s for absd's very first answer (it covers
+    the peer's start-up), then wait_first_s per step, wait_after_miss_s per step after a step
+    went unanswered, until absd answers again (a miss is counted per such step).
     bus may be None with daemon=False (a pure run with no frames at all). on_step(plant) is
     called before every step (fault tests use it to signal absd at a chosen plant time).
     hold: see Plant (the oracle and fixed-slip runs; only without absd).
@@ -222,71 +258,193 @@ def run_lockstep(scn: Scenario, bus, daemon: bool = True, on_step=None,
         raise ValueError("a hold mode (oracle, fixed slip) bypasses the actuator: daemon=False")
     plant = Plant(scn, codec, hold=hold)
     io = frame_io(bus) if bus is not None else None
-    st = plant.st
-    expected = 0
-    short = False
+    trigger = trigger or getattr(io, "trigger", None) or "frame"
+    if trigger not in TRIGGERS:
+        raise ValueError(f"unknown trigger {trigger!r} ({', '.join(TRIGGERS)})")
+    wait = TRIGGERS[trigger](plant, io, (wait_start_s, wait_first_s, wait_after_miss_s)) if daemon else None
+    stamp = getattr(io, "advance_time", None)
     while not plant.done():
         if on_step is not None:
             on_step(plant)
         sent_ws = False
         if io is not None:
+            if stamp is not None:
+                stamp(plant.k * DT)
             for fid, data in plant.sensor_frames():
                 io.send(fid, data)
                 sent_ws = sent_ws or fid == plant.codec.ID_WHEEL_SPEEDS
-        if daemon:
-            expected += sent_ws
-            before = st["commands"] + st["commands_rejected"]
-            deadline = time.monotonic() + (wait_after_miss_s if short or not sent_ws else wait_first_s)
-            while not sent_ws or st["commands"] + st["commands_rejected"] < expected:
-                rem = deadline - time.monotonic()
-                if rem <= 0:
-                    break
-                msg = io.recv(rem)
-                if msg is None:
-                    break
-                plant.on_frame(*msg)
-            got = st["commands"] + st["commands_rejected"]
-            expected = min(expected, got)  # forgive an answer that did not come
-            short = got == before
-            if short:
-                plant.miss()
+        if wait is not None:
+            wait.step(sent_ws)
         elif io is not None:  # without absd: conventional braking, commands are not applied
-            while (msg := io.recv(0)) is not None:
-                if msg[0] == cc.ID_BRAKE_CMD:
-                    st["ignored_commands"] = st.get("ignored_commands", 0) + 1
-                else:
-                    plant.on_frame(*msg)
+            _drain(plant, io, apply_commands=False)
         plant.advance()
-    if io is not None and daemon:  # status pages sent after the last command
-        end = time.monotonic() + 0.02
-        while (msg := io.recv(max(0.0, end - time.monotonic()))) is not None:
-            plant.on_frame(*msg)
+    if wait is not None:
+        wait.finish()
     return _result(plant, "lockstep", daemon)
 
 
-def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunResult:
-    """Realtime: sensor frames on a wall-clock 1 ms schedule, latest valid command applied.
+def _drain(plant: Plant, io, apply_commands: bool = True) -> None:
+    """Take every frame absd has sent so far, without waiting."""
+    while (msg := io.recv(0)) is not None:
+        if msg[0] == cc.ID_BRAKE_CMD and not apply_commands:
+            plant.st["ignored_commands"] = plant.st.get("ignored_commands", 0) + 1
+        else:
+            plant.on_frame(*msg)
 
-    If Python cannot hold 1 kHz (in a TCG guest it cannot), plant time stretches behind wall
-    time rather than skipping steps, and the 10 ms frames go out by wall time (whenever 10 ms
-    have passed since the last ones) so that absd's wall-clock freshness checks of the driver's
-    demand still pass; use this mode for liveness, not control quality.
+
+class _Wait:
+    """What both triggers share: the wait per step (the first answer may take the peer's start-up;
+    after a miss only the short wait until absd answers again)."""
+
+    def __init__(self, plant: Plant, io, waits: tuple[float, float, float]):
+        self.plant, self.io = plant, io
+        self.start, self.first, self.after_miss = waits
+        self.short = False
+        self.answered_once = False
+
+    def _timeout(self) -> float:
+        return self.after_miss if self.short else (self.first if self.answered_once else self.start)
+
+    def _answered(self) -> int:
+        return self.plant.st["commands"] + self.plant.st["commands_rejected"]
+
+    def _outcome(self, missed: bool) -> None:
+        self.short = missed
+        self.answered_once = self.answered_once or not missed
+        if missed:
+            self.plant.miss()
+
+
+class _FrameWait(_Wait):
+    """trigger = "frame": one command per WHEEL_SPEEDS frame sent, counted.
+
+    The plant counts the WHEEL_SPEEDS frames it sent and the command frames it received (valid
+    or not) and waits until the two agree, so a late answer is never taken for the next step's:
+    after a timeout it forgives the missing answer (counts a miss) and waits only
+    wait_after_miss_s per step until absd answers again, then the full wait_first_s again. A
+    step where no WHEEL_SPEEDS is due (a car slower than the plant: rate_hz < 1000) runs no absd
+    step: the plant only takes what absd has sent and integrates with the command the brakes
+    hold. A step where one was due but none went out (the sensors stopped) waits and is a miss.
+    """
+
+    def __init__(self, plant: Plant, io, waits: tuple[float, float, float]):
+        super().__init__(plant, io, waits)
+        self.expected = 0
+
+    def step(self, sent_ws: bool) -> None:
+        plant = self.plant
+        if not sent_ws and not plant.sensors.due(plant.k):
+            _drain(plant, self.io)
+            return
+        self.expected += sent_ws
+        before = self._answered()
+        deadline = time.monotonic() + (self.after_miss if not sent_ws else self._timeout())
+        while not sent_ws or self._answered() < self.expected:
+            rem = deadline - time.monotonic()
+            if rem <= 0:
+                break
+            msg = self.io.recv(rem)
+            if msg is None:
+                break
+            plant.on_frame(*msg)
+        got = self._answered()
+        self.expected = min(self.expected, got)  # forgive an answer that did not come
+        self._outcome(got == before)
+
+    def finish(self) -> None:
+        """Status pages sent after the last command."""
+        end = time.monotonic() + 0.02
+        while (msg := self.io.recv(max(0.0, end - time.monotonic()))) is not None:
+            self.plant.on_frame(*msg)
+
+
+class _TickWait(_Wait):
+    """trigger = "timer": the plant is absd's clock (pipe.AbsdPipe.tick).
+
+    After the step's sensor frames the plant writes ``tick <t>`` (t = k x 1 ms) and waits for
+    ``tock <t>``, applying what absd sent for that step (the command if it has one, then the
+    status pages). A step without a command is counted (``ticks_without_command``), not a miss:
+    absd may withhold it, and the brakes then hold the last one until their fallback. A tick
+    not answered within the wait is a miss; frames stamped with an older tick (absd's late
+    answer) are dropped and counted (``stale_frames``, in AbsdPipe.tick).
+    """
+
+    def __init__(self, plant: Plant, io, waits: tuple[float, float, float]):
+        if not hasattr(io, "tick"):
+            raise ValueError("trigger 'timer' needs a bus that carries ticks (tests/plant/pipe.py AbsdPipe)")
+        super().__init__(plant, io, waits)
+        plant.st.update(ticks=0, ticks_without_command=0)
+
+    def step(self, sent_ws: bool) -> None:
+        plant, st = self.plant, self.plant.st
+        before = self._answered()
+        frames = self.io.tick(plant.k * DT, self._timeout())
+        st["ticks"] += 1
+        self._outcome(frames is None)
+        for msg in frames or ():
+            plant.on_frame(*msg)
+        if frames is not None and self._answered() == before:
+            st["ticks_without_command"] += 1
+
+    def finish(self) -> None:
+        pass
+
+
+#: How absd steps (its config's [loop] trigger) -> what the lockstep plant waits for.
+TRIGGERS = {"frame": _FrameWait, "timer": _TickWait}
+
+
+#: Realtime: a plant that falls further behind the wall clock than this integrates the steps it
+#: missed at once (the brakes hold the last command meanwhile, as a real one does) and counts the
+#: lag, so plant time stays wall time (tests/BUS-CONTRACT.md, "Realtime").
+REALTIME_LAG_REPORT_S = 0.002
+
+
+def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunResult:
+    """Realtime: plant time is the wall clock (time.monotonic).
+
+    Each pass integrates every 1 ms step that has come due since the last pass, with the command
+    state the brakes hold, then sends the sensor frames of the state reached: WHEEL_SPEEDS every
+    pass, VEHICLE_MOTION and DRIVER_BRAKE whenever a 10 ms boundary was crossed. Then it waits
+    for the next 1 ms boundary, applying every frame absd sends meanwhile. When Python cannot keep
+    1 kHz (a TCG guest, a loaded host) a pass covers several steps: absd then sees that wheel
+    sample held for longer, exactly as it would from a slower sensor, but the physics never runs
+    slower than absd's clock. (An earlier version stretched plant time instead: at 950 passes/s
+    absd's 1 kHz loop and the plant's time base drifted apart by 5 %, which moved the split-mu stop
+    by up to 1.8 %; issue 23.) The run's stats say how real-time the plant was: ``passes``,
+    ``catch_up_steps`` (steps integrated without frames of their own), ``max_lag_ms``.
     """
     plant = Plant(scn)
     io = frame_io(bus)  # receive timestamps are read times; the e2e suite times absd with candump
-    nxt = time.monotonic()
-    last_slow = -1.0
+    st = plant.st
+    st.update(passes=0, catch_up_steps=0, max_lag_ms=0.0, lagging_passes=0)
+    t0 = time.monotonic()
+    last_slow = -1
     while not plant.done():
         if on_step is not None:
             on_step(plant)
-        now = time.monotonic()
-        slow = now - last_slow >= 0.010 - 1e-4
+        # Integrate up to now: the steps whose start has passed, beyond the one this pass sends for.
+        due = int((time.monotonic() - t0) / DT)
+        lag = due - plant.k
+        if lag > 0:
+            st["catch_up_steps"] += lag
+            st["max_lag_ms"] = max(st["max_lag_ms"], lag * DT * 1000.0)
+            if lag * DT > REALTIME_LAG_REPORT_S:
+                st["lagging_passes"] += 1
+            for _ in range(lag):
+                if plant.done():
+                    break
+                _fallback_check(plant, daemon, scn)
+                plant.advance()
+            if plant.done():
+                break
+        slow = plant.k // 10 != last_slow
         if slow:
-            last_slow = now
+            last_slow = plant.k // 10
         for fid, data in plant.sensor_frames(slow):
             io.send(fid, data)
-        before = plant.st["commands"] + plant.st["commands_rejected"]
-        nxt += DT
+        st["passes"] += 1
+        nxt = t0 + (plant.k + 1) * DT
         drained = 0
         while drained < 64:  # bounded: absd's frames must not starve the 1 ms schedule
             rem = nxt - time.monotonic()
@@ -297,13 +455,15 @@ def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunRe
                 plant.on_frame(*msg)
             if rem <= 0:
                 drained += 1
-        if (daemon and plant.st["commands"] + plant.st["commands_rejected"] == before
-                and plant.brakes.since_valid_s > scn.brakes.fallback_after_s):
-            plant.miss()  # realtime: a miss is a command gap longer than the fallback window
+        _fallback_check(plant, daemon, scn)
         plant.advance()
-        if time.monotonic() - nxt > 0.05:
-            nxt = time.monotonic()  # fell behind: do not try to catch up in a burst
     return _result(plant, "realtime", daemon)
+
+
+def _fallback_check(plant: Plant, daemon: bool, scn: Scenario) -> None:
+    """Realtime: a miss is a step without a valid command for longer than the fallback window."""
+    if daemon and plant.brakes.since_valid_s > scn.brakes.fallback_after_s:
+        plant.miss()
 
 
 def open_bus(interface: str = "socketcan", channel: str = "vcan0"):

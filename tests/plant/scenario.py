@@ -15,6 +15,7 @@ from pathlib import Path
 from .brakes import BrakeParams
 from .driver import DriverParams
 from .road import Road
+from .sensors import SensorParams
 from .tyre import Curve, surface
 from .vehicle import WHEELS, VehicleParams
 
@@ -48,8 +49,9 @@ class Scenario:
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     brakes: BrakeParams = field(default_factory=BrakeParams)
     driver: DriverParams = field(default_factory=DriverParams)
-    noise_radps: float = 0.0
+    noise_radps: float = 0.0  # the ideal sensor's gaussian noise (sensors.py)
     seed: int = 1
+    sensor: SensorParams = field(default_factory=SensorParams)  # model and rate (sensors.py)
     faults: Faults = field(default_factory=Faults)
     source: str = ""
 
@@ -158,6 +160,18 @@ def _faults(d: dict, where: str) -> Faults:
     return f
 
 
+def _sensor(d: dict, where: str) -> SensorParams:
+    """The [sensors] table: noise_radps and seed (the Scenario's) plus sensors.SensorParams."""
+    _check_keys(d, {"noise_radps", "seed"} | SensorParams.keys(), where)
+    if d.get("model") == "tone_ring" and d.get("noise_radps", 0.0):
+        raise ScenarioError(f"{where}.noise_radps: only the ideal sensor has gaussian noise "
+                            "(a tone ring's error is its pitch pattern)")
+    try:
+        return SensorParams(**{k: v for k, v in d.items() if k in SensorParams.keys()})
+    except (TypeError, ValueError) as e:
+        raise ScenarioError(str(e).replace("[sensors]", where)) from None
+
+
 def _params(cls, d, where):
     if not isinstance(d, dict):
         raise ScenarioError(f"{where}: expected a table")
@@ -182,7 +196,7 @@ def parse(text: str, origin: str) -> Scenario:
     if "road" not in d or not isinstance(d["road"], dict):
         raise ScenarioError(f"{origin}: missing table [road]")
     sensors = d.get("sensors", {})
-    _check_keys(sensors, {"noise_radps", "seed"}, f"{origin}: [sensors]")
+    sensor = _sensor(sensors, f"{origin}: [sensors]")
     vehicle = _params(VehicleParams, d.get("vehicle", {}), f"{origin}: [vehicle]")
     s = Scenario(
         name=str(d.get("name", Path(origin).stem)),
@@ -198,6 +212,7 @@ def parse(text: str, origin: str) -> Scenario:
         driver=_params(DriverParams, d.get("driver", {}), f"{origin}: [driver]"),
         noise_radps=_num(sensors, "noise_radps", f"{origin}: [sensors]", 0.0, 0.0, 10.0),
         seed=int(_num(sensors, "seed", f"{origin}: [sensors]", 1.0)),
+        sensor=sensor,
         faults=_faults(d.get("faults", {}), f"{origin}: [faults]"),
         source=origin,
     )

@@ -4,9 +4,10 @@ It is a test double, not a controller whose results mean anything: in ``pass`` m
 every WHEEL_SPEEDS with a valid BRAKE_PRESSURE_CMD at the driver's master-cylinder pressure (so a
 correct lockstep run with it must match a --no-daemon run), and sends the three ABS_STATUS pages
 every 10th step. Knobs make it misbehave the ways the fault tests need: go silent after n steps,
-corrupt the CRC or repeat the alive counter of chosen commands. ``slip`` mode is a crude
-per-wheel slip regulator on the ground speed, only used to exercise the lane-keeping driver and
-the metrics while absd is not available.
+corrupt the CRC or repeat the alive counter of chosen commands. ``take`` / ``answer`` are one
+step without the bus (tests/plant/tests/lockstep_stub.py speaks absd lockstep's pipe protocol
+with them). ``slip`` mode is a crude per-wheel slip regulator on the ground speed, only used to
+exercise the lane-keeping driver and the metrics while absd is not available.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ class StandIn(threading.Thread):
         self.mc = 0.0
         self.v = 0.0
         self.p = [0.0] * 4
+        self.om = [0.0] * 4  # the latest WHEEL_SPEEDS
         self.steps = 0
         self.stop_flag = threading.Event()
 
@@ -45,31 +47,40 @@ class StandIn(threading.Thread):
 
         while not self.stop_flag.is_set():
             msg = self.bus.recv(0.05)
-            if msg is None:
+            if msg is None or not self.take(msg.arbitration_id, bytes(msg.data)):
                 continue
-            fid, data = msg.arbitration_id, bytes(msg.data)
-            if fid == cc.ID_DRIVER_BRAKE and self.codec.crc_ok(fid, data):
-                self.mc = self.codec.msgs[fid].decode(data)["DRV_MC_PRESSURE"]
-            elif fid == cc.ID_VEHICLE_MOTION and self.codec.crc_ok(fid, data):
-                self.v = self.codec.msgs[fid].decode(data)["VEH_SPD_REF"]
-            elif fid == cc.ID_WHEEL_SPEEDS:
-                self.steps += 1
-                if self.silent_after is not None and self.steps > self.silent_after:
-                    continue
-                w = self.codec.msgs[fid].decode(data, decode_choices=False)
-                om = [w[f"WHL_SPD_{x}"] for x in WHEELS]
-                p = self._pressures(om)
-                vals = {f"CMD_P_{x}": min(p[i], 409.5) for i, x in enumerate(WHEELS)}
-                vals.update({f"CMD_ABS_{x}": int(p[i] < self.mc - 0.05) for i, x in enumerate(WHEELS)})
-                corrupt = self.corrupt_every and self.steps % self.corrupt_every == 0
-                if self.repeat_counter_at == self.steps:  # send the same counter again
-                    self.codec.tx_counter[cc.ID_BRAKE_CMD] = (self.codec.tx_counter.get(cc.ID_BRAKE_CMD, 0) - 1) % 16
-                out = [self.codec.encode(cc.ID_BRAKE_CMD, vals, bool(corrupt))]
-                if self.steps % 10 == 1:
-                    out += self._status(om)
-                for i, d in enumerate(out):
-                    fid_out = cc.ID_BRAKE_CMD if i == 0 else cc.ID_ABS_STATUS
-                    self.bus.send(can.Message(arbitration_id=fid_out, data=d, is_extended_id=False))
+            for fid, d in self.answer():
+                self.bus.send(can.Message(arbitration_id=fid, data=d, is_extended_id=False))
+
+    def take(self, fid: int, data: bytes) -> bool:
+        """Update from one received frame; True for a WHEEL_SPEEDS frame (frame mode's trigger)."""
+        if fid == cc.ID_DRIVER_BRAKE and self.codec.crc_ok(fid, data):
+            self.mc = self.codec.msgs[fid].decode(data)["DRV_MC_PRESSURE"]
+        elif fid == cc.ID_VEHICLE_MOTION and self.codec.crc_ok(fid, data):
+            self.v = self.codec.msgs[fid].decode(data)["VEH_SPD_REF"]
+        elif fid == cc.ID_WHEEL_SPEEDS:
+            w = self.codec.msgs[fid].decode(data, decode_choices=False)
+            self.om = [w[f"WHL_SPD_{x}"] for x in WHEELS]
+            return True
+        return False
+
+    def answer(self) -> list[tuple[int, bytes]]:
+        """One step's frames on the latest inputs: the command, then every 10th step the three
+        status pages; nothing once silent."""
+        self.steps += 1
+        if self.silent_after is not None and self.steps > self.silent_after:
+            return []
+        om = self.om
+        p = self._pressures(om)
+        vals = {f"CMD_P_{x}": min(p[i], 409.5) for i, x in enumerate(WHEELS)}
+        vals.update({f"CMD_ABS_{x}": int(p[i] < self.mc - 0.05) for i, x in enumerate(WHEELS)})
+        corrupt = self.corrupt_every and self.steps % self.corrupt_every == 0
+        if self.repeat_counter_at == self.steps:  # send the same counter again
+            self.codec.tx_counter[cc.ID_BRAKE_CMD] = (self.codec.tx_counter.get(cc.ID_BRAKE_CMD, 0) - 1) % 16
+        out = [(cc.ID_BRAKE_CMD, self.codec.encode(cc.ID_BRAKE_CMD, vals, bool(corrupt)))]
+        if self.steps % 10 == 1:
+            out += [(cc.ID_ABS_STATUS, d) for d in self._status(om)]
+        return out
 
     def _slips(self, om):
         v = max(self.v, 0.1)

@@ -51,6 +51,10 @@ class VehicleParams:
     load_transfer_lag_s: float = 0.02
     v_eps_mps: float = 0.3  # slip denominator floor (slip is singular at standstill)
     substeps: int = 2  # see the module doc: 2 vs 8 changes stopping distances by < 0.2 %
+    # The brakes' actual torque per bar over the data sheet's (issue 17): one factor for all
+    # wheels or [FL, FR, RL, RR]. absd is configured with the data sheet (brake_gains); the
+    # plant brakes with actual_brake_gains, so a factor != 1 is a misconfigured absd.
+    brake_gain_factor: float | tuple[float, float, float, float] = 1.0
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "[vehicle]") -> "VehicleParams":
@@ -63,6 +67,10 @@ class VehicleParams:
             raise ValueError(f"{where}: substeps >= 1 and positive mass, radius, inertia required")
         if not (0.0 < p.cg_to_front_m < p.wheelbase_m):
             raise ValueError(f"{where}: cg_to_front_m must lie inside the wheelbase")
+        try:
+            p.gain_factors()
+        except ValueError as e:
+            raise ValueError(f"{where}.brake_gain_factor: {e}") from None
         return p
 
     def static_loads(self) -> list[float]:
@@ -73,8 +81,22 @@ class VehicleParams:
         return [front, front, rear, rear]
 
     def brake_gains(self) -> list[float]:
+        """The data sheet's torque per bar, FL FR RL RR (what absd is configured with)."""
         f, r = self.brake_gain_front_nm_per_bar, self.brake_gain_rear_nm_per_bar
         return [f, f, r, r]
+
+    def gain_factors(self) -> list[float]:
+        """brake_gain_factor as four per-wheel factors (each in (0, 10])."""
+        k = self.brake_gain_factor
+        ks = list(k) if isinstance(k, (list, tuple)) else [k] * 4
+        if len(ks) != 4 or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not 0.0 < x <= 10.0
+                               for x in ks):
+            raise ValueError(f"a factor in (0, 10] or four of them [FL, FR, RL, RR], not {k!r}")
+        return [float(x) for x in ks]
+
+    def actual_brake_gains(self) -> list[float]:
+        """The torque per bar the plant's brakes really have: data sheet x factor."""
+        return [g * k for g, k in zip(self.brake_gains(), self.gain_factors())]
 
 
 class Vehicle:
@@ -108,6 +130,10 @@ class Vehicle:
         self.mu_true = [0.0] * 4  # surface curve at the wheel's longitudinal slip
         self.curves = [road.base] * 4
         self.tb = [0.0] * 4  # brake torque applied in the last substep (N m)
+        self.gains = params.actual_brake_gains()
+        # called after every substep as hook(t_end, h, omega_before, omega_after): the tone-ring
+        # sensors integrate the wheel angle at the integrator's own resolution (sensors.py)
+        self.substep_hook = None
 
     def normal_loads(self) -> list[float]:
         p = self.p
@@ -145,7 +171,7 @@ class Vehicle:
         m = p.mass_kg
         Iz = p.yaw_inertia_kgm2
         veps = p.v_eps_mps
-        gains = p.brake_gains()
+        gains = self.gains
         if hold is None:
             tb = [gains[i] * pressures[i] for i in range(4)]
             self.tb = tb
@@ -166,7 +192,10 @@ class Vehicle:
         slip = self.slip
         fxs = self.fx
         curves = self.curves
-        for _ in range(n):
+        hook = self.substep_hook
+        for j in range(n):
+            if hook is not None:
+                before = omega[:]
             u, v, r = self.u, self.v, self.r
             psi = self.psi
             cpsi = math.cos(psi)
@@ -220,6 +249,8 @@ class Vehicle:
             self.ax_f += (ax - self.ax_f) * lag
             self.ay_f += (ay - self.ay_f) * lag
             self.fz = fz
+            if hook is not None:
+                hook(t + (j + 1) * h, h, before, omega)
         mus = self.mu_true
         for i in range(4):
             mus[i] = curves[i].mu(slip[i])

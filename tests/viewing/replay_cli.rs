@@ -304,8 +304,13 @@ fn what_if_is_open_loop_and_differs() {
         .spawn()
         .unwrap();
     use std::io::Write;
-    dec.stdin.take().unwrap().write_all(&o.stdout).unwrap();
+    // Written from a thread: decode answers line by line, and both pipes
+    // fill up (a deadlock) if this thread writes all before it reads.
+    let mut stdin = dec.stdin.take().unwrap();
+    let input = o.stdout.clone();
+    let writer = std::thread::spawn(move || stdin.write_all(&input));
     let d = dec.wait_with_output().unwrap();
+    writer.join().unwrap().unwrap();
     assert!(d.status.success() && d.stderr.is_empty(), "{}", stderr(&d));
     assert_eq!(
         String::from_utf8_lossy(&d.stdout).lines().count(),

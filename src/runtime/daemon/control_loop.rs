@@ -177,6 +177,12 @@ impl<T: CanTx> ControlLoop<T> {
                 if st.handback_left.is_none() && self.shutdown.load(Acquire) && !triggered {
                     return None;
                 }
+                // Loop time is one period per step, also when the step takes
+                // over several samples from a backlog (a stalled loop, a bus
+                // live before the start): the samples in between were never
+                // the law's, and a jump would read as a gap in the wheel
+                // signals. Rates are the receive side's, in bus time
+                // (`RateClock::Triggers`).
                 if !st.first {
                     st.vnow += if triggered {
                         period_ns

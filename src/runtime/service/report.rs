@@ -123,6 +123,7 @@ fn input_field(input: crate::runtime::telemetry::InputId) -> String {
         Ax => "ax".into(),
         Driver => "driver".into(),
         Pedal => "pedal".into(),
+        YawRate => "yaw_rate".into(),
     }
 }
 
@@ -153,6 +154,13 @@ pub fn log_event(ev: Event, limiter: &mut RateLimiter, now_ns: u64) {
                         FaultReason::Timeout => "timeout",
                         FaultReason::Implausible => "implausible",
                         FaultReason::Compromised(_) => "compromised",
+                        FaultReason::Sensor(f) => match f {
+                            crate::supervisor::SensorFault::Signal => "sensor_signal",
+                            crate::supervisor::SensorFault::Erratic => "sensor_erratic",
+                            crate::supervisor::SensorFault::Open => "sensor_open",
+                            crate::supervisor::SensorFault::Stuck => "sensor_stuck",
+                            crate::supervisor::SensorFault::Offset => "sensor_offset",
+                        },
                     };
                     warn!(
                         event = "input",

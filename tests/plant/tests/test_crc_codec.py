@@ -98,3 +98,31 @@ def test_fast_wheel_packer_matches_cantools():
                 for n, x, bad in zip(("WHL_SPD_FL", "WHL_SPD_FR", "WHL_SPD_RL", "WHL_SPD_RR"), w, sna)}
         vals["WHL_SPD_ALIVE"] = i % 16
         assert fast.wheel_speeds(w, sna) == m.encode(vals, strict=False), (w, sna)
+
+
+GAIN_LAYOUT = {"GAIN_EST_FL": 4, "GAIN_EST_FR": 16, "GAIN_EST_RL": 28, "GAIN_EST_RR": 40}
+
+
+def dbc_with_page3(tmp_path, present: bool):
+    """abs.dbc with ABS_STATUS page 3 (GAIN_EST_*, tests/BUS-CONTRACT.md) present or absent,
+    whichever the repository's copy has now."""
+    lines = [ln for ln in cc.DBC_PATH.read_text().splitlines() if " GAIN_EST_" not in ln]
+    if present:
+        at = next(i for i, ln in enumerate(lines) if ln.startswith(" SG_ MU_EST_RR")) + 1
+        lines[at:at] = [f' SG_ {n} m3 : {b}|12@1+ (0.001,0) [0|4.095] "" BRAKE,VDC' for n, b in GAIN_LAYOUT.items()]
+    p = tmp_path / ("page3.dbc" if present else "no-page3.dbc")
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def test_status_page3_decodes_gain_estimates_and_an_older_dbc_ignores_it(tmp_path):
+    new = cc.Codec(dbc_with_page3(tmp_path, True))
+    sent = {"GAIN_EST_FL": 0.75, "GAIN_EST_FR": 1.0, "GAIN_EST_RL": 1.25, "GAIN_EST_RR": 4.095}
+    frame = new.encode(cc.ID_ABS_STATUS, {"STATUS_PAGE": 3, **sent})
+    word = int.from_bytes(frame, "little")
+    for name, bit in GAIN_LAYOUT.items():  # the layout, independently of cantools
+        assert ((word >> bit) & 0xFFF) == round(sent[name] / 0.001)
+    got = cc.Codec(dbc_with_page3(tmp_path, True)).decode_status(frame)
+    assert got["STATUS_PAGE"] == 3 and {k: got[k] for k in sent} == pytest.approx(sent, abs=1e-9)
+    old = cc.Codec(dbc_with_page3(tmp_path, False)).decode_status(frame)
+    assert old is not None and old["STATUS_PAGE"] == 3 and not any(k.startswith("GAIN_EST") for k in old)

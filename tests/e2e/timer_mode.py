@@ -1,0 +1,102 @@
+"""One closed-loop timer-mode run on vcan0, with the figures that say whether it was real time.
+
+Used by tests/e2e/test_braking.py (the 1 % comparison with lockstep) and by
+tests/e2e/timer_spread.py (the same run repeated, its spread written to docs/results/timer-mode.md).
+
+A run: candump -L captures vcan0, absd starts with ``trigger = "timer"``, the realtime plant
+(tests/plant/runner.py ``run_realtime``: plant time is the wall clock) brakes the scenario, absd
+stops (SIGTERM) and its final loop statistics (lateness, compute) are read from its log. Rates
+come from the capture's kernel timestamps: WHEEL_SPEEDS the plant sent, commands absd sent.
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+
+from tests.plant import runner
+from tests.plant.scenario import load
+
+#: Below this many WHEEL_SPEEDS per second of (guest) clock the plant does not carry 1 kHz:
+#: every pass then holds a sample for several steps and the run says nothing about absd.
+TIMER_MIN_RATE = 900.0
+
+_LATE = re.compile(r"lateness p50 ([\d.]+) us p99 ([\d.]+) us max ([\d.]+) us")
+
+
+@dataclass
+class TimerRun:
+    name: str
+    result: object  # runner.RunResult
+    wall_s: float
+    wheel_speeds_per_s: float
+    commands_per_s: float
+    lateness_us: dict = field(default_factory=dict)  # p50, p99, max of absd's loop
+
+    @property
+    def metrics(self) -> dict:
+        return self.result.metrics
+
+    def figures(self, lockstep_m: float) -> dict:
+        m, st = self.result.metrics, self.result.stats
+        steps = len(self.result.rows)
+        fallback = sum(r[self.result.columns.index("fallback")] for r in self.result.rows)
+        return {
+            "timer_distance_m": m["stop_distance_m"],
+            "lockstep_distance_m": lockstep_m,
+            "rel_err": m["stop_distance_m"] / lockstep_m - 1.0,
+            "plant_steps": steps,
+            "wall_s": self.wall_s,
+            "plant_passes": st.get("passes"),
+            "catch_up_share": (st.get("catch_up_steps", 0) / steps) if steps else None,
+            "max_lag_ms": st.get("max_lag_ms"),
+            "wheel_speeds_per_s": self.wheel_speeds_per_s,
+            "commands_per_s": self.commands_per_s,
+            "missed_steps": m["missed_steps"],
+            "fallback_steps": fallback,
+            "absd_lateness_us": self.lateness_us,
+        }
+
+
+def _rate(times: list[float]) -> float:
+    return (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 0.0
+
+
+def run(name: str, start_absd, capture_path) -> TimerRun:
+    """One timer-mode stop of scenario ``name``; ``start_absd(trigger)`` returns a tests.plant.absd.Absd."""
+    f = open(capture_path, "w")
+    dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=f, stderr=subprocess.PIPE)
+    try:
+        time.sleep(0.3)
+        d = start_absd("timer")
+        t0 = time.monotonic()
+        res = runner.run(load(name), "realtime", channel="vcan0", daemon=True)
+        wall = time.monotonic() - t0
+        d.stop(timeout=5.0)
+    finally:
+        dump.send_signal(signal.SIGINT)
+        dump.wait(10)
+        f.close()
+    lines = [ln.split() for ln in capture_path.read_text().splitlines()]
+    ws = [float(p[0].strip("()")) for p in lines if len(p) == 3 and p[2].startswith("0A0#")]
+    cmd = [float(p[0].strip("()")) for p in lines if len(p) == 3 and p[2].startswith("100#")]
+    late = {}
+    mt = _LATE.search(d.log_text())
+    if mt:
+        late = {"p50": float(mt[1]), "p99": float(mt[2]), "max": float(mt[3])}
+    return TimerRun(name, res, wall, _rate(ws), _rate(cmd), late)
+
+
+def describe(name: str, fig: dict) -> str:
+    late = fig["absd_lateness_us"]
+    opt = lambda v, f: "-" if v is None else format(v, f)  # noqa: E731
+    share = fig["catch_up_share"]
+    return (f"{name}: timer {fig['timer_distance_m']:.2f} m vs lockstep {fig['lockstep_distance_m']:.2f} m "
+            f"({100 * fig['rel_err']:+.2f} %), plant {fig['plant_steps']} steps in {fig['wall_s']:.1f} s "
+            f"({opt(fig['plant_passes'], 'd')} passes, {opt(share and 100 * share, '.1f')} % caught up, max lag "
+            f"{opt(fig['max_lag_ms'], '.0f')} ms), WHEEL_SPEEDS {fig['wheel_speeds_per_s']:.0f}/s, commands "
+            f"{fig['commands_per_s']:.0f}/s, absd lateness p50/p99/max {late.get('p50', '-')}/{late.get('p99', '-')}/"
+            f"{late.get('max', '-')} us, missed steps {fig['missed_steps']}, fallback steps {fig['fallback_steps']}")

@@ -1,0 +1,542 @@
+//! absd on a bus that is live before it starts, and stays live through a
+//! stall, a restart and a reload (issue 16), in frame and in timer mode, on
+//! the in-memory bus.
+//!
+//! A feeder thread plays the car: WHEEL_SPEEDS every 1 ms, VEHICLE_MOTION and
+//! DRIVER_BRAKE every 10 ms, correct CRCs and consecutive alive counters,
+//! on the wall clock; every frame is stamped when it is sent, as the kernel
+//! stamps a frame when it arrives. The front-left wheel slips (30 % against
+//! a 20 m/s ground speed) under the driver's 100 bar, so an ABS that
+//! controls must flag that wheel and command it less than the driver's
+//! pressure. Each test asserts exactly that, within a stated time, and that
+//! no input message was judged compromised (status page 0: FLT_RX_INTEGRITY
+//! and CNT_RX_INTEGRITY stay 0): sending frames is not enough.
+
+mod daemon_support;
+
+use absd::can_io::memory::{self, Injector, TestPort};
+use absd::can_io::CanBus;
+use absd::config::Resolved;
+use absd::runtime::daemon::{start, ReloadOutcome, Running, StartOptions};
+use daemon_support::*;
+use embedded_can::Frame as _;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::*};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+const R: f64 = 0.31;
+const V: f64 = 20.0;
+const DRIVER: f64 = 100.0;
+/// What "controlling" must be reached within, from the first command.
+const CONTROL_WITHIN: Duration = Duration::from_millis(100);
+/// Once controlling, the longest time without a controlling command.
+const MAX_GAP: Duration = Duration::from_millis(50);
+
+/// The car: a thread sending the inputs at their cycles until stopped.
+struct Feeder {
+    stop: Arc<AtomicBool>,
+    /// Slip of the front-left wheel (f64 bits); the others roll freely.
+    slip: Arc<AtomicU64>,
+    thread: Option<JoinHandle<u64>>,
+}
+
+impl Feeder {
+    /// Starts sending; the counters start mid-sequence, as a car's do.
+    fn start(inj: Injector) -> Feeder {
+        let stop = Arc::new(AtomicBool::new(false));
+        let slip = Arc::new(AtomicU64::new(0.3f64.to_bits()));
+        let (s, sl) = (stop.clone(), slip.clone());
+        let thread = std::thread::spawn(move || {
+            let t0 = Instant::now();
+            let (mut k, mut ws, mut slow) = (0u64, 7u8, 11u8);
+            while !s.load(Acquire) {
+                if k.is_multiple_of(10) {
+                    inj.send(vehicle_motion(V, -5.0, slow));
+                    inj.send(driver_brake(DRIVER, true, slow));
+                    slow = (slow + 1) & 15;
+                }
+                let fl = V * (1.0 - f64::from_bits(sl.load(Relaxed))) / R;
+                inj.send(wheel_speeds(
+                    [Some(fl), Some(V / R), Some(V / R), Some(V / R)],
+                    ws,
+                ));
+                ws = (ws + 1) & 15;
+                k += 1;
+                // The next 1 ms boundary; a car that is late does not burst.
+                let next = t0 + Duration::from_millis(k);
+                match next.checked_duration_since(Instant::now()) {
+                    Some(d) => std::thread::sleep(d),
+                    None if Instant::now() - next > Duration::from_millis(5) => {
+                        k = t0.elapsed().as_millis() as u64;
+                    }
+                    None => {}
+                }
+            }
+            k
+        });
+        Feeder {
+            stop,
+            slip,
+            thread: Some(thread),
+        }
+    }
+
+    fn set_slip(&self, slip: f64) {
+        self.slip.store(slip.to_bits(), Relaxed);
+    }
+}
+
+impl Drop for Feeder {
+    fn drop(&mut self) {
+        self.stop.store(true, Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// What the daemon sent, with when the test received it.
+#[derive(Default)]
+struct Seen {
+    commands: Vec<(Instant, Command)>,
+    integrity_flagged: usize,
+    integrity_count: u64,
+    status_pages: usize,
+    /// (when, FLT_RX_INTEGRITY, CNT_RX_INTEGRITY) at every change, for the messages.
+    integrity_changes: Vec<(Instant, u64, u64)>,
+}
+
+impl Seen {
+    /// Commands that control the slipping wheel: flagged and below the driver.
+    fn controlling(c: &Command) -> bool {
+        c.abs[0] && c.bar[0] < DRIVER - 0.5
+    }
+
+    fn first_command(&self) -> Option<Instant> {
+        self.commands.first().map(|c| c.0)
+    }
+
+    fn first_controlling_after(&self, t: Instant) -> Option<Instant> {
+        self.commands
+            .iter()
+            .find(|(at, c)| *at >= t && Self::controlling(c))
+            .map(|c| c.0)
+    }
+
+    /// The longest time after `t` without a command that controls the
+    /// slipping wheel (the static feed never answers the controller, so its
+    /// law swings; an ABS that has stopped controlling shows a long gap).
+    fn longest_gap_after(&self, t: Instant) -> Duration {
+        let mut last = t;
+        let mut gap = Duration::ZERO;
+        for (at, c) in self.commands.iter().filter(|(at, _)| *at >= t) {
+            if Self::controlling(c) {
+                gap = gap.max(*at - last);
+                last = *at;
+            }
+        }
+        let end = self.commands.last().map_or(t, |c| c.0);
+        gap.max(end.saturating_duration_since(last))
+    }
+
+    fn assert_never_above_driver(&self) {
+        for (_, c) in &self.commands {
+            assert!(
+                c.bar.iter().all(|&p| p <= DRIVER + 1e-9),
+                "a command above the driver's pressure: {c:?}"
+            );
+        }
+    }
+}
+
+/// Collects what the daemon sends for `d`.
+fn watch(port: &TestPort, d: Duration, seen: &mut Seen) {
+    let end = Instant::now() + d;
+    while let Some(left) = end.checked_duration_since(Instant::now()) {
+        let Some(f) = port.recv(left) else { break };
+        let at = Instant::now();
+        match f.raw_id() {
+            0x100 => seen.commands.push((at, decode_command(&f))),
+            0x110 => {
+                let d = f.data();
+                seen.status_pages += 1;
+                if unpack(d, 0, 2) == 0 {
+                    let (flt, cnt) = (unpack(d, 22, 1), unpack(d, 48, 4));
+                    seen.integrity_flagged += usize::from(flt == 1);
+                    seen.integrity_count = seen.integrity_count.max(cnt);
+                    if seen
+                        .integrity_changes
+                        .last()
+                        .is_none_or(|c| (c.1, c.2) != (flt, cnt))
+                    {
+                        seen.integrity_changes.push((at, flt, cnt));
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+fn config(trigger: &str) -> Resolved {
+    test_config(&[("loop.trigger", trigger)])
+}
+
+/// A bus whose feeder has been sending for `live_for` since the socket
+/// was bound (the frames of that time are queued), then absd started on it;
+/// `kernel_stamps`: frames carry their arrival time (else their read time).
+fn start_on_live_bus(
+    r: &Resolved,
+    live_for: Duration,
+    kernel_stamps: bool,
+) -> (TestPort, Feeder, Running) {
+    let (mut bus, port) = memory::pair();
+    port.stamp_on_read(!kernel_stamps);
+    let (tx, rx) = bus.open(&r.filters()).unwrap();
+    let feeder = Feeder::start(port.injector());
+    std::thread::sleep(live_for);
+    let run = start(r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
+    (port, feeder, run)
+}
+
+/// Asserts the daemon controls within [`CONTROL_WITHIN`] of its first
+/// command and keeps controlling, without a compromise; returns the time to
+/// control.
+fn assert_controls(seen: &Seen, what: &str) -> Duration {
+    seen.assert_never_above_driver();
+    let first = seen
+        .first_command()
+        .unwrap_or_else(|| panic!("{what}: no command at all"));
+    let ctl = seen
+        .first_controlling_after(first)
+        .unwrap_or_else(|| panic!("{what}: never controlled the slipping wheel"));
+    let took = ctl - first;
+    assert!(
+        took <= CONTROL_WITHIN,
+        "{what}: controlling {took:?} after the first command (limit {CONTROL_WITHIN:?})"
+    );
+    let gap = seen.longest_gap_after(ctl);
+    assert!(
+        gap <= MAX_GAP,
+        "{what}: {gap:?} without a controlling command after the first one (limit {MAX_GAP:?})"
+    );
+    assert!(seen.status_pages > 0, "{what}: no status");
+    assert_eq!(
+        (seen.integrity_flagged, seen.integrity_count),
+        (0, 0),
+        "{what}: an input message was judged compromised"
+    );
+    took
+}
+
+fn started_on_a_live_bus_controls(trigger: &str, kernel_stamps: bool) {
+    let r = config(trigger);
+    // ~150 ms of set-up with the bus live: that many frames queue first.
+    let (port, _feeder, run) = start_on_live_bus(&r, Duration::from_millis(150), kernel_stamps);
+    let mut seen = Seen::default();
+    watch(&port, Duration::from_millis(400), &mut seen);
+    let took = assert_controls(&seen, &format!("{trigger} mode, started on a live bus"));
+    println!("{trigger} mode: controlling {took:?} after the first command");
+    drop(run);
+}
+
+#[test]
+fn frame_mode_started_on_a_live_bus_controls() {
+    started_on_a_live_bus_controls("frame", true);
+}
+
+#[test]
+fn timer_mode_started_on_a_live_bus_controls() {
+    started_on_a_live_bus_controls("timer", true);
+}
+
+/// Without kernel receive stamps the backlog reads as one burst: the
+/// sender's in-sequence frames must still not count as a flood.
+#[test]
+fn frame_mode_started_on_a_live_bus_without_kernel_stamps() {
+    started_on_a_live_bus_controls("frame", false);
+}
+
+#[test]
+fn timer_mode_started_on_a_live_bus_without_kernel_stamps() {
+    started_on_a_live_bus_controls("timer", false);
+}
+
+fn a_stalled_receive_thread_then_the_backlog(trigger: &str) {
+    let r = config(trigger);
+    let (port, _feeder, run) = start_on_live_bus(&r, Duration::from_millis(20), true);
+    let mut before = Seen::default();
+    watch(&port, Duration::from_millis(200), &mut before);
+    assert_controls(&before, &format!("{trigger} mode, before the stall"));
+    // 100 ms without a read; ~110 frames queue and are read at once.
+    port.stall_rx(Duration::from_millis(100));
+    let stalled = Instant::now();
+    let mut after = Seen::default();
+    watch(&port, Duration::from_millis(400), &mut after);
+    let back = after
+        .first_controlling_after(stalled + Duration::from_millis(100))
+        .expect("controls again after the stall");
+    let took = back - (stalled + Duration::from_millis(100));
+    after.assert_never_above_driver();
+    assert!(
+        took <= CONTROL_WITHIN,
+        "{trigger} mode: controlling {took:?} after the stall ended"
+    );
+    assert_eq!(
+        (after.integrity_flagged, after.integrity_count),
+        (0, 0),
+        "{trigger} mode: the backlog after a stall was judged a compromise"
+    );
+    println!("{trigger} mode: controlling {took:?} after a 100 ms receive stall");
+    drop(run);
+}
+
+#[test]
+fn frame_mode_after_a_stalled_receive_thread() {
+    a_stalled_receive_thread_then_the_backlog("frame");
+}
+
+#[test]
+fn timer_mode_after_a_stalled_receive_thread() {
+    a_stalled_receive_thread_then_the_backlog("timer");
+}
+
+fn restart_mid_stop(trigger: &str) {
+    let r = config(trigger);
+    let (mut bus, port) = memory::pair();
+    let (tx, rx) = bus.open(&r.filters()).unwrap();
+    let _feeder = Feeder::start(port.injector());
+    let run = start(&r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
+    let mut first = Seen::default();
+    watch(&port, Duration::from_millis(150), &mut first);
+    assert_controls(&first, &format!("{trigger} mode, first process"));
+    // The process goes (its threads stop; the bus stays live and queues)...
+    run.shutdown_handle().shutdown();
+    let _ = run.join();
+    std::thread::sleep(Duration::from_millis(50));
+    // ...and the next one opens the same bus: what queued meanwhile comes first.
+    let mut bus = port.bus();
+    let (tx, rx) = bus.open(&r.filters()).expect("the interface opens again");
+    let run = start(&r, bus, tx, rx, StartOptions::default()).expect("daemon restarts");
+    let _ = port.drain();
+    let mut second = Seen::default();
+    watch(&port, Duration::from_millis(300), &mut second);
+    let took = assert_controls(&second, &format!("{trigger} mode, after a restart"));
+    println!("{trigger} mode: controlling {took:?} after the restart's first command");
+    drop(run);
+}
+
+#[test]
+fn frame_mode_restart_mid_stop() {
+    restart_mid_stop("frame");
+}
+
+#[test]
+fn timer_mode_restart_mid_stop() {
+    restart_mid_stop("timer");
+}
+
+fn reload_mid_stop(trigger: &str) {
+    let r = config(trigger);
+    let (port, feeder, mut run) = start_on_live_bus(&r, Duration::from_millis(20), true);
+    let mut seen = Seen::default();
+    watch(&port, Duration::from_millis(150), &mut seen);
+    assert_controls(&seen, &format!("{trigger} mode, before the reload"));
+    // While the wheel is controlled, a reload is refused and control goes on.
+    run.request_reload(config(trigger))
+        .expect("reload accepted for the loop");
+    let mut during = Seen::default();
+    let asked = Instant::now();
+    let mut outcome = None;
+    while outcome.is_none() && asked.elapsed() < Duration::from_secs(2) {
+        watch(&port, Duration::from_millis(5), &mut during);
+        outcome = run.reload_outcome();
+    }
+    assert!(
+        matches!(outcome, Some(ReloadOutcome::Refused { .. })),
+        "{trigger} mode: a reload while intervening: {outcome:?}"
+    );
+    watch(&port, Duration::from_millis(100), &mut during);
+    assert!(
+        during.longest_gap_after(asked) <= MAX_GAP,
+        "{trigger} mode: control went on through the refused reload"
+    );
+    // The wheel rolls freely: the reload applies; then it slips again.
+    feeder.set_slip(0.0);
+    watch(&port, Duration::from_millis(100), &mut during);
+    run.request_reload(config(trigger))
+        .expect("reload accepted for the loop");
+    let asked = Instant::now();
+    outcome = None;
+    while outcome.is_none() && asked.elapsed() < Duration::from_secs(2) {
+        watch(&port, Duration::from_millis(5), &mut during);
+        outcome = run.reload_outcome();
+    }
+    assert!(
+        matches!(outcome, Some(ReloadOutcome::Applied { .. })),
+        "{trigger} mode: a reload while free rolling: {outcome:?}"
+    );
+    feeder.set_slip(0.3);
+    let slipped = Instant::now();
+    let mut after = Seen::default();
+    watch(&port, Duration::from_millis(300), &mut after);
+    let back = after
+        .first_controlling_after(slipped)
+        .expect("controls after the reload");
+    assert!(
+        back - slipped <= CONTROL_WITHIN,
+        "{trigger} mode: controlling {:?} after the wheel slipped again",
+        back - slipped
+    );
+    after.assert_never_above_driver();
+    assert_eq!((after.integrity_flagged, after.integrity_count), (0, 0));
+    drop(run);
+}
+
+#[test]
+fn frame_mode_reload_mid_stop() {
+    reload_mid_stop("frame");
+}
+
+#[test]
+fn timer_mode_reload_mid_stop() {
+    reload_mid_stop("timer");
+}
+
+/// A flood beside the real sender compromises the wheel speeds; when it
+/// ends, the real sender's traffic heals the message (no silence needed,
+/// the car never falls silent) and absd controls again. One compromise.
+fn a_flood_that_ends_heals(trigger: &str) {
+    // The silence that counts as a sender restart is the message's timeout
+    // (5 ms with the test config); a feeder thread on this shared host can
+    // stall that long, which would end the compromise early. 50 ms keeps
+    // the test about healing.
+    let r = test_config(&[
+        ("loop.trigger", trigger),
+        ("supervisor.wheel_speed_timeout_periods", "50"),
+    ]);
+    let heal = Duration::from_secs_f64(r.config.supervisor.integrity_heal_ms * 1e-3);
+    let (port, _feeder, run) = start_on_live_bus(&r, Duration::from_millis(20), true);
+    let mut seen = Seen::default();
+    watch(&port, Duration::from_millis(100), &mut seen);
+    assert_controls(&seen, &format!("{trigger} mode, before the flood"));
+    // 200 ms of random WHEEL_SPEEDS frames beside the sender's, ~20 per ms.
+    let inj = port.injector();
+    let flood = std::thread::spawn(move || {
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_millis(200) {
+            for _ in 0..20 {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let f = absd::frame::Frame::data_frame(
+                    absd::frame::make_id(0x0A0, false).unwrap(),
+                    &x.to_le_bytes(),
+                )
+                .unwrap();
+                inj.send(f);
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    });
+    let mut during = Seen::default();
+    watch(&port, Duration::from_millis(200), &mut during);
+    flood.join().unwrap();
+    let ended = Instant::now();
+    during.assert_never_above_driver();
+    assert!(
+        during.integrity_flagged > 0,
+        "{trigger} mode: the flood was not judged a compromise"
+    );
+    let mut after = Seen::default();
+    watch(&port, heal + Duration::from_millis(400), &mut after);
+    after.assert_never_above_driver();
+    let rel = |v: &[(Instant, u64, u64)]| -> Vec<(f64, u64, u64)> {
+        v.iter()
+            .map(|c| ((c.0 - ended).as_secs_f64() * 1e3, c.1, c.2))
+            .collect()
+    };
+    let trace = format!(
+        "integrity (ms after the flood ended, FLT, CNT): during {:?}, after {:?}",
+        rel(&during.integrity_changes),
+        rel(&after.integrity_changes)
+    );
+    let back = after
+        .first_controlling_after(ended)
+        .unwrap_or_else(|| panic!("{trigger} mode: never controlled again after the flood"));
+    let took = back - ended;
+    // The heal time of clean traffic, then the wheel's recovery samples.
+    assert!(
+        took >= heal && took <= heal + Duration::from_millis(150),
+        "{trigger} mode: controlling {took:?} after the flood ended (heal time {heal:?}); {trace}; {:?}",
+        run.events.try_iter().filter(|e| matches!(e, absd::runtime::telemetry::Event::Input { .. })).collect::<Vec<_>>()
+    );
+    let events: Vec<_> = run
+        .events
+        .try_iter()
+        .filter(|e| matches!(e, absd::runtime::telemetry::Event::Input { .. }))
+        .collect();
+    assert_eq!(
+        after.integrity_count, 1,
+        "{trigger} mode: one compromise for one flood; {trace}; {events:?}"
+    );
+    println!("{trigger} mode: controlling {took:?} after the flood ended");
+    drop(run);
+}
+
+#[test]
+fn frame_mode_a_flood_that_ends_heals() {
+    a_flood_that_ends_heals("frame");
+}
+
+#[test]
+fn timer_mode_a_flood_that_ends_heals() {
+    a_flood_that_ends_heals("timer");
+}
+
+/// The receive side's rate check on a backlog read in one burst: the
+/// sender's in-sequence frames are never over the rate, whatever their
+/// stamps; a flood of random frames is.
+fn backlog_excess(trigger: &str, flood: bool) -> [u64; 3] {
+    use absd::runtime::rx::RxDecoder;
+    use absd::runtime::snapshot::Snapshot;
+    use absd::runtime::telemetry::Counters;
+    let r = config(trigger);
+    let mut dec = RxDecoder::new(&r.slots);
+    let (snap, counters) = (Snapshot::default(), Counters::default());
+    // 300 ms of the car, all read at the same instant (one stamp).
+    let (mut ws, mut slow) = (5u8, 9u8);
+    let mut x = 0x2545_F491_4F6C_DD1Du64;
+    for k in 0..300u64 {
+        if k % 10 == 0 {
+            dec.handle(&vehicle_motion(V, -5.0, slow), 1, &snap, &counters);
+            dec.handle(&driver_brake(DRIVER, true, slow), 1, &snap, &counters);
+            slow = (slow + 1) & 15;
+        }
+        dec.handle(&wheel_speeds([Some(V / R); 4], ws), 1, &snap, &counters);
+        ws = (ws + 1) & 15;
+        if flood {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let f = absd::frame::Frame::data_frame(
+                absd::frame::make_id(0x0A0, false).unwrap(),
+                &x.to_le_bytes(),
+            )
+            .unwrap();
+            dec.handle(&f, 1, &snap, &counters);
+        }
+    }
+    std::array::from_fn(|s| snap.slots[s].stream().excess)
+}
+
+#[test]
+fn a_backlog_in_sequence_is_never_over_the_rate_in_either_mode() {
+    assert_eq!(backlog_excess("frame", false), [0, 0, 0]);
+    assert_eq!(backlog_excess("timer", false), [0, 0, 0]);
+    // A frame of junk beside every sender frame: over the rate in both.
+    assert!(backlog_excess("frame", true)[0] > 0);
+    assert!(backlog_excess("timer", true)[0] > 0);
+}
