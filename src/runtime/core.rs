@@ -501,8 +501,7 @@ impl Core {
             // message's cycle is at least two periods (a car that sends at
             // 50-100 Hz), for at most MAX_HELD_STEPS. Where the cycle is the
             // period, a step without a frame is the jitter of two clocks, and
-            // the last value stands as a sample (measured in the guest: the
-            // held path there put opposite μ up to +1.2 % off lockstep). A frame that repeats
+            // the last value stands as a sample, as it always did there. A frame that repeats
             // the value (a tone ring between edges, a constant wheel) is a
             // new sample: the wheel may really be at that speed.
             let held = self.wheel_slow[k] && !accepted && self.held_steps[k] < MAX_HELD_STEPS;
