@@ -31,14 +31,18 @@ XFAIL: dict[tuple[str, str], str] = {}
 _TARGETS = judge.BASE_TARGETS  # the issue-8 targets of each road kind
 
 
-def _params():
+def _target_params(pairs, known: dict) -> list:
+    """One pytest param per (cell, target); a known miss is a strict xfail with its figure."""
     out = []
-    for c in cells.CI:
-        for t in _TARGETS[c.kind]:
-            why = XFAIL.get((c.id, t))
-            marks = [pytest.mark.xfail(strict=True, reason=f"measured {why}")] if why else []
-            out.append(pytest.param(c.id, t, marks=marks, id=f"{c.id}:{t}"))
+    for c, t in pairs:
+        why = known.get((c.id, t))
+        marks = [pytest.mark.xfail(strict=True, reason=f"measured {why}")] if why else []
+        out.append(pytest.param(c.id, t, marks=marks, id=f"{c.id}:{t}"))
     return out
+
+
+def _params():
+    return _target_params([(c, t) for c in cells.CI for t in _TARGETS[c.kind]], XFAIL)
 
 
 @pytest.fixture(scope="module")
@@ -103,13 +107,7 @@ SWEEP_CELLS = [c for name in cells.SWEEPS for c in cells.SWEEP_CI[name]]
 
 
 def _sweep_params():
-    out = []
-    for c in SWEEP_CELLS:
-        for t in judge.applicable(c):
-            why = SWEEP_XFAIL.get((c.id, t))
-            marks = [pytest.mark.xfail(strict=True, reason=f"measured {why}")] if why else []
-            out.append(pytest.param(c.id, t, marks=marks, id=f"{c.id}:{t}"))
-    return out
+    return _target_params([(c, t) for c in SWEEP_CELLS for t in judge.applicable(c)], SWEEP_XFAIL)
 
 
 @pytest.fixture(scope="module")
