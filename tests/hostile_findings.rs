@@ -409,6 +409,80 @@ fn glitch_after_a_gap_is_never_used() {
 }
 
 #[test]
+fn a_gap_under_the_timeout_then_a_late_loop_is_not_a_lost_sensor() {
+    // Timer mode, 1 kHz WHEEL_SPEEDS, timeout 5 ms. The sender pauses
+    // 4.7 ms (19.8 -> 24.5 ms, then 25.5 and 26.0 ms), and the loop runs its
+    // 25 ms step late, after all three have been read: the step sees the
+    // newest sample, after a gap (a reference only, not used), at a step
+    // time 5.2 ms after the last used one. Measured in the QEMU guest: all
+    // four wheels timed out there, on traffic that never stopped for 5 ms.
+    use absd::runtime::core::Core;
+    use absd::runtime::snapshot::Snapshot;
+    use absd::runtime::telemetry::{Event, InputId};
+    use absd::supervisor::{FaultReason, Transition};
+    const MS: u64 = 1_000_000;
+    let r = load_with(&[("loop.trigger", "timer")]).unwrap();
+    let mut core = Core::new(&r).unwrap();
+    let snap = Snapshot::default();
+    let free = 20.0 / 0.31;
+    let ctx = step_context();
+    let (drv, pedal, vm, ax) = (
+        r.driver_pressure,
+        r.pedal.unwrap(),
+        r.reference_speed.unwrap(),
+        r.ax.unwrap(),
+    );
+    let w: Vec<(usize, f64)> = (0..4).map(|i| (r.wheels[i].value, free)).collect();
+    let wheels = |t: u64| {
+        publish(&snap, r.wheels[0].slot, &w, t);
+        snap.advance_horizon(t);
+    };
+    let mut faults = vec![];
+    for k in 1..40u64 {
+        let t = k * MS;
+        if k % 10 == 0 {
+            publish(
+                &snap,
+                drv.slot,
+                &[(drv.value, 100.0), (pedal.value, 1.0)],
+                t,
+            );
+            publish(&snap, vm.slot, &[(vm.value, 20.0), (ax.value, -5.0)], t);
+        }
+        match k {
+            1..=19 => wheels(t),
+            20..=24 => {
+                if k == 20 {
+                    wheels(19 * MS + 800_000);
+                }
+            }
+            25 => {
+                for at in [24_500_000, 25_500_000, 26_000_000] {
+                    wheels(at);
+                }
+            }
+            _ => wheels(t + MS),
+        }
+        core.read_inputs(&snap);
+        core.step(t, ctx, &mut |e| {
+            if let Event::Input {
+                input: InputId::Wheel(wh),
+                transition: Transition::Fault(FaultReason::Timeout),
+                at_step,
+            } = e
+            {
+                faults.push((wh, at_step));
+            }
+        });
+    }
+    assert!(
+        faults.is_empty(),
+        "wheel timeouts (wheel, step): {faults:?}"
+    );
+    assert!(core.report.iter().all(|w| w.usable));
+}
+
+#[test]
 fn samples_count_as_held_only_where_the_message_is_slower_than_the_loop() {
     // Timer mode at 1 ms. With abs.dbc's 1 ms WHEEL_SPEEDS cycle a step
     // without a frame is clock jitter: the last value stands as a sample

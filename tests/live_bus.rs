@@ -33,6 +33,16 @@ const CONTROL_WITHIN: Duration = Duration::from_millis(100);
 /// Once controlling, the longest time without a controlling command.
 const MAX_GAP: Duration = Duration::from_millis(50);
 
+/// One wall-clock test at a time: each runs a feeder thread and a daemon's
+/// threads on the wall clock, and the test harness would otherwise run all
+/// of them at once on this machine's two cores, where a starved feeder is a
+/// real silence of the car's wheel speeds (a timeout), not what these tests
+/// are about.
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The car: a thread sending the inputs at their cycles until stopped.
 struct Feeder {
     stop: Arc<AtomicBool>,
@@ -179,8 +189,16 @@ fn watch(port: &TestPort, d: Duration, seen: &mut Seen) {
     }
 }
 
+/// The test config in `trigger` mode, with a 50 ms wheel-speed timeout
+/// (the test config's is 5 ms): a feeder thread on a shared host can stall
+/// that long, and a timeout releases the wheel, which these tests would
+/// take for a loss of control (or a reload refusal that did not happen).
+/// What they are about is the judgement of live traffic, not timeouts.
 fn config(trigger: &str) -> Resolved {
-    test_config(&[("loop.trigger", trigger)])
+    test_config(&[
+        ("loop.trigger", trigger),
+        ("supervisor.wheel_speed_timeout_periods", "50"),
+    ])
 }
 
 /// A bus whose feeder has been sending for `live_for` since the socket
@@ -243,11 +261,13 @@ fn started_on_a_live_bus_controls(trigger: &str, kernel_stamps: bool) {
 
 #[test]
 fn frame_mode_started_on_a_live_bus_controls() {
+    let _serial = one_at_a_time();
     started_on_a_live_bus_controls("frame", true);
 }
 
 #[test]
 fn timer_mode_started_on_a_live_bus_controls() {
+    let _serial = one_at_a_time();
     started_on_a_live_bus_controls("timer", true);
 }
 
@@ -255,11 +275,13 @@ fn timer_mode_started_on_a_live_bus_controls() {
 /// sender's in-sequence frames must still not count as a flood.
 #[test]
 fn frame_mode_started_on_a_live_bus_without_kernel_stamps() {
+    let _serial = one_at_a_time();
     started_on_a_live_bus_controls("frame", false);
 }
 
 #[test]
 fn timer_mode_started_on_a_live_bus_without_kernel_stamps() {
+    let _serial = one_at_a_time();
     started_on_a_live_bus_controls("timer", false);
 }
 
@@ -294,11 +316,13 @@ fn a_stalled_receive_thread_then_the_backlog(trigger: &str) {
 
 #[test]
 fn frame_mode_after_a_stalled_receive_thread() {
+    let _serial = one_at_a_time();
     a_stalled_receive_thread_then_the_backlog("frame");
 }
 
 #[test]
 fn timer_mode_after_a_stalled_receive_thread() {
+    let _serial = one_at_a_time();
     a_stalled_receive_thread_then_the_backlog("timer");
 }
 
@@ -329,11 +353,13 @@ fn restart_mid_stop(trigger: &str) {
 
 #[test]
 fn frame_mode_restart_mid_stop() {
+    let _serial = one_at_a_time();
     restart_mid_stop("frame");
 }
 
 #[test]
 fn timer_mode_restart_mid_stop() {
+    let _serial = one_at_a_time();
     restart_mid_stop("timer");
 }
 
@@ -396,11 +422,13 @@ fn reload_mid_stop(trigger: &str) {
 
 #[test]
 fn frame_mode_reload_mid_stop() {
+    let _serial = one_at_a_time();
     reload_mid_stop("frame");
 }
 
 #[test]
 fn timer_mode_reload_mid_stop() {
+    let _serial = one_at_a_time();
     reload_mid_stop("timer");
 }
 
@@ -408,14 +436,10 @@ fn timer_mode_reload_mid_stop() {
 /// ends, the real sender's traffic heals the message (no silence needed,
 /// the car never falls silent) and absd controls again. One compromise.
 fn a_flood_that_ends_heals(trigger: &str) {
-    // The silence that counts as a sender restart is the message's timeout
-    // (5 ms with the test config); a feeder thread on this shared host can
-    // stall that long, which would end the compromise early. 50 ms keeps
-    // the test about healing.
-    let r = test_config(&[
-        ("loop.trigger", trigger),
-        ("supervisor.wheel_speed_timeout_periods", "50"),
-    ]);
+    // The silence that counts as a sender restart is the message's timeout:
+    // 50 ms here (see `config`), so that a stalled feeder does not end the
+    // compromise early and the test stays about healing.
+    let r = config(trigger);
     let heal = Duration::from_secs_f64(r.config.supervisor.integrity_heal_ms * 1e-3);
     let (port, _feeder, run) = start_on_live_bus(&r, Duration::from_millis(20), true);
     let mut seen = Seen::default();
@@ -463,9 +487,14 @@ fn a_flood_that_ends_heals(trigger: &str) {
         rel(&during.integrity_changes),
         rel(&after.integrity_changes)
     );
-    let back = after
-        .first_controlling_after(ended)
-        .unwrap_or_else(|| panic!("{trigger} mode: never controlled again after the flood"));
+    let back = after.first_controlling_after(ended).unwrap_or_else(|| {
+        let events: Vec<_> = run
+            .events
+            .try_iter()
+            .filter(|e| matches!(e, absd::runtime::telemetry::Event::Input { .. }))
+            .collect();
+        panic!("{trigger} mode: never controlled again after the flood; {trace}; {events:?}")
+    });
     let took = back - ended;
     // The heal time of clean traffic, then the wheel's recovery samples.
     assert!(
@@ -488,11 +517,13 @@ fn a_flood_that_ends_heals(trigger: &str) {
 
 #[test]
 fn frame_mode_a_flood_that_ends_heals() {
+    let _serial = one_at_a_time();
     a_flood_that_ends_heals("frame");
 }
 
 #[test]
 fn timer_mode_a_flood_that_ends_heals() {
+    let _serial = one_at_a_time();
     a_flood_that_ends_heals("timer");
 }
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import platform
 import sys
 import time
 from pathlib import Path
@@ -74,7 +75,10 @@ def main(argv=None) -> int:
     ap.add_argument("--r13h", choices=("off", "pipe", "vcan"), default="off",
                     help="also the UN R13-H Annex 6 table, with absd over this transport")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes for the R13-H figures (pipe)")
+    ap.add_argument("--md", type=Path,
+                    help="also write the tables, with this command and the date, to this Markdown file")
     a = ap.parse_args(argv)
+    a.cmd = ".venv/bin/python tests/run_scenarios.py " + " ".join(sys.argv[1:] if argv is None else argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.no_scenarios:
@@ -132,7 +136,24 @@ def main(argv=None) -> int:
     (out / "table.md").write_text(md + "\n")
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     print(md)
+    where = "lockstep over vcan0 (absd run)" if a.transport == "vcan" else "lockstep over the pipe (absd lockstep)"
+    _write_md(a, "# Braking scenarios: absd against the oracle and no ABS\n\n"
+              f"{len(rows)} scenarios, {where}, absd with `tests/e2e/absd-test.toml`; oracle: the same car "
+              "with every wheel held at its surface's peak slip.\n\n" + md + "\n")
     return r13h_table(a, out) if a.r13h != "off" else 0
+
+
+def _write_md(a, text: str, append: bool = False) -> None:
+    """--md: the tables as the command that measured them wrote them (README links here)."""
+    if a.md is None:
+        return
+    a.md.parent.mkdir(parents=True, exist_ok=True)
+    if not append:
+        text = (f"<!-- written by tests/run_scenarios.py --md; do not edit by hand -->\n"
+                f"Command: `{a.cmd.strip()}` ({time.strftime('%Y-%m-%d')}, {platform.machine()}, "
+                f"kernel {platform.release()}).\n\n" + text)
+    with open(a.md, "a" if append else "w") as f:
+        f.write(text)
 
 
 def r13h_table(a, out: Path) -> int:
@@ -151,6 +172,7 @@ def r13h_table(a, out: Path) -> int:
     (out / "r13h.md").write_text(md + "\n")
     (out / "r13h.json").write_text(json.dumps(rows, indent=1, default=float) + "\n")
     print("\n" + md)
+    _write_md(a, "\n## " + md + "\n", append=not a.no_scenarios)
     return 0
 
 

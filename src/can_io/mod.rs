@@ -129,6 +129,30 @@ pub fn arrival_ns(kernel_wall_ns: u64, read_wall_ns: u64, read_mono_ns: u64) -> 
     }
 }
 
+/// CLOCK_REALTIME and CLOCK_MONOTONIC read as one pair `(wall, mono)`: the
+/// wall clock between two monotonic reads, their midpoint as its monotonic
+/// time, the tightest of three tries. Read one after the other, a thread
+/// preempted between the two reads (one busy core) shifts a converted
+/// stamp by the whole preemption: measured in the QEMU guest, arrival
+/// stamps up to 0.7 ms off the kernel's, enough to make a 4.9 ms gap of a
+/// 1 kHz message look like a 5 ms timeout.
+pub fn wall_mono_pair() -> (u64, u64) {
+    let mut best = (0, 0, u64::MAX);
+    for _ in 0..3 {
+        let m1 = monotonic_ns();
+        let w = clock_ns(libc::CLOCK_REALTIME);
+        let m2 = monotonic_ns();
+        let span = m2.saturating_sub(m1);
+        if span < best.2 {
+            best = (w, m1 + span / 2, span);
+        }
+        if span < 20_000 {
+            break;
+        }
+    }
+    (best.0, best.1)
+}
+
 /// Reads a clock (CLOCK_MONOTONIC, CLOCK_THREAD_CPUTIME_ID, ...) in nanoseconds.
 pub fn clock_ns(clock: libc::clockid_t) -> u64 {
     let mut ts = libc::timespec {

@@ -14,7 +14,7 @@
 //! for bus-off, controller problems and restarts are subscribed to so the
 //! supervisor can report them.
 
-use super::{arrival_ns, clock_ns, monotonic_ns, BusError, CanBus, CanRx, CanTx, RxEvent, RxFrame};
+use super::{arrival_ns, wall_mono_pair, BusError, CanBus, CanRx, CanTx, RxEvent, RxFrame};
 use crate::frame::Frame;
 use embedded_can::Frame as _;
 use socketcan::{
@@ -236,12 +236,12 @@ impl CanRx for SocketCanRx {
         };
         match read {
             Ok((any, ts)) => {
-                let read_ns = monotonic_ns();
+                let (read_wall, read_ns) = wall_mono_pair();
                 let mono_ns = ts
                     .socket
                     .and_then(|t| t.duration_since(UNIX_EPOCH).ok())
                     .map_or(read_ns, |d| {
-                        arrival_ns(d.as_nanos() as u64, clock_ns(libc::CLOCK_REALTIME), read_ns)
+                        arrival_ns(d.as_nanos() as u64, read_wall, read_ns)
                     });
                 Ok(convert(any).map(|ev| match ev {
                     RxEvent::Frame(f) => RxEvent::Frame(RxFrame {

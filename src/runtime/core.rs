@@ -25,7 +25,13 @@
 //! timer mode (clamped to the step's time): a backlog read in one burst, or a
 //! loop that ran late, must not turn the spacing of samples into a jump of
 //! the wheel or of the driver's pressure. In frame mode it is the step's
-//! time, so that results depend on the frames alone.
+//! time, so that results depend on the frames alone. Timeouts in timer mode
+//! count a silence only as far as the receive thread has read (the
+//! snapshot's horizon, `InputMonitor::update_read`): on one busy core the
+//! loop can run while a frame that came in time still waits in the socket,
+//! and that is not a lost sensor (measured in the QEMU guest: all four
+//! wheels timed out mid-stop in 2 of 4 opposite-μ runs, with frames 3-4 ms
+//! apart and a 5 ms timeout).
 
 use super::snapshot::Snapshot;
 use super::telemetry::{Event, InputId};
@@ -107,6 +113,8 @@ pub struct Core {
     stamp: [u64; MAX_SLOTS],
     /// Timer mode: judge samples at their arrival stamps (see the module doc).
     stamped_samples: bool,
+    /// The receive side's horizon as of the last `read_inputs`.
+    horizon: u64,
     vals: [[f64; MAX_VALUES]; MAX_SLOTS],
     stream: [StreamCounts; MAX_SLOTS],
     rejected_seen: [u64; MAX_SLOTS],
@@ -236,6 +244,7 @@ impl Core {
             fresh: [false; MAX_SLOTS],
             stamp: [0; MAX_SLOTS],
             stamped_samples: !frame_mode,
+            horizon: 0,
             vals: [[f64::NAN; MAX_VALUES]; MAX_SLOTS],
             stream: [StreamCounts::default(); MAX_SLOTS],
             rejected_seen: [0; MAX_SLOTS],
@@ -325,6 +334,8 @@ impl Core {
 
     /// Takes this step's copy of the inputs. A torn read counts as "nothing new".
     pub fn read_inputs(&mut self, snap: &Snapshot) {
+        // Before the slots: every sample that arrived before it is in them.
+        self.horizon = snap.horizon();
         for s in 0..self.slots_used {
             self.fresh[s] = false;
             if let Some(r) = snap.slots[s].read(4) {
@@ -361,6 +372,18 @@ impl Core {
         match self.stamp[slot] {
             t if self.stamped_samples && t > 0 => t.min(now_ns),
             _ => now_ns,
+        }
+    }
+
+    /// How far the receive side has read, at a step at `now_ns`: its
+    /// horizon in timer mode (a silence counts only as far as it is seen,
+    /// see `InputMonitor::update_read`); in frame mode everything up to the
+    /// step (loop time).
+    fn read_ns(&self, now_ns: u64) -> u64 {
+        if self.stamped_samples {
+            self.horizon
+        } else {
+            now_ns
         }
     }
 
@@ -481,10 +504,11 @@ impl Core {
                     Some(WheelVerdict::Rejected) | Some(WheelVerdict::Fault(_))
                 ));
                 let at = self.sample_ns(ir.slot, now_ns);
+                let read = self.read_ns(now_ns);
                 match verdict {
                     // The sender says so, or out of range: as any input.
                     Some(WheelVerdict::Fault(SensorFault::Signal)) => {
-                        self.wheel_mon[k].update_at(Sample::Bad, at, now_ns)
+                        self.wheel_mon[k].update_read(Sample::Bad, at, now_ns, read)
                     }
                     Some(WheelVerdict::Fault(f)) => {
                         self.wheel_mon[k].force_fault(FaultReason::Sensor(f))
@@ -492,9 +516,13 @@ impl Core {
                     Some(WheelVerdict::Good) => {
                         accepted = true;
                         self.wheel_val[k] = self.value(ir);
-                        self.wheel_mon[k].update_at(Sample::Good, at, now_ns)
+                        self.wheel_mon[k].update_read(Sample::Good, at, now_ns, read)
                     }
-                    _ => self.wheel_mon[k].update_at(Sample::Nothing, at, now_ns),
+                    // The first sample after a gap: not used, but the sensor is alive.
+                    Some(WheelVerdict::Hold) => {
+                        self.wheel_mon[k].update_read(Sample::Held, at, now_ns, read)
+                    }
+                    _ => self.wheel_mon[k].update_read(Sample::Nothing, at, now_ns, read),
                 }
             };
             // Held: no new sample accepted this step from a wheel whose
@@ -520,6 +548,7 @@ impl Core {
         }
         for (i, (ir, id, ..)) in plain.into_iter().enumerate() {
             let Some(ir) = ir else { continue };
+            let (at, read) = (self.sample_ns(ir.slot, now_ns), self.read_ns(now_ns));
             let mon = match id {
                 InputId::ReferenceSpeed => &mut self.ref_mon,
                 InputId::Ax => &mut self.ax_mon,
@@ -536,11 +565,7 @@ impl Core {
             } else {
                 let sample = psample[i];
                 self.rejected_samples += u64::from(sample == Sample::Bad);
-                let at = match self.stamp[ir.slot] {
-                    t if self.stamped_samples && t > 0 => t.min(now_ns),
-                    _ => now_ns,
-                };
-                let t = mon.update_at(sample, at, now_ns);
+                let t = mon.update_read(sample, at, now_ns, read);
                 if id == InputId::Driver {
                     if sample == Sample::Good {
                         self.driver_val = self.vals[ir.slot][ir.value];

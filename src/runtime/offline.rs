@@ -66,6 +66,9 @@ impl FrameStepper {
     /// One control step at `now_ns` on everything published so far, with the
     /// step context of a healthy bus.
     pub fn step_at(&mut self, now_ns: u64, events: &mut impl FnMut(Event)) -> StepOutputs {
+        // Every frame up to this step has been published: the receive
+        // side's horizon is the step's time.
+        self.snap.advance_horizon(now_ns);
         self.core.read_inputs(&self.snap);
         let c = &self.counters;
         let ctx = StepContext {

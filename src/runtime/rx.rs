@@ -248,8 +248,23 @@ impl RxDecoder {
         &self.msgs[slot].last
     }
 
-    /// Decodes, counts and publishes one received frame; returns the slot published.
+    /// Decodes, counts and publishes one received frame; returns the slot
+    /// published. Then moves the snapshot's horizon on to the frame's stamp
+    /// (any frame, on any identifier: it shows that everything before it
+    /// has been read).
     pub fn handle(
+        &mut self,
+        frame: &Frame,
+        stamp_ns: u64,
+        snap: &Snapshot,
+        counters: &Counters,
+    ) -> Option<usize> {
+        let slot = self.handle_frame(frame, stamp_ns, snap, counters);
+        snap.advance_horizon(stamp_ns);
+        slot
+    }
+
+    fn handle_frame(
         &mut self,
         frame: &Frame,
         stamp_ns: u64,

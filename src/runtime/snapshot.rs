@@ -149,13 +149,32 @@ impl Slot {
 /// All slots, shared between the receive thread and the loop.
 pub struct Snapshot {
     pub slots: [Slot; MAX_SLOTS],
+    /// The receive side's horizon: the arrival stamp of the newest frame it
+    /// has read and published (any identifier). Every frame that arrived
+    /// before it is in the slots.
+    horizon_ns: AtomicU64,
 }
 
 impl Default for Snapshot {
     fn default() -> Self {
         Snapshot {
             slots: std::array::from_fn(|_| Slot::default()),
+            horizon_ns: AtomicU64::new(0),
         }
+    }
+}
+
+impl Snapshot {
+    /// Moves the horizon on to `t_ns` (never back); after the frame's
+    /// sample is published, so that a reader that sees the horizon sees the
+    /// sample.
+    pub fn advance_horizon(&self, t_ns: u64) {
+        self.horizon_ns.fetch_max(t_ns, Ordering::Release);
+    }
+
+    /// The horizon; read it before the slots (see [`Snapshot::advance_horizon`]).
+    pub fn horizon(&self) -> u64 {
+        self.horizon_ns.load(Ordering::Acquire)
     }
 }
 

@@ -41,7 +41,11 @@
 //! - A sender change has no such end: the evidence is the new sequence
 //!   itself, and a lone spoofer produces clean frames. It ends only when the
 //!   identifier has been silent for the message's timeout, i.e. when the
-//!   sender restarted. (What an attacker who stops, waits and restarts can do
+//!   sender restarted. Unless the old sequence shows up again (another
+//!   counter break): then there are two senders, the compromise is an
+//!   interleaved one, and it heals as one (a random flood whose first
+//!   forged frame happened to fit the counter looks like a sender change
+//!   for one frame). (What an attacker who stops, waits and restarts can do
 //!   is the limit of any unauthenticated scheme; `e2e::secoc` is the answer.)
 //! - Silence for the timeout ends every compromise (the sender restarted).
 //!
@@ -334,6 +338,11 @@ impl IntegrityMonitor {
         }
         // Breaks of a restart are the new sender's first frames, not a break.
         let breaks = if restarted { 0 } else { breaks };
+        if self.state == Some(Compromise::SenderChanged) && breaks > 0 {
+            // The old sequence goes on beside the new one: two senders, not
+            // a change of sender; that heals once one sequence is left.
+            self.state = Some(Compromise::Interleaved);
+        }
         if self.state.is_some() {
             let dirty =
                 excess + breaks + rejected > 0 || (self.spec.has_counter && unsequenced > 0);
@@ -466,8 +475,9 @@ mod tests {
         assert_eq!(m.compromised(), None);
     }
 
-    #[test]
-    fn a_jump_after_a_break_is_a_sender_change_that_clean_frames_do_not_heal() {
+    /// A monitor whose message just changed sender: one break (frame 2),
+    /// then a jump in the values.
+    fn sender_changed() -> IntegrityMonitor {
         let mut m = IntegrityMonitor::new(spec());
         m.update(counts(1, 0), 0);
         assert_eq!(m.update(counts(2, 1), MS), IntegrityEvent::Probation);
@@ -475,6 +485,12 @@ mod tests {
             m.judge_probation(false),
             IntegrityEvent::Compromised(Compromise::SenderChanged)
         );
+        m
+    }
+
+    #[test]
+    fn a_jump_after_a_break_is_a_sender_change_that_clean_frames_do_not_heal() {
+        let mut m = sender_changed();
         // The new sender's clean, in-sequence frames at the nominal rate for
         // ten heal times: still compromised (a lone spoofer is clean).
         for k in 2..1000u64 {
@@ -486,6 +502,20 @@ mod tests {
         m.update(counts(1, 0), 0);
         assert_eq!(m.update(counts(2, 1), 20 * MS), IntegrityEvent::None);
         assert!(!m.on_probation());
+    }
+
+    #[test]
+    fn a_sender_change_whose_old_sequence_goes_on_is_two_senders_and_heals() {
+        let mut m = sender_changed();
+        // The old sender's next frame breaks the new sequence: two senders.
+        assert_eq!(m.update(counts(3, 2), 2 * MS), IntegrityEvent::None);
+        assert_eq!(m.compromised(), Some(Compromise::Interleaved));
+        // One sequence again from step 3: healed after the heal time, once.
+        let healed =
+            (3..400u64).find(|&k| m.update(counts(k + 1, 2), k * MS) != IntegrityEvent::None);
+        assert_eq!(healed, Some(103));
+        assert_eq!((m.compromises, m.heals), (1, 1));
+        assert_eq!(m.compromised(), None);
     }
 
     #[test]

@@ -76,6 +76,11 @@ pub enum Sample {
     Good,
     /// A new sample that failed the checks.
     Bad,
+    /// A new sample that is not used but shows the input alive: a wheel's
+    /// first sample after a gap, the reference for the next
+    /// (`wheel_sensor::Verdict::Hold`). It keeps the deadline (the sender
+    /// did not fall silent) and counts for nothing else.
+    Held,
 }
 
 /// Deadline monitoring and recovery counting for one input.
@@ -117,7 +122,28 @@ impl InputMonitor {
     /// time `sample_ns` (its arrival, <= `now_ns`): deadlines run from when a
     /// sample arrived, not from when the loop got to it.
     pub fn update_at(&mut self, sample: Sample, sample_ns: u64, now_ns: u64) -> Transition {
+        self.update_read(sample, sample_ns, now_ns, now_ns)
+    }
+
+    /// As [`InputMonitor::update_at`], with the receive side's horizon
+    /// `read_ns`: the frames that arrived before it have all been read (it
+    /// is the arrival stamp of the newest frame read, of any message). A
+    /// silence counts only as far as it is seen: up to `read_ns`, or, when
+    /// the receive side is further behind (a starved thread with frames in
+    /// its socket, or a bus with no traffic at all), up to one timeout
+    /// before `now_ns`. So a timeout is declared after the configured
+    /// silence where later frames show it, and after at most twice that
+    /// where nothing does; never because the receive thread had not yet
+    /// read a frame that came in time.
+    pub fn update_read(
+        &mut self,
+        sample: Sample,
+        sample_ns: u64,
+        now_ns: u64,
+        read_ns: u64,
+    ) -> Transition {
         let sample_ns = sample_ns.min(now_ns);
+        let now_ns = now_ns.min(read_ns.max(now_ns.saturating_sub(self.timeout_ns)));
         match (self.state, sample) {
             (InputState::Unknown, Sample::Good) => {
                 self.last_good_ns = sample_ns;
@@ -125,6 +151,10 @@ impl InputMonitor {
                 Transition::Acquired
             }
             (InputState::Unknown, _) => Transition::None,
+            (InputState::Ok, Sample::Held) => {
+                self.last_good_ns = self.last_good_ns.max(sample_ns);
+                Transition::None
+            }
             (InputState::Ok, Sample::Good) => {
                 self.last_good_ns = self.last_good_ns.max(sample_ns);
                 Transition::None
@@ -154,7 +184,7 @@ impl InputMonitor {
                 self.state = InputState::Faulted { reason, good: 0 };
                 Transition::None
             }
-            (InputState::Faulted { reason, good }, Sample::Nothing) => {
+            (InputState::Faulted { reason, good }, Sample::Nothing | Sample::Held) => {
                 // A gap longer than the timeout also breaks a recovery run.
                 if good > 0 && now_ns.saturating_sub(self.last_good_ns) > self.timeout_ns {
                     self.state = InputState::Faulted { reason, good: 0 };
@@ -269,6 +299,64 @@ mod tests {
             Transition::None,
             "fault logged once"
         );
+    }
+
+    #[test]
+    fn a_silence_counts_only_as_far_as_the_receive_side_has_read() {
+        let mut m = InputMonitor::new(5 * MS, 3);
+        m.update(Sample::Good, 0);
+        // 8 ms without a sample, but the receive side has read nothing newer
+        // than 2 ms (a starved thread, the next frame maybe in its socket):
+        // not a timeout yet; it is one at twice the timeout whatever it read.
+        assert_eq!(
+            m.update_read(Sample::Nothing, 0, 8 * MS, 2 * MS),
+            Transition::None
+        );
+        assert_eq!(
+            m.update_read(Sample::Nothing, 0, 10 * MS, 2 * MS),
+            Transition::None
+        );
+        assert_eq!(
+            m.update_read(Sample::Nothing, 0, 10 * MS + 1, 2 * MS),
+            Transition::Fault(FaultReason::Timeout)
+        );
+        // A frame of another message read at 6 ms shows the silence: the
+        // configured timeout applies.
+        let mut m = InputMonitor::new(5 * MS, 3);
+        m.update(Sample::Good, 0);
+        assert_eq!(
+            m.update_read(Sample::Nothing, 0, 7 * MS, 5 * MS),
+            Transition::None
+        );
+        assert_eq!(
+            m.update_read(Sample::Nothing, 0, 7 * MS, 6 * MS),
+            Transition::Fault(FaultReason::Timeout)
+        );
+        // A horizon ahead of the loop's time changes nothing.
+        let mut m = InputMonitor::new(5 * MS, 3);
+        m.update(Sample::Good, 0);
+        assert_eq!(
+            m.update_read(Sample::Nothing, 0, 5 * MS, 50 * MS),
+            Transition::None
+        );
+    }
+
+    #[test]
+    fn a_held_sample_keeps_the_deadline_and_counts_for_nothing_else() {
+        let mut m = InputMonitor::new(5 * MS, 2);
+        assert_eq!(m.update(Sample::Held, 0), Transition::None);
+        assert!(!m.usable(), "a held sample does not acquire");
+        m.update(Sample::Good, MS);
+        assert_eq!(m.update(Sample::Held, 5 * MS), Transition::None);
+        assert_eq!(
+            m.update(Sample::Nothing, 10 * MS),
+            Transition::None,
+            "deadline from 5 ms"
+        );
+        m.update(Sample::Bad, 11 * MS);
+        assert_eq!(m.update(Sample::Held, 12 * MS), Transition::None);
+        assert_eq!(m.update(Sample::Held, 13 * MS), Transition::None);
+        assert!(!m.usable(), "held samples do not recover a faulted input");
     }
 
     #[test]

@@ -181,6 +181,9 @@ pub struct WheelSensor {
     accepted: Option<(f64, u64)>,
     /// Time of the previous sample (any verdict).
     last_t: Option<u64>,
+    /// The previous sample came after a gap and was plausible (held as the
+    /// reference, or used): the next one after a gap is judged against it.
+    chained: bool,
     /// The latest raw value and when it first appeared (stuck detection),
     /// with the others' median then.
     raw: Option<(f64, u64, f64)>,
@@ -197,6 +200,7 @@ impl WheelSensor {
             s: spec,
             accepted: None,
             last_t: None,
+            chained: false,
             raw: None,
             jumps: [0; 8],
             n_jumps: 0,
@@ -215,6 +219,7 @@ impl WheelSensor {
     pub fn reset(&mut self) {
         self.accepted = None;
         self.last_t = None;
+        self.chained = false;
         self.raw = None;
         self.n_jumps = 0;
         self.open = Since::default();
@@ -240,11 +245,17 @@ impl WheelSensor {
         }
         // The very first sample (or the first after `reset`) has no
         // predecessor to be a gap after: start-up is not a recovery.
-        let contiguous = self
+        let gap = !(self
             .last_t
             .replace(t_ns)
             .is_none_or(|p| t_ns.saturating_sub(p) <= self.s.gap_ns)
-            && !lost_frames;
+            && !lost_frames);
+        // Only the first sample after a gap is a mere reference. One that
+        // follows it, plausible against it, is used even if it too came
+        // after a gap: a sender whose frames come 3 ms apart for a while (a
+        // busy gateway, the guest's plant) is alive, and holding every such
+        // sample would time the wheel out on traffic that never stopped.
+        let contiguous = !gap || std::mem::replace(&mut self.chained, false);
         // Conditions against the other wheels (each needs its time).
         let others = cx.others_mps;
         let turning = others.is_finite() && others > self.s.turning_mps;
@@ -275,29 +286,28 @@ impl WheelSensor {
         // The jump check against the last accepted value.
         let Some((pv, pt)) = self.accepted else {
             self.accepted = Some((v, t_ns));
-            return if contiguous {
-                Verdict::Good
-            } else {
-                Verdict::Hold
-            };
+            return self.after(gap, contiguous);
         };
         if v == pv {
-            return if contiguous {
-                Verdict::Good
-            } else {
-                Verdict::Hold
-            };
+            return self.after(gap, contiguous);
         }
         let dt = (t_ns.saturating_sub(pt).max(1) as f64 * 1e-9).min(self.edge_period_s(pv));
         if ((v - pv) / dt).abs() > self.s.max_accel_mps2 {
             return self.jump(t_ns);
         }
         self.accepted = Some((v, t_ns));
+        self.after(gap, contiguous)
+    }
+
+    /// The verdict on a plausible sample: used where `contiguous`, else
+    /// (after a gap the bound has grown with it: a single glitch would
+    /// pass) only the reference for the next; a sample after a gap chains
+    /// the next one to it.
+    fn after(&mut self, gap: bool, contiguous: bool) -> Verdict {
+        self.chained = gap;
         if contiguous {
             Verdict::Good
         } else {
-            // After a gap the bound has grown with it: a single glitch
-            // would pass, so this sample is only the reference for the next.
             Verdict::Hold
         }
     }
@@ -588,6 +598,42 @@ mod tests {
             s.check(20.2 / R, 12 * MS, true, cx(20.0, false)),
             Verdict::Hold
         );
+    }
+
+    #[test]
+    fn frames_that_keep_coming_after_gaps_are_used_after_the_first() {
+        // 1 kHz cycle (gap 2.5 ms), frames 3 ms apart for a while: the first
+        // is the reference, the rest are used; the monitor never times out.
+        let mut s = sensor();
+        let mut m = crate::supervisor::InputMonitor::new(5 * MS, 3);
+        assert_eq!(s.check(20.0 / R, 0, false, cx(20.0, false)), Verdict::Good);
+        m.update(crate::supervisor::Sample::Good, 0);
+        let mut verdicts = vec![];
+        for k in 1..=10u64 {
+            let v = s.check(
+                (20.0 - 0.01 * k as f64) / R,
+                3 * k * MS,
+                false,
+                cx(20.0, false),
+            );
+            verdicts.push(v);
+            let sample = if v == Verdict::Good {
+                crate::supervisor::Sample::Good
+            } else {
+                crate::supervisor::Sample::Nothing
+            };
+            assert_eq!(
+                m.update(sample, 3 * k * MS),
+                crate::supervisor::Transition::None
+            );
+        }
+        assert_eq!(verdicts[0], Verdict::Hold);
+        assert!(
+            verdicts[1..].iter().all(|&v| v == Verdict::Good),
+            "{verdicts:?}"
+        );
+        // (After a contiguous sample the next gap is a first one again:
+        // `after_a_gap_the_sample_is_only_a_reference`.)
     }
 
     #[test]

@@ -87,6 +87,7 @@ class Recorder:
 
     def __init__(self):
         self.commands: list[tuple[float, list[float], float, list[float]]] = []
+        self.wall: list[float] = []  # time.monotonic() of each command, beside it
         self.integrity: list[tuple[float, int]] = []
         self._plant = None
 
@@ -98,6 +99,7 @@ class Recorder:
             def on_command(p, _orig=orig, _plant=plant):
                 self.commands.append((_plant.t, list(p), _plant.driver.master_cylinder(_plant.t),
                                       list(_plant.veh.slip)))
+                self.wall.append(time.monotonic())
                 return _orig(p)
 
             plant.brakes.on_command = on_command

@@ -289,3 +289,8 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     # fails.
     assert fig["missed_steps"] <= TIMER_MAX_FALLBACK_STEPS, text
     assert abs(fig["rel_err"]) <= 0.01, text
+    # A wheel that faulted and came back while the plant kept sending is a wheel without ABS on
+    # legitimate traffic (absd's log): a defect, whatever the distance (docs/results/timer-mode.md
+    # counts them; before the receive-horizon timeout, the paired stamp conversion and the chained
+    # gap rule, 2 of 4 opposite-mu runs had one).
+    assert fig["wheel_faults_mid_stop"] == 0, f"{text}\n" + "\n".join(run.wheel_log[:12])

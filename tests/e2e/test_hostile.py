@@ -12,9 +12,12 @@ a stop no longer than without ABS. The figures go to the e2e summary.
 
 from __future__ import annotations
 
+import tomllib
+
 import pytest
 
 from tests.e2e import attacker
+from tests.plant import absd as absd_mod
 from tests.plant import runner
 from tests.plant.scenario import load
 
@@ -200,6 +203,19 @@ def test_secoc_lone_spoofer_is_never_acted_on(secoc, start_absd, reference, no_a
     res = runner.run(load(SCENARIO), "lockstep", daemon=True,
                      on_step=_chain(rec, attacker.lone_spoofer(T_ATTACK, has_key=False)))
     fig = _check(res, rec, reference, no_abs, results, "secoc_lone_spoofer")
-    # every forged frame rejected: absd never steps on one, so it falls silent (fallback)
-    assert fig["commands_after_attack"] <= 1, fig
+    # Every forged frame rejected: absd never steps on one (they come every plant step). Its
+    # trigger message is silent for it, so all it may still send are its idle steps, one per
+    # loop.idle_timeout_periods of wall time, and those give the brakes to the driver: the
+    # master-cylinder pressure on every wheel (the driver demand is authentic, and trusted).
+    cfg = tomllib.loads(absd_mod.DEFAULT_CONFIG.read_text())["loop"]
+    idle_s = cfg["idle_timeout_periods"] * cfg["period_ms"] * 1e-3
+    after = [(w, p, mc) for (t, p, mc, _), w in zip(rec.commands, rec.wall) if t >= T_ATTACK]
+    gaps = [b[0] - a[0] for a, b in zip(after, after[1:])]
+    fig.update(idle_commands=len(after), shortest_gap_s=round(min(gaps), 3) if gaps else None)
+    assert all(g >= 0.9 * idle_s for g in gaps), (
+        f"commands after the attack closer than the idle timeout ({idle_s} s): a step on forged "
+        f"data? {fig}")
+    off = [(round(mc, 1), [round(x, 1) for x in p]) for _, p, mc in after
+           if any(abs(x - mc) > 0.11 for x in p)]
+    assert not off, f"commands after the attack not at the driver's pressure: {off[:5]}"
     assert res.metrics["daemon_silent"]

@@ -14,7 +14,10 @@ status page reporting an input message compromised (FLT_RX_INTEGRITY, CNT_RX_INT
 The restart and reload checks brake a real stop instead (the realtime plant, plant time = wall
 clock): absd is SIGKILLed mid-stop and started again (what systemd's Restart= does; under a real
 systemd: tests/gateway), or sent SIGHUP mid-stop; each must control again within RESTART_WITHIN_S
-and the stop must stay within RESTART_DISTANCE_TOL of the same stop without the interruption.
+and the stop must stay within RESTART_DISTANCE_TOL of its oracle: for a reload the same stop
+without the interruption, for a restart the same stop with the brakes deaf to absd for as long
+as the restart took (`_Absent`), since braking without absd meanwhile costs distance whatever
+absd does when it is back.
 Figures go to the e2e summary (out/e2e/summary.json) under live_bus_*.
 """
 
@@ -38,7 +41,7 @@ FEED_BEFORE_S = 5.0
 STARTS_PER_MODE = 10  # x 2 modes = the issue's 20 starts
 CONTROL_WITHIN_S = 0.100
 RESTART_WITHIN_S = 1.0
-RESTART_DISTANCE_TOL = 0.05
+RESTART_DISTANCE_TOL = 0.03  # measured against the oracle: restart +0.6 % (frame), +1.2 % (timer); reload +0.1 %
 V, SLIP, DRIVER, R = 20.0, 0.3, 100.0, 0.31
 SCENARIO = "wet_cobblestone"
 KILL_AT_S = 0.8
@@ -241,6 +244,32 @@ class _Interrupt:
                                        ready_timeout_s=10.0)
 
 
+class _Absent:
+    """on_step hook of the realtime plant: the brakes get no command from plant time t0 to t1,
+    as when absd is gone (they hold the last one, then fall back to the driver's pressure after
+    their fallback window), while absd itself runs on. The restart's oracle: the same stop with
+    the same absence, so that what is compared is how absd comes back, not the physics of the
+    stop without it."""
+
+    def __init__(self, t0: float, t1: float):
+        self.t0, self.t1 = t0, t1
+        self.plant = None
+        self.dropped = 0
+
+    def __call__(self, plant):
+        if self.plant is plant:
+            return
+        self.plant, orig = plant, plant.brakes.on_command
+
+        def on_command(p, _orig=orig, _plant=plant):
+            if self.t0 <= _plant.t < self.t1:
+                self.dropped += 1
+                return None
+            return _orig(p)
+
+        plant.brakes.on_command = on_command
+
+
 def _controlling_after(res, t_from: float, restarted: bool) -> float | None:
     """Plant time of the first step after t_from whose applied command controls the front left
     (flagged, below the master cylinder) and comes from the process that runs after t_from: after
@@ -262,8 +291,8 @@ def _controlling_after(res, t_from: float, restarted: bool) -> float | None:
 @pytest.mark.parametrize("action", ["restart", "reload"])
 def test_restart_or_reload_mid_stop(absd_binary, vcan, trigger, action, results):
     """A real stop (realtime plant) with absd killed and restarted, or sent SIGHUP, at KILL_AT_S:
-    controlling again within RESTART_WITHIN_S, the stop within RESTART_DISTANCE_TOL of the same
-    stop without the interruption."""
+    controlling again within RESTART_WITHIN_S, the stop within RESTART_DISTANCE_TOL of its oracle
+    (the module doc)."""
     ref_d = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger=trigger)
     try:
         ref = runner.run(load(SCENARIO), "realtime", channel=vcan, daemon=True)
@@ -281,10 +310,25 @@ def test_restart_or_reload_mid_stop(absd_binary, vcan, trigger, action, results)
         else:
             log = d.log_text()
     back = _controlling_after(res, KILL_AT_S, restarted=action == "restart")
-    err = res.metrics["stop_distance_m"] / ref.metrics["stop_distance_m"] - 1.0
-    fig = {"stop_m": round(res.metrics["stop_distance_m"], 3), "reference_stop_m": round(ref.metrics["stop_distance_m"], 3),
-           "rel_err": round(err, 4), "controlling_again_after_s": None if back is None else round(back - KILL_AT_S, 3),
+    fig = {"stop_m": round(res.metrics["stop_distance_m"], 3),
+           "uninterrupted_stop_m": round(ref.metrics["stop_distance_m"], 3),
+           "controlling_again_after_s": None if back is None else round(back - KILL_AT_S, 3),
            "missed_steps": res.metrics["missed_steps"]}
+    base = ref
+    if action == "restart" and back is not None:
+        # While absd is gone the car brakes conventionally; that costs distance whatever absd
+        # does after (measured +5-6 % for the ~0.27 s here). The oracle is the same stop with the
+        # brakes deaf to absd for the same time, from the kill to the new process's control.
+        od = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger=trigger)
+        absent = _Absent(KILL_AT_S, back)
+        try:
+            base = runner.run(load(SCENARIO), "realtime", channel=vcan, daemon=True, on_step=absent)
+        finally:
+            od.stop(timeout=5.0)
+        fig.update(same_absence_stop_m=round(base.metrics["stop_distance_m"], 3),
+                   same_absence_dropped_commands=absent.dropped)
+    err = res.metrics["stop_distance_m"] / base.metrics["stop_distance_m"] - 1.0
+    fig["rel_err"] = round(err, 4)
     results[f"live_bus_{action}_{trigger}"] = fig
     print(f"\n{action} mid-stop, {trigger} mode: {fig}")
     assert back is not None and back - KILL_AT_S <= RESTART_WITHIN_S, f"{fig}\n{log[-1500:]}"

@@ -25,6 +25,10 @@ from tests.plant.scenario import load
 TIMER_MIN_RATE = 900.0
 
 _LATE = re.compile(r"lateness p50 ([\d.]+) us p99 ([\d.]+) us max ([\d.]+) us")
+#: A wheel-speed input that came back during the stop (absd's log): each one was a fault while
+#: the plant kept sending, i.e. a wheel without ABS on legitimate traffic. The fault at the end
+#: of the stop (the plant stops sending) never recovers and is not counted.
+_WHEEL_BACK = re.compile(r"wheel speed \w+: recovered at step \d+(?: \((\d+) similar suppressed\))?")
 
 
 @dataclass
@@ -35,6 +39,8 @@ class TimerRun:
     wheel_speeds_per_s: float
     commands_per_s: float
     lateness_us: dict = field(default_factory=dict)  # p50, p99, max of absd's loop
+    wheel_recoveries: int = 0  # wheel-speed faults mid-stop (_WHEEL_BACK)
+    wheel_log: list = field(default_factory=list)  # absd's log lines on wheel-speed faults
 
     @property
     def metrics(self) -> dict:
@@ -58,6 +64,7 @@ class TimerRun:
             "missed_steps": m["missed_steps"],
             "fallback_steps": fallback,
             "absd_lateness_us": self.lateness_us,
+            "wheel_faults_mid_stop": self.wheel_recoveries,
         }
 
 
@@ -84,10 +91,13 @@ def run(name: str, start_absd, capture_path) -> TimerRun:
     ws = [float(p[0].strip("()")) for p in lines if len(p) == 3 and p[2].startswith("0A0#")]
     cmd = [float(p[0].strip("()")) for p in lines if len(p) == 3 and p[2].startswith("100#")]
     late = {}
-    mt = _LATE.search(d.log_text())
+    log = d.log_text()
+    mt = _LATE.search(log)
     if mt:
         late = {"p50": float(mt[1]), "p99": float(mt[2]), "max": float(mt[3])}
-    return TimerRun(name, res, wall, _rate(ws), _rate(cmd), late)
+    back = sum(1 + int(m[1] or 0) for m in _WHEEL_BACK.finditer(log))
+    wheel_log = [ln for ln in log.splitlines() if "wheel speed" in ln and "first valid" not in ln]
+    return TimerRun(name, res, wall, _rate(ws), _rate(cmd), late, back, wheel_log)
 
 
 def describe(name: str, fig: dict) -> str:
@@ -99,4 +109,5 @@ def describe(name: str, fig: dict) -> str:
             f"({opt(fig['plant_passes'], 'd')} passes, {opt(share and 100 * share, '.1f')} % caught up, max lag "
             f"{opt(fig['max_lag_ms'], '.0f')} ms), WHEEL_SPEEDS {fig['wheel_speeds_per_s']:.0f}/s, commands "
             f"{fig['commands_per_s']:.0f}/s, absd lateness p50/p99/max {late.get('p50', '-')}/{late.get('p99', '-')}/"
-            f"{late.get('max', '-')} us, missed steps {fig['missed_steps']}, fallback steps {fig['fallback_steps']}")
+            f"{late.get('max', '-')} us, missed steps {fig['missed_steps']}, fallback steps {fig['fallback_steps']}, "
+            f"wheel faults mid-stop {fig['wheel_faults_mid_stop']}")

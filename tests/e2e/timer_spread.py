@@ -51,7 +51,7 @@ def table(by_name: dict[str, list[dict]], runs: int, cmd: str) -> str:
     for name, figs in by_name.items():
         ok = [f for f in figs if f["wheel_speeds_per_s"] >= timer_mode.TIMER_MIN_RATE]
         if not ok:
-            rows.append(f"| {name} | 0 of {len(figs)} | - | - | - | - | - | - | - |")
+            rows.append(f"| {name} | 0 of {len(figs)} | - | - | - | - | - | - | - | - |")
             continue
         err = sorted(100 * f["rel_err"] for f in ok)
         rate = [(f["plant_passes"] or f["plant_steps"]) / f["wall_s"] for f in ok]
@@ -63,7 +63,8 @@ def table(by_name: dict[str, list[dict]], runs: int, cmd: str) -> str:
         rows.append(
             f"| {name} | {len(ok)} of {len(figs)} | {err[0]:+.2f} / {statistics.median(err):+.2f} / {err[-1]:+.2f} "
             f"| {within} of {len(ok)} | {min(rate):.0f}-{max(rate):.0f} | {statistics.median(share):.1f} (max {max(share):.1f}) "
-            f"| {max(lag):.0f} | {statistics.median(p99):.0f} | {max(mx):.0f} |")
+            f"| {max(lag):.0f} | {statistics.median(p99):.0f} | {max(mx):.0f} "
+            f"| {sum(1 for f in ok if f.get('wheel_faults_mid_stop'))} of {len(ok)} |")
     head = (
         "<!-- written by tests/e2e/timer_spread.py; do not edit by hand -->\n"
         "# Timer mode against lockstep: spread over repeated runs\n\n"
@@ -71,11 +72,14 @@ def table(by_name: dict[str, list[dict]], runs: int, cmd: str) -> str:
         f"{platform.machine()}, kernel {platform.release()}).\n\n"
         "Each run: absd with `trigger = \"timer\"` at 1 kHz against the realtime plant on vcan0 (plant time is the "
         "wall clock; a pass that comes late integrates the steps it missed), compared with the same stop in "
-        "lockstep (`trigger = \"frame\"`). Error = timer distance / lockstep distance - 1. Runs whose plant fed "
+        "lockstep (`trigger = \"frame\"`). Error = timer distance / lockstep distance - 1. A wheel fault mid-stop is a wheel-speed input "
+        "that faulted and came back while the plant kept sending (absd's log): a wheel without ABS on "
+        "legitimate traffic. Runs whose plant fed "
         f"fewer than {timer_mode.TIMER_MIN_RATE:.0f} WHEEL_SPEEDS/s are not counted (the test skips them).\n\n"
         "| scenario | runs counted | error min / median / max (%) | within 1 % | plant passes/s | steps caught up, "
-        "median % | worst plant lag (ms) | absd lateness p99, median of runs (us) | absd lateness max (us) |\n"
-        "|---|---|---|---|---|---|---|---|---|\n")
+        "median % | worst plant lag (ms) | absd lateness p99, median of runs (us) | absd lateness max (us) "
+        "| runs with a wheel fault mid-stop |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n")
     return head + "\n".join(rows) + "\n"
 
 

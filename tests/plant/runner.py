@@ -9,6 +9,7 @@ works: socketcan on vcan0 in the e2e suite, ``virtual`` (in-process) in the unit
 
 from __future__ import annotations
 
+import gc
 import math
 import random
 import time
@@ -418,6 +419,22 @@ def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunRe
     io = frame_io(bus)  # receive timestamps are read times; the e2e suite times absd with candump
     st = plant.st
     st.update(passes=0, catch_up_steps=0, max_lag_ms=0.0, lagging_passes=0)
+    # No garbage collection during the stop: with the heap of a long test session (every earlier
+    # run's rows kept) a full collection paused the plant for 5-6 ms in the QEMU guest, every
+    # ~0.7 s, and a car does not stop sending its wheel speeds for that long (absd's wheel-speed
+    # timeout in the test config is 5 ms). The run's own garbage is collected afterwards.
+    gc_was_on = gc.isenabled()
+    gc.collect()
+    gc.disable()
+    try:
+        return _run_realtime(plant, io, daemon, on_step)
+    finally:
+        if gc_was_on:
+            gc.enable()
+
+
+def _run_realtime(plant: Plant, io, daemon: bool, on_step) -> RunResult:
+    scn, st = plant.scn, plant.st
     t0 = time.monotonic()
     last_slow = -1
     while not plant.done():
