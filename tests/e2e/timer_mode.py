@@ -41,6 +41,7 @@ class TimerRun:
     lateness_us: dict = field(default_factory=dict)  # p50, p99, max of absd's loop
     wheel_recoveries: int = 0  # wheel-speed faults mid-stop (_WHEEL_BACK)
     wheel_log: list = field(default_factory=list)  # absd's log lines on wheel-speed faults
+    max_ws_gap_ms: float = 0.0  # the longest the plant left WHEEL_SPEEDS out (candump's stamps)
 
     @property
     def metrics(self) -> dict:
@@ -65,6 +66,7 @@ class TimerRun:
             "fallback_steps": fallback,
             "absd_lateness_us": self.lateness_us,
             "wheel_faults_mid_stop": self.wheel_recoveries,
+            "max_ws_gap_ms": self.max_ws_gap_ms,
         }
 
 
@@ -97,7 +99,8 @@ def run(name: str, start_absd, capture_path) -> TimerRun:
         late = {"p50": float(mt[1]), "p99": float(mt[2]), "max": float(mt[3])}
     back = sum(1 + int(m[1] or 0) for m in _WHEEL_BACK.finditer(log))
     wheel_log = [ln for ln in log.splitlines() if "wheel speed" in ln and "first valid" not in ln]
-    return TimerRun(name, res, wall, _rate(ws), _rate(cmd), late, back, wheel_log)
+    gap = max((b - a for a, b in zip(ws, ws[1:])), default=0.0) * 1e3
+    return TimerRun(name, res, wall, _rate(ws), _rate(cmd), late, back, wheel_log, gap)
 
 
 def describe(name: str, fig: dict) -> str:
@@ -110,4 +113,5 @@ def describe(name: str, fig: dict) -> str:
             f"{opt(fig['max_lag_ms'], '.0f')} ms), WHEEL_SPEEDS {fig['wheel_speeds_per_s']:.0f}/s, commands "
             f"{fig['commands_per_s']:.0f}/s, absd lateness p50/p99/max {late.get('p50', '-')}/{late.get('p99', '-')}/"
             f"{late.get('max', '-')} us, missed steps {fig['missed_steps']}, fallback steps {fig['fallback_steps']}, "
-            f"wheel faults mid-stop {fig['wheel_faults_mid_stop']}")
+            f"wheel faults mid-stop {fig['wheel_faults_mid_stop']} (longest WHEEL_SPEEDS gap "
+            f"{fig['max_ws_gap_ms']:.1f} ms)")
