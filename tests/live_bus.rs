@@ -363,6 +363,25 @@ fn timer_mode_restart_mid_stop() {
     restart_mid_stop("timer");
 }
 
+/// Asks `run` to reload the same config and watches until it answers (2 s at
+/// most); returns when it was asked and the outcome.
+fn reload_and_wait(
+    port: &TestPort,
+    run: &mut Running,
+    trigger: &str,
+    during: &mut Seen,
+) -> (Instant, Option<ReloadOutcome>) {
+    run.request_reload(config(trigger))
+        .expect("reload accepted for the loop");
+    let asked = Instant::now();
+    let mut outcome = None;
+    while outcome.is_none() && asked.elapsed() < Duration::from_secs(2) {
+        watch(port, Duration::from_millis(5), during);
+        outcome = run.reload_outcome();
+    }
+    (asked, outcome)
+}
+
 fn reload_mid_stop(trigger: &str) {
     let r = config(trigger);
     let (port, feeder, mut run) = start_on_live_bus(&r, Duration::from_millis(20), true);
@@ -370,15 +389,8 @@ fn reload_mid_stop(trigger: &str) {
     watch(&port, Duration::from_millis(150), &mut seen);
     assert_controls(&seen, &format!("{trigger} mode, before the reload"));
     // While the wheel is controlled, a reload is refused and control goes on.
-    run.request_reload(config(trigger))
-        .expect("reload accepted for the loop");
     let mut during = Seen::default();
-    let asked = Instant::now();
-    let mut outcome = None;
-    while outcome.is_none() && asked.elapsed() < Duration::from_secs(2) {
-        watch(&port, Duration::from_millis(5), &mut during);
-        outcome = run.reload_outcome();
-    }
+    let (asked, outcome) = reload_and_wait(&port, &mut run, trigger, &mut during);
     assert!(
         matches!(outcome, Some(ReloadOutcome::Refused { .. })),
         "{trigger} mode: a reload while intervening: {outcome:?}"
@@ -391,14 +403,7 @@ fn reload_mid_stop(trigger: &str) {
     // The wheel rolls freely: the reload applies; then it slips again.
     feeder.set_slip(0.0);
     watch(&port, Duration::from_millis(100), &mut during);
-    run.request_reload(config(trigger))
-        .expect("reload accepted for the loop");
-    let asked = Instant::now();
-    outcome = None;
-    while outcome.is_none() && asked.elapsed() < Duration::from_secs(2) {
-        watch(&port, Duration::from_millis(5), &mut during);
-        outcome = run.reload_outcome();
-    }
+    let (_, outcome) = reload_and_wait(&port, &mut run, trigger, &mut during);
     assert!(
         matches!(outcome, Some(ReloadOutcome::Applied { .. })),
         "{trigger} mode: a reload while free rolling: {outcome:?}"
