@@ -54,6 +54,13 @@ struct Feeder {
 impl Feeder {
     /// Starts sending; the counters start mid-sequence, as a car's do.
     fn start(inj: Injector) -> Feeder {
+        Feeder::start_with(inj, false, 0)
+    }
+
+    /// `every_wheel`: all four wheels slip (as under ABS mid-stop), not only
+    /// the front-left; `ground_after_ms`: VEHICLE_MOTION (the ground speed)
+    /// only from that many milliseconds on, after the wheel speeds.
+    fn start_with(inj: Injector, every_wheel: bool, ground_after_ms: u64) -> Feeder {
         let stop = Arc::new(AtomicBool::new(false));
         let slip = Arc::new(AtomicU64::new(0.3f64.to_bits()));
         let (s, sl) = (stop.clone(), slip.clone());
@@ -62,13 +69,16 @@ impl Feeder {
             let (mut k, mut ws, mut slow) = (0u64, 7u8, 11u8);
             while !s.load(Acquire) {
                 if k.is_multiple_of(10) {
-                    inj.send(vehicle_motion(V, -5.0, slow));
+                    if k >= ground_after_ms {
+                        inj.send(vehicle_motion(V, -5.0, slow));
+                    }
                     inj.send(driver_brake(DRIVER, true, slow));
                     slow = (slow + 1) & 15;
                 }
                 let fl = V * (1.0 - f64::from_bits(sl.load(Relaxed))) / R;
+                let other = if every_wheel { fl } else { V / R };
                 inj.send(wheel_speeds(
-                    [Some(fl), Some(V / R), Some(V / R), Some(V / R)],
+                    [Some(fl), Some(other), Some(other), Some(other)],
                     ws,
                 ));
                 ws = (ws + 1) & 15;
@@ -324,6 +334,40 @@ fn frame_mode_after_a_stalled_receive_thread() {
 fn timer_mode_after_a_stalled_receive_thread() {
     let _serial = one_at_a_time();
     a_stalled_receive_thread_then_the_backlog("timer");
+}
+
+/// A start mid-stop with every wheel slipping, whose first ground-speed
+/// sample comes 30 ms after the first wheel speeds (a restart on a live bus:
+/// which message reaches the new process first is chance). The wheels alone
+/// say the car is as slow as they are; the ground speed that follows must
+/// be taken, or absd never sees slip and never controls (the gateway's
+/// SIGKILL restart, issue 16).
+fn started_mid_stop_ground_speed_after_the_wheels(trigger: &str) {
+    let r = config(trigger);
+    let (mut bus, port) = memory::pair();
+    let (tx, rx) = bus.open(&r.filters()).unwrap();
+    let run = start(&r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
+    let _feeder = Feeder::start_with(port.injector(), true, 30);
+    let mut seen = Seen::default();
+    watch(&port, Duration::from_millis(400), &mut seen);
+    let took = assert_controls(
+        &seen,
+        &format!("{trigger} mode, ground speed after the wheels"),
+    );
+    println!("{trigger} mode: controlling {took:?} after the first command");
+    drop(run);
+}
+
+#[test]
+fn frame_mode_started_mid_stop_ground_speed_after_the_wheels() {
+    let _serial = one_at_a_time();
+    started_mid_stop_ground_speed_after_the_wheels("frame");
+}
+
+#[test]
+fn timer_mode_started_mid_stop_ground_speed_after_the_wheels() {
+    let _serial = one_at_a_time();
+    started_mid_stop_ground_speed_after_the_wheels("timer");
 }
 
 fn restart_mid_stop(trigger: &str) {

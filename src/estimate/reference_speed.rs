@@ -23,7 +23,13 @@
 //!    roll faster than the car), when not braking it lies outside the span of the wheel speeds,
 //!    each by more than `ground_wheel_tolerance * v + ground_wheel_tolerance_mps`. A rejected
 //!    signal must be plausible for `ground_recover_updates` consecutive updates before it is used
-//!    again, so a flickering sensor cannot toggle the source every step. Locked wheels do not
+//!    again, so a flickering sensor cannot toggle the source every step. The jump rule and the
+//!    recovery count (unless it was rejected) apply only once the ground speed has been used: before that the estimate
+//!    has no ground history to judge a jump by. This matters at a start mid-stop (a restart on
+//!    a live bus): the 1 ms wheel speeds come before the first 10 ms ground sample, so the
+//!    estimate starts at the fastest slipping wheel, and judging the true ground speed a jump
+//!    from it would keep the wheels' low speed, and the ABS off, for the rest of the stop
+//!    (issue 16's gateway run). Locked wheels do not
 //!    make a correct ground speed implausible: only "slower than a wheel" is checked while
 //!    braking.
 //! 2. **Not braking, wheels valid**: a second-order complementary observer
@@ -413,6 +419,9 @@ pub struct ReferenceSpeed {
     ax_offset: f64,
     /// The ground speed used (extrapolated) in the last update, if it was used.
     ground_used: Option<f64>,
+    /// Whether the ground speed has been used since the start (or `reset`): until then the
+    /// estimate has no ground history that a jump could be judged against.
+    ground_ever_used: bool,
     /// Last raw ground sample, to detect new samples.
     ground_raw_prev: Option<f64>,
     /// Extrapolated ground speed (valid while `ground_raw_prev` is `Some`).
@@ -440,6 +449,7 @@ impl ReferenceSpeed {
             v: 0.0,
             ax_offset: 0.0,
             ground_used: None,
+            ground_ever_used: false,
             ground_raw_prev: None,
             ground_extrapolated: 0.0,
             ground_good_run: 0,
@@ -502,9 +512,10 @@ impl ReferenceSpeed {
         let ground = self.check_ground(input, &wheels, accel, dt);
         let (v, source) = match ground {
             Some(g) => {
-                if !self.initialized {
+                if !self.initialized || !self.ground_ever_used {
                     self.v = g;
                 }
+                self.ground_ever_used = true;
                 self.observe(g, ax.map(|_| accel), dt);
                 self.dead_reckoning_s = 0.0;
                 (g, RefSource::Ground)
@@ -621,7 +632,10 @@ impl ReferenceSpeed {
         self.ground_extrapolated = g;
 
         let mut plausible = true;
-        if self.initialized {
+        // The jump rule needs a ground history: an estimate that only the wheels have set (a
+        // start mid-stop, when the wheel speeds came first) is a lower bound while braking, not
+        // a prediction the first ground samples must match.
+        if self.initialized && self.ground_ever_used {
             let predicted = self.ground_used.unwrap_or(self.v) + accel * dt;
             let tol =
                 cfg.ground_max_jump_mps + cfg.ground_jump_growth_mps_per_s * self.dead_reckoning_s;
@@ -640,7 +654,9 @@ impl ReferenceSpeed {
             return None;
         }
         self.ground_good_run = self.ground_good_run.saturating_add(1);
-        let trusted = self.ground_used.is_some() || !self.initialized;
+        // Never used and never doubted: nothing to recover from.
+        let fresh = !self.ground_ever_used && self.ground_rejections == 0;
+        let trusted = self.ground_used.is_some() || !self.initialized || fresh;
         (trusted || self.ground_good_run >= cfg.ground_recover_updates).then_some(g)
     }
 

@@ -733,3 +733,55 @@ fn accelerometer_noise_is_not_rectified_into_a_bias() {
     let err = out.unwrap().v_mps - v;
     assert!(err.abs() < 0.2, "{err}");
 }
+
+/// A start mid-stop on a live bus (a restart): the car at 20 m/s decelerating at 5 m/s², every
+/// wheel at 50 % slip, wheel speeds every update from the start, the ground speed only every
+/// 10th update, the first one 10 ms in, and the driver's demand (`braking`) known only from
+/// `braking_from_k`. Returns each update's output.
+fn start_mid_stop(braking_from_k: usize) -> Vec<RefSpeedOutput> {
+    let mut est = ReferenceSpeed::new(&cfg());
+    let mut ground = None;
+    (0..300)
+        .map(|k| {
+            let t = k as f64 * DT;
+            let v = 20.0 - 5.0 * t;
+            if k % 10 == 0 && k > 0 {
+                ground = Some(v);
+            }
+            est.update(&RefSpeedInput {
+                wheel_mps: [Some(0.5 * v); 4],
+                ax_mps2: Some(-5.0),
+                ground_mps: ground,
+                braking: k >= braking_from_k,
+                dt_s: DT,
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn a_start_mid_stop_takes_the_ground_speed_that_comes_after_the_wheels() {
+    for braking_from_k in [0, 15] {
+        let out = start_mid_stop(braking_from_k);
+        // Before the first ground sample the estimate can only be the slipping wheels'.
+        assert_eq!(out[0].source, RefSource::WheelEstimate);
+        // The first ground sample is used at once when it is plausible (braking known: the
+        // wheels are a lower bound), and from then on every update. Judged before the driver's
+        // demand was known (outside the span of free-rolling wheels), it is rejected once and
+        // needs `ground_recover_updates` plausible updates like any rejected signal.
+        let first = if braking_from_k == 0 {
+            10
+        } else {
+            braking_from_k + cfg().ground_recover_updates as usize - 1
+        };
+        for (k, o) in out.iter().enumerate().skip(first) {
+            let v = 20.0 - 5.0 * k as f64 * DT;
+            assert_eq!(
+                o.source,
+                RefSource::Ground,
+                "braking from {braking_from_k}, update {k}"
+            );
+            assert!((o.v_mps - v).abs() < 0.01, "update {k}: {} vs {v}", o.v_mps);
+        }
+    }
+}
