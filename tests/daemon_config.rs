@@ -375,3 +375,285 @@ fn switching_kind_ignores_the_other_kinds_keys_with_a_warning() {
     let e = parse_err(&base_text(), &[("ABSD__CONTROLLER__EPSILLON", "0.003")]);
     assert!(e.contains("epsillon"), "{e}");
 }
+
+// ------------------------------------------------ names, identifiers, messages set aside
+
+/// The test config with `[dbc]` path and extra (repository paths) in place
+/// of abs.dbc alone.
+fn with_dbcs(path: &str, extra: &str) -> String {
+    base_text().replace(
+        "path = \"dbc/abs.dbc\"",
+        &format!(
+            "path = {:?}\nextra = [{:?}]",
+            root().join(path),
+            root().join(extra)
+        ),
+    )
+}
+
+/// The test config with its wheel speeds from canmatrix's CANopen DBC, where
+/// `Receive_PDO_Mapping_Parameter_1` is both 0x301 and 0x181 (the wheel
+/// speeds are in 0x181), given as `wheels`; the rest from abs.dbc.
+fn canopen_config(wheels: &str) -> String {
+    with_dbcs("tests/data/canopen_duplicate_names.dbc", "dbc/abs.dbc")
+        .replace(
+            "message = \"WHEEL_SPEEDS\"",
+            &format!("message = \"{wheels}\""),
+        )
+        .replace("signal = \"WHL_SPD_", "signal = \"WHEEL_SPEED_")
+}
+
+fn resolve_text(text: &str) -> Result<absd::config::Resolved, String> {
+    let c = config::parse(text, "t", EnvSource::None).map_err(|e| e.to_string())?;
+    let dbs: Vec<absd::dbc::Database> = [c.dbc.path.clone()]
+        .iter()
+        .chain(&c.dbc.extra)
+        .map(|p| absd::dbc::Database::from_file(p).unwrap())
+        .collect();
+    config::resolve::resolve_with(&c, &dbs, "t").map_err(|e| e.to_string())
+}
+
+/// Resolves `text`, expecting an error that says every one of `parts`.
+fn refused(text: &str, parts: &[&str]) {
+    let e = resolve_text(text)
+        .map(|_| ())
+        .expect_err("expected a config error");
+    for p in parts {
+        assert!(e.contains(p), "{p:?} not in: {e}");
+    }
+}
+
+/// The slot of the front-left wheel: (name, id, extended).
+fn wheel_slot(r: &absd::config::Resolved) -> (String, u32, bool) {
+    let s = &r.slots[r.wheels[0].slot];
+    (s.name.clone(), s.id, s.extended)
+}
+
+#[test]
+fn a_name_given_to_two_messages_is_refused_with_their_identifiers() {
+    let name = "Receive_PDO_Mapping_Parameter_1";
+    refused(
+        &canopen_config(name),
+        &[
+            "key `inputs.wheel_speed.fl.message`",
+            "`Receive_PDO_Mapping_Parameter_1` names 2 messages in",
+            "canopen_duplicate_names.dbc: 0x301, 0x181",
+            "give the identifier instead, e.g. message = \"0x301\"",
+        ],
+    );
+    // The identifier picks the message, and its signals.
+    let r = resolve_text(&canopen_config("0x181")).unwrap();
+    assert_eq!(wheel_slot(&r), (name.to_string(), 0x181, false));
+    assert!(r.wheels.iter().all(|w| w.slot == r.wheels[0].slot));
+    // FL raw 0x2710 = 100 rad/s, RR raw -2 = -0.02 rad/s (signed, 0.01 rad/s).
+    let w = wheels_of(&r, 0x181, &[0x10, 0x27, 0, 0, 0, 0, 0xFE, 0xFF]);
+    assert!(
+        (w[0].unwrap() - 100.0).abs() < 1e-9 && (w[3].unwrap() + 0.02).abs() < 1e-12,
+        "{w:?}"
+    );
+    // The DBC's warning reaches the operator as a note.
+    assert!(
+        r.notes.iter().any(|n| n.starts_with("dbc.path: ")
+            && n.contains("canopen_duplicate_names.dbc:16: 2 messages are named")),
+        "{:?}",
+        r.notes
+    );
+    // The other message of that name has no wheel speeds; no message has 0x182.
+    refused(
+        &canopen_config("0x301"),
+        &[
+            "inputs.wheel_speed.fl.signal",
+            "(0x301) has no signal `WHEEL_SPEED_FL`",
+        ],
+    );
+    refused(
+        &canopen_config("0x182"),
+        &["no standard message 0x182 in the DBC file(s)"],
+    );
+}
+
+#[test]
+fn every_key_that_names_a_message_takes_the_identifier() {
+    // loop.trigger_message and the keys of [inputs.checksum]: by the shared
+    // name refused, by identifier accepted.
+    let base = canopen_config("0x181");
+    let trigger =
+        |m: &str| base.replace("[loop]\n", &format!("[loop]\ntrigger_message = \"{m}\"\n"));
+    refused(
+        &trigger("Receive_PDO_Mapping_Parameter_1"),
+        &[
+            "loop.trigger_message",
+            "0x301, 0x181",
+            "trigger_message = \"0x301\"",
+        ],
+    );
+    let r = resolve_text(&trigger("0x181")).unwrap();
+    assert_eq!(r.slots[r.trigger_slot].id, 0x181);
+    refused(&trigger("0x301"), &["(0x301) is not an input message"]);
+    let checksum = |k: &str| format!("{base}\n[inputs.checksum]\n{k} = \"none\"\n");
+    refused(
+        &checksum("Receive_PDO_Mapping_Parameter_1"),
+        &[
+            "inputs.checksum.Receive_PDO_Mapping_Parameter_1",
+            "0x301, 0x181",
+            "[inputs.checksum] 0x181 = \"none\"",
+        ],
+    );
+    let r = resolve_text(&checksum("0x181")).unwrap();
+    assert!(
+        r.notes
+            .iter()
+            .any(|n| n.contains("inputs.checksum.0x181 = \"none\"")),
+        "{:?}",
+        r.notes
+    );
+    refused(&checksum("0x301"), &["`0x301` is not an input message"]);
+}
+
+#[test]
+fn identifiers_tell_standard_from_extended() {
+    use absd::config::resolve::MessageRef;
+    let id = |id, extended| Ok(MessageRef::Id { id, extended });
+    assert_eq!(MessageRef::parse("0x181"), id(0x181, false));
+    assert_eq!(MessageRef::parse("0X0181"), id(0x181, false));
+    assert_eq!(MessageRef::parse("0x00000181"), id(0x181, true));
+    assert_eq!(MessageRef::parse("0x18fef100"), id(0x18FE_F100, true));
+    assert_eq!(
+        MessageRef::parse("0x800"),
+        id(0x800, true),
+        "no standard id is over 0x7FF"
+    );
+    assert_eq!(
+        MessageRef::parse("WHEEL_SPEEDS"),
+        Ok(MessageRef::Name("WHEEL_SPEEDS"))
+    );
+    for bad in ["0x", "0x30G", "0x20000000", "0x000000181", "0x-1"] {
+        let e = MessageRef::parse(bad).unwrap_err();
+        assert!(
+            e.contains("is not an identifier") && e.contains("\"0x00000301\""),
+            "{bad}: {e}"
+        );
+    }
+    // One number, a standard and an extended message: each by its spelling;
+    // asking for the kind that is not there points to the other.
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = dir.path().join("both.dbc");
+    let wheels: String = ["FL", "FR", "RL", "RR"]
+        .iter()
+        .enumerate()
+        .map(|(i, w)| {
+            format!(
+                " SG_ WHEEL_SPEED_{w} : {}|16@1+ (0.01,0) [0|655.34] \"rad/s\" A\n",
+                16 * i
+            )
+        })
+        .collect();
+    let both = format!(
+        "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 385 STD: 8 A\n{wheels}BO_ 2147484033 EXT: 8 A\n{wheels}\
+         BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 10000;\nBA_ \"GenMsgCycleTime\" BO_ 385 1;\n\
+         BA_ \"GenMsgCycleTime\" BO_ 2147484033 1;\n"
+    );
+    std::fs::write(&dbc, &both).unwrap();
+    let text = |wheels: &str| {
+        canopen_config(wheels).replace(
+            &format!(
+                "{:?}",
+                root().join("tests/data/canopen_duplicate_names.dbc")
+            ),
+            &format!("{dbc:?}"),
+        )
+    };
+    let r = resolve_text(&text("0x181")).unwrap();
+    assert_eq!(wheel_slot(&r), ("STD".into(), 0x181, false));
+    let r = resolve_text(&text("0x00000181")).unwrap();
+    assert_eq!(wheel_slot(&r), ("EXT".into(), 0x181, true));
+    std::fs::write(&dbc, both.replace("BO_ 385 STD", "BO_ 386 STD")).unwrap();
+    refused(
+        &text("0x181"),
+        &[
+            "no standard message 0x181",
+            "`EXT` (0x00000181) is the extended one: write \"0x00000181\"",
+        ],
+    );
+}
+
+/// abs.dbc's config with canmatrix's j1939.dbc (DISP1 has a 1600-bit signal)
+/// as a further DBC, and the pedal from `pedal` (message and signal lines).
+fn with_j1939(pedal: &str) -> String {
+    with_dbcs("dbc/abs.dbc", "tests/data/j1939_long_signal.dbc").replace(
+        "message = \"DRIVER_BRAKE\"\nsignal = \"DRV_BRAKE_PEDAL\"",
+        pedal,
+    )
+}
+
+#[test]
+fn a_message_absd_cannot_decode_is_refused_only_where_the_config_uses_it() {
+    let own_pedal = "message = \"DRIVER_BRAKE\"\nsignal = \"DRV_BRAKE_PEDAL\"";
+    // Unused: accepted, with a note naming the file, the line and the reason.
+    let r = resolve_text(&with_j1939(own_pedal)).unwrap();
+    assert!(
+        r.notes.iter().any(|n| n.starts_with("dbc.extra[0]: ")
+            && n.contains("j1939_long_signal.dbc:30: message DISP1 (0x00A80000): signal Text_Display_Character")),
+        "{:?}",
+        r.notes
+    );
+    // An input from it, by name or identifier: refused, though the signal
+    // itself is an ordinary one.
+    for m in ["DISP1", "0x00A80000"] {
+        refused(
+            &with_j1939(&format!("message = \"{m}\"\nsignal = \"Text_Display_Index\"")),
+            &[
+                "inputs.driver.pedal.message",
+                "`DISP1` (0x00A80000) cannot be decoded: signal Text_Display_Character: signal length 1600",
+            ],
+        );
+    }
+    // As an output: the same.
+    refused(
+        &with_j1939(own_pedal).replace("message = \"ABS_STATUS\"", "message = \"DISP1\""),
+        &["outputs.status.message", "cannot be decoded"],
+    );
+    // Another J1939 message of that file is usable.
+    let r = resolve_text(&with_j1939(
+        "message = \"FLIC\"\nsignal = \"Lane_Departure_Warning_Enable_Co\"\ncycle_ms = 10",
+    ))
+    .unwrap();
+    assert!(r
+        .slots
+        .iter()
+        .any(|s| s.name == "FLIC" && s.extended && s.id == 0xA9_0000));
+}
+
+#[test]
+fn check_config_lists_the_identifiers_and_notes_the_dbc_warnings() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("absd.toml");
+    std::fs::write(&cfg, canopen_config("Receive_PDO_Mapping_Parameter_1")).unwrap();
+    let out = check_config(&cfg, &[]);
+    assert_eq!(out.status.code(), Some(78));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("0x301, 0x181") && err.contains("message = \"0x301\""),
+        "{err}"
+    );
+    // The identifier from the environment (a string, not a number).
+    let keys = ["FL", "FR", "RL", "RR"].map(|w| format!("ABSD__INPUTS__WHEEL_SPEED__{w}__MESSAGE"));
+    let env: Vec<(&str, String)> = keys
+        .iter()
+        .map(|k| (k.as_str(), "0x181".to_string()))
+        .collect();
+    let out = check_config(&cfg, &env);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("Receive_PDO_Mapping_Parameter_1 (0x181)"), "{s}");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("note: dbc.path: ") && l.contains(":16: 2 messages are named")),
+        "{err}"
+    );
+}

@@ -50,11 +50,20 @@ fn opendbc_files_load() {
     for f in &files {
         match Database::from_file(f) {
             Ok(db) => {
-                unsupported += db
+                let n = db
                     .messages()
                     .iter()
                     .filter(|m| m.unsupported.is_some())
-                    .count()
+                    .count();
+                // Each one is warned about, with its line.
+                let warned = db
+                    .warnings()
+                    .iter()
+                    .filter(|w| w.message.ends_with("absd does not decode this message"))
+                    .inspect(|w| assert!(w.line.is_some(), "{w}"))
+                    .count();
+                assert_eq!(warned, n, "{}", f.display());
+                unsupported += n;
             }
             Err(e) => failed.push(e.to_string()),
         }

@@ -236,7 +236,12 @@ proptest! {
                                 value in prop_oneof![any::<f64>(), -1e3f64..1e3]) {
         let text = mutate(ABS_DBC, &ops);
         match Database::parse(&text, "mutated.dbc") {
-            Ok(db) => exercise(&db, &payload, value),
+            Ok(db) => {
+                for w in db.warnings() {
+                    prop_assert!(w.to_string().starts_with("mutated.dbc"), "{}", w);
+                }
+                exercise(&db, &payload, value)
+            }
             Err(e) => {
                 prop_assert_eq!(e.file(), "mutated.dbc");
                 prop_assert!(e.to_string().starts_with("mutated.dbc"), "{}", e);
@@ -290,10 +295,30 @@ fn malformed_dbc_error_names_file_and_line() {
             .starts_with(&format!("{}:{}:", path.display(), n + 1)),
         "{e}"
     );
-    // A layout error (length 0) is located on its SG_ line too.
+    // A layout absd cannot compile (length 0) sets that message aside, not
+    // the file, with a warning located on its SG_ line.
     broken[n] = lines[n].replace("60|4@1+", "60|0@1+");
     std::fs::write(&path, broken.join("\n")).unwrap();
-    let e = Database::from_file(&path).unwrap_err();
-    assert_eq!(e.line(), Some(n + 1), "{e}");
-    assert!(e.to_string().contains("WHEEL_SPEEDS.WHL_SPD_ALIVE"), "{e}");
+    let db = Database::from_file(&path).unwrap();
+    let w = db.warnings();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert_eq!(w[0].line, Some(n + 1), "{}", w[0]);
+    assert!(
+        w[0].to_string().starts_with(&format!(
+            "{}:{}: message WHEEL_SPEEDS (0x0A0): signal WHL_SPD_ALIVE:",
+            path.display(),
+            n + 1
+        )),
+        "{}",
+        w[0]
+    );
+    let ws = db.message_by_name("WHEEL_SPEEDS").unwrap();
+    assert!(ws.unsupported.as_deref().unwrap().contains("WHL_SPD_ALIVE"));
+    assert!(
+        db.messages()
+            .iter()
+            .filter(|m| m.unsupported.is_none())
+            .count()
+            == 4
+    );
 }

@@ -505,3 +505,192 @@ fn fd_bus_load() {
         ["12", "10", "ms", "100", "30", "34", "3.0", "3.4", "128", "153", "12.8", "15.3"]
     );
 }
+
+fn data_dbc(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+/// canmatrix's CANopen export gives `Receive_PDO_Mapping_Parameter_1` to 0x301
+/// and to 0x181: each frame decodes with its own identifier's signals.
+#[test]
+fn one_name_at_two_identifiers_decodes_by_identifier() {
+    let dbc = data_dbc("canopen_duplicate_names.dbc");
+    // 0x301: entries 2, mapped object 0x60400010 (bytes 1..4 little-endian), length 16.
+    // 0x181: FL raw 0x2710 = 100 rad/s, RR raw 0xFFFF = -1 -> -0.01 rad/s.
+    // 0x301 short (4 bytes): reported with 0x301, not with the other message's id.
+    let input = "(1.0) can0 301#0210004060100000\n\
+                 (2.0) can0 181#102700000000FFFF\n\
+                 (3.0) can0 301#02100040\n";
+    let out = absd(
+        &["decode", "--dbc", dbc.to_str().unwrap(), "--format", "json"],
+        input,
+    );
+    assert!(out.status.success(), "{out:?}");
+    let v = json_lines(&out);
+    assert_eq!(v.len(), 2, "{v:?}");
+    let name = "Receive_PDO_Mapping_Parameter_1";
+    assert_eq!(
+        (v[0]["id"].as_u64(), v[0]["name"].as_str()),
+        (Some(0x301), Some(name))
+    );
+    assert_eq!(v[0]["signals"]["Number_Of_Mapped_Objects"], 2);
+    assert_eq!(v[0]["signals"]["Mapped_Object_1"], 0x6040_0010u64);
+    assert_eq!(v[0]["signals"]["Mapped_Object_1_Length"], 16);
+    assert_eq!(v[0]["signals"].as_object().unwrap().len(), 3);
+    assert_eq!(
+        (v[1]["id"].as_u64(), v[1]["name"].as_str()),
+        (Some(0x181), Some(name))
+    );
+    assert!((v[1]["signals"]["WHEEL_SPEED_FL"].as_f64().unwrap() - 100.0).abs() < 1e-9);
+    assert!((v[1]["signals"]["WHEEL_SPEED_RR"].as_f64().unwrap() + 0.01).abs() < 1e-12);
+    assert_eq!(v[1]["signals"].as_object().unwrap().len(), 4);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("exceeds 11 bits"), "{err}");
+    assert!(
+        err.contains(&format!(
+            "line 3: {name} (0x301): frame has 4 bytes, the DBC says 8"
+        )),
+        "{err}"
+    );
+    let warning = format!(
+        "warning: {}:16: 2 messages are named {name}: 0x301 (line 11), 0x181 (line 16)",
+        dbc.display()
+    );
+    assert!(err.contains(&warning), "{err}");
+    // `absd dbc` lists both, warns on stderr and marks each in the listing.
+    let out = absd(&["dbc", dbc.to_str().unwrap()], "");
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&warning));
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("3 messages"), "{s}");
+    let block = |id: &str| {
+        s.split("\n\n")
+            .find(|b| b.starts_with(&format!("{name} {id}")))
+            .unwrap_or_else(|| panic!("no {id} in {s}"))
+            .to_string()
+    };
+    assert!(block("0x301").contains("also given to 0x181; a config names this one \"0x301\""));
+    assert!(block("0x181").contains("also given to 0x301; a config names this one \"0x181\""));
+    assert!(
+        block("0x181").contains("WHEEL_SPEED_FL") && !block("0x181").contains("Mapped_Object_1")
+    );
+}
+
+/// canmatrix's j1939.dbc, reduced (DISP1 carries a 1600-bit signal), plus a
+/// message over 64 bytes: each is set aside, the rest decodes, and their
+/// frames are printed raw with the reason.
+#[test]
+fn messages_absd_cannot_represent_are_printed_raw() {
+    let dir = tempfile::tempdir().unwrap();
+    let dbc = dir.path().join("j1939_long_signal.dbc");
+    let mut text = std::fs::read_to_string(data_dbc("j1939_long_signal.dbc")).unwrap();
+    text +=
+        "BO_ 2566844926 BIG: 100 Vector__XXX\n SG_ FIRST : 0|8@1+ (1,0) [0|0] \"\" Vector__XXX\n";
+    let big_line = text.lines().position(|l| l.contains(" BIG:")).unwrap() + 1;
+    std::fs::write(&dbc, &text).unwrap();
+    // TSC1 (0x00000000): mode 1, speed 0x0302 = 770. DISP1 (0x00A80000): raw.
+    // FLIC (0x00A90000): 2. BIG (0x18FEF1FE) in a 64-byte FD frame: raw.
+    let big_frame = "11".repeat(64);
+    let input = format!(
+        "(1.0) can0 00000000#0102030405060708\n\
+         (2.0) can0 00A80000#0102030405060708\n\
+         (3.0) can0 00A90000#0200000000000000\n\
+         (4.0) can0 18FEF1FE##0{big_frame}\n"
+    );
+    let out = absd(
+        &["decode", "--dbc", dbc.to_str().unwrap(), "--format", "json"],
+        &input,
+    );
+    assert!(out.status.success(), "{out:?}");
+    let v = json_lines(&out);
+    assert_eq!(v.len(), 4, "{v:?}");
+    assert_eq!(v[0]["name"], "TSC1");
+    assert_eq!(v[0]["signals"]["Engine_Override_Control_Mode"], 1);
+    assert_eq!(v[0]["signals"]["Engine_Requested_Speed_Speed_Lim"], 770);
+    assert_eq!(v[2]["name"], "FLIC");
+    assert_eq!(v[2]["signals"]["Lane_Departure_Warning_Enable_Co"], 2);
+    let keys = |o: &serde_json::Value| {
+        let mut k: Vec<String> = o.as_object().unwrap().keys().cloned().collect();
+        k.sort();
+        k
+    };
+    let raw_keys = [
+        "data",
+        "extended",
+        "id",
+        "iface",
+        "name",
+        "not_decoded",
+        "t",
+    ];
+    assert_eq!(keys(&v[1]), raw_keys);
+    assert_eq!(
+        (v[1]["name"].as_str(), v[1]["id"].as_u64()),
+        (Some("DISP1"), Some(0xA8_0000))
+    );
+    assert_eq!(v[1]["data"], "0102030405060708");
+    assert_eq!(
+        v[1]["not_decoded"],
+        "signal Text_Display_Character: signal length 1600 is not in 1..=64"
+    );
+    assert_eq!(keys(&v[3]), raw_keys);
+    assert_eq!(
+        (v[3]["name"].as_str(), v[3]["id"].as_u64()),
+        (Some("BIG"), Some(0x18FE_F1FE))
+    );
+    assert_eq!(v[3]["data"].as_str(), Some(big_frame.as_str()));
+    assert_eq!(v[3]["not_decoded"], "length 100 exceeds 64 bytes");
+    let err = String::from_utf8_lossy(&out.stderr);
+    let file = dbc.display();
+    assert!(
+        err.contains(&format!(
+            "warning: {file}:30: message DISP1 (0x00A80000): signal Text_Display_Character: \
+             signal length 1600 is not in 1..=64"
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!(
+            "warning: {file}:{big_line}: message BIG (0x18FEF1FE): length 100 exceeds 64 bytes"
+        )),
+        "{err}"
+    );
+    assert!(
+        err.contains("2 frames decoded; 2 printed raw (messages absd cannot decode)"),
+        "{err}"
+    );
+    // Text: the input line (its raw data) and the reason.
+    let out = absd(&["decode", "--dbc", dbc.to_str().unwrap()], &input);
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        s.lines().any(|l| l
+            == "(2.0) can0 00A80000#0102030405060708 :: DISP1 not decoded: signal \
+                Text_Display_Character: signal length 1600 is not in 1..=64"),
+        "{s}"
+    );
+    assert!(
+        s.contains(":: FLIC(Lane_Departure_Warning_Enable_Co: 2)"),
+        "{s}"
+    );
+    // `absd dbc` lists every message, the two marked, and warns.
+    let out = absd(&["dbc", dbc.to_str().unwrap()], "");
+    assert!(out.status.success(), "{out:?}");
+    let s = String::from_utf8_lossy(&out.stdout);
+    assert!(s.contains("6 messages"), "{s}");
+    assert!(
+        s.contains("NOT DECODED: signal Text_Display_Character"),
+        "{s}"
+    );
+    assert!(
+        s.contains("NOT DECODED: length 100 exceeds 64 bytes"),
+        "{s}"
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        err.lines().filter(|l| l.starts_with("warning: ")).count(),
+        2,
+        "{err}"
+    );
+}

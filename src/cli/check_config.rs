@@ -30,7 +30,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         r.slots.len(),
         r.slots
             .iter()
-            .map(|s| s.name.as_str())
+            .map(|s| format!("{} ({})", s.name, absd::dbc::id_text(s.id, s.extended)))
             .collect::<Vec<_>>()
             .join(", "),
         r.command.id,

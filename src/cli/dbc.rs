@@ -5,6 +5,10 @@
 //! shows what absd will actually decode (byte order, signedness, float
 //! type, multiplexing, E2E roles, messages it cannot decode and why), which
 //! is what one needs when wiring a new vehicle's DBC into the config.
+//!
+//! What the load went around (messages absd does not decode, one name given
+//! to several identifiers) is printed to stderr as `warning: FILE:LINE: ...`
+//! before the listing, and marked in it.
 
 use absd::dbc::busload::{bus_load, BusLoad};
 use absd::dbc::{fd_padded_len, ByteOrder, Checksum, Database, Message, MuxRole, ValueKind};
@@ -32,6 +36,12 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let db = super::decode::load_dbc(&args.file)?;
+    {
+        let mut err = std::io::stderr().lock();
+        for w in db.warnings() {
+            writeln!(err, "warning: {w}")?;
+        }
+    }
     let text = if args.bus_load {
         let rates = match args.bitrate {
             Some(r) => vec![r],
@@ -56,20 +66,12 @@ fn num(x: f64) -> String {
     format!("{x}")
 }
 
-fn id_hex(m: &Message) -> String {
-    if m.extended {
-        format!("0x{:08X}", m.id)
-    } else {
-        format!("0x{:03X}", m.id)
-    }
-}
-
 fn format_listing(db: &Database) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "{}: {} messages", db.origin(), db.messages().len());
     for m in db.messages() {
         let _ = writeln!(s);
-        let _ = writeln!(s, "{} {}", m.name, id_hex(m));
+        let _ = writeln!(s, "{} {}", m.name, m.id_text());
         if m.short_name != m.name {
             let _ = writeln!(
                 s,
@@ -80,7 +82,7 @@ fn format_listing(db: &Database) -> String {
         let _ = writeln!(
             s,
             "  id:         {} ({} bits, {})",
-            id_hex(m),
+            m.id_text(),
             if m.extended { 29 } else { 11 },
             if m.extended { "extended" } else { "standard" }
         );
@@ -141,6 +143,20 @@ fn format_listing(db: &Database) -> String {
         }
         if let Some(why) = &m.unsupported {
             let _ = writeln!(s, "  NOT DECODED: {why}");
+        }
+        let others: Vec<String> = db
+            .messages_by_name(&m.name)
+            .into_iter()
+            .filter(|o| !std::ptr::eq(*o, m))
+            .map(Message::id_text)
+            .collect();
+        if !others.is_empty() {
+            let _ = writeln!(
+                s,
+                "  name:       also given to {}; a config names this one \"{}\"",
+                others.join(", "),
+                m.id_text()
+            );
         }
         if let Some(c) = &m.comment {
             let _ = writeln!(s, "  comment:    {c}");
@@ -322,11 +338,7 @@ fn format_bus_load(db: &Database, l: &BusLoad, rates: &[u64], data_rate: u64) ->
         let per_s = m.frames_per_cycle as f64 * 1000.0 / m.cycle_ms as f64;
         let mut row = vec![
             m.name.clone(),
-            if m.extended {
-                format!("0x{:08X}", m.id)
-            } else {
-                format!("0x{:03X}", m.id)
-            },
+            absd::dbc::id_text(m.id, m.extended),
             m.dlc.to_string(),
             format!("{} ms", m.cycle_ms),
             format!("{}", per_s),
@@ -388,6 +400,13 @@ fn format_bus_load(db: &Database, l: &BusLoad, rates: &[u64], data_rate: u64) ->
     }
     if !l.aperiodic.is_empty() {
         let _ = writeln!(s, "not counted (no cycle time): {}", l.aperiodic.join(", "));
+    }
+    if !l.oversized.is_empty() {
+        let _ = writeln!(
+            s,
+            "not counted (over 64 bytes, no CAN frame carries them): {}",
+            l.oversized.join(", ")
+        );
     }
     s
 }

@@ -13,6 +13,14 @@
 //! any other length is reported and skipped, and the run ends with a count of
 //! what was not decoded and why.
 //!
+//! Messages absd cannot decode (a signal over 64 bits, a length over 64
+//! bytes, ...: the DBC load warns about each, on stderr before the output)
+//! do not stop the run: their frames are printed with the raw data and the
+//! reason, in text `LINE :: NAME not decoded: REASON`, in JSON with `data`
+//! (hex) and `not_decoded` (the reason) in place of `signals`. Frames are
+//! matched to messages by identifier, never by name (a DBC may give one name
+//! to several identifiers).
+//!
 //! `--integrity` checks each frame as the daemon would: absd's CRC-8 profile,
 //! or the vehicle family's checksum (from the DBC's file name as opendbc
 //! infers it, or `--checksum FAMILY`), and the alive counter against the
@@ -40,7 +48,8 @@ use super::{coded, EXIT_DATAERR, EXIT_NOINPUT};
 pub enum Format {
     /// The input line followed by `:: NAME(SIGNAL: value unit, ...)`.
     Text,
-    /// One JSON object per frame: t, iface, id, extended, name, signals.
+    /// One JSON object per frame: t, iface, id, extended, name, signals
+    /// (or, for a message absd cannot decode, data and not_decoded).
     Json,
 }
 
@@ -136,13 +145,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         HashMap::new()
     };
     let mut alive: HashMap<(u32, bool), AliveCheck> = HashMap::new();
-    let (mut decoded, mut short, mut long) = (0u64, 0u64, 0u64);
+    let (mut decoded, mut short, mut long, mut raw) = (0u64, 0u64, 0u64, 0u64);
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
     let stdout = std::io::stdout();
     let mut out = BufWriter::with_capacity(1 << 16, stdout.lock());
     let stderr = std::io::stderr();
     let mut err = BufWriter::new(stderr.lock());
+    for w in db.warnings() {
+        writeln!(err, "warning: {w}")?;
+    }
     let mut buf = Vec::with_capacity(256);
     let mut lineno = 0u64;
     loop {
@@ -189,12 +201,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             continue;
         };
         if let Some(why) = &msg.unsupported {
-            writeln!(
-                err,
-                "line {lineno}: {} (0x{}): cannot decode: {why}; skipped",
-                msg.name,
-                id_text()
-            )?;
+            raw += 1;
+            match args.format {
+                Format::Json => write_raw_json(&mut out, rec.t, rec.iface, msg, f.data(), why)?,
+                Format::Text => {
+                    writeln!(out, "{} :: {} not decoded: {why}", line.trim(), msg.name)?
+                }
+            }
             continue;
         }
         let n = f.data().len();
@@ -243,11 +256,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     out.flush()?;
+    let mut not_decoded = Vec::new();
     if short + long > 0 {
-        writeln!(
-            err,
-            "{decoded} frames decoded; not decoded for their length: {short} shorter than the DBC's, {long} longer"
-        )?;
+        not_decoded.push(format!(
+            "not decoded for their length: {short} shorter than the DBC's, {long} longer"
+        ));
+    }
+    if raw > 0 {
+        not_decoded.push(format!("{raw} printed raw (messages absd cannot decode)"));
+    }
+    if !not_decoded.is_empty() {
+        writeln!(err, "{decoded} frames decoded; {}", not_decoded.join("; "))?;
     }
     err.flush()?;
     Ok(ExitCode::SUCCESS)
@@ -279,13 +298,13 @@ fn write_value(w: &mut impl Write, s: &Signal, data: &[u8], v: f64) -> std::io::
     }
 }
 
-fn write_json(
+/// Writes `{"t":..,"iface":..,"id":..,"extended":..,"name":..` (the object
+/// left open).
+fn write_json_head(
     w: &mut impl Write,
     t: Option<f64>,
     iface: Option<&str>,
     msg: &Message,
-    data: &[u8],
-    verdict: Option<&str>,
 ) -> std::io::Result<()> {
     w.write_all(b"{\"t\":")?;
     match t {
@@ -302,7 +321,18 @@ fn write_json(
         ",\"id\":{},\"extended\":{},\"name\":",
         msg.id, msg.extended
     )?;
-    json_str(w, &msg.name)?;
+    json_str(w, &msg.name)
+}
+
+fn write_json(
+    w: &mut impl Write,
+    t: Option<f64>,
+    iface: Option<&str>,
+    msg: &Message,
+    data: &[u8],
+    verdict: Option<&str>,
+) -> std::io::Result<()> {
+    write_json_head(w, t, iface, msg)?;
     w.write_all(b",\"signals\":{")?;
     write_signals(w, msg, data, b",", |w, s, v| {
         json_str(w, &s.name)?;
@@ -314,6 +344,25 @@ fn write_json(
         w.write_all(b",\"integrity\":")?;
         json_str(w, v)?;
     }
+    w.write_all(b"}\n")
+}
+
+/// A frame of a message absd cannot decode: its raw data in hex and why.
+fn write_raw_json(
+    w: &mut impl Write,
+    t: Option<f64>,
+    iface: Option<&str>,
+    msg: &Message,
+    data: &[u8],
+    why: &str,
+) -> std::io::Result<()> {
+    write_json_head(w, t, iface, msg)?;
+    w.write_all(b",\"data\":\"")?;
+    for b in data {
+        write!(w, "{b:02X}")?;
+    }
+    w.write_all(b"\",\"not_decoded\":")?;
+    json_str(w, why)?;
     w.write_all(b"}\n")
 }
 

@@ -272,6 +272,8 @@ pub struct DbcConfig {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SignalRef {
+    /// The message: its DBC name, or its identifier in hex
+    /// (`resolve::MessageRef`; required where the DBC gives the name twice).
     pub message: String,
     pub signal: String,
     /// Multiplies the decoded physical value (after unit conversion); a
@@ -287,6 +289,7 @@ pub struct SignalRef {
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WheelSpeedInput {
+    /// The message: a name or an identifier, as in [`SignalRef`].
     pub message: String,
     pub signal: String,
     /// Speed unit, used when the DBC leaves the unit blank (or to confirm it).
@@ -317,7 +320,8 @@ pub struct InputsConfig {
     #[serde(default)]
     pub yaw_rate: Option<SignalRef>,
     pub driver: DriverInput,
-    /// Integrity check per input message, by message name: a vehicle
+    /// Integrity check per input message, by message name or identifier
+    /// (`"0x301"`, as in [`SignalRef`]): a vehicle
     /// checksum family (`absd::dbc::integrity::FAMILIES`) or "none". Messages
     /// not named here get what the DBC declares (absd's AbsE2e attributes, or
     /// the family its file name implies, as opendbc infers it).

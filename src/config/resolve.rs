@@ -193,11 +193,59 @@ impl Resolved {
     }
 }
 
+/// How a config names a message: by its DBC name, or by its identifier in
+/// hex as `absd dbc` lists it (needed for a name the DBC gives to several
+/// messages). DBC names are C identifiers, which cannot start with a digit,
+/// so `0x…` is always an identifier.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MessageRef<'s> {
+    /// The long name (`SystemMessageLongSymbol`) or the `BO_` name.
+    Name(&'s str),
+    /// `0x` and hex digits: eight digits (`0x00000301`, as `absd dbc` and
+    /// candump write extended identifiers) or a number over 0x7FF name an
+    /// extended identifier, anything else a standard one (`0x301`).
+    Id { id: u32, extended: bool },
+}
+
+impl<'s> MessageRef<'s> {
+    /// Reads a config's message value; an error says how to write an
+    /// identifier.
+    pub fn parse(text: &'s str) -> Result<MessageRef<'s>, String> {
+        let Some(hex) = text.strip_prefix("0x").or_else(|| text.strip_prefix("0X")) else {
+            return Ok(MessageRef::Name(text));
+        };
+        let id = (hex.len() <= 8 && hex.bytes().all(|b| b.is_ascii_hexdigit()))
+            .then(|| u32::from_str_radix(hex, 16).ok())
+            .flatten()
+            .filter(|&id| id <= 0x1FFF_FFFF)
+            .ok_or_else(|| {
+                format!(
+                    "`{text}` is not an identifier: write it in hex as `absd dbc` lists it, \
+                     \"0x301\" for a standard one, eight digits (\"0x00000301\", \"0x18FEF100\") \
+                     for an extended one (29 bits at most)"
+                )
+            })?;
+        Ok(MessageRef::Id {
+            id,
+            extended: hex.len() == 8 || id > 0x7FF,
+        })
+    }
+}
+
+/// A message and its identifier, for error texts: `` `NAME` (0x301) ``.
+fn label(m: &Message) -> String {
+    format!("`{}` ({})", m.name, m.id_text())
+}
+
 struct Ctx<'a> {
     origin: &'a str,
     dbs: &'a [Database],
     fd: bool,
     slots: Vec<RxMessage>,
+    /// The DBC message of each slot.
+    slot_msgs: Vec<&'a Message>,
+    /// Every input key (`inputs.ax`, ...) with its slot, in config order.
+    inputs: Vec<(String, usize)>,
     cycles: Vec<Option<f64>>,
     notes: Vec<String>,
     checksum: &'a HashMap<String, String>,
@@ -213,46 +261,112 @@ impl<'a> Ctx<'a> {
         }
     }
 
-    fn message(&mut self, key: &str, name: &str) -> Result<&'a Message, ConfigError> {
-        // Files are searched in order: the first that defines the name wins;
-        // long names (SystemMessageLongSymbol) before short ones.
-        let dbs = self.dbs;
-        let m = match dbs.iter().find_map(|db| db.message_by_name(name)) {
-            Some(m) => m,
-            None => {
-                let m = dbs
-                    .iter()
-                    .find_map(|db| db.message_by_short_name(name))
-                    .ok_or_else(|| {
-                        self.err(
-                            &format!("{key}.message"),
-                            format!("message `{name}` is not in the DBC file(s)"),
-                        )
-                    })?;
-                self.notes.push(format!(
-                    "{key}.message: `{name}` is the short name of `{}` \
-                     (SystemMessageLongSymbol); absd reports it by the long name",
-                    m.name
-                ));
-                m
-            }
+    /// The message that the value `text` of config key `key` names (a name
+    /// or an identifier, [`MessageRef`]), if absd can decode it.
+    fn message(&mut self, key: &str, text: &str) -> Result<&'a Message, ConfigError> {
+        let m = match MessageRef::parse(text).map_err(|e| self.err(key, e))? {
+            MessageRef::Id { id, extended } => self.message_by_id(key, id, extended)?,
+            MessageRef::Name(name) => self.message_by_name(key, name)?,
         };
         if let Some(why) = &m.unsupported {
-            return Err(self.err(
-                &format!("{key}.message"),
-                format!("`{}` cannot be decoded: {why}", m.name),
-            ));
+            return Err(self.err(key, format!("{} cannot be decoded: {why}", label(m))));
         }
         if m.size > 64 || (m.size > 8 && !self.fd) {
             return Err(self.err(
-                &format!("{key}.message"),
+                key,
                 format!(
-                    "`{name}` has {} bytes; frames over 8 bytes need can.fd = true",
+                    "{} has {} bytes; frames over 8 bytes need can.fd = true",
+                    label(m),
                     m.size
                 ),
             ));
         }
         Ok(m)
+    }
+
+    /// Files are searched in order: the first that has the identifier wins.
+    fn message_by_id(
+        &self,
+        key: &str,
+        id: u32,
+        extended: bool,
+    ) -> Result<&'a Message, ConfigError> {
+        let dbs = self.dbs;
+        if let Some(m) = dbs.iter().find_map(|db| db.message_by_id(id, extended)) {
+            return Ok(m);
+        }
+        let kind = |ext| if ext { "extended" } else { "standard" };
+        let mut reason = format!(
+            "no {} message {} in the DBC file(s)",
+            kind(extended),
+            crate::dbc::id_text(id, extended)
+        );
+        if let Some(o) = dbs.iter().find_map(|db| db.message_by_id(id, !extended)) {
+            reason += &format!(
+                "; {} is the {} one: write \"{}\"",
+                label(o),
+                kind(!extended),
+                o.id_text()
+            );
+        }
+        Err(self.err(key, reason))
+    }
+
+    /// Files are searched in order: the first that defines the name wins;
+    /// long names (SystemMessageLongSymbol) before short ones. A name the
+    /// file gives to several messages is an error listing their identifiers.
+    fn message_by_name(&mut self, key: &str, name: &str) -> Result<&'a Message, ConfigError> {
+        let dbs = self.dbs;
+        for short in [false, true] {
+            for db in dbs {
+                let found = if short {
+                    db.messages_by_short_name(name)
+                } else {
+                    db.messages_by_name(name)
+                };
+                match found[..] {
+                    [] => continue,
+                    [m] => {
+                        if short {
+                            self.notes.push(format!(
+                                "{key}: `{name}` is the short name of `{}` \
+                                 (SystemMessageLongSymbol); absd reports it by the long name",
+                                m.name
+                            ));
+                        }
+                        return Ok(m);
+                    }
+                    _ => {
+                        let field = key.rsplit('.').next().unwrap_or(key);
+                        return Err(self.err(
+                            key,
+                            format!(
+                                "{}; give the identifier instead, e.g. {field} = \"{}\"",
+                                ambiguous(db, name, &found),
+                                found[0].id_text()
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+        let hint = if name.parse::<u64>().is_ok() {
+            " (an identifier is written in hex, as `absd dbc` lists it: \"0x301\")"
+        } else {
+            ""
+        };
+        Err(self.err(
+            key,
+            format!("message `{name}` is not in the DBC file(s){hint}"),
+        ))
+    }
+
+    /// The database that holds `m`.
+    fn db_of(&self, m: &Message) -> &'a Database {
+        self.dbs
+            .iter()
+            .find(|db| db.messages().iter().any(|x| std::ptr::eq(x, m)))
+            .expect("messages come from the config's databases")
     }
 
     /// Adds (or reuses) a slot for `msg` and a value for `signal` in it.
@@ -265,7 +379,7 @@ impl<'a> Ctx<'a> {
         conv: impl FnOnce(&Self, &crate::dbc::Signal) -> Result<Conversion, ConfigError>,
         sna_all_ones: bool,
     ) -> Result<(usize, usize), ConfigError> {
-        let m = self.message(key, msg_name)?;
+        let m = self.message(&format!("{key}.message"), msg_name)?;
         let sig = self.signal(&format!("{key}.signal"), m, signal)?;
         // A value absd acts on must be data: a counter, CRC, MAC or freshness
         // field "decodes" to numbers that change every frame (the driver's
@@ -274,7 +388,8 @@ impl<'a> Ctx<'a> {
             return Err(self.err(
                 &format!("{key}.signal"),
                 format!(
-                    "`{signal}` is the {role} of `{msg_name}`, not a data signal; map the value itself"
+                    "`{signal}` is the {role} of {}, not a data signal; map the value itself",
+                    label(m)
                 ),
             ));
         }
@@ -327,6 +442,7 @@ impl<'a> Ctx<'a> {
                     return Err(self.err(key, format!("more than {MAX_SLOTS} input messages")));
                 }
                 let e2e = self.integrity(m)?;
+                self.slot_msgs.push(m);
                 self.slots.push(RxMessage {
                     name,
                     id,
@@ -350,11 +466,13 @@ impl<'a> Ctx<'a> {
         if values.len() == MAX_VALUES {
             return Err(self.err(
                 key,
-                format!("more than {MAX_VALUES} inputs from `{msg_name}`"),
+                format!("more than {MAX_VALUES} inputs from {}", label(m)),
             ));
         }
         values.push(spec);
-        Ok((slot, values.len() - 1))
+        let value = values.len() - 1;
+        self.inputs.push((key.to_string(), slot));
+        Ok((slot, value))
     }
 
     /// The integrity check of an input message: `inputs.checksum.<name>`
@@ -366,16 +484,43 @@ impl<'a> Ctx<'a> {
         // lowercased, beside the file's key in its own case: keys match
         // ignoring ASCII case, and the lowercased one (the environment's
         // override) wins over the file's.
+        // A key is a message name or an identifier (`0x301 = "none"`).
         let names = [m.name.as_str(), m.short_name.as_str()];
+        let by_id = |k: &str| {
+            MessageRef::parse(k)
+                == Ok(MessageRef::Id {
+                    id: m.id,
+                    extended: m.extended,
+                })
+        };
         let mut matching: Vec<(&str, &str)> = self
             .checksum
             .iter()
-            .filter(|(k, _)| names.iter().any(|n| n.eq_ignore_ascii_case(k)))
+            .filter(|(k, _)| by_id(k) || names.iter().any(|n| n.eq_ignore_ascii_case(k)))
             .map(|(k, v)| (k.as_str(), v.as_str()))
             .collect();
         matching.sort_by_key(|(k, _)| (!names.contains(k), *k == k.to_ascii_lowercase()));
         for (k, _) in &matching {
             self.used_checksum_keys.push(k.to_string());
+        }
+        // A name the DBC gives to several messages names none of them.
+        let db = self.db_of(m);
+        for (k, v) in matching.iter().filter(|(k, _)| !by_id(k)) {
+            let same: Vec<&Message> = db
+                .messages()
+                .iter()
+                .filter(|o| o.name.eq_ignore_ascii_case(k) || o.short_name.eq_ignore_ascii_case(k))
+                .collect();
+            if same.len() > 1 {
+                return Err(self.err(
+                    &format!("inputs.checksum.{k}"),
+                    format!(
+                        "{}; key the message by its identifier instead: [inputs.checksum] {} = \"{v}\"",
+                        ambiguous(db, k, &same),
+                        m.id_text()
+                    ),
+                ));
+            }
         }
         let chosen = matching.last().copied();
         let Some((written, value)) = chosen else {
@@ -385,13 +530,19 @@ impl<'a> Ctx<'a> {
                     .iter()
                     .find(|s| looks_like_integrity(&s.short_name))
                 {
+                    let key = if db.messages_by_name(&m.name).len() > 1 {
+                        m.id_text()
+                    } else {
+                        m.name.clone()
+                    };
                     return Err(self.err(
-                        &format!("inputs.checksum.{}", m.name),
+                        &format!("inputs.checksum.{key}"),
                         format!(
-                            "`{}` has a signal `{}` but its DBC names no checksum family \
+                            "{} has a signal `{}` but its DBC names no checksum family \
                              (absd infers it from the file name as opendbc does); set \
-                             inputs.checksum.{} to a family or \"none\"",
-                            m.name, s.name, m.name
+                             inputs.checksum.{key} to a family or \"none\"",
+                            label(m),
+                            s.name
                         ),
                     ));
                 }
@@ -467,7 +618,7 @@ impl<'a> Ctx<'a> {
         }
         let s = m
             .signal_by_short_name(name)
-            .ok_or_else(|| self.err(key, format!("message `{}` has no signal `{name}`", m.name)))?;
+            .ok_or_else(|| self.err(key, format!("message {} has no signal `{name}`", label(m))))?;
         self.notes.push(format!(
             "{key}: `{name}` is the short name of `{}` (SystemSignalLongSymbol); \
              absd reports it by the long name",
@@ -484,6 +635,17 @@ impl<'a> Ctx<'a> {
     ) -> Result<SignalCodec, ConfigError> {
         self.signal(key, m, name).map(|s| s.codec)
     }
+}
+
+/// `` `NAME` names 2 messages in FILE: 0x301, 0x181 ``.
+fn ambiguous(db: &Database, name: &str, found: &[&Message]) -> String {
+    let ids: Vec<String> = found.iter().map(|m| m.id_text()).collect();
+    format!(
+        "`{name}` names {} messages in {}: {}",
+        found.len(),
+        db.origin(),
+        ids.join(", ")
+    )
 }
 
 /// The protection role of a signal (alive counter, CRC, SecOC MAC or
@@ -528,27 +690,13 @@ fn is_unit(u: &str, allowed: &[&str]) -> bool {
     u.is_empty() || allowed.iter().any(|a| a.eq_ignore_ascii_case(bare))
 }
 
-/// Every input key with its message name, in config order.
-fn input_keys(cfg: &Config) -> Vec<(String, &str)> {
-    let mut v: Vec<(String, &str)> = cfg
-        .inputs
-        .wheel_speed
-        .as_array()
-        .into_iter()
-        .enumerate()
-        .map(|(i, w)| {
-            (
-                format!("inputs.wheel_speed.{}", WHEEL_NAMES[i]),
-                w.message.as_str(),
-            )
-        })
-        .collect();
-    v.extend(
-        cfg.signal_refs()
-            .into_iter()
-            .map(|(k, s)| (k.to_string(), s.message.as_str())),
-    );
-    v
+/// The config key of the `i`-th DBC file: `dbc.path`, then `dbc.extra[..]`.
+fn dbc_key(i: usize) -> String {
+    if i == 0 {
+        "dbc.path".to_string()
+    } else {
+        format!("dbc.extra[{}]", i - 1)
+    }
 }
 
 /// Loads the DBC files named by the config and compiles the mapping.
@@ -557,11 +705,7 @@ pub fn resolve(loaded: &Loaded) -> Result<Resolved, ConfigError> {
     for (i, p) in loaded.dbc_paths.iter().enumerate() {
         dbs.push(Database::from_file(p).map_err(|e| ConfigError::Dbc {
             origin: loaded.origin.clone(),
-            key: if i == 0 {
-                "dbc.path".to_string()
-            } else {
-                format!("dbc.extra[{}]", i - 1)
-            },
+            key: dbc_key(i),
             message: e.to_string(),
         })?);
     }
@@ -569,14 +713,28 @@ pub fn resolve(loaded: &Loaded) -> Result<Resolved, ConfigError> {
 }
 
 /// Compiles the mapping against already loaded DBCs (searched in order).
+/// What a DBC's load went around (messages absd does not decode, names
+/// given twice) becomes a note; it is an error only where the config uses
+/// such a message.
 pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Resolved, ConfigError> {
+    let notes = dbs
+        .iter()
+        .enumerate()
+        .flat_map(|(i, db)| {
+            db.warnings()
+                .iter()
+                .map(move |w| format!("{}: {w}", dbc_key(i)))
+        })
+        .collect();
     let mut cx = Ctx {
         origin,
         dbs,
         fd: cfg.can.fd,
         slots: vec![],
+        slot_msgs: vec![],
+        inputs: vec![],
         cycles: vec![],
-        notes: vec![],
+        notes,
         checksum: &cfg.inputs.checksum,
         used_checksum_keys: vec![],
     };
@@ -773,16 +931,18 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
     }
     let trigger_slot = match &cfg.loop_.trigger_message {
         None => wheels[0].slot,
-        Some(name) => cx
-            .slots
-            .iter()
-            .position(|s| &s.name == name)
-            .ok_or_else(|| {
-                cx.err(
-                    "loop.trigger_message",
-                    format!("`{name}` is not an input message"),
-                )
-            })?,
+        Some(text) => {
+            let m = cx.message("loop.trigger_message", text)?;
+            cx.slot_msgs
+                .iter()
+                .position(|s| std::ptr::eq(*s, m))
+                .ok_or_else(|| {
+                    cx.err(
+                        "loop.trigger_message",
+                        format!("{} is not an input message", label(m)),
+                    )
+                })?
+        }
     };
     if cfg.loop_.trigger == Trigger::Frame && !wheels.iter().any(|w| w.slot == trigger_slot) {
         return Err(cx.err("loop.trigger_message", "must carry a wheel speed"));
@@ -805,7 +965,7 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
 
     // Outputs.
     let c = &cfg.outputs.command;
-    let cm = cx.message("outputs.command", &c.message)?;
+    let cm = cx.message("outputs.command.message", &c.message)?;
     // absd never reads what it sends: an input on the command or status
     // message would be fed back from absd's own frames (or, the kernel
     // filter not passing own frames, never arrive at all).
@@ -813,24 +973,26 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         cfg.outputs
             .status
             .as_ref()
-            .and_then(|st| cx.message("outputs.status", &st.message).ok())
+            .and_then(|st| cx.message("outputs.status.message", &st.message).ok())
             .map(|m| ("outputs.status.message", m)),
     );
     for (out_key, om) in sent {
-        if let Some(s) = cx
+        if let Some(i) = cx
             .slots
             .iter()
-            .find(|s| s.id == om.id && s.extended == om.extended)
+            .position(|s| s.id == om.id && s.extended == om.extended)
         {
-            let key = input_keys(cfg)
-                .into_iter()
-                .find(|(_, msg)| *msg == s.name)
+            let key = cx
+                .inputs
+                .iter()
+                .find(|(_, slot)| *slot == i)
                 .map_or("inputs".to_string(), |(k, _)| format!("{k}.message"));
             return Err(cx.err(
                 &key,
                 format!(
-                    "`{}` is a message absd sends ({out_key} = `{}`); an input must come from another node",
-                    s.name, om.name
+                    "{} is a message absd sends ({out_key} = `{}`); an input must come from another node",
+                    label(cx.slot_msgs[i]),
+                    om.name
                 ),
             ));
         }
@@ -888,10 +1050,12 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         pressure,
         abs_flag,
     };
+    let mut status_msg = None;
     let status = match &cfg.outputs.status {
         None => None,
         Some(st) => {
-            let m = cx.message("outputs.status", &st.message)?;
+            let m = cx.message("outputs.status.message", &st.message)?;
+            status_msg = Some(m);
             let page = m.multiplexor().map(|s| s.codec).ok_or_else(|| {
                 cx.err(
                     "outputs.status.message",
@@ -939,29 +1103,17 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
     // SecOC: all or nothing. With [secoc] every message absd reads or sends
     // must carry the fields; without it, a DBC that declares them would be
     // read unverified, which is refused too.
-    let mut msgs: Vec<(String, &str, Option<SecOcSpec>)> = input_keys(cfg)
-        .into_iter()
-        .map(|(k, name)| {
-            let sec = cx.slots.iter().find(|s| s.name == name).and_then(|s| {
-                cx.dbs
-                    .iter()
-                    .find_map(|db| db.message_by_name(&s.name))
-                    .and_then(|m| m.secoc)
-            });
-            (format!("{k}.message"), name, sec)
+    let mut msgs: Vec<(String, &str, Option<SecOcSpec>)> = cx
+        .inputs
+        .iter()
+        .map(|(k, slot)| {
+            let m = cx.slot_msgs[*slot];
+            (format!("{k}.message"), m.name.as_str(), m.secoc)
         })
         .collect();
     msgs.push(("outputs.command.message".into(), &cm.name, cm.secoc));
-    if let Some(st) = &status {
-        msgs.push((
-            "outputs.status.message".into(),
-            &cfg.outputs
-                .status
-                .as_ref()
-                .expect("status configured")
-                .message,
-            st.secoc,
-        ));
+    if let Some((st, m)) = status.as_ref().zip(status_msg) {
+        msgs.push(("outputs.status.message".into(), &m.name, st.secoc));
     }
     let secoc = match &cfg.secoc {
         None => {
@@ -1005,13 +1157,8 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             let key =
                 crate::e2e::secoc::load_key(&src).map_err(|e| cx.err(key_name, e.to_string()))?;
             let auth = Authenticator::new(&key);
-            for slot in &mut cx.slots {
-                let spec = cx
-                    .dbs
-                    .iter()
-                    .find_map(|db| db.message_by_name(&slot.name))
-                    .and_then(|m| m.secoc)
-                    .expect("checked above");
+            for (slot, m) in cx.slots.iter_mut().zip(&cx.slot_msgs) {
+                let spec = m.secoc.expect("checked above");
                 slot.secoc = Some(SecOcRx {
                     spec,
                     auth: auth.clone(),

@@ -91,6 +91,8 @@ pub struct BusLoad {
     pub messages: Vec<MessageLoad>,
     /// Messages without a cycle time (not counted).
     pub aperiodic: Vec<String>,
+    /// Messages over 64 bytes, which no CAN frame carries (not counted).
+    pub oversized: Vec<String>,
     /// Total nominal-rate bit/s without / with worst-case stuffing.
     pub total: (f64, f64),
     /// Total data-rate bit/s (CAN FD data phases) without / with stuffing.
@@ -147,6 +149,10 @@ fn pages(m: &super::Message) -> u32 {
 pub fn bus_load(db: &Database) -> BusLoad {
     let mut out = BusLoad::default();
     for m in db.messages() {
+        if m.size > super::FD_LENGTHS[super::FD_LENGTHS.len() - 1] {
+            out.oversized.push(m.name.clone());
+            continue;
+        }
         let Some(cycle_ms) = m.cycle_time_ms else {
             out.aperiodic.push(m.name.clone());
             continue;
@@ -246,5 +252,11 @@ mod tests {
         // 500 kbit/s + 2 Mbit/s: 3000/5e5 + 12800/2e6 = 0.006 + 0.0064.
         let u = l.utilisation(500_000.0, 2_000_000.0);
         assert!((u.0 - 0.0124).abs() < 1e-12 && (u.1 - (0.0068 + 0.00765)).abs() < 1e-12);
+        // A message over 64 bytes (which absd does not decode) travels in no
+        // frame: listed, not counted.
+        let text = text.replace("FD10: 10", "FD10: 100");
+        let l = bus_load(&Database::parse(&text, "fd.dbc").unwrap());
+        assert_eq!((l.messages.len(), l.total), (0, (0.0, 0.0)));
+        assert_eq!(l.oversized, ["FD10"]);
     }
 }

@@ -64,6 +64,32 @@ impl DbcError {
     }
 }
 
+/// Something in a DBC file that absd loads around: the file stays usable,
+/// and the message the warning names is not decoded (a layout absd cannot
+/// represent, an identifier no frame can have) or is told apart from
+/// another by its identifier (two messages with one name).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DbcWarning {
+    /// The path or origin name.
+    pub file: String,
+    /// 1-based line, when it could be located.
+    pub line: Option<usize>,
+    /// What absd does about what, naming the message (and signal).
+    pub message: String,
+}
+
+impl fmt::Display for DbcWarning {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}{}: {}",
+            self.file,
+            LineSuffix(self.line),
+            self.message
+        )
+    }
+}
+
 struct LineSuffix(Option<usize>);
 
 impl fmt::Display for LineSuffix {
@@ -88,23 +114,16 @@ pub(crate) fn line_of_token(text: &str, needle: &str) -> Option<usize> {
         .map(|i| i + 1)
 }
 
-/// 1-based line of `BO_ <dbc_id>` or, with a signal name, of that message's `SG_ <name>`.
-pub(crate) fn line_of_definition(text: &str, dbc_id: u32, signal: Option<&str>) -> Option<usize> {
-    let mut in_msg = false;
-    for (i, l) in text.lines().enumerate() {
+/// 1-based line of `SG_ <signal>` in the message whose `BO_` line is line
+/// `bo_line` (1-based), if any.
+pub(crate) fn line_of_signal(text: &str, bo_line: usize, signal: &str) -> Option<usize> {
+    for (i, l) in text.lines().enumerate().skip(bo_line) {
         let mut toks = l.split_whitespace();
         match toks.next() {
-            Some("BO_") => {
-                let id = toks.next().and_then(|t| t.parse::<u64>().ok());
-                in_msg = id == Some(dbc_id as u64);
-                if in_msg && signal.is_none() {
-                    return Some(i + 1);
-                }
-            }
-            Some("SG_") if in_msg && toks.next() == signal => return Some(i + 1),
-            Some("SG_") => {}
-            Some(_) if !l.starts_with(char::is_whitespace) => in_msg = false,
-            _ => {}
+            Some("SG_") if toks.next() == Some(signal) => return Some(i + 1),
+            Some("SG_") | None => {}
+            Some(_) if !l.starts_with(char::is_whitespace) => return None,
+            Some(_) => {}
         }
     }
     None
@@ -116,11 +135,11 @@ mod tests {
 
     #[test]
     fn locates_lines() {
-        let t = "VERSION \"\"\nBO_ 1 A: 8 X\n SG_ S1 : 0|8@1+ (1,0) [0|0] \"\" X\nBO_ 2 B: 8 X\n SG_ S1 : 0|8@1+ (1,0) [0|0] \"\" X\n";
-        assert_eq!(line_of_definition(t, 2, Some("S1")), Some(5));
-        assert_eq!(line_of_definition(t, 1, Some("S1")), Some(3));
-        assert_eq!(line_of_definition(t, 2, None), Some(4));
-        assert_eq!(line_of_definition(t, 3, None), None);
+        let t = "VERSION \"\"\nBO_ 1 A: 8 X\n SG_ S1 : 0|8@1+ (1,0) [0|0] \"\" X\nBO_ 2 B: 8 X\n SG_ S1 : 0|8@1+ (1,0) [0|0] \"\" X\n SG_ S2 : 8|8@1+ (1,0) [0|0] \"\" X\n";
+        assert_eq!(line_of_signal(t, 4, "S1"), Some(5));
+        assert_eq!(line_of_signal(t, 2, "S1"), Some(3));
+        assert_eq!(line_of_signal(t, 4, "S2"), Some(6));
+        assert_eq!(line_of_signal(t, 2, "S2"), None, "S2 belongs to B");
         assert_eq!(line_of_token(t, "B"), Some(4));
         let e = DbcError::Invalid {
             file: "x.dbc".into(),

@@ -4,17 +4,17 @@
 //! DBCs have thousands of signals and thousands of attributes, and the AST's
 //! linear lookups would make loading quadratic.
 
-use super::error::{line_of_definition, line_of_token};
+use super::error::{line_of_signal, line_of_token};
 use super::integrity::{Checksum, Family};
 use super::{
-    ByteOrder, Database, DbcError, E2eSpec, Message, MuxRole, SecOcSpec, Signal, SignalCodec,
-    ValueKind,
+    id_text, ByteOrder, Database, DbcError, DbcWarning, E2eSpec, Message, MuxRole, SecOcSpec,
+    Signal, SignalCodec, ValueKind,
 };
 use can_dbc::{
     AttributeDefinition, AttributeValue, AttributeValueType, Comment, MessageId,
     MultiplexIndicator, NumericValue, SignalExtendedValueType,
 };
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 
 const ATTR_CYCLE: &str = "GenMsgCycleTime";
 const ATTR_DATA_ID: &str = "AbsE2eDataId";
@@ -91,7 +91,7 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
     for e in &dbc.extended_multiplex {
         ext_mux.entry(e.message_id).or_default().push(e);
     }
-    let text_ids = bo_ids_in_text(text);
+    let mut bo_lines = bo_lines_in_text(text);
     let role_names: Vec<String> = dbc
         .attribute_definitions
         .iter()
@@ -106,40 +106,52 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
     let family = Family::for_dbc_name(dbc_name(origin));
 
     let mut messages = Vec::with_capacity(dbc.messages.len());
+    // The BO_ line of each message, parallel to `messages`.
+    let mut lines = Vec::with_capacity(dbc.messages.len());
+    let mut warnings = Vec::new();
     for m in &dbc.messages {
+        // Each message's own BO_ line (names and can-dbc's truncated ids may
+        // repeat: the n-th message with a key takes the n-th line with it).
+        let bo = bo_lines
+            .get_mut(&(m.name.as_str(), m.id))
+            .and_then(VecDeque::pop_front);
         if m.name == INDEPENDENT {
             continue;
         }
-        let dbc_id = m.id.raw();
+        let (bo_line, written) = match bo {
+            Some((line, written)) => (Some(line), written),
+            None => (None, u64::from(m.id.raw())),
+        };
+        // can-dbc truncates standard ids to 16 bits: the id is the number as
+        // written (under 2^31, bit 31 being the extended flag).
         let (id, extended) = match m.id {
-            MessageId::Standard(s) => (s as u32, false),
+            MessageId::Standard(s) => (u32::try_from(written).unwrap_or(u32::from(s)), false),
             MessageId::Extended(e) => (e, true),
         };
-        let msg_line = || line_of_definition(text, dbc_id, None);
-        if m.size > 64 {
-            return Err(invalid(
-                msg_line(),
-                format!("message {}: length {} exceeds 64 bytes", m.name, m.size),
+        let dbc_id = if extended { m.id.raw() } else { id };
+        let msg_line = || bo_line;
+        // Why absd cannot decode this message, with the line that says so;
+        // the first reason found is kept. The rest of the file loads.
+        let mut problem: Option<(Option<usize>, String)> = None;
+        if !extended && id > 0x7FF {
+            // Such a frame cannot exist on the bus.
+            problem = Some((
+                bo_line,
+                format!("standard identifier 0x{written:X} exceeds 11 bits"),
             ));
         }
-        let mut signals = Vec::with_capacity(m.signals.len());
-        let mut unsupported = None;
-        // can-dbc truncates standard ids to 16 bits: check the number as written.
-        let written = text_ids
-            .get(m.name.as_str())
-            .copied()
-            .unwrap_or(dbc_id as u64);
-        if !extended && (id > 0x7FF || (written & 0x8000_0000 == 0 && written != id as u64)) {
-            // Such a frame cannot exist on the bus. Keep the file usable
-            // (other messages may be fine), flag the message.
-            unsupported = Some(format!("standard identifier {written:#x} exceeds 11 bits"));
+        if m.size > 64 {
+            problem.get_or_insert((bo_line, format!("length {} exceeds 64 bytes", m.size)));
         }
+        let mut signals = Vec::with_capacity(m.signals.len());
+        // The AST of each compiled signal, parallel to `signals`.
+        let mut compiled = Vec::with_capacity(m.signals.len());
         let mut counter = None;
         let mut crc = None;
         let mut freshness = None;
         let mut mac = None;
         for s in &m.signals {
-            let sig_line = || line_of_definition(text, dbc_id, Some(&s.name));
+            let sig_line = || bo_line.and_then(|l| line_of_signal(text, l, &s.name));
             let kind = match value_types.get(&(m.id, s.name.as_str())) {
                 Some(SignalExtendedValueType::IEEEfloat32Bit) => ValueKind::Float32,
                 Some(SignalExtendedValueType::IEEEdouble64bit) => ValueKind::Float64,
@@ -152,7 +164,7 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                 can_dbc::ByteOrder::LittleEndian => ByteOrder::Intel,
                 can_dbc::ByteOrder::BigEndian => ByteOrder::Motorola,
             };
-            let codec = SignalCodec::new(
+            let codec = match SignalCodec::new(
                 s.start_bit,
                 s.size,
                 order,
@@ -161,8 +173,13 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                 s.offset,
                 numeric(s.min),
                 numeric(s.max),
-            )
-            .map_err(|e| invalid(sig_line(), format!("signal {}.{}: {e}", m.name, s.name)))?;
+            ) {
+                Ok(c) => c,
+                Err(e) => {
+                    problem.get_or_insert((sig_line(), format!("signal {}: {e}", s.name)));
+                    continue;
+                }
+            };
             match sig_attrs.get(&(m.id, s.name.as_str(), ATTR_ROLE)) {
                 None => {}
                 Some(v) => {
@@ -239,10 +256,11 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                     .map(|c| c.to_string()),
                 receivers: s.receivers.iter().map(|r| node_name(r)).collect(),
             });
+            compiled.push(s);
         }
         let entries = ext_mux.get(&m.id).map(Vec::as_slice).unwrap_or(&[]);
-        if let Err(why) = assign_mux(&m.signals, entries, &mut signals) {
-            unsupported.get_or_insert(why);
+        if let Err(why) = assign_mux(&compiled, entries, &mut signals) {
+            problem.get_or_insert((bo_line, why));
         }
 
         let data_id =
@@ -331,6 +349,17 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             .get(&(m.id, ATTR_MSG_LONG))
             .and_then(|v| attr_string(v))
             .unwrap_or_else(|| m.name.clone());
+        let unsupported = problem.map(|(line, why)| {
+            warnings.push(DbcWarning {
+                file: origin.to_string(),
+                line,
+                message: format!(
+                    "message {name} ({}): {why}; absd does not decode this message",
+                    id_text(id, extended)
+                ),
+            });
+            why
+        });
         let mut msg = Message {
             name,
             short_name: m.name.clone(),
@@ -352,11 +381,80 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             }
         }
         messages.push(msg);
+        lines.push(bo_line);
     }
+    warnings.extend(shared_names_and_ids(origin, &messages, &lines));
+    warnings.sort_by_key(|w| w.line.unwrap_or(usize::MAX));
     let nodes = dbc.nodes.iter().map(|n| node_name(&n.0)).collect();
     Ok(Database::from_parts(
-        origin, messages, nodes, db_comment, family,
+        origin, messages, nodes, db_comment, family, warnings,
     ))
+}
+
+/// The messages that share a key, in file order, each group once (by its
+/// first message).
+fn groups<K: std::hash::Hash + Eq>(
+    messages: &[Message],
+    key: impl Fn(&Message) -> K,
+) -> Vec<Vec<usize>> {
+    let mut by_key: HashMap<K, Vec<usize>> = HashMap::new();
+    for (i, m) in messages.iter().enumerate() {
+        by_key.entry(key(m)).or_default().push(i);
+    }
+    let mut shared: Vec<Vec<usize>> = by_key.into_values().filter(|v| v.len() > 1).collect();
+    shared.sort_unstable();
+    shared
+}
+
+/// A warning per name given to several messages and per identifier given
+/// to several (`lines`: each message's `BO_` line), on the line of the
+/// second.
+fn shared_names_and_ids(
+    origin: &str,
+    messages: &[Message],
+    lines: &[Option<usize>],
+) -> Vec<DbcWarning> {
+    let at = |i: usize, what: String| match lines[i] {
+        Some(l) => format!("{what} (line {l})"),
+        None => what,
+    };
+    let warning = |v: &[usize], message: String| DbcWarning {
+        file: origin.to_string(),
+        line: lines[v[1]],
+        message,
+    };
+    let names = groups(messages, |m| m.name.clone()).into_iter().map(|v| {
+        let ids: Vec<String> = v.iter().map(|&i| at(i, messages[i].id_text())).collect();
+        warning(
+            &v,
+            format!(
+                "{} messages are named {}: {}; absd tells them apart by identifier \
+                 (a config names one by it, e.g. message = \"{}\")",
+                v.len(),
+                messages[v[0]].name,
+                ids.join(", "),
+                messages[v[0]].id_text()
+            ),
+        )
+    });
+    let ids = groups(messages, |m| (m.id, m.extended))
+        .into_iter()
+        .map(|v| {
+            let names: Vec<String> = v.iter().map(|&i| at(i, messages[i].name.clone())).collect();
+            let last = &messages[v[v.len() - 1]];
+            warning(
+                &v,
+                format!(
+                    "{} messages have the identifier {}: {}; absd decodes its frames as {}, \
+                 the last (as cantools does)",
+                    v.len(),
+                    last.id_text(),
+                    names.join(", "),
+                    last.name
+                ),
+            )
+        });
+    names.chain(ids).collect()
 }
 
 /// The DBC's name as opendbc uses it to pick a checksum family: the file
@@ -378,7 +476,7 @@ type Parent = (Option<usize>, Vec<(u64, u64)>);
 /// decoding tree (see the module docs of `dbc`). `ast` and `signals` are
 /// parallel. An error makes the message undecodable (its reason).
 fn assign_mux(
-    ast: &[can_dbc::Signal],
+    ast: &[&can_dbc::Signal],
     entries: &[&can_dbc::ExtendedMultiplex],
     signals: &mut [Signal],
 ) -> Result<(), String> {
@@ -390,7 +488,7 @@ fn assign_mux(
             MI::Multiplexor | MI::MultiplexorAndMultiplexedSignal(_)
         )
     };
-    let switches: Vec<usize> = (0..ast.len()).filter(|&i| marked_switch(&ast[i])).collect();
+    let switches: Vec<usize> = (0..ast.len()).filter(|&i| marked_switch(ast[i])).collect();
     // SG_MUL_VAL_ by switch, then by signal; a later line for the same pair
     // replaces the earlier one, and a signal listed under several switches
     // belongs to the last switch (in order of first mention), as in cantools.
@@ -465,7 +563,7 @@ fn assign_mux(
         }
     }
     // Which signals select others.
-    let mut is_switch: Vec<bool> = ast.iter().map(marked_switch).collect();
+    let mut is_switch: Vec<bool> = ast.iter().map(|s| marked_switch(s)).collect();
     for p in parent.iter().flatten() {
         if let (Some(sw), false) = (p.0, p.1.is_empty()) {
             is_switch[sw] = true;
@@ -543,17 +641,22 @@ fn parse_ast(text: &str, origin: &str) -> Result<can_dbc::Dbc, DbcError> {
     })
 }
 
-/// The identifier number written after `BO_` for each message name (the
-/// AST may have truncated it).
-fn bo_ids_in_text(text: &str) -> HashMap<&str, u64> {
-    let mut out = HashMap::new();
-    for l in text.lines() {
+/// Every `BO_` line, keyed as the AST keys its messages (the name and the
+/// identifier as can-dbc stores it, truncated to 16 bits for standard ones),
+/// in file order: (1-based line, the identifier number as written).
+fn bo_lines_in_text(text: &str) -> HashMap<(&str, MessageId), VecDeque<(usize, u64)>> {
+    let mut out: HashMap<(&str, MessageId), VecDeque<(usize, u64)>> = HashMap::new();
+    for (i, l) in text.lines().enumerate() {
         let mut t = l.split_whitespace();
         if t.next() != Some("BO_") {
             continue;
         }
         if let (Some(Ok(id)), Some(name)) = (t.next().map(str::parse::<u64>), t.next()) {
-            out.insert(name.trim_end_matches(':'), id);
+            if let Ok(key) = MessageId::try_from(id) {
+                out.entry((name.trim_end_matches(':'), key))
+                    .or_default()
+                    .push_back((i + 1, id));
+            }
         }
     }
     out

@@ -7,8 +7,17 @@
 //! [`SignalCodec`]s are small `Copy` values with the byte window, shift, mask
 //! and scaling precomputed. Everything that can be wrong with a layout (length
 //! 0 or over 64, a float of the wrong width, a field past the 64-byte FD
-//! payload) is rejected at load with the file and line, so that the hot path
-//! has no error cases except "payload too short".
+//! payload, a message over 64 bytes) is found at load, so that the hot path
+//! has no error cases except "payload too short". Such a message is set aside,
+//! not the file: real DBCs carry a J1939 transport-protocol message with a
+//! 1600-bit "signal" among hundreds of ordinary ones. It keeps the signals
+//! that compiled, gets [`Message::unsupported`] (the reason) and a
+//! [`DbcWarning`] with the file and line; a config that uses it is refused.
+//!
+//! Identity: a message is its identifier and extended flag. Names need not
+//! be unique (canmatrix's CANopen exports give one name to several
+//! identifiers): lookups by name return every message of that name, the load
+//! warns, and a config must then give the identifier.
 //!
 //! Names: Vector tools cut names at 32 characters in the `BO_`/`SG_`/`BU_`
 //! lines and keep the real name in the attributes `SystemMessageLongSymbol`,
@@ -48,7 +57,7 @@ mod load;
 pub mod units;
 
 pub use codec::{ByteOrder, EncodeError, LayoutError, SignalCodec, ValueKind};
-pub use error::DbcError;
+pub use error::{DbcError, DbcWarning};
 pub use integrity::{Checksum, Family};
 
 /// Payload lengths a CAN FD frame can have.
@@ -82,7 +91,9 @@ pub struct Database {
     origin: String,
     messages: Vec<Message>,
     by_id: HashMap<u32, usize>,
-    by_name: HashMap<String, usize>,
+    /// Message indices by name, in file order: a DBC may give one name to
+    /// several identifiers (canmatrix's CANopen exports do).
+    by_name: HashMap<String, Vec<usize>>,
     /// Network nodes (`BU_`).
     pub nodes: Vec<String>,
     /// The file-level comment (`CM_ "...";`), if any.
@@ -90,7 +101,18 @@ pub struct Database {
     /// The vehicle checksum family the file name implies (as opendbc reads
     /// it), applied to messages with `CHECKSUM` / `COUNTER` signals.
     pub family: Option<Family>,
-    by_short_name: HashMap<String, usize>,
+    by_short_name: HashMap<String, Vec<usize>>,
+    warnings: Vec<DbcWarning>,
+}
+
+/// An identifier as `absd dbc` lists it and a config may give it:
+/// `0x` and three hex digits for a standard one, eight for an extended one.
+pub fn id_text(id: u32, extended: bool) -> String {
+    if extended {
+        format!("0x{id:08X}")
+    } else {
+        format!("0x{id:03X}")
+    }
 }
 
 /// Key of the id map: raw id with bit 31 set for extended identifiers.
@@ -142,16 +164,20 @@ impl Database {
         nodes: Vec<String>,
         comment: Option<String>,
         family: Option<Family>,
+        warnings: Vec<DbcWarning>,
     ) -> Self {
         let mut by_id = HashMap::with_capacity(messages.len());
-        let mut by_name = HashMap::with_capacity(messages.len());
-        let mut by_short_name = HashMap::new();
+        let mut by_name: HashMap<String, Vec<usize>> = HashMap::with_capacity(messages.len());
+        let mut by_short_name: HashMap<String, Vec<usize>> = HashMap::new();
         for (i, m) in messages.iter().enumerate() {
-            // Later definitions win, as in cantools.
+            // Later definitions of one identifier win, as in cantools.
             by_id.insert(id_key(m.id, m.extended), i);
-            by_name.insert(m.name.clone(), i);
+            by_name.entry(m.name.clone()).or_default().push(i);
             if m.short_name != m.name {
-                by_short_name.insert(m.short_name.clone(), i);
+                by_short_name
+                    .entry(m.short_name.clone())
+                    .or_default()
+                    .push(i);
             }
         }
         Database {
@@ -163,7 +189,15 @@ impl Database {
             comment,
             family,
             by_short_name,
+            warnings,
         }
+    }
+
+    /// What the load went around, in file order: messages absd does not
+    /// decode (with the line and the reason) and names given to several
+    /// messages. The file is usable; callers show these to the user.
+    pub fn warnings(&self) -> &[DbcWarning] {
+        &self.warnings
     }
 
     /// The file or origin name given when loading.
@@ -183,15 +217,42 @@ impl Database {
             .map(|&i| &self.messages[i])
     }
 
-    /// Looks a message up by name (the long name where the DBC gives one).
-    pub fn message_by_name(&self, name: &str) -> Option<&Message> {
-        self.by_name.get(name).map(|&i| &self.messages[i])
+    /// Every message with this name (the long name where the DBC gives
+    /// one), in file order: more than one where the DBC gives one name to
+    /// several identifiers.
+    pub fn messages_by_name(&self, name: &str) -> Vec<&Message> {
+        self.indexed(&self.by_name, name)
     }
 
-    /// Looks a message up by the name of its `BO_` line when that differs
-    /// from its long name (`SystemMessageLongSymbol`).
+    /// The message with this name, if exactly one has it (see
+    /// [`Database::messages_by_name`] for names given twice).
+    pub fn message_by_name(&self, name: &str) -> Option<&Message> {
+        only(self.messages_by_name(name))
+    }
+
+    /// Every message whose `BO_` line has this name when that differs from
+    /// its long name (`SystemMessageLongSymbol`), in file order.
+    pub fn messages_by_short_name(&self, name: &str) -> Vec<&Message> {
+        self.indexed(&self.by_short_name, name)
+    }
+
+    /// The message whose `BO_` line has this name (differing from its long
+    /// name), if exactly one has it.
     pub fn message_by_short_name(&self, name: &str) -> Option<&Message> {
-        self.by_short_name.get(name).map(|&i| &self.messages[i])
+        only(self.messages_by_short_name(name))
+    }
+
+    fn indexed(&self, map: &HashMap<String, Vec<usize>>, name: &str) -> Vec<&Message> {
+        map.get(name)
+            .map(|v| v.iter().map(|&i| &self.messages[i]).collect())
+            .unwrap_or_default()
+    }
+}
+
+fn only(v: Vec<&Message>) -> Option<&Message> {
+    match v[..] {
+        [m] => Some(m),
+        _ => None,
     }
 }
 
@@ -222,13 +283,21 @@ pub struct Message {
     pub senders: Vec<String>,
     /// Message comment.
     pub comment: Option<String>,
-    /// Why this message cannot be decoded (a standard identifier over 11
-    /// bits, multiplexed signals without any switch), if so; `absd decode`
-    /// skips it with that reason and the config refuses it.
+    /// Why this message cannot be decoded (a signal absd cannot represent,
+    /// such as one over 64 bits, a length over 64 bytes, a standard
+    /// identifier over 11 bits, multiplexed signals without any switch), if
+    /// so; the load warns about it, `absd decode` prints its frames raw with
+    /// that reason and the config refuses it. Its signals are those that
+    /// compiled.
     pub unsupported: Option<String>,
 }
 
 impl Message {
+    /// The identifier as `absd dbc` lists it ([`id_text`]).
+    pub fn id_text(&self) -> String {
+        id_text(self.id, self.extended)
+    }
+
     /// A signal by name (the long name where the DBC gives one).
     pub fn signal(&self, name: &str) -> Option<&Signal> {
         self.signals.iter().find(|s| s.name == name)

@@ -1,5 +1,5 @@
 //! Tests of loading: the project's own matrix, multiplexing, extended ids,
-//! FD, float signals and located errors.
+//! FD, float signals, located errors, messages set aside and names given twice.
 
 use super::*;
 
@@ -313,14 +313,162 @@ fn syntax_error_names_file_and_line() {
 }
 
 #[test]
-fn layout_error_names_signal_line() {
-    let text = "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 1 M: 8 A\n SG_ OK : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ S : 0|0@1+ (1,0) [0|0] \"\" A\n";
-    let e = Database::parse(text, "bad.dbc").unwrap_err();
-    assert_eq!(e.line(), Some(7), "{e}");
-    assert!(e.to_string().contains("M.S"), "{e}");
-    let text = text.replace("0|0@1+", "0|16@1+").replace("SIG_", "") + "SIG_VALTYPE_ 1 S : 1;\n";
-    let e = Database::parse(&text, "bad.dbc").unwrap_err();
-    assert!(e.to_string().contains("32 bits"), "{e}");
+fn layout_problem_sets_the_message_aside_with_its_line() {
+    let text = "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 1 M: 8 A\n SG_ OK : 0|8@1+ (1,0) [0|0] \"\" A\n SG_ S : 0|0@1+ (1,0) [0|0] \"\" A\nBO_ 2 N: 8 A\n SG_ X : 0|8@1+ (1,0) [0|0] \"\" A\n";
+    let db = Database::parse(text, "bad.dbc").unwrap();
+    let m = db.message_by_id(1, false).unwrap();
+    let why = m.unsupported.as_deref().unwrap();
+    assert!(
+        why.contains("signal S") && why.contains("length 0"),
+        "{why}"
+    );
+    // The signals that compiled stay (for the listing); the others load whole.
+    assert_eq!(m.signals.len(), 1);
+    assert!(db.message_by_id(2, false).unwrap().unsupported.is_none());
+    let w = db.warnings();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert_eq!((w[0].file.as_str(), w[0].line), ("bad.dbc", Some(7)));
+    assert!(
+        w[0].to_string()
+            .starts_with("bad.dbc:7: message M (0x001): signal S:"),
+        "{}",
+        w[0]
+    );
+    let text = text.replace("0|0@1+", "0|16@1+") + "SIG_VALTYPE_ 1 S : 1;\n";
+    let db = Database::parse(&text, "bad.dbc").unwrap();
+    let why = db.message_by_id(1, false).unwrap().unsupported.clone();
+    assert!(why.as_deref().unwrap().contains("32 bits"), "{why:?}");
+}
+
+/// canmatrix's CANopen export: one name at 0x301 and at 0x181.
+const DUPLICATE_NAMES: &str = include_str!("../../tests/data/canopen_duplicate_names.dbc");
+
+#[test]
+fn one_name_at_two_identifiers_is_two_messages() {
+    let db = Database::parse(DUPLICATE_NAMES, "dup.dbc").unwrap();
+    let name = "Receive_PDO_Mapping_Parameter_1";
+    let rpdo = db.message_by_id(0x301, false).unwrap();
+    let tpdo = db.message_by_id(0x181, false).unwrap();
+    for m in [rpdo, tpdo] {
+        assert_eq!(m.name, name);
+        assert!(m.unsupported.is_none(), "{:?}", m.unsupported);
+    }
+    // Each keeps its own signals, comment and cycle time.
+    assert!(rpdo.signal("Mapped_Object_1").is_some() && rpdo.signal("WHEEL_SPEED_FL").is_none());
+    assert!(tpdo.signal("WHEEL_SPEED_FL").is_some() && tpdo.signal("Mapped_Object_1").is_none());
+    assert_eq!(
+        (rpdo.cycle_time_ms, tpdo.cycle_time_ms),
+        (Some(100), Some(1))
+    );
+    assert!(tpdo.comment.as_deref().unwrap().contains("TPDO1"));
+    let mut got = Vec::new();
+    tpdo.for_each_decoded(&[0x10, 0x27, 0, 0, 0, 0, 0xFF, 0xFF], |s, v| {
+        got.push((s.name.clone(), v))
+    });
+    assert_eq!(got[0], ("WHEEL_SPEED_FL".to_string(), 100.0));
+    assert_eq!(got[3], ("WHEEL_SPEED_RR".to_string(), -0.01));
+    // By name: both, in file order; no single answer.
+    let ids: Vec<u32> = db.messages_by_name(name).iter().map(|m| m.id).collect();
+    assert_eq!(ids, [0x301, 0x181]);
+    assert!(db.message_by_name(name).is_none());
+    // One warning, on the second BO_ line, naming both identifiers.
+    let w = db.warnings();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert_eq!(w[0].line, Some(16));
+    let t = w[0].to_string();
+    assert!(
+        t.contains(name) && t.contains("0x301 (line 11)") && t.contains("0x181 (line 16)"),
+        "{t}"
+    );
+}
+
+#[test]
+fn a_standard_id_cut_to_16_bits_keeps_its_own_number() {
+    // can-dbc stores 65921 = 0x10181 as 0x181: the message must neither take
+    // the real 0x181's frames nor be named by that number.
+    let text = "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 385 REAL: 8 A\n SG_ X : 0|8@1+ (1,0) [0|0] \"\" A\nBO_ 65921 REAL: 8 A\n SG_ Y : 0|8@1+ (1,0) [0|0] \"\" A\n";
+    let db = Database::parse(text, "cut.dbc").unwrap();
+    let real = db.message_by_id(0x181, false).unwrap();
+    assert!(real.unsupported.is_none() && real.signal("X").is_some());
+    let cut = &db.messages()[1];
+    assert_eq!(cut.id, 0x10181);
+    assert_eq!(
+        cut.unsupported.as_deref(),
+        Some("standard identifier 0x10181 exceeds 11 bits")
+    );
+    let w: Vec<String> = db.warnings().iter().map(|w| w.to_string()).collect();
+    assert!(
+        w.iter().any(
+            |w| w.starts_with("cut.dbc:7: message REAL (0x10181): standard identifier 0x10181")
+        ),
+        "{w:?}"
+    );
+}
+
+#[test]
+fn one_identifier_given_twice_warns_and_the_last_decodes() {
+    let text = "VERSION \"\"\nNS_ :\nBS_:\nBU_: A\nBO_ 291 FIRST: 8 A\n SG_ X : 0|8@1+ (1,0) [0|0] \"\" A\nBO_ 291 SECOND: 8 A\n SG_ Y : 0|8@1+ (1,0) [0|0] \"\" A\n";
+    let db = Database::parse(text, "twice.dbc").unwrap();
+    assert_eq!(db.message_by_id(0x123, false).unwrap().name, "SECOND");
+    let w: Vec<String> = db.warnings().iter().map(|w| w.to_string()).collect();
+    assert_eq!(
+        w,
+        [
+            "twice.dbc:7: 2 messages have the identifier 0x123: FIRST (line 5), SECOND (line 7); \
+          absd decodes its frames as SECOND, the last (as cantools does)"
+        ]
+    );
+}
+
+/// Reduced from canmatrix's j1939.dbc: DISP1 carries a 1600-bit signal.
+const LONG_SIGNAL: &str = include_str!("../../tests/data/j1939_long_signal.dbc");
+
+#[test]
+fn a_signal_over_64_bits_or_a_message_over_64_bytes_sets_one_message_aside() {
+    let text = format!(
+        "{LONG_SIGNAL}BO_ 2566844926 BIG: 100 Vector__XXX\n SG_ FIRST : 0|8@1+ (1,0) [0|0] \"\" Vector__XXX\n"
+    );
+    let big_line = text.lines().position(|l| l.contains(" BIG:")).unwrap() + 1;
+    let db = Database::parse(&text, "j1939.dbc").unwrap();
+    assert_eq!(db.messages().len(), 6);
+    let disp1 = db.message_by_name("DISP1").unwrap();
+    assert_eq!((disp1.id, disp1.extended), (0xA8_0000, true));
+    assert_eq!(
+        disp1.unsupported.as_deref(),
+        Some("signal Text_Display_Character: signal length 1600 is not in 1..=64")
+    );
+    let big = db.message_by_name("BIG").unwrap();
+    assert_eq!(
+        big.unsupported.as_deref(),
+        Some("length 100 exceeds 64 bytes")
+    );
+    for m in db.messages() {
+        if !["DISP1", "BIG"].contains(&m.name.as_str()) {
+            assert!(m.unsupported.is_none(), "{}: {:?}", m.name, m.unsupported);
+        }
+    }
+    let ats = db.message_by_name("ATS").unwrap();
+    let mut got = Vec::new();
+    ats.for_each_decoded(&[0xFF; 8], |_, v| got.push(v));
+    assert_eq!(got.last().copied(), Some((1u64 << 56) as f64 - 1.0));
+    let w: Vec<(Option<usize>, String)> = db
+        .warnings()
+        .iter()
+        .map(|w| (w.line, w.to_string()))
+        .collect();
+    assert_eq!(w.len(), 2, "{w:?}");
+    assert_eq!(
+        w[0].0,
+        Some(30),
+        "the SG_ line of Text_Display_Character: {w:?}"
+    );
+    assert!(w[0].1.starts_with("j1939.dbc:30: message DISP1 (0x00A80000): signal Text_Display_Character: signal length 1600"), "{w:?}");
+    assert_eq!(w[1].0, Some(big_line), "{w:?}");
+    assert!(
+        w[1].1
+            .contains("BIG (0x18FEF1FE): length 100 exceeds 64 bytes"),
+        "{w:?}"
+    );
 }
 
 #[test]

@@ -10,7 +10,11 @@ both sides give numbers. Rules:
 * everything else is compared as floats to 1e-9 relative, 1e-12 absolute
   near zero;
 * absd writes a non-finite float signal as JSON null; cantools gives nan/inf:
-  null matches any non-finite value.
+  null matches any non-finite value;
+* a message absd cannot decode (a signal over 64 bits, ...) comes back as an
+  object with `data` and `not_decoded` instead of `signals`: a disagreement,
+  unless the caller names it in `not_decoded`, and then every one of its
+  frames must come back so, with its raw data.
 """
 
 from __future__ import annotations
@@ -137,13 +141,16 @@ class Report:
     per_signal: int = 0
     cantools_errors: Counter = field(default_factory=Counter)
     unknown: int = 0
+    not_decoded: int = 0
     disagreements: list[str] = field(default_factory=list)
 
 
-def compare_log(db, dbc_path: Path | str, log_text: str, absd: Path | None = None) -> Report:
+def compare_log(db, dbc_path: Path | str, log_text: str, absd: Path | None = None,
+                not_decoded: frozenset = frozenset()) -> Report:
     """Decodes a `candump -L` log with cantools (`db`, loaded from `dbc_path`)
     and with absd, and compares frame by frame (absd's `t` must be unique per
-    line: it is used to pair the outputs)."""
+    line: it is used to pair the outputs). `not_decoded`: (frame id, extended)
+    of the messages absd is expected to report raw, not decoded."""
     rep = Report()
     objs, _stderr = run_absd_decode(dbc_path, log_text, absd)
     by_t = {}
@@ -160,6 +167,15 @@ def compare_log(db, dbc_path: Path | str, log_text: str, absd: Path | None = Non
             rep.unknown += 1
             if by_t.get(t):
                 rep.disagreements.append(f"t={t}: cantools knows no {frame_id:#x}, absd decoded it")
+            continue
+        if (frame_id, extended) in not_decoded:
+            got = by_t.get(t, [])
+            if (len(got) == 1 and got[0].get("not_decoded") and "signals" not in got[0]
+                    and got[0]["data"] == data.hex().upper()
+                    and (got[0]["id"], got[0]["extended"], got[0]["name"]) == (frame_id, extended, msg.name)):
+                rep.not_decoded += 1
+            else:
+                rep.disagreements.append(f"t={t} {msg.name}: expected a raw frame with a reason, absd gave {got}")
             continue
         if len(data) < msg.length:
             # cantools refuses frames shorter than the DBC length (allow_truncated=False);
@@ -187,6 +203,9 @@ def compare_log(db, dbc_path: Path | str, log_text: str, absd: Path | None = Non
         rep.compared += 1
         if o["name"] != msg.name or o["id"] != frame_id or o["extended"] != extended:
             rep.disagreements.append(f"t={t}: cantools {msg.name}, absd {o['name']} id {o['id']}")
+            continue
+        if "signals" not in o:
+            rep.disagreements.append(f"t={t} {msg.name}: absd did not decode it: {o.get('not_decoded')}")
             continue
         for d in compare_signals(expected, o["signals"]):
             rep.disagreements.append(f"t={t} {msg.name}: {d}")
