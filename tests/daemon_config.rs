@@ -657,3 +657,45 @@ fn check_config_lists_the_identifiers_and_notes_the_dbc_warnings() {
         "{err}"
     );
 }
+
+#[test]
+fn held_sample_k1t_applies_to_held_wheels_and_is_refused_where_it_would_do_nothing() {
+    let at_100_hz: Vec<(String, &str)> = ["fl", "fr", "rl", "rr"]
+        .iter()
+        .map(|w| (format!("inputs.wheel_speed.{w}.cycle_ms"), "10"))
+        .collect();
+    let with = |extra: &[(&str, &str)]| {
+        let mut o: Vec<(&str, &str)> = at_100_hz.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+        o.extend_from_slice(extra);
+        daemon_support::try_test_config(&o)
+    };
+    // Timer mode, 10 ms wheel messages: every wheel is held, the key is taken.
+    let r = with(&[
+        ("loop.trigger", "timer"),
+        ("controller.held_sample_k1t", "1.5"),
+    ])
+    .expect("held wheels take held_sample_k1t");
+    assert!((0..4).all(|k| r.wheel_held(k)));
+    // Frame mode (the test config's): nothing is held, so the key would do nothing.
+    let e = with(&[("controller.held_sample_k1t", "1.5")]).expect_err("a switch that does nothing");
+    assert!(
+        e.contains("controller.held_sample_k1t") && e.contains("do nothing"),
+        "{e}"
+    );
+    // Timer mode at the loop's rate: not held either.
+    let e = daemon_support::try_test_config(&[
+        ("loop.trigger", "timer"),
+        ("controller.held_sample_k1t", "1.5"),
+    ])
+    .expect_err("1 kHz wheels are not held");
+    assert!(e.contains("controller.held_sample_k1t"), "{e}");
+    // Out of the forward-Euler range.
+    for bad in ["0", "2", "-1"] {
+        let e = with(&[
+            ("loop.trigger", "timer"),
+            ("controller.held_sample_k1t", bad),
+        ])
+        .expect_err("out of range");
+        assert!(e.contains("held_sample_k1t"), "{bad}: {e}");
+    }
+}

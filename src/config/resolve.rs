@@ -191,6 +191,17 @@ impl Resolved {
     pub fn filters(&self) -> Vec<(u32, bool)> {
         self.slots.iter().map(|s| (s.id, s.extended)).collect()
     }
+
+    /// Whether wheel `k`'s speed is held between its frames: timer mode and
+    /// a message cycle of at least 2 loop periods (a 50-100 Hz car).
+    pub fn wheel_held(&self, k: usize) -> bool {
+        held(&self.config, &self.wheels[k])
+    }
+}
+
+fn held(cfg: &Config, wheel: &InputRef) -> bool {
+    cfg.loop_.trigger != super::Trigger::Frame
+        && wheel.cycle_ns as f64 >= 2.0 * cfg.loop_.period_ms * 1e6
 }
 
 /// How a config names a message: by its DBC name, or by its identifier in
@@ -915,6 +926,15 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
             timeout_ns,
             cycle_ns,
         };
+    }
+    if let crate::control::ControllerConfig::TwoTimeScale(t) = &cfg.controller {
+        if t.held_sample_k1t.is_some() && !wheels.iter().any(|w| held(cfg, w)) {
+            return Err(cx.err(
+                "controller.held_sample_k1t",
+                "no wheel speed is held between frames here (frame mode, or every wheel \
+                 message's cycle is under 2 loop periods), so it would do nothing; remove it",
+            ));
+        }
     }
     let mut unused: Vec<&String> = cfg
         .inputs

@@ -399,6 +399,18 @@ impl ControllerConfig {
         }
     }
 
+    /// This configuration for a wheel whose speed is held between samples
+    /// `interval_s` apart (see [`TwoTimeScaleConfig::for_held_samples`]);
+    /// the other laws are unchanged.
+    pub fn for_held_samples(&self, interval_s: f64) -> ControllerConfig {
+        match self {
+            ControllerConfig::TwoTimeScale(c) => {
+                ControllerConfig::TwoTimeScale(c.for_held_samples(interval_s))
+            }
+            other => other.clone(),
+        }
+    }
+
     /// Validates, then builds a controller for one wheel.
     pub fn build(
         &self,

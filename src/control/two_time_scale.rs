@@ -156,7 +156,25 @@ pub struct TwoTimeScaleConfig {
     /// Adaptive search: largest centre move per half-cycle, relative to the centre.
     #[serde(default = "d_max_step")]
     pub slip_ref_max_step: f64,
+    /// For a wheel whose speed is held between frames (timer mode, a wheel
+    /// message's cycle of 2 loop periods or more), k1 is capped at this
+    /// value divided by the sample interval: the law then tracks slip on the
+    /// clock it sees slip on. Forward Euler on that clock is stable for
+    /// k1·T < 2 (the bound check-config applies to frame mode's period; 1 is
+    /// dead-beat); absent: [`HELD_SAMPLE_K1T`]. Setting it where no wheel is
+    /// held is an error (it would do nothing).
+    #[serde(default)]
+    pub held_sample_k1t: Option<f64>,
 }
+
+/// The default of `held_sample_k1t`. Over the rate and sensor sweeps
+/// (`tests/matrix`; geometric mean × the oracle on the 99 uniform cells per
+/// variant, against k1 300 uncapped): 50 Hz wheel speeds 1.186 → 1.132
+/// (worst 2.170 → 1.708), 100 Hz 1.047 → 1.034 (80 → 84 of 99 within
+/// 1.05), a 100 Hz tone ring 1.123 → 1.113; but split μ on that tone ring
+/// 1.180 → 1.203. With 1 (dead-beat): 50 Hz 1.108, 100 Hz 1.035, the tone
+/// ring's split μ 1.246.
+pub const HELD_SAMPLE_K1T: f64 = 1.5;
 
 impl Default for TwoTimeScaleConfig {
     fn default() -> Self {
@@ -179,11 +197,24 @@ impl Default for TwoTimeScaleConfig {
             slip_ref_cost: d_cost(),
             slip_ref_gain: d_gain(),
             slip_ref_max_step: d_max_step(),
+            held_sample_k1t: None,
         }
     }
 }
 
 impl TwoTimeScaleConfig {
+    /// This configuration for a wheel whose speed arrives every
+    /// `interval_s` and is held in between: k1 capped at
+    /// `held_sample_k1t / interval_s` (never below 2, so that k1 > 1 holds
+    /// for any cycle). The adaptive search's half-periods follow from k1.
+    pub fn for_held_samples(&self, interval_s: f64) -> TwoTimeScaleConfig {
+        let k1t = self.held_sample_k1t.unwrap_or(HELD_SAMPLE_K1T);
+        TwoTimeScaleConfig {
+            k1: self.k1.min((k1t / interval_s).max(2.0)),
+            ..self.clone()
+        }
+    }
+
     /// True when any key of the controller's own actuator model is set.
     pub fn has_own_model(&self) -> bool {
         self.actuator_lag_s.is_some()
@@ -355,6 +386,15 @@ impl TwoTimeScaleConfig {
             }
         }
         non_negative("lag_horizon_s", self.lag_horizon_s)?;
+        if let Some(k1t) = self.held_sample_k1t {
+            if !(k1t > 0.0 && k1t < 2.0) {
+                return Err(invalid(
+                    "held_sample_k1t",
+                    k1t,
+                    "must be > 0 and < 2 (forward Euler on the sample clock)",
+                ));
+            }
+        }
         if self.has_own_model() {
             if !self.actuator_aware {
                 return Err(invalid(
@@ -852,5 +892,31 @@ mod tests {
         assert_eq!(out.torque_nm, 0.0);
         assert!(out.intervening);
         assert_eq!(out.slip, 1.0);
+    }
+
+    #[test]
+    fn held_samples_cap_k1_on_the_sample_clock() {
+        let c = TwoTimeScaleConfig { k1: 300.0, ..cfg() };
+        // k1·T = 1.5 by default: 150 at 100 Hz, 75 at 50 Hz.
+        assert_eq!(c.for_held_samples(0.010).k1, 150.0);
+        assert_eq!(c.for_held_samples(0.020).k1, 75.0);
+        // Never raised, and never to k1 <= 1 however slow the wheel.
+        assert_eq!(c.for_held_samples(0.002).k1, 300.0);
+        assert_eq!(c.for_held_samples(5.0).k1, 2.0);
+        let c = TwoTimeScaleConfig {
+            held_sample_k1t: Some(1.0),
+            ..c
+        };
+        assert_eq!(c.for_held_samples(0.010).k1, 100.0);
+        // Only k1 changes.
+        let held = c.for_held_samples(0.010);
+        assert_eq!(TwoTimeScaleConfig { k1: 300.0, ..held }, c);
+        for bad in [0.0, 2.0, f64::NAN] {
+            let c = TwoTimeScaleConfig {
+                held_sample_k1t: Some(bad),
+                ..cfg()
+            };
+            assert!(c.validate(0.001).is_err(), "{bad} accepted");
+        }
     }
 }

@@ -212,7 +212,14 @@ impl Core {
         };
         let mut built = Vec::with_capacity(4);
         for (i, p) in params.iter().enumerate() {
-            built.push(cfg.controller.build(*p, period_s).map_err(|e| CoreError {
+            // A held wheel's law runs on its sample clock (held_sample_k1t).
+            let ctl = if r.wheel_held(i) {
+                cfg.controller
+                    .for_held_samples(r.wheels[i].cycle_ns as f64 * 1e-9)
+            } else {
+                cfg.controller.clone()
+            };
+            built.push(ctl.build(*p, period_s).map_err(|e| CoreError {
                 wheel: crate::config::WHEEL_NAMES[i],
                 message: e.to_string(),
             })?);
@@ -272,9 +279,7 @@ impl Core {
             wheel_raw_mps: [f64::NAN; 4],
             wheel_held: [false; 4],
             held_steps: [0; 4],
-            wheel_slow: std::array::from_fn(|i| {
-                !frame_mode && r.wheels[i].cycle_ns as f64 >= 2.0 * cfg.loop_.period_ms * 1e6
-            }),
+            wheel_slow: std::array::from_fn(|i| r.wheel_held(i)),
             ref_mon: mon(r.reference_speed),
             ax_mon: mon(r.ax),
             driver_mon: mon(Some(r.driver_pressure)),

@@ -160,6 +160,11 @@ pub fn decode_status(f: &Frame) -> (u8, Option<StatusPage0>) {
 
 /// The e2e test config with overrides (dotted keys, as ABSD__ variables would give).
 pub fn test_config(overrides: &[(&str, &str)]) -> Resolved {
+    try_test_config(overrides).expect("test config resolves")
+}
+
+/// [`test_config`], with the load or resolve error as text.
+pub fn try_test_config(overrides: &[(&str, &str)]) -> Result<Resolved, String> {
     let path = root().join("tests/e2e/absd-test.toml");
     let mut env: HashMap<String, String> = HashMap::new();
     env.insert(
@@ -172,8 +177,8 @@ pub fn test_config(overrides: &[(&str, &str)]) -> Resolved {
             v.to_string(),
         );
     }
-    let loaded = config::load(&path, EnvSource::Map(env)).expect("test config loads");
-    config::resolve(&loaded).expect("test config resolves")
+    let loaded = config::load(&path, EnvSource::Map(env)).map_err(|e| e.to_string())?;
+    config::resolve(&loaded).map_err(|e| e.to_string())
 }
 
 /// What one lockstep step produced.

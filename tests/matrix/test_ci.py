@@ -84,9 +84,8 @@ def test_target(rows, cell, target):
 # CI cells are among them and the pipe is deterministic). Causes in the closing note of issue 17.
 _REFUSED = "not run: absd refuses the config, k1*period_s = 3 must be < 2 (k1 300 at a 10 ms period)"
 SWEEP_XFAIL: dict[tuple[str, str], str] = {
-    ("hatchback/burckhardt/10ms/dry_asphalt@timer-100Hz", "mu_hat"): "6.4 %",
-    ("suv/mf/15+3ms/mf_wet@timer-50Hz", "distance"): "1.244 (limit 1.08)",
-    ("suv/mf/15+3ms/mf_wet@timer-50Hz", "mu_hat"): "17.3 %",
+    ("hatchback/burckhardt/10ms/dry_asphalt@timer-100Hz", "mu_hat"): "5.2 %",
+    ("suv/mf/15+3ms/mf_wet@timer-50Hz", "distance"): "1.118 (limit 1.08)",
     ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "distance"): _REFUSED,
     ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "mu_hat"): _REFUSED,
     ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "false_wss"): _REFUSED,
