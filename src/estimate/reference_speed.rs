@@ -24,11 +24,12 @@
 //!    each by more than `ground_wheel_tolerance * v + ground_wheel_tolerance_mps`. A rejected
 //!    signal must be plausible for `ground_recover_updates` consecutive updates before it is used
 //!    again, so a flickering sensor cannot toggle the source every step. The jump rule and the
-//!    recovery count (unless it was rejected) apply only once the ground speed has been used: before that the estimate
-//!    has no ground history to judge a jump by. This matters at a start mid-stop (a restart on
-//!    a live bus): the 1 ms wheel speeds come before the first 10 ms ground sample, so the
-//!    estimate starts at the fastest slipping wheel, and judging the true ground speed a jump
-//!    from it would keep the wheels' low speed, and the ABS off, for the rest of the stop
+//!    recovery count (unless the signal was rejected) apply only once the ground speed has been
+//!    used: before that the estimate has no ground history to judge a jump by. This matters at
+//!    a start mid-stop (a restart on a live bus): the 1 ms wheel speeds come before the first
+//!    10 ms ground sample, so the estimate starts at the fastest slipping wheel, and judging the
+//!    true ground speed a jump from it would keep the wheels' low speed, and the ABS off, for
+//!    the rest of the stop
 //!    (issue 16's gateway run). Locked wheels do not
 //!    make a correct ground speed implausible: only "slower than a wheel" is checked while
 //!    braking.
