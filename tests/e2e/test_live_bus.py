@@ -17,7 +17,8 @@ systemd: tests/gateway), or sent SIGHUP mid-stop; each must control again within
 and the stop must stay within RESTART_DISTANCE_TOL of its oracle: for a reload the same stop
 without the interruption, for a restart the same stop with the brakes deaf to absd for as long
 as the restart took (`_Absent`), since braking without absd meanwhile costs distance whatever
-absd does when it is back.
+absd does when it is back; and a restarted absd must control within READY_TO_CONTROL_S of its
+READY=1 (the hold-off and the process spawn before it are systemd's and the machine's).
 Figures go to the e2e summary (out/e2e/summary.json) under live_bus_*.
 """
 
@@ -29,6 +30,7 @@ import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -41,11 +43,27 @@ FEED_BEFORE_S = 5.0
 STARTS_PER_MODE = 10  # x 2 modes = the issue's 20 starts
 CONTROL_WITHIN_S = 0.100
 RESTART_WITHIN_S = 1.0
+READY_TO_CONTROL_S = 0.060  # a restarted absd, from READY=1 to control: 7-25 ms measured
 RESTART_DISTANCE_TOL = 0.03  # measured against the oracle: restart +0.6-0.8 % (frame), +1.2-1.3 % (timer); reload +0.0-0.3 %
 V, SLIP, DRIVER, R = 20.0, 0.3, 100.0, 0.31
 SCENARIO = "wet_cobblestone"
 KILL_AT_S = 0.8
-RESTART_SEC = 0.1  # systemd/absd.service RestartSec
+
+
+def _unit_restart_sec() -> float:
+    """RestartSec= of systemd/absd.service in seconds (what systemd waits before the restart the
+    test imitates), so that the test cannot drift from the unit it stands for."""
+    unit = Path(__file__).resolve().parents[2] / "systemd" / "absd.service"
+    vals = [ln.split("=", 1)[1].strip() for ln in unit.read_text().splitlines() if ln.startswith("RestartSec=")]
+    assert len(vals) == 1, f"{unit}: expected one RestartSec=, found {vals}"
+    v = vals[0]
+    for suffix, scale in (("ms", 1e-3), ("us", 1e-6), ("s", 1.0), ("", 1.0)):
+        if v.endswith(suffix) and v[: len(v) - len(suffix)].replace(".", "", 1).isdigit():
+            return float(v[: len(v) - len(suffix)]) * scale
+    raise AssertionError(f"{unit}: RestartSec={v} is not a plain time span this test understands")
+
+
+RESTART_SEC = _unit_restart_sec()
 
 
 def _frames(c: cc.Codec):
@@ -240,8 +258,10 @@ class _Interrupt:
         # What Restart= does after RestartSec (systemd/absd.service); the plant goes on meanwhile,
         # its brakes falling back to the driver (it integrates the missed steps when it resumes).
         time.sleep(RESTART_SEC)
+        t = time.monotonic()
         self.restarted = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, self.binary, trigger=self.trigger,
                                        ready_timeout_s=10.0)
+        self.start_to_ready_s = time.monotonic() - t
 
 
 class _Absent:
@@ -314,10 +334,22 @@ def test_restart_or_reload_mid_stop(absd_binary, vcan, trigger, action, results)
            "uninterrupted_stop_m": round(ref.metrics["stop_distance_m"], 3),
            "controlling_again_after_s": None if back is None else round(back - KILL_AT_S, 3),
            "missed_steps": res.metrics["missed_steps"]}
+    own = None
+    if action == "restart":
+        fig["start_to_ready_s"] = round(hook.start_to_ready_s, 3)
+        if back is not None:
+            # absd's own share of the absence: from its READY=1 to its first controlling
+            # command. The rest is the restart's hold-off (RestartSec) and the process spawn,
+            # which in the TCG guest alone varies from 0.03 to 0.3 s (a Python spawn of /bin/true
+            # takes 84 ms there). The whole stop's error against the uninterrupted one follows
+            # that absence (about 1.7 % per 100 ms), so it is reported (rel_err_uninterrupted:
+            # issue 16's 5 % target) and what absd does after its start is what is asserted.
+            own = back - KILL_AT_S - RESTART_SEC - hook.start_to_ready_s
+            fig["ready_to_control_s"] = round(own, 3)
     base = ref
     if action == "restart" and back is not None:
         # While absd is gone the car brakes conventionally; that costs distance whatever absd
-        # does after (measured +5-6 % for the ~0.27 s here). The oracle is the same stop with the
+        # does after (about 1.7 % per 100 ms here). The oracle is the same stop with the
         # brakes deaf to absd for the same time, from the kill to the new process's control.
         od = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger=trigger)
         absent = _Absent(KILL_AT_S, back)
@@ -329,8 +361,11 @@ def test_restart_or_reload_mid_stop(absd_binary, vcan, trigger, action, results)
                    same_absence_dropped_commands=absent.dropped)
     err = res.metrics["stop_distance_m"] / base.metrics["stop_distance_m"] - 1.0
     fig["rel_err"] = round(err, 4)
+    whole = res.metrics["stop_distance_m"] / ref.metrics["stop_distance_m"] - 1.0
+    fig["rel_err_uninterrupted"] = round(whole, 4)
     results[f"live_bus_{action}_{trigger}"] = fig
     print(f"\n{action} mid-stop, {trigger} mode: {fig}")
     assert back is not None and back - KILL_AT_S <= RESTART_WITHIN_S, f"{fig}\n{log[-1500:]}"
     assert abs(err) <= RESTART_DISTANCE_TOL, f"{fig}"
+    assert own is None or own <= READY_TO_CONTROL_S, f"{fig}"
     assert "not trusted" not in log, [ln for ln in log.splitlines() if "not trusted" in ln][:3]
