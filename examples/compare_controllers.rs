@@ -1,4 +1,4 @@
-//! Prints the README comparison tables: stopping distance as a ratio to the
+//! Prints the comparison tables of docs/control-law.md: stopping distance as a ratio to the
 //! ideal v0²/(2 g μ_peak), quarter car from 10 m/s (last table 30 m/s), 2000 N m demand, 1 ms
 //! control period, plant RK4 at 10 kHz, on the seven surfaces of the sheet.
 //!

@@ -144,7 +144,7 @@ def main(argv=None) -> int:
 
 
 def _write_md(a, text: str, append: bool = False) -> None:
-    """--md: the tables as the command that measured them wrote them (README links here)."""
+    """--md: the tables as the command that measured them wrote them (docs/results.md links here)."""
     if a.md is None:
         return
     a.md.parent.mkdir(parents=True, exist_ok=True)

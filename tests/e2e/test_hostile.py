@@ -22,7 +22,7 @@ from tests.plant import runner
 from tests.plant.scenario import load
 
 T_ATTACK = 1.0
-FALLBACK_S = 0.050  # stated in the README ("When absd gives the brakes back")
+FALLBACK_S = 0.050  # stated in docs/hand-back.md ("When absd gives the brakes back")
 SCENARIO = "wet_cobblestone"
 
 

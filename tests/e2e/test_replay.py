@@ -9,7 +9,7 @@
    cycle for a flood: supervisor::integrity), captured again; the replay of that capture (recorded
    timestamps as the clock) is compared and its closeness reported, not required to be exact.
 3. The capture also feeds `absd report` and `absd monitor --capture` (one frame as text), the
-   README's figures.
+   figures of docs/viewing.md.
 
 The captures are kept in $ABSD_E2E_OUT (default out/e2e) as replay-lockstep.log and
 replay-timer.log.

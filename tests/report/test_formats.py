@@ -1,6 +1,6 @@
 """absd replay on the capture formats python-can writes: the recorded e2e capture converted by
 python-can's own tools to Vector ASC, and to BLF and back to ASC (absd reads no BLF itself: the
-README's route for BLF files). The replay of each must be the original's, frame for frame and
+docs/viewing.md's route for BLF files). The replay of each must be the original's, frame for frame and
 in its comparison with the recorded frames. (The committed capture predates the current
 controller, so that comparison finds differences; that the replay of a fresh capture is
 bit-identical to the live daemon is tests/e2e/test_replay.py's and tests/viewing/replay_cli.rs's.)
