@@ -34,18 +34,20 @@
 //! apart and a 5 ms timeout).
 
 use super::snapshot::Snapshot;
-use super::telemetry::{Event, InputId};
+use super::telemetry::{Counters, Event, InputId};
 use crate::config::resolve::{CommandSpec, InputRef, Resolved, StatusSpec, MAX_SLOTS, MAX_VALUES};
 use crate::control::{Controller, CrossWheel, StepInput, StepOutput, WheelController, WheelParams};
-use crate::dbc::SignalCodec;
+use crate::dbc::{E2eSpec, SecOcSpec, SignalCodec};
+use crate::e2e::secoc::Authenticator;
 use crate::estimate::{BrakeGain, GainSample, RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
 use crate::supervisor::integrity::{IntegrityEvent, IntegrityMonitor, IntegritySpec, StreamCounts};
 use crate::supervisor::wheel_sensor::{self, Verdict as WheelVerdict};
 use crate::supervisor::{
-    in_range, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, Sample, SensorFault,
-    Transition, WheelSensor,
+    in_range, Compromise, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, Sample,
+    SensorFault, Transition, WheelSensor,
 };
+use std::sync::atomic::Ordering::Relaxed;
 
 /// Timer mode: the most steps a wheel speed counts as held (64 ms at
 /// 1 kHz: longer than a 50 Hz car's cycle and a tone ring's dropout).
@@ -75,6 +77,27 @@ pub struct StepContext {
     pub rx_rejected_total: u64,
 }
 
+impl StepContext {
+    /// The context of a step on a bus in this state, with the totals so far
+    /// (missed periods, rejected input frames and implausible samples) from
+    /// `counters`: built the same way by the daemon's loop and by
+    /// `runtime::offline`, so that the two cannot drift apart.
+    pub fn with_totals(
+        counters: &Counters,
+        bus_up: bool,
+        bus_fault: bool,
+        handback: bool,
+    ) -> StepContext {
+        StepContext {
+            bus_up,
+            bus_fault,
+            handback,
+            overruns_total: counters.overruns.load(Relaxed),
+            rx_rejected_total: counters.rx_rejected(),
+        }
+    }
+}
+
 /// What a step produced.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct StepOutputs {
@@ -94,6 +117,27 @@ pub struct WheelReport {
     pub intervening: bool,
     pub slip: f64,
     pub mu_hat: f64,
+}
+
+/// The driver's demand after supervision, as the later stages take it.
+#[derive(Clone, Copy, Debug)]
+struct Demand {
+    /// The driver's pressure is known and plausible.
+    ok: bool,
+    /// The driver's pressure (bar; NaN when not `ok`).
+    bar: f64,
+    /// The driver brakes (pedal switch, or pressure above 0.5 bar).
+    braking: bool,
+}
+
+/// An input other than the wheel speeds, with its plausible range (the
+/// driver's pressure is judged by `DriverPlausibility` instead).
+#[derive(Clone, Copy, Debug)]
+struct PlainInput {
+    input: Option<InputRef>,
+    id: InputId,
+    lo: f64,
+    hi: f64,
 }
 
 /// Plausibility bounds for the plain inputs.
@@ -165,12 +209,11 @@ pub struct Core {
     command: CommandSpec,
     status: Option<StatusSpec>,
     period_s: f64,
-    cmd_counter: u8,
-    status_counter: u8,
-    /// SecOC: the keyed authenticator and the freshness values sent.
-    secoc: Option<crate::e2e::secoc::Authenticator>,
-    cmd_fv: u64,
-    status_fv: u64,
+    /// The command's and the status's alive counters and freshness values.
+    cmd_seq: TxSequence,
+    status_seq: TxSequence,
+    /// SecOC: the keyed authenticator.
+    secoc: Option<Authenticator>,
     next_status_ns: Option<u64>,
     steps: u64,
     latched_overrun: bool,
@@ -315,11 +358,9 @@ impl Core {
             command: r.command,
             status: r.status,
             period_s,
-            cmd_counter: 0,
-            status_counter: 0,
+            cmd_seq: TxSequence::START,
+            status_seq: TxSequence::START,
             secoc: r.secoc.clone(),
-            cmd_fv: 1,
-            status_fv: 1,
             next_status_ns: None,
             steps: 0,
             latched_overrun: false,
@@ -335,6 +376,21 @@ impl Core {
             mode: MODE_PASSIVE,
             rejected_samples: 0,
         })
+    }
+
+    /// Counts what the step that produced `out` decided, the bookkeeping the
+    /// daemon's loop and `runtime::offline` share: a withheld command, the
+    /// supervisor's implausible samples (which the next step's rejection
+    /// total includes), the mode and the fault bits (STATUS= lines). Frames
+    /// sent are counted by whoever sends them, and the step count by the
+    /// caller, last (the loop's watchdog progress).
+    pub fn account(&self, counters: &Counters, out: &StepOutputs) {
+        if out.command.is_none() {
+            counters.commands_withheld.fetch_add(1, Relaxed);
+        }
+        counters.implausible.store(self.rejected_samples, Relaxed);
+        counters.mode.store(u64::from(self.mode), Relaxed);
+        counters.fault_bits.store(self.fault_bits(), Relaxed);
     }
 
     /// Takes this step's copy of the inputs. A torn read counts as "nothing new".
@@ -392,7 +448,9 @@ impl Core {
         }
     }
 
-    /// Runs one step at `now_ns` on the inputs read last (see [`Core::read_inputs`]).
+    /// Runs one step at `now_ns` on the inputs read last (see [`Core::read_inputs`]):
+    /// supervise → estimate → control → mode → outputs, the stages of
+    /// ARCHITECTURE.md's loop, in that order.
     pub fn step(
         &mut self,
         now_ns: u64,
@@ -401,7 +459,36 @@ impl Core {
     ) -> StepOutputs {
         let step = self.steps;
         self.steps += 1;
-        // Integrity of every input message.
+        let demand = self.supervise(now_ns, step, events);
+        let ax = self.estimate(demand.braking);
+        self.control(ctx, demand, ax);
+        self.update_mode(ctx, demand.ok);
+        self.outputs(now_ns, ctx, demand.ok)
+    }
+
+    /// Supervision: which of this step's samples are trusted. Every sample
+    /// is judged before any is applied, so that a message on probation is
+    /// judged on all of its values; a compromised message's inputs are lost
+    /// in this same step. Returns the driver's demand as it now stands.
+    fn supervise(&mut self, now_ns: u64, step: u64, events: &mut impl FnMut(Event)) -> Demand {
+        self.update_integrity(now_ns);
+        let wverdict = self.judge_wheels(now_ns);
+        let plain = self.plain_inputs();
+        let psample = self.judge_plain(&plain, now_ns);
+        self.judge_probation(&wverdict, &plain, &psample);
+        self.apply_wheels(&wverdict, now_ns, step, events);
+        self.apply_plain(&plain, &psample, now_ns, step, events);
+        for sl in 0..self.slots_used {
+            if self.fresh[sl] {
+                self.lost[sl] = false;
+            }
+        }
+        self.demand()
+    }
+
+    /// Integrity of every input message, on the receive side's counters
+    /// read with this step's values.
+    fn update_integrity(&mut self, now_ns: u64) {
         for sl in 0..self.slots_used {
             if let IntegrityEvent::Compromised(_) =
                 self.integrity[sl].update(self.stream[sl], now_ns)
@@ -409,14 +496,21 @@ impl Core {
                 self.latched_integrity = true;
             }
         }
-        let compromised = |s: &Self, ir: InputRef| s.integrity[ir.slot].compromised();
-        // This step's samples, judged but not yet applied: each wheel's
-        // sensor against the other wheels' latest readings.
+    }
+
+    /// The compromise of the message that carries `ir`, if any.
+    fn input_compromised(&self, ir: InputRef) -> Option<Compromise> {
+        self.integrity[ir.slot].compromised()
+    }
+
+    /// This step's wheel-speed samples, judged but not yet applied: each
+    /// wheel's sensor against the other wheels' latest readings.
+    fn judge_wheels(&mut self, now_ns: u64) -> [Option<WheelVerdict>; 4] {
         for k in 0..4 {
             let ir = self.wheels[k];
             if self.fresh[ir.slot] {
                 let v = self.value(ir) * self.params[k].radius_m;
-                self.wheel_raw_mps[k] = if v.is_finite() && compromised(self, ir).is_none() {
+                self.wheel_raw_mps[k] = if v.is_finite() && self.input_compromised(ir).is_none() {
                     v
                 } else {
                     f64::NAN
@@ -427,7 +521,7 @@ impl Core {
         let mut wverdict = [None::<WheelVerdict>; 4];
         for (k, wv) in wverdict.iter_mut().enumerate() {
             let ir = self.wheels[k];
-            if self.fresh[ir.slot] && compromised(self, ir).is_none() {
+            if self.fresh[ir.slot] && self.input_compromised(ir).is_none() {
                 let t = self.sample_ns(ir.slot, now_ns);
                 let r = self.wheel_raw_mps;
                 let others = wheel_sensor::median3(std::array::from_fn(|j| r[(k + 1 + j) % 4]));
@@ -447,36 +541,57 @@ impl Core {
                 *wv = Some(self.wheel_sensor[k].check(self.value(ir), t, self.lost[ir.slot], cx));
             }
         }
+        wverdict
+    }
+
+    /// The inputs other than the wheel speeds, with their plausible ranges,
+    /// in the order their samples are judged and applied.
+    fn plain_inputs(&self) -> [PlainInput; 5] {
         let b = self.bounds;
+        let plain = |input, id, lo, hi| PlainInput { input, id, lo, hi };
+        [
+            plain(self.reference, InputId::ReferenceSpeed, 0.0, b.ref_max),
+            plain(self.ax, InputId::Ax, -b.ax_max, b.ax_max),
+            plain(Some(self.driver), InputId::Driver, 0.0, b.pressure_max),
+            plain(self.pedal, InputId::Pedal, 0.0, 1.0),
+            plain(self.yaw, InputId::YawRate, -MAX_YAW_RATE, MAX_YAW_RATE),
+        ]
+    }
+
+    /// This step's samples of the plain inputs, judged but not yet applied:
+    /// the range, and the driver's pressure against its rates and the pedal.
+    fn judge_plain(&mut self, plain: &[PlainInput; 5], now_ns: u64) -> [Sample; 5] {
         let pedal_now = self
             .pedal
-            .filter(|&p| compromised(self, p).is_none())
+            .filter(|&p| self.input_compromised(p).is_none())
             .map(|p| self.value(p))
             .filter(|v| v.is_finite() && (0.0..=1.0).contains(v))
             .map(|v| v >= 0.5);
-        let plain = [
-            (self.reference, InputId::ReferenceSpeed, 0.0, b.ref_max),
-            (self.ax, InputId::Ax, -b.ax_max, b.ax_max),
-            (Some(self.driver), InputId::Driver, 0.0, b.pressure_max),
-            (self.pedal, InputId::Pedal, 0.0, 1.0),
-            (self.yaw, InputId::YawRate, -MAX_YAW_RATE, MAX_YAW_RATE),
-        ];
         let mut psample = [Sample::Nothing; 5];
-        for (i, (ir, id, lo, hi)) in plain.into_iter().enumerate() {
-            let Some(ir) = ir else { continue };
-            if !self.fresh[ir.slot] || compromised(self, ir).is_some() {
+        for (i, p) in plain.iter().enumerate() {
+            let Some(ir) = p.input else { continue };
+            if !self.fresh[ir.slot] || self.input_compromised(ir).is_some() {
                 continue;
             }
             let v = self.value(ir);
-            psample[i] = if id == InputId::Driver {
+            psample[i] = if p.id == InputId::Driver {
                 let t = self.sample_ns(ir.slot, now_ns);
                 self.driver_plaus.check(v, pedal_now, t)
             } else {
-                in_range(v, lo, hi)
+                in_range(v, p.lo, p.hi)
             };
         }
-        // A single counter break puts a message on probation: its next sample
-        // must be plausible against the last trusted one, or the sender changed.
+        psample
+    }
+
+    /// A single counter break puts a message on probation: its next sample
+    /// must be plausible against the last trusted one, or the sender changed.
+    fn judge_probation(
+        &mut self,
+        wverdict: &[Option<WheelVerdict>; 4],
+        plain: &[PlainInput; 5],
+        psample: &[Sample; 5],
+    ) {
         for sl in 0..self.slots_used {
             if self.integrity[sl].on_probation() && self.fresh[sl] {
                 let bad_wheel = (0..4).any(|k| {
@@ -486,9 +601,10 @@ impl Core {
                             Some(WheelVerdict::Rejected) | Some(WheelVerdict::Fault(_))
                         )
                 });
-                let bad_plain = plain.iter().zip(psample).any(|((ir, ..), smp)| {
-                    ir.is_some_and(|ir| ir.slot == sl) && smp == Sample::Bad
-                });
+                let bad_plain = plain
+                    .iter()
+                    .zip(psample)
+                    .any(|(p, &smp)| p.input.is_some_and(|ir| ir.slot == sl) && smp == Sample::Bad);
                 if let IntegrityEvent::Compromised(_) =
                     self.integrity[sl].judge_probation(!(bad_wheel || bad_plain))
                 {
@@ -496,11 +612,22 @@ impl Core {
                 }
             }
         }
-        // Apply: a compromised message's inputs are lost, whatever they say.
+    }
+
+    /// Applies the wheels' verdicts to their monitors: a compromised
+    /// message's wheels are lost, whatever they say; an accepted sample
+    /// becomes the wheel's speed; a slow message's wheel is held.
+    fn apply_wheels(
+        &mut self,
+        wverdict: &[Option<WheelVerdict>; 4],
+        now_ns: u64,
+        step: u64,
+        events: &mut impl FnMut(Event),
+    ) {
         for (k, &verdict) in wverdict.iter().enumerate() {
             let ir = self.wheels[k];
             let mut accepted = false;
-            let t = if let Some(c) = compromised(self, ir) {
+            let t = if let Some(c) = self.input_compromised(ir) {
                 self.wheel_sensor[k].reset();
                 self.wheel_mon[k].force_fault(FaultReason::Compromised(c))
             } else {
@@ -551,8 +678,22 @@ impl Core {
                 });
             }
         }
-        for (i, (ir, id, ..)) in plain.into_iter().enumerate() {
-            let Some(ir) = ir else { continue };
+    }
+
+    /// Applies the plain inputs' samples to their monitors (a compromised
+    /// message's inputs are lost); an accepted driver sample becomes the
+    /// driver's demand.
+    fn apply_plain(
+        &mut self,
+        plain: &[PlainInput; 5],
+        psample: &[Sample; 5],
+        now_ns: u64,
+        step: u64,
+        events: &mut impl FnMut(Event),
+    ) {
+        for (i, p) in plain.iter().enumerate() {
+            let Some(ir) = p.input else { continue };
+            let id = p.id;
             let (at, read) = (self.sample_ns(ir.slot, now_ns), self.read_ns(now_ns));
             let mon = match id {
                 InputId::ReferenceSpeed => &mut self.ref_mon,
@@ -589,12 +730,11 @@ impl Core {
                 });
             }
         }
-        for sl in 0..self.slots_used {
-            if self.fresh[sl] {
-                self.lost[sl] = false;
-            }
-        }
+    }
 
+    /// The driver's demand after supervision (kept in `driver_bar` for the
+    /// next step's wheel-sensor checks and for tests).
+    fn demand(&mut self) -> Demand {
         let driver_ok = self.driver_mon.usable();
         let driver_bar = if driver_ok { self.driver_val } else { f64::NAN };
         self.driver_bar = driver_bar;
@@ -603,8 +743,17 @@ impl Core {
             .filter(|_| self.pedal_mon.usable())
             .map(|p| self.value(p) >= 0.5);
         let braking = pedal.unwrap_or(false) || (driver_ok && driver_bar > 0.5);
+        Demand {
+            ok: driver_ok,
+            bar: driver_bar,
+            braking,
+        }
+    }
 
-        // Reference speed.
+    /// Estimation: the reference speed from the usable wheels, ground speed
+    /// and longitudinal acceleration. Returns the usable acceleration, which
+    /// the control stage and the brake-gain estimator use too.
+    fn estimate(&mut self, braking: bool) -> Option<f64> {
         let mut wheel_mps = [None; 4];
         for (k, w) in wheel_mps.iter_mut().enumerate() {
             if self.wheel_mon[k].usable() {
@@ -631,10 +780,29 @@ impl Core {
         } else {
             0.0
         };
+        ax
+    }
 
-        // Four wheels: each law proposes, the cross-wheel (yaw-moment)
-        // rules may lower the proposals, each controller is told what was
-        // commanded (its estimator integrates that torque).
+    /// Control: each wheel's law proposes, the cross-wheel (yaw-moment)
+    /// rules may lower the proposals, each controller is told what was
+    /// commanded (its estimator integrates that torque) and the decisions
+    /// become the wheels' reports; then the brake-gain estimator learns.
+    fn control(&mut self, ctx: StepContext, demand: Demand, ax: Option<f64>) {
+        let (mut outs, controlled) = self.propose(ctx, demand, ax);
+        self.limit_yaw_moment(&mut outs, controlled);
+        self.commit(&outs, controlled, demand);
+        self.update_gain(demand.ok, demand.bar, ax, ctx.handback);
+    }
+
+    /// Each controlled wheel's proposal (a wheel is controlled when the
+    /// driver's demand and its speed are usable and no hand-back runs; the
+    /// others' controllers are reset).
+    fn propose(
+        &mut self,
+        ctx: StepContext,
+        demand: Demand,
+        ax: Option<f64>,
+    ) -> ([StepOutput; 4], [bool; 4]) {
         let mut outs = [StepOutput::default(); 4];
         let split_slip_max = self.cross_wheel.slip_ref_max().unwrap_or(0.0);
         let mut controlled = [false; 4];
@@ -642,7 +810,7 @@ impl Core {
             let p = self.params[k];
             let usable = self.wheel_mon[k].usable();
             let omega = self.wheel_val[k];
-            if !driver_ok || !usable || ctx.handback {
+            if !demand.ok || !usable || ctx.handback {
                 self.controllers[k].reset();
                 continue;
             }
@@ -665,13 +833,20 @@ impl Core {
                 // adaptive search (measured over the gain sweep: 148 of 297
                 // cells within 1 % of the true-gain stop against 199 with the
                 // gain used only for μ̂ below).
-                driver_torque_nm: driver_bar * p.torque_per_bar,
+                driver_torque_nm: demand.bar * p.torque_per_bar,
                 dt_s: self.period_s,
                 load_ratio,
                 slip_ref_max: split_slip_max,
                 held: self.wheel_held[k],
             });
         }
+        (outs, controlled)
+    }
+
+    /// The yaw-moment limit across each axle (`control::CrossWheel`): it
+    /// only lowers the controlled wheels' proposals, and a lowered one
+    /// counts as an intervention.
+    fn limit_yaw_moment(&mut self, outs: &mut [StepOutput; 4], controlled: [bool; 4]) {
         if controlled.iter().any(|&c| c) {
             let mut torque = outs.map(|o| o.torque_nm);
             let yaw = self
@@ -689,6 +864,13 @@ impl Core {
         } else {
             self.cross_wheel.reset();
         }
+    }
+
+    /// Commits each controlled wheel's torque to its controller and turns
+    /// it into the wheel's pressure, min(controller, driver); a wheel not
+    /// controlled gets the driver's pressure (NaN when unknown), flag 0.
+    fn commit(&mut self, outs: &[StepOutput; 4], controlled: [bool; 4], demand: Demand) {
+        let driver_bar = demand.bar;
         for k in 0..4 {
             let p = self.params[k];
             let usable = self.wheel_mon[k].usable();
@@ -697,7 +879,7 @@ impl Core {
             if !controlled[k] {
                 *rep = WheelReport {
                     usable,
-                    pressure_bar: if driver_ok { driver_bar } else { f64::NAN },
+                    pressure_bar: if demand.ok { driver_bar } else { f64::NAN },
                     ..Default::default()
                 };
                 continue;
@@ -719,43 +901,49 @@ impl Core {
             // near the peak), so the reported μ̂ is scaled by the learnt k.
             rep.mu_hat = out.mu_hat * self.gain.factor(k);
         }
-        self.update_gain(driver_ok, driver_bar, ax, ctx.handback);
+    }
 
+    /// The reference speed's input is configured but not usable.
+    fn ref_bad(&self) -> bool {
+        self.reference.is_some() && !self.ref_mon.usable()
+    }
+
+    /// Some input message is compromised now.
+    fn any_compromised(&self) -> bool {
+        self.integrity[..self.slots_used]
+            .iter()
+            .any(|m| m.compromised().is_some())
+    }
+
+    /// Mode: ABS_MODE from this step's decisions.
+    fn update_mode(&mut self, ctx: StepContext, driver_ok: bool) {
         let any_wheel_bad = self.report.iter().any(|r| !r.usable);
-        let ref_bad = self.reference.is_some() && !self.ref_mon.usable();
         self.mode = if !driver_ok || !ctx.bus_up || ctx.handback {
             MODE_PASSIVE
-        } else if any_wheel_bad || ref_bad {
+        } else if any_wheel_bad || self.ref_bad() {
             MODE_DEGRADED
         } else if self.report.iter().any(|r| r.intervening) {
             MODE_ACTIVE
         } else {
             MODE_STANDBY
         };
+    }
 
+    /// Outputs: the command frame (withheld while the driver's demand is
+    /// unknown), the faults the status latches until it is sent, and the
+    /// status pages when they are due.
+    fn outputs(&mut self, now_ns: u64, ctx: StepContext, driver_ok: bool) -> StepOutputs {
         let mut out = StepOutputs::default();
         if driver_ok {
             out.command = self.build_command();
         }
-        // Status.
         self.latched_bus |= ctx.bus_fault || !ctx.bus_up;
         self.latched_overrun |= ctx.overruns_total != self.status_overruns;
         self.latched_reject |= ctx.rx_rejected_total != self.status_rejects;
-        let any_compromised = self.integrity[..self.slots_used]
-            .iter()
-            .any(|m| m.compromised().is_some());
-        self.latched_integrity |= any_compromised;
+        self.latched_integrity |= self.any_compromised();
         if let Some(st) = self.status {
-            let due = self.next_status_ns.is_none_or(|t| now_ns >= t);
-            if due {
-                let next = self.next_status_ns.unwrap_or(now_ns) + st.interval_ns.max(1);
-                // After a long gap, restart the schedule instead of bursting.
-                self.next_status_ns = Some(if next <= now_ns {
-                    now_ns + st.interval_ns
-                } else {
-                    next
-                });
-                out.status = self.build_status(&st, ctx, driver_ok, ref_bad);
+            if self.status_due(now_ns, st.interval_ns) {
+                out.status = self.build_status(&st, ctx, driver_ok, self.ref_bad());
                 out.status_due = true;
                 self.latched_bus = false;
                 self.latched_overrun = false;
@@ -767,6 +955,23 @@ impl Core {
             }
         }
         out
+    }
+
+    /// Whether the status pages are due at `now_ns`; when they are, the
+    /// schedule moves on by one interval (restarting after a long gap
+    /// instead of bursting).
+    fn status_due(&mut self, now_ns: u64, interval_ns: u64) -> bool {
+        let due = self.next_status_ns.is_none_or(|t| now_ns >= t);
+        if due {
+            let next = self.next_status_ns.unwrap_or(now_ns) + interval_ns.max(1);
+            // After a long gap, restart the schedule instead of bursting.
+            self.next_status_ns = Some(if next <= now_ns {
+                now_ns + interval_ns
+            } else {
+                next
+            });
+        }
+        due
     }
 
     /// Feeds the brake-gain estimator this step's pressures (through each
@@ -818,12 +1023,11 @@ impl Core {
         std::array::from_fn(|k| self.gain.factor(k))
     }
 
+    /// The command frame: each wheel's pressure (rounded down, never above
+    /// what was decided) and ABS flag, sealed.
     fn build_command(&mut self) -> Option<Frame> {
         let c = self.command;
-        let mut f = Frame::data_frame(make_id(c.id, c.extended)?, &[0u8; 64][..c.size])?;
-        if c.fd && !f.is_fd() {
-            f = Frame::fd_frame(make_id(c.id, c.extended)?, &[0u8; 64][..c.size])?;
-        }
+        let mut f = blank_frame(c.id, c.extended, c.size, c.fd)?;
         let data = f.data_mut();
         for k in 0..4 {
             put(&c.pressure[k], data, self.report[k].pressure_bar, true);
@@ -836,20 +1040,12 @@ impl Core {
                 );
             }
         }
-        if let Some(spec) = &c.e2e {
-            crate::e2e::protect_counter(spec, data, self.cmd_counter);
-        }
-        if let (Some(sec), Some(auth)) = (&c.secoc, &self.secoc) {
-            crate::e2e::secoc::protect(auth, sec, c.e2e.and_then(|e| e.crc), data, self.cmd_fv);
-            self.cmd_fv += 1;
-        }
-        if let Some(spec) = &c.e2e {
-            crate::e2e::protect_crc(spec, data);
-        }
-        self.cmd_counter = (self.cmd_counter + 1) & 0x0F;
+        self.cmd_seq.seal(c.e2e, c.secoc, self.secoc.as_ref(), data);
         Some(f)
     }
 
+    /// The status pages, each filled (`fill_status_page`) and sealed; the
+    /// alive counter counts frames, not pages.
     fn build_status(
         &mut self,
         st: &StatusSpec,
@@ -859,84 +1055,77 @@ impl Core {
     ) -> [Option<Frame>; 4] {
         let mut pages = [None; 4];
         let n = st.pages();
+        let Some(blank) = blank_frame(st.id, st.extended, st.size, st.fd) else {
+            return pages;
+        };
         for (page, slot) in pages.iter_mut().enumerate().take(n) {
-            let Some(id) = make_id(st.id, st.extended) else {
-                return pages;
-            };
-            let Some(mut f) = (if st.fd {
-                Frame::fd_frame(id, &[0u8; 64][..st.size])
-            } else {
-                Frame::data_frame(id, &[0u8; 64][..st.size])
-            }) else {
-                return pages;
-            };
+            let mut f = blank;
             let d = f.data_mut();
-            put(&st.page, d, page as f64, false);
-            let opt = |c: &Option<SignalCodec>, d: &mut [u8], v: f64| {
-                if let Some(c) = c {
-                    put(c, d, v, false);
-                }
-            };
-            let b = |x: bool| f64::from(u8::from(x));
-            match page {
-                0 => {
-                    opt(&st.mode, d, f64::from(self.mode));
-                    for k in 0..4 {
-                        let r = self.report[k];
-                        let state = if !r.usable {
-                            2.0
-                        } else if r.intervening {
-                            1.0
-                        } else {
-                            0.0
-                        };
-                        opt(&st.wheel_state[k], d, state);
-                        opt(&st.flt_wss[k], d, b(!r.usable));
-                    }
-                    opt(&st.flt_ref_speed, d, b(ref_bad));
-                    opt(&st.flt_driver, d, b(!driver_ok));
-                    opt(&st.flt_bus, d, b(self.latched_bus));
-                    opt(&st.flt_overrun, d, b(self.latched_overrun));
-                    opt(&st.flt_rx_reject, d, b(self.latched_reject));
-                    opt(&st.flt_shutdown, d, b(ctx.handback));
-                    opt(&st.flt_rx_integrity, d, b(self.latched_integrity));
-                    opt(
-                        &st.flt_rx_auth,
-                        d,
-                        b(self.auth_failures() != self.status_auth_failures),
-                    );
-                    opt(&st.cnt_rx_integrity, d, (self.compromises() % 16) as f64);
-                    opt(&st.cnt_overrun, d, (ctx.overruns_total % 4096) as f64);
-                    opt(
-                        &st.cnt_rx_rejected,
-                        d,
-                        (ctx.rx_rejected_total % 4096) as f64,
-                    );
-                }
-                1 => (0..4).for_each(|k| opt(&st.slip[k], d, self.report[k].slip)),
-                2 => (0..4).for_each(|k| opt(&st.mu[k], d, self.report[k].mu_hat)),
-                _ => (0..4).for_each(|k| opt(&st.gain[k], d, self.gain.factor(k))),
-            }
-            if let Some(spec) = &st.e2e {
-                crate::e2e::protect_counter(spec, d, self.status_counter);
-            }
-            if let (Some(sec), Some(auth)) = (&st.secoc, &self.secoc) {
-                crate::e2e::secoc::protect(
-                    auth,
-                    sec,
-                    st.e2e.and_then(|e| e.crc),
-                    d,
-                    self.status_fv,
-                );
-                self.status_fv += 1;
-            }
-            if let Some(spec) = &st.e2e {
-                crate::e2e::protect_crc(spec, d);
-            }
-            self.status_counter = (self.status_counter + 1) & 0x0F;
+            self.fill_status_page(st, page, d, ctx, driver_ok, ref_bad);
+            self.status_seq
+                .seal(st.e2e, st.secoc, self.secoc.as_ref(), d);
             *slot = Some(f);
         }
         pages
+    }
+
+    /// Writes status page `page`'s signals into `d`: 0 state, faults and
+    /// counters, 1 slip, 2 μ̂, 3 the brake-gain factors.
+    fn fill_status_page(
+        &self,
+        st: &StatusSpec,
+        page: usize,
+        d: &mut [u8],
+        ctx: StepContext,
+        driver_ok: bool,
+        ref_bad: bool,
+    ) {
+        put(&st.page, d, page as f64, false);
+        let opt = |c: &Option<SignalCodec>, d: &mut [u8], v: f64| {
+            if let Some(c) = c {
+                put(c, d, v, false);
+            }
+        };
+        let b = |x: bool| f64::from(u8::from(x));
+        match page {
+            0 => {
+                opt(&st.mode, d, f64::from(self.mode));
+                for k in 0..4 {
+                    let r = self.report[k];
+                    let state = if !r.usable {
+                        2.0
+                    } else if r.intervening {
+                        1.0
+                    } else {
+                        0.0
+                    };
+                    opt(&st.wheel_state[k], d, state);
+                    opt(&st.flt_wss[k], d, b(!r.usable));
+                }
+                opt(&st.flt_ref_speed, d, b(ref_bad));
+                opt(&st.flt_driver, d, b(!driver_ok));
+                opt(&st.flt_bus, d, b(self.latched_bus));
+                opt(&st.flt_overrun, d, b(self.latched_overrun));
+                opt(&st.flt_rx_reject, d, b(self.latched_reject));
+                opt(&st.flt_shutdown, d, b(ctx.handback));
+                opt(&st.flt_rx_integrity, d, b(self.latched_integrity));
+                opt(
+                    &st.flt_rx_auth,
+                    d,
+                    b(self.auth_failures() != self.status_auth_failures),
+                );
+                opt(&st.cnt_rx_integrity, d, (self.compromises() % 16) as f64);
+                opt(&st.cnt_overrun, d, (ctx.overruns_total % 4096) as f64);
+                opt(
+                    &st.cnt_rx_rejected,
+                    d,
+                    (ctx.rx_rejected_total % 4096) as f64,
+                );
+            }
+            1 => (0..4).for_each(|k| opt(&st.slip[k], d, self.report[k].slip)),
+            2 => (0..4).for_each(|k| opt(&st.mu[k], d, self.report[k].mu_hat)),
+            _ => (0..4).for_each(|k| opt(&st.gain[k], d, self.gain.factor(k))),
+        }
     }
 
     /// Continues the sequences of `old` in this freshly built core, for a
@@ -947,8 +1136,10 @@ impl Core {
     /// the latest sample of every input as fresh, so inputs are acquired
     /// again in that same step and commands do not pause.
     pub fn carry_over(&mut self, old: &Core) {
-        self.cmd_counter = old.cmd_counter;
-        self.status_counter = old.status_counter;
+        // The alive counters, and with them the SecOC freshness values: those
+        // never go back (receivers would take the next frames for replays).
+        self.cmd_seq = old.cmd_seq;
+        self.status_seq = old.status_seq;
         self.steps = old.steps;
         self.next_status_ns = old.next_status_ns;
         self.status_overruns = old.status_overruns;
@@ -957,11 +1148,9 @@ impl Core {
         self.latched_reject = old.latched_reject;
         self.latched_bus = old.latched_bus;
         self.rejected_samples = old.rejected_samples;
-        // Integrity and SecOC state outlive a reload (the slots cannot
-        // change without a restart): a compromised message stays so, the
-        // receive side's counters are continued rather than seen anew, and
-        // the freshness values never go back (receivers would take the next
-        // frames for replays).
+        // Integrity state outlives a reload (the slots cannot change
+        // without a restart): a compromised message stays so, and the
+        // receive side's counters are continued rather than seen anew.
         for s in 0..self.slots_used {
             self.integrity[s].continue_from(&old.integrity[s]);
         }
@@ -970,8 +1159,6 @@ impl Core {
         self.lost = old.lost;
         self.latched_integrity = old.latched_integrity;
         self.status_auth_failures = old.status_auth_failures;
-        self.cmd_fv = old.cmd_fv;
-        self.status_fv = old.status_fv;
         // What was learnt of the car's brakes is the car's, not the
         // config's, as long as the configured gains it is relative to stay.
         if self.params.map(|p| p.torque_per_bar) == old.params.map(|p| p.torque_per_bar) {
@@ -988,7 +1175,7 @@ impl Core {
     }
 
     /// The compromise of input message `slot`, if any.
-    pub fn compromised(&self, slot: usize) -> Option<crate::supervisor::Compromise> {
+    pub fn compromised(&self, slot: usize) -> Option<Compromise> {
         self.integrity.get(slot).and_then(|m| m.compromised())
     }
 
@@ -1011,13 +1198,9 @@ impl Core {
         for (k, r) in self.report.iter().enumerate() {
             bits |= u64::from(!r.usable) << k;
         }
-        bits |= u64::from(self.reference.is_some() && !self.ref_mon.usable()) << 4;
+        bits |= u64::from(self.ref_bad()) << 4;
         bits |= u64::from(!self.driver_mon.usable()) << 5;
-        bits |= u64::from(
-            self.integrity[..self.slots_used]
-                .iter()
-                .any(|m| m.compromised().is_some()),
-        ) << 6;
+        bits |= u64::from(self.any_compromised()) << 6;
         bits
     }
 }
@@ -1043,5 +1226,56 @@ fn put(codec: &SignalCodec, data: &mut [u8], v: f64, round_down: bool) {
                 let _ = codec.encode_raw(data, raw - 1);
             }
         }
+    }
+}
+
+/// One output message's sequence: its alive counter and SecOC freshness
+/// value, both continued across a reload (`Core::carry_over`).
+#[derive(Clone, Copy, Debug)]
+struct TxSequence {
+    counter: u8,
+    fv: u64,
+}
+
+impl TxSequence {
+    const START: TxSequence = TxSequence { counter: 0, fv: 1 };
+
+    /// Seals one output frame's payload, the same way for every message
+    /// absd sends: the alive counter, then the SecOC authenticator (the MAC
+    /// covers the counter; the CRC, which the MAC leaves out, comes last),
+    /// then the CRC over everything; the counter and freshness value move
+    /// on. A message without an `e2e` spec gets no counter or CRC, one
+    /// without SecOC (or without a key) no MAC and no freshness step.
+    fn seal(
+        &mut self,
+        e2e: Option<E2eSpec>,
+        secoc: Option<SecOcSpec>,
+        auth: Option<&Authenticator>,
+        data: &mut [u8],
+    ) {
+        if let Some(spec) = &e2e {
+            crate::e2e::protect_counter(spec, data, self.counter);
+        }
+        if let (Some(sec), Some(auth)) = (&secoc, auth) {
+            crate::e2e::secoc::protect(auth, sec, e2e.and_then(|e| e.crc), data, self.fv);
+            self.fv += 1;
+        }
+        if let Some(spec) = &e2e {
+            crate::e2e::protect_crc(spec, data);
+        }
+        self.counter = (self.counter + 1) & 0x0F;
+    }
+}
+
+/// An all-zero frame of the output message's identifier, size and kind
+/// (CAN FD when the message is FD or longer than 8 bytes); None when they
+/// make no frame (resolve rules that out).
+fn blank_frame(id: u32, extended: bool, size: usize, fd: bool) -> Option<Frame> {
+    let id = make_id(id, extended)?;
+    let zeros = &[0u8; 64][..size];
+    if fd {
+        Frame::fd_frame(id, zeros)
+    } else {
+        Frame::data_frame(id, zeros)
     }
 }

@@ -71,22 +71,14 @@ impl FrameStepper {
         self.snap.advance_horizon(now_ns);
         self.core.read_inputs(&self.snap);
         let c = &self.counters;
-        let ctx = StepContext {
-            bus_up: true,
-            bus_fault: false,
-            handback: false,
-            overruns_total: c.overruns.load(Relaxed),
-            rx_rejected_total: c.rx_rejected(),
-        };
+        let ctx = StepContext::with_totals(c, true, false, false);
         let out = self.core.step(now_ns, ctx, events);
-        if out.command.is_none() {
-            c.commands_withheld.fetch_add(1, Relaxed);
-        }
+        self.core.account(c, &out);
+        // Nothing to send on: every frame counts as sent.
         c.commands_sent
             .fetch_add(u64::from(out.command.is_some()), Relaxed);
         c.status_sent
             .fetch_add(out.status.iter().flatten().count() as u64, Relaxed);
-        c.implausible.store(self.core.rejected_samples, Relaxed);
         c.steps.fetch_add(1, Relaxed);
         out
     }

@@ -239,13 +239,12 @@ impl<T: CanTx> ControlLoop<T> {
             st.tx = Some(t);
         }
         self.core.read_inputs(&self.snap);
-        let ctx = StepContext {
-            bus_up: st.tx.is_some() && c.bus_up.load(Acquire),
-            bus_fault: c.bus_fault_latched.swap(false, AcqRel),
-            handback: st.handback_left.is_some(),
-            overruns_total: c.overruns.load(Relaxed),
-            rx_rejected_total: c.rx_rejected(),
-        };
+        let ctx = StepContext::with_totals(
+            c,
+            st.tx.is_some() && c.bus_up.load(Acquire),
+            c.bus_fault_latched.swap(false, AcqRel),
+            st.handback_left.is_some(),
+        );
         let events = &self.channels.events;
         let mut emit = |e: Event| {
             if events.try_send(e).is_err() {
@@ -253,9 +252,7 @@ impl<T: CanTx> ControlLoop<T> {
             }
         };
         let out: StepOutputs = self.core.step(now_ns, ctx, &mut emit);
-        if out.command.is_none() {
-            c.commands_withheld.fetch_add(1, Relaxed);
-        }
+        self.core.account(c, &out);
         if let Some(t) = st.tx.as_mut() {
             let mut send = |f: &Frame, counter: &AtomicU64| match t.send(f) {
                 Ok(()) => {
@@ -278,9 +275,6 @@ impl<T: CanTx> ControlLoop<T> {
         if let Some(late) = lateness {
             st.hist.lateness.saturating_record(late.max(1));
         }
-        c.mode.store(u64::from(self.core.mode), Relaxed);
-        c.implausible.store(self.core.rejected_samples, Relaxed);
-        c.fault_bits.store(self.core.fault_bits(), Relaxed);
         c.steps.fetch_add(1, Release);
         if let Some(n) = st.handback_left.as_mut() {
             *n = n.saturating_sub(1);
