@@ -27,6 +27,9 @@ pub mod estimate;
 // Offline closed-loop quarter-car simulator (`absd sim`).
 pub mod sim;
 
+// The compiled tables the loop runs (message slots, codecs, input places),
+// produced by `config::resolve`, run by `runtime`.
+pub mod plan;
 // Daemon configuration (TOML via the config crate, env overrides).
 pub mod config;
 // CAN I/O: SocketCAN and an in-memory bus for tests.

@@ -336,7 +336,7 @@ fn every_numeric_key_is_bounded_documented_and_refused_outside() {
 /// Publishes `vals` (value index, value) into `slot` of the loop's inputs at `t`,
 /// as the receive thread would.
 fn publish(snap: &absd::runtime::snapshot::Snapshot, slot: usize, vals: &[(usize, f64)], t: u64) {
-    let mut a = [f64::NAN; absd::config::resolve::MAX_VALUES];
+    let mut a = [f64::NAN; absd::plan::MAX_VALUES];
     for &(i, x) in vals {
         a[i] = x;
     }

@@ -6,9 +6,10 @@
 //! status messages and the input signals in whatever DBC the vehicle uses, so `absd report` and
 //! `absd monitor` work on any bus absd runs on, with the same unit conversions the daemon uses.
 
-use crate::config::resolve::{Resolved, MAX_VALUES};
+use crate::config::Resolved;
 use crate::dbc::SignalCodec;
 use crate::frame::Frame;
+use crate::plan::{InputRef, MAX_VALUES};
 use crate::runtime::rx::{Reject, RxDecoder, Verdict};
 use embedded_can::Frame as _;
 
@@ -164,8 +165,8 @@ impl Observer {
         self.rx.values(slot)
     }
 
-    /// A configured input's latest value (`crate::config::resolve::InputRef`).
-    pub fn input(&self, ir: crate::config::resolve::InputRef) -> f64 {
+    /// A configured input's latest value.
+    pub fn input(&self, ir: InputRef) -> f64 {
         self.rx.values(ir.slot)[ir.value]
     }
 

@@ -35,12 +35,13 @@
 
 use super::snapshot::Snapshot;
 use super::telemetry::{Counters, Event, InputId};
-use crate::config::resolve::{CommandSpec, InputRef, Resolved, StatusSpec, MAX_SLOTS, MAX_VALUES};
+use crate::config::Resolved;
 use crate::control::{Controller, CrossWheel, StepInput, StepOutput, WheelController, WheelParams};
 use crate::dbc::{E2eSpec, SecOcSpec, SignalCodec};
 use crate::e2e::secoc::Authenticator;
 use crate::estimate::{BrakeGain, GainSample, RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
+use crate::plan::{CommandSpec, InputRef, StatusSpec, MAX_SLOTS, MAX_VALUES};
 use crate::supervisor::integrity::{IntegrityEvent, IntegrityMonitor, IntegritySpec, StreamCounts};
 use crate::supervisor::wheel_sensor::{self, Verdict as WheelVerdict};
 use crate::supervisor::{

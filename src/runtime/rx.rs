@@ -37,9 +37,9 @@
 
 use super::snapshot::{Slot, Snapshot};
 use super::telemetry::Counters;
-use crate::config::resolve::{Conversion, RateClock, RxMessage, ValueSpec, MAX_VALUES};
 use crate::e2e::{self, AliveCheck, AliveVerdict};
 use crate::frame::Frame;
+use crate::plan::{Conversion, RateClock, RxMessage, ValueSpec, MAX_VALUES};
 use crate::supervisor::integrity::RateBucket;
 use embedded_can::Frame as _;
 use std::sync::atomic::Ordering::Relaxed;

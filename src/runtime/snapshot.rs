@@ -18,7 +18,7 @@
 //! a counter read one frame early or late shifts a verdict by one frame and
 //! never corrupts it.
 
-use crate::config::resolve::{MAX_SLOTS, MAX_VALUES};
+use crate::plan::{MAX_SLOTS, MAX_VALUES};
 use crate::supervisor::integrity::StreamCounts;
 use std::sync::atomic::{fence, AtomicU64, Ordering};
 

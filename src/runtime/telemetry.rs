@@ -8,7 +8,7 @@
 //! events go through a bounded channel with `try_send`, and an event that does
 //! not fit is counted, not waited for.
 
-use crate::config::resolve::MAX_SLOTS;
+use crate::plan::MAX_SLOTS;
 use crate::supervisor::{FaultReason, Transition};
 use hdrhistogram::Histogram;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};

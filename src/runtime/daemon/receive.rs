@@ -6,7 +6,7 @@
 use super::error::StartError;
 use super::open::{sleep_unless, Backoff};
 use crate::can_io::{monotonic_ns, CanBus, CanRx, RxEvent};
-use crate::config::resolve::RxMessage;
+use crate::plan::RxMessage;
 use crate::runtime::rx::RxDecoder;
 use crate::runtime::snapshot::Snapshot;
 use crate::runtime::telemetry::{Counters, Event};
