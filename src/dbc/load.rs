@@ -7,8 +7,8 @@
 use super::error::{line_of_signal, line_of_token};
 use super::integrity::{Checksum, Family};
 use super::{
-    id_text, ByteOrder, Database, DbcError, DbcWarning, E2eSpec, Message, MuxRole, SecOcSpec,
-    Signal, SignalCodec, ValueKind,
+    id_text, ByteOrder, Database, DbcError, DbcWarning, E2eSpec, LayoutError, Message, MuxRole,
+    SecOcSpec, Signal, SignalCodec, ValueKind,
 };
 use can_dbc::{
     AttributeDefinition, AttributeValue, AttributeValueType, Comment, MessageId,
@@ -26,83 +26,12 @@ const ATTR_NODE_LONG: &str = "SystemNodeLongSymbol";
 /// Pseudo-message that holds signals not assigned to any frame.
 const INDEPENDENT: &str = "VECTOR__INDEPENDENT_SIG_MSG";
 
+/// Compiles a DBC's text: every message it can decode, and a warning (not an error) for each
+/// it cannot.
 pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
     let dbc = parse_ast(text, origin)?;
-    let invalid = |line: Option<usize>, message: String| DbcError::Invalid {
-        file: origin.to_string(),
-        line,
-        message,
-    };
-
-    let mut msg_comments: HashMap<MessageId, &str> = HashMap::new();
-    let mut sig_comments: HashMap<(MessageId, &str), &str> = HashMap::new();
-    let mut db_comment = None;
-    for c in &dbc.comments {
-        match c {
-            Comment::Message { id, comment } => {
-                msg_comments.insert(*id, comment);
-            }
-            Comment::Signal {
-                message_id,
-                name,
-                comment,
-            } => {
-                sig_comments.insert((*message_id, name.as_str()), comment);
-            }
-            Comment::Plain { comment } => db_comment = Some(comment.clone()),
-            _ => {}
-        }
-    }
-    let mut msg_attrs: HashMap<(MessageId, &str), &AttributeValue> = HashMap::new();
-    for a in &dbc.attribute_values_message {
-        msg_attrs.insert((a.message_id, a.name.as_str()), &a.value);
-    }
-    let mut sig_attrs: HashMap<(MessageId, &str, &str), &AttributeValue> = HashMap::new();
-    for a in &dbc.attribute_values_signal {
-        sig_attrs.insert(
-            (a.message_id, a.signal_name.as_str(), a.name.as_str()),
-            &a.value,
-        );
-    }
-    // Node long names: every place a node is named (BU_, transmitters, receivers).
-    let mut node_long: HashMap<&str, String> = HashMap::new();
-    for a in &dbc.attribute_values_node {
-        if a.name == ATTR_NODE_LONG {
-            if let Some(n) = attr_string(&a.value) {
-                node_long.insert(a.node_name.as_str(), n);
-            }
-        }
-    }
-    let node_name = |n: &str| node_long.get(n).cloned().unwrap_or_else(|| n.to_string());
-    let mut value_types: HashMap<(MessageId, &str), SignalExtendedValueType> = HashMap::new();
-    for v in &dbc.signal_extended_value_type_list {
-        value_types.insert(
-            (v.message_id, v.signal_name.as_str()),
-            v.signal_extended_value_type,
-        );
-    }
-    let mut tx: HashMap<MessageId, Vec<String>> = HashMap::new();
-    for t in &dbc.message_transmitters {
-        tx.entry(t.message_id)
-            .or_default()
-            .extend(t.transmitter.iter().cloned());
-    }
-    let mut ext_mux: HashMap<MessageId, Vec<&can_dbc::ExtendedMultiplex>> = HashMap::new();
-    for e in &dbc.extended_multiplex {
-        ext_mux.entry(e.message_id).or_default().push(e);
-    }
+    let (ld, db_comment) = Loader::index(text, origin, &dbc);
     let mut bo_lines = bo_lines_in_text(text);
-    let role_names: Vec<String> = dbc
-        .attribute_definitions
-        .iter()
-        .find_map(|d| match d {
-            AttributeDefinition::Signal(n, AttributeValueType::Enum(v)) if n == ATTR_ROLE => {
-                Some(v.clone())
-            }
-            _ => None,
-        })
-        .unwrap_or_default();
-    let cycle_default = dbc.attribute_default(ATTR_CYCLE);
     let family = Family::for_dbc_name(dbc_name(origin));
 
     let mut messages = Vec::with_capacity(dbc.messages.len());
@@ -122,6 +51,166 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             Some((line, written)) => (Some(line), written),
             None => (None, u64::from(m.id.raw())),
         };
+        messages.push(ld.message(m, bo_line, written, family, &mut warnings)?);
+        lines.push(bo_line);
+    }
+    warnings.extend(shared_names_and_ids(origin, &messages, &lines));
+    warnings.sort_by_key(|w| w.line.unwrap_or(usize::MAX));
+    let nodes = dbc.nodes.iter().map(|n| ld.node_name(&n.0)).collect();
+    Ok(Database::from_parts(
+        origin, messages, nodes, db_comment, family, warnings,
+    ))
+}
+
+/// Why absd cannot decode a message, with the line that says so.
+type Problem = Option<(Option<usize>, String)>;
+
+/// The AST's comments, attributes and side tables indexed once by message and signal (the
+/// module docs say why), with the text and origin that errors and warnings name.
+struct Loader<'a> {
+    text: &'a str,
+    origin: &'a str,
+    msg_comments: HashMap<MessageId, &'a str>,
+    sig_comments: HashMap<(MessageId, &'a str), &'a str>,
+    msg_attrs: HashMap<(MessageId, &'a str), &'a AttributeValue>,
+    sig_attrs: HashMap<(MessageId, &'a str, &'a str), &'a AttributeValue>,
+    /// Node long names: every place a node is named (BU_, transmitters, receivers).
+    node_long: HashMap<&'a str, String>,
+    value_types: HashMap<(MessageId, &'a str), SignalExtendedValueType>,
+    tx: HashMap<MessageId, Vec<String>>,
+    ext_mux: HashMap<MessageId, Vec<&'a can_dbc::ExtendedMultiplex>>,
+    /// The values of the AbsE2eRole enum, for roles given by index.
+    role_names: Vec<String>,
+    cycle_default: Option<&'a AttributeValue>,
+}
+
+/// The signals a message gives an E2E or SecOC role, by role.
+#[derive(Default)]
+struct Roles {
+    counter: Option<SignalCodec>,
+    crc: Option<SignalCodec>,
+    freshness: Option<SignalCodec>,
+    mac: Option<SignalCodec>,
+}
+
+impl<'a> Loader<'a> {
+    /// Builds the lookups from the AST; also returns the database's own comment.
+    fn index(text: &'a str, origin: &'a str, dbc: &'a can_dbc::Dbc) -> (Self, Option<String>) {
+        let mut msg_comments: HashMap<MessageId, &str> = HashMap::new();
+        let mut sig_comments: HashMap<(MessageId, &str), &str> = HashMap::new();
+        let mut db_comment = None;
+        for c in &dbc.comments {
+            match c {
+                Comment::Message { id, comment } => {
+                    msg_comments.insert(*id, comment);
+                }
+                Comment::Signal {
+                    message_id,
+                    name,
+                    comment,
+                } => {
+                    sig_comments.insert((*message_id, name.as_str()), comment);
+                }
+                Comment::Plain { comment } => db_comment = Some(comment.clone()),
+                _ => {}
+            }
+        }
+        let mut msg_attrs: HashMap<(MessageId, &str), &AttributeValue> = HashMap::new();
+        for a in &dbc.attribute_values_message {
+            msg_attrs.insert((a.message_id, a.name.as_str()), &a.value);
+        }
+        let mut sig_attrs: HashMap<(MessageId, &str, &str), &AttributeValue> = HashMap::new();
+        for a in &dbc.attribute_values_signal {
+            sig_attrs.insert(
+                (a.message_id, a.signal_name.as_str(), a.name.as_str()),
+                &a.value,
+            );
+        }
+        let mut node_long: HashMap<&str, String> = HashMap::new();
+        for a in &dbc.attribute_values_node {
+            if a.name == ATTR_NODE_LONG {
+                if let Some(n) = attr_string(&a.value) {
+                    node_long.insert(a.node_name.as_str(), n);
+                }
+            }
+        }
+        let mut value_types: HashMap<(MessageId, &str), SignalExtendedValueType> = HashMap::new();
+        for v in &dbc.signal_extended_value_type_list {
+            value_types.insert(
+                (v.message_id, v.signal_name.as_str()),
+                v.signal_extended_value_type,
+            );
+        }
+        let mut tx: HashMap<MessageId, Vec<String>> = HashMap::new();
+        for t in &dbc.message_transmitters {
+            tx.entry(t.message_id)
+                .or_default()
+                .extend(t.transmitter.iter().cloned());
+        }
+        let mut ext_mux: HashMap<MessageId, Vec<&can_dbc::ExtendedMultiplex>> = HashMap::new();
+        for e in &dbc.extended_multiplex {
+            ext_mux.entry(e.message_id).or_default().push(e);
+        }
+        let role_names: Vec<String> = dbc
+            .attribute_definitions
+            .iter()
+            .find_map(|d| match d {
+                AttributeDefinition::Signal(n, AttributeValueType::Enum(v)) if n == ATTR_ROLE => {
+                    Some(v.clone())
+                }
+                _ => None,
+            })
+            .unwrap_or_default();
+        let ld = Loader {
+            text,
+            origin,
+            msg_comments,
+            sig_comments,
+            msg_attrs,
+            sig_attrs,
+            node_long,
+            value_types,
+            tx,
+            ext_mux,
+            role_names,
+            cycle_default: dbc.attribute_default(ATTR_CYCLE),
+        };
+        (ld, db_comment)
+    }
+
+    /// A node's long name if it has one, else its name.
+    fn node_name(&self, n: &str) -> String {
+        self.node_long
+            .get(n)
+            .cloned()
+            .unwrap_or_else(|| n.to_string())
+    }
+
+    /// An error that stops the load, at `line` of this file.
+    fn invalid(&self, line: Option<usize>, message: String) -> DbcError {
+        DbcError::Invalid {
+            file: self.origin.to_string(),
+            line,
+            message,
+        }
+    }
+
+    /// The line of signal `s` under its message's `BO_` line.
+    fn sig_line(&self, bo_line: Option<usize>, s: &can_dbc::Signal) -> Option<usize> {
+        bo_line.and_then(|l| line_of_signal(self.text, l, &s.name))
+    }
+
+    /// Compiles one message (`written`: its identifier as the `BO_` line writes it). What
+    /// absd cannot decode becomes a warning and the message's `unsupported`; what the DBC
+    /// gets wrong about E2E or SecOC is an error.
+    fn message(
+        &self,
+        m: &'a can_dbc::Message,
+        bo_line: Option<usize>,
+        written: u64,
+        family: Option<Family>,
+        warnings: &mut Vec<DbcWarning>,
+    ) -> Result<Message, DbcError> {
         // can-dbc truncates standard ids to 16 bits: the id is the number as
         // written (under 2^31, bit 31 being the extended flag).
         let (id, extended) = match m.id {
@@ -129,10 +218,9 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             MessageId::Extended(e) => (e, true),
         };
         let dbc_id = if extended { m.id.raw() } else { id };
-        let msg_line = || bo_line;
         // Why absd cannot decode this message, with the line that says so;
         // the first reason found is kept. The rest of the file loads.
-        let mut problem: Option<(Option<usize>, String)> = None;
+        let mut problem: Problem = None;
         if !extended && id > 0x7FF {
             // Such a frame cannot exist on the bus.
             problem = Some((
@@ -143,215 +231,33 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
         if m.size > 64 {
             problem.get_or_insert((bo_line, format!("length {} exceeds 64 bytes", m.size)));
         }
-        let mut signals = Vec::with_capacity(m.signals.len());
-        // The AST of each compiled signal, parallel to `signals`.
-        let mut compiled = Vec::with_capacity(m.signals.len());
-        let mut counter = None;
-        let mut crc = None;
-        let mut freshness = None;
-        let mut mac = None;
-        for s in &m.signals {
-            let sig_line = || bo_line.and_then(|l| line_of_signal(text, l, &s.name));
-            let kind = match value_types.get(&(m.id, s.name.as_str())) {
-                Some(SignalExtendedValueType::IEEEfloat32Bit) => ValueKind::Float32,
-                Some(SignalExtendedValueType::IEEEdouble64bit) => ValueKind::Float64,
-                _ => match s.value_type {
-                    can_dbc::ValueType::Signed => ValueKind::Signed,
-                    can_dbc::ValueType::Unsigned => ValueKind::Unsigned,
-                },
-            };
-            let order = match s.byte_order {
-                can_dbc::ByteOrder::LittleEndian => ByteOrder::Intel,
-                can_dbc::ByteOrder::BigEndian => ByteOrder::Motorola,
-            };
-            let codec = match SignalCodec::new(
-                s.start_bit,
-                s.size,
-                order,
-                kind,
-                s.factor,
-                s.offset,
-                numeric(s.min),
-                numeric(s.max),
-            ) {
-                Ok(c) => c,
-                Err(e) => {
-                    problem.get_or_insert((sig_line(), format!("signal {}: {e}", s.name)));
-                    continue;
-                }
-            };
-            match sig_attrs.get(&(m.id, s.name.as_str(), ATTR_ROLE)) {
-                None => {}
-                Some(v) => {
-                    let role = match v {
-                        AttributeValue::String(s) => s.clone(),
-                        AttributeValue::Uint(i) => {
-                            role_names.get(*i as usize).cloned().unwrap_or_default()
-                        }
-                        AttributeValue::Int(i) => {
-                            role_names.get(*i as usize).cloned().unwrap_or_default()
-                        }
-                        AttributeValue::Double(_) => String::new(),
-                    };
-                    let slot = match role.as_str() {
-                        "None" => None,
-                        "AliveCounter" => Some(&mut counter),
-                        "Crc8SaeJ1850" => {
-                            if codec.len() != 8 {
-                                return Err(invalid(
-                                    sig_line(),
-                                    format!(
-                                        "signal {}.{}: a Crc8SaeJ1850 field must be 8 bits",
-                                        m.name, s.name
-                                    ),
-                                ));
-                            }
-                            Some(&mut crc)
-                        }
-                        "SecOcFreshness" => Some(&mut freshness),
-                        "SecOcMac" => {
-                            if !(24..=64).contains(&codec.len()) {
-                                return Err(invalid(
-                                    sig_line(),
-                                    format!(
-                                        "signal {}.{}: a SecOcMac field must be 24 to 64 bits, not {}",
-                                        m.name, s.name, codec.len()
-                                    ),
-                                ));
-                            }
-                            Some(&mut mac)
-                        }
-                        _ => {
-                            return Err(invalid(
-                                line_of_token(text, ATTR_ROLE),
-                                format!(
-                                    "signal {}.{}: unknown {ATTR_ROLE} value {v:?}",
-                                    m.name, s.name
-                                ),
-                            ))
-                        }
-                    };
-                    if let Some(slot) = slot {
-                        if slot.replace(codec).is_some() {
-                            return Err(invalid(
-                                sig_line(),
-                                format!("message {}: two signals with {ATTR_ROLE} {role}", m.name),
-                            ));
-                        }
-                    }
-                }
-            }
-            let name = sig_attrs
-                .get(&(m.id, s.name.as_str(), ATTR_SIG_LONG))
-                .and_then(|v| attr_string(v))
-                .unwrap_or_else(|| s.name.clone());
-            signals.push(Signal {
-                name,
-                short_name: s.name.clone(),
-                codec,
-                mux: MuxRole::Plain,
-                unit: s.unit.clone(),
-                comment: sig_comments
-                    .get(&(m.id, s.name.as_str()))
-                    .map(|c| c.to_string()),
-                receivers: s.receivers.iter().map(|r| node_name(r)).collect(),
-            });
-            compiled.push(s);
-        }
-        let entries = ext_mux.get(&m.id).map(Vec::as_slice).unwrap_or(&[]);
-        if let Err(why) = assign_mux(&compiled, entries, &mut signals) {
-            problem.get_or_insert((bo_line, why));
-        }
+        let mut roles = Roles::default();
+        let signals = self.signals(m, bo_line, &mut problem, &mut roles)?;
+        let (e2e, secoc) = self.protection(m, bo_line, roles, dbc_id)?;
 
-        let data_id =
-            match msg_attrs.get(&(m.id, ATTR_DATA_ID)) {
-                None => None,
-                Some(v) => Some(attr_u64(v).and_then(|x| u8::try_from(x).ok()).ok_or_else(
-                    || {
-                        invalid(
-                            line_of_token(text, ATTR_DATA_ID),
-                            format!("message {}: {ATTR_DATA_ID} {v:?} is not 0..=255", m.name),
-                        )
-                    },
-                )?),
-            };
-        if crc.is_some() && data_id.is_none() {
-            return Err(invalid(
-                msg_line(),
-                format!(
-                    "message {}: a Crc8SaeJ1850 signal needs an {ATTR_DATA_ID}",
-                    m.name
-                ),
-            ));
-        }
-        let secoc = match (freshness, mac) {
-            (None, None) => None,
-            (Some(freshness), Some(mac)) => {
-                let v = msg_attrs.get(&(m.id, ATTR_SECOC_DATA_ID)).ok_or_else(|| {
-                    invalid(
-                        msg_line(),
-                        format!(
-                            "message {}: SecOC fields need an {ATTR_SECOC_DATA_ID}",
-                            m.name
-                        ),
-                    )
-                })?;
-                let data_id = attr_u64(v)
-                    .and_then(|x| u16::try_from(x).ok())
-                    .ok_or_else(|| {
-                        invalid(
-                            line_of_token(text, ATTR_SECOC_DATA_ID),
-                            format!(
-                                "message {}: {ATTR_SECOC_DATA_ID} {v:?} is not 0..=65535",
-                                m.name
-                            ),
-                        )
-                    })?;
-                Some(SecOcSpec {
-                    data_id,
-                    freshness,
-                    mac,
-                })
-            }
-            _ => {
-                return Err(invalid(
-                    msg_line(),
-                    format!(
-                        "message {}: SecOC needs both a SecOcFreshness and a SecOcMac signal",
-                        m.name
-                    ),
-                ))
-            }
-        };
-        let e2e = (data_id.is_some() || counter.is_some() || crc.is_some()).then_some(E2eSpec {
-            data_id: data_id.unwrap_or(0),
-            counter,
-            crc,
-            checksum: Checksum::AbsCrc8,
-            address: dbc_id,
-        });
-
-        let cycle_time_ms = msg_attrs
+        let cycle_time_ms = self
+            .msg_attrs
             .get(&(m.id, ATTR_CYCLE))
             .copied()
-            .or(cycle_default)
+            .or(self.cycle_default)
             .and_then(attr_u64)
             .and_then(|c| u32::try_from(c).ok())
             .filter(|&c| c > 0);
-        let mut senders: Vec<String> = m.transmitter.iter().map(|t| node_name(t)).collect();
-        for t in tx.get(&m.id).into_iter().flatten() {
-            let t = node_name(t);
+        let mut senders: Vec<String> = m.transmitter.iter().map(|t| self.node_name(t)).collect();
+        for t in self.tx.get(&m.id).into_iter().flatten() {
+            let t = self.node_name(t);
             if !senders.contains(&t) {
                 senders.push(t);
             }
         }
-        let name = msg_attrs
+        let name = self
+            .msg_attrs
             .get(&(m.id, ATTR_MSG_LONG))
             .and_then(|v| attr_string(v))
             .unwrap_or_else(|| m.name.clone());
         let unsupported = problem.map(|(line, why)| {
             warnings.push(DbcWarning {
-                file: origin.to_string(),
+                file: self.origin.to_string(),
                 line,
                 message: format!(
                     "message {name} ({}): {why}; absd does not decode this message",
@@ -372,7 +278,7 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
             e2e,
             secoc,
             senders,
-            comment: msg_comments.get(&m.id).map(|c| c.to_string()),
+            comment: self.msg_comments.get(&m.id).map(|c| c.to_string()),
             unsupported,
         };
         if msg.e2e.is_none() {
@@ -380,15 +286,255 @@ pub(super) fn load(text: &str, origin: &str) -> Result<Database, DbcError> {
                 msg.e2e = msg.vehicle_e2e(f);
             }
         }
-        messages.push(msg);
-        lines.push(bo_line);
+        Ok(msg)
     }
-    warnings.extend(shared_names_and_ids(origin, &messages, &lines));
-    warnings.sort_by_key(|w| w.line.unwrap_or(usize::MAX));
-    let nodes = dbc.nodes.iter().map(|n| node_name(&n.0)).collect();
-    Ok(Database::from_parts(
-        origin, messages, nodes, db_comment, family, warnings,
-    ))
+
+    /// A message's signals with their roles and multiplexing; a signal absd cannot lay out
+    /// (or a broken multiplex) is the message's problem, the rest still compile.
+    fn signals(
+        &self,
+        m: &'a can_dbc::Message,
+        bo_line: Option<usize>,
+        problem: &mut Problem,
+        roles: &mut Roles,
+    ) -> Result<Vec<Signal>, DbcError> {
+        let mut signals = Vec::with_capacity(m.signals.len());
+        // The AST of each compiled signal, parallel to `signals`.
+        let mut compiled = Vec::with_capacity(m.signals.len());
+        for s in &m.signals {
+            let codec = match self.codec(m, s) {
+                Ok(c) => c,
+                Err(e) => {
+                    problem.get_or_insert((
+                        self.sig_line(bo_line, s),
+                        format!("signal {}: {e}", s.name),
+                    ));
+                    continue;
+                }
+            };
+            self.assign_role(m, s, bo_line, codec, roles)?;
+            let name = self
+                .sig_attrs
+                .get(&(m.id, s.name.as_str(), ATTR_SIG_LONG))
+                .and_then(|v| attr_string(v))
+                .unwrap_or_else(|| s.name.clone());
+            signals.push(Signal {
+                name,
+                short_name: s.name.clone(),
+                codec,
+                mux: MuxRole::Plain,
+                unit: s.unit.clone(),
+                comment: self
+                    .sig_comments
+                    .get(&(m.id, s.name.as_str()))
+                    .map(|c| c.to_string()),
+                receivers: s.receivers.iter().map(|r| self.node_name(r)).collect(),
+            });
+            compiled.push(s);
+        }
+        let entries = self.ext_mux.get(&m.id).map(Vec::as_slice).unwrap_or(&[]);
+        if let Err(why) = assign_mux(&compiled, entries, &mut signals) {
+            problem.get_or_insert((bo_line, why));
+        }
+        Ok(signals)
+    }
+
+    /// A signal's layout: bits, byte order, and value type (SIG_VALTYPE_ over the sign).
+    fn codec(&self, m: &can_dbc::Message, s: &can_dbc::Signal) -> Result<SignalCodec, LayoutError> {
+        let kind = match self.value_types.get(&(m.id, s.name.as_str())) {
+            Some(SignalExtendedValueType::IEEEfloat32Bit) => ValueKind::Float32,
+            Some(SignalExtendedValueType::IEEEdouble64bit) => ValueKind::Float64,
+            _ => match s.value_type {
+                can_dbc::ValueType::Signed => ValueKind::Signed,
+                can_dbc::ValueType::Unsigned => ValueKind::Unsigned,
+            },
+        };
+        let order = match s.byte_order {
+            can_dbc::ByteOrder::LittleEndian => ByteOrder::Intel,
+            can_dbc::ByteOrder::BigEndian => ByteOrder::Motorola,
+        };
+        SignalCodec::new(
+            s.start_bit,
+            s.size,
+            order,
+            kind,
+            s.factor,
+            s.offset,
+            numeric(s.min),
+            numeric(s.max),
+        )
+    }
+
+    /// The signal's AbsE2eRole, if any, into its slot of `roles`: a wrong width, an unknown
+    /// role or a role given twice in one message is an error.
+    fn assign_role(
+        &self,
+        m: &can_dbc::Message,
+        s: &can_dbc::Signal,
+        bo_line: Option<usize>,
+        codec: SignalCodec,
+        roles: &mut Roles,
+    ) -> Result<(), DbcError> {
+        let Some(v) = self.sig_attrs.get(&(m.id, s.name.as_str(), ATTR_ROLE)) else {
+            return Ok(());
+        };
+        let by_index = |i: usize| self.role_names.get(i).cloned().unwrap_or_default();
+        let role = match v {
+            AttributeValue::String(s) => s.clone(),
+            AttributeValue::Uint(i) => by_index(*i as usize),
+            AttributeValue::Int(i) => by_index(*i as usize),
+            AttributeValue::Double(_) => String::new(),
+        };
+        let slot = match role.as_str() {
+            "None" => None,
+            "AliveCounter" => Some(&mut roles.counter),
+            "Crc8SaeJ1850" => {
+                if codec.len() != 8 {
+                    return Err(self.invalid(
+                        self.sig_line(bo_line, s),
+                        format!(
+                            "signal {}.{}: a Crc8SaeJ1850 field must be 8 bits",
+                            m.name, s.name
+                        ),
+                    ));
+                }
+                Some(&mut roles.crc)
+            }
+            "SecOcFreshness" => Some(&mut roles.freshness),
+            "SecOcMac" => {
+                if !(24..=64).contains(&codec.len()) {
+                    return Err(self.invalid(
+                        self.sig_line(bo_line, s),
+                        format!(
+                            "signal {}.{}: a SecOcMac field must be 24 to 64 bits, not {}",
+                            m.name,
+                            s.name,
+                            codec.len()
+                        ),
+                    ));
+                }
+                Some(&mut roles.mac)
+            }
+            _ => {
+                return Err(self.invalid(
+                    line_of_token(self.text, ATTR_ROLE),
+                    format!(
+                        "signal {}.{}: unknown {ATTR_ROLE} value {v:?}",
+                        m.name, s.name
+                    ),
+                ))
+            }
+        };
+        if let Some(slot) = slot {
+            if slot.replace(codec).is_some() {
+                return Err(self.invalid(
+                    self.sig_line(bo_line, s),
+                    format!("message {}: two signals with {ATTR_ROLE} {role}", m.name),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The message's E2E (AbsE2eDataId, counter, CRC) and SecOC specs from its roles; a
+    /// missing or out-of-range data id, or half of SecOC, is an error.
+    fn protection(
+        &self,
+        m: &can_dbc::Message,
+        bo_line: Option<usize>,
+        roles: Roles,
+        dbc_id: u32,
+    ) -> Result<(Option<E2eSpec>, Option<SecOcSpec>), DbcError> {
+        let Roles {
+            counter,
+            crc,
+            freshness,
+            mac,
+        } = roles;
+        let data_id =
+            match self.msg_attrs.get(&(m.id, ATTR_DATA_ID)) {
+                None => None,
+                Some(v) => Some(attr_u64(v).and_then(|x| u8::try_from(x).ok()).ok_or_else(
+                    || {
+                        self.invalid(
+                            line_of_token(self.text, ATTR_DATA_ID),
+                            format!("message {}: {ATTR_DATA_ID} {v:?} is not 0..=255", m.name),
+                        )
+                    },
+                )?),
+            };
+        if crc.is_some() && data_id.is_none() {
+            return Err(self.invalid(
+                bo_line,
+                format!(
+                    "message {}: a Crc8SaeJ1850 signal needs an {ATTR_DATA_ID}",
+                    m.name
+                ),
+            ));
+        }
+        let secoc = self.secoc(m, bo_line, freshness, mac)?;
+        let e2e = (data_id.is_some() || counter.is_some() || crc.is_some()).then_some(E2eSpec {
+            data_id: data_id.unwrap_or(0),
+            counter,
+            crc,
+            checksum: Checksum::AbsCrc8,
+            address: dbc_id,
+        });
+        Ok((e2e, secoc))
+    }
+
+    /// The SecOC spec when the message has both a freshness and a MAC signal (and its
+    /// AbsSecOcDataId); one without the other is an error.
+    fn secoc(
+        &self,
+        m: &can_dbc::Message,
+        bo_line: Option<usize>,
+        freshness: Option<SignalCodec>,
+        mac: Option<SignalCodec>,
+    ) -> Result<Option<SecOcSpec>, DbcError> {
+        Ok(match (freshness, mac) {
+            (None, None) => None,
+            (Some(freshness), Some(mac)) => {
+                let v = self
+                    .msg_attrs
+                    .get(&(m.id, ATTR_SECOC_DATA_ID))
+                    .ok_or_else(|| {
+                        self.invalid(
+                            bo_line,
+                            format!(
+                                "message {}: SecOC fields need an {ATTR_SECOC_DATA_ID}",
+                                m.name
+                            ),
+                        )
+                    })?;
+                let data_id = attr_u64(v)
+                    .and_then(|x| u16::try_from(x).ok())
+                    .ok_or_else(|| {
+                        self.invalid(
+                            line_of_token(self.text, ATTR_SECOC_DATA_ID),
+                            format!(
+                                "message {}: {ATTR_SECOC_DATA_ID} {v:?} is not 0..=65535",
+                                m.name
+                            ),
+                        )
+                    })?;
+                Some(SecOcSpec {
+                    data_id,
+                    freshness,
+                    mac,
+                })
+            }
+            _ => {
+                return Err(self.invalid(
+                    bo_line,
+                    format!(
+                        "message {}: SecOC needs both a SecOcFreshness and a SecOcMac signal",
+                        m.name
+                    ),
+                ))
+            }
+        })
+    }
 }
 
 /// The messages that share a key, in file order, each group once (by its
