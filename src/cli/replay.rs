@@ -250,6 +250,7 @@ fn text_of(o: &Out, iface: &str) -> String {
     s.split_whitespace().last().unwrap_or("").to_string()
 }
 
+/// `absd replay`: load, replay, write the frames, summarise on stderr, compare if asked.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let r = super::run::load_resolved(&args.config)?;
     let open_loop = args.what_if.is_some() || !args.set.is_empty();
@@ -272,16 +273,73 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(s) if !s.is_empty() && cap.format == Some(Format::Candump) => s.to_string(),
         _ => step_cfg.config.can.iface.clone(),
     };
-    // Which recorded frames are absd's outputs, per the configuration absd ran with.
+    let input_ids: Vec<(u32, bool)> = step_cfg.filters();
+    let (mut recorded, ignored) = split_recorded(&cap, &r, &input_ids);
+
+    let mut err = std::io::stderr().lock();
+    let replay = if timer {
+        let ctx = TimerContext {
+            step_cfg: &step_cfg,
+            r: &r,
+            cap: &cap,
+            input_ids: &input_ids,
+            iface: &iface,
+            origin: &origin,
+        };
+        replay_on_recorded_deadlines(&ctx, &mut recorded)?
+    } else {
+        replay_frame_triggered(&step_cfg, &cap)?
+    };
+    write_replayed(&args, open_loop, &origin, &iface, &replay.streams)?;
+    write_summary(&mut err, &args, open_loop, &replay, &cap, &ignored)?;
+    if !args.compare {
+        return Ok(ExitCode::SUCCESS);
+    }
+    let cmp = compare(
+        &recorded,
+        &replay.streams,
+        &iface,
+        &r,
+        replay.last_trigger_line,
+    );
+    write_comparison(&mut err, &cmp)?;
+    if cmp.compared_cmd + cmp.compared_status == 0 {
+        return Err(coded(
+            EXIT_DATAERR,
+            format!("{origin}: --compare: the capture holds no command or status frame of absd"),
+        ));
+    }
+    Ok(if cmp.differ == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// What one replay produced: the frames, the stepper (for its counters), the line of the last
+/// step's input, the supervisor's transitions and how the time axis was made.
+struct Replay {
+    streams: Streams,
+    stepper: FrameStepper,
+    last_trigger_line: u64,
+    events: Vec<String>,
+    timing_note: String,
+}
+
+/// Per identifier absd neither reads nor sends: (first line, frames), for the summary.
+type Ignored = HashMap<(u32, bool), (u64, u64)>;
+
+/// The recorded frames that are absd's outputs (per the configuration absd ran with), and per
+/// identifier absd neither reads nor sends its first line and frame count.
+fn split_recorded(cap: &Capture, r: &Resolved, input_ids: &[(u32, bool)]) -> (Streams, Ignored) {
     let (cmd_id, status_id) = (
         (r.command.id, r.command.extended),
         r.status.map(|s| (s.id, s.extended)),
     );
     let is_cmd = |f: &Frame| (f.raw_id(), f.is_extended()) == cmd_id;
     let is_status = |f: &Frame| Some((f.raw_id(), f.is_extended())) == status_id;
-    let input_ids: Vec<(u32, bool)> = step_cfg.filters();
     let mut recorded = Streams::default();
-    let mut ignored: HashMap<(u32, bool), (u64, u64)> = HashMap::new();
+    let mut ignored: Ignored = HashMap::new();
     for c in &cap.frames {
         let key = (c.frame.raw_id(), c.frame.is_extended());
         let out = Out {
@@ -298,87 +356,115 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             ignored.entry(key).or_insert((c.line, 0)).1 += 1;
         }
     }
+    (recorded, ignored)
+}
 
-    let mut err = std::io::stderr().lock();
+/// What the timer-mode replay reads: both configurations, the capture, the input identifiers,
+/// and the interface and origin the comparison and errors name.
+struct TimerContext<'a> {
+    step_cfg: &'a Resolved,
+    r: &'a Resolved,
+    cap: &'a Capture,
+    input_ids: &'a [(u32, bool)],
+    iface: &'a str,
+    origin: &'a str,
+}
+
+/// Timer mode: the deadlines from the recorded outputs' times (each recorded output gets its
+/// step), then the replay with the receive delay that reproduces the most commands.
+fn replay_on_recorded_deadlines(
+    ctx: &TimerContext,
+    recorded: &mut Streams,
+) -> anyhow::Result<Replay> {
+    let (step_cfg, origin) = (ctx.step_cfg, ctx.origin);
+    let period_ns = step_cfg.period_ns.max(1);
+    let outputs: Vec<timer::Output> = {
+        let mut v: Vec<timer::Output> = recorded
+            .commands
+            .iter()
+            .map(|o| (o, true))
+            .chain(recorded.status.iter().map(|o| (o, false)))
+            .filter_map(|(o, command)| {
+                o.t.map(|t| timer::Output {
+                    line: o.line,
+                    t,
+                    command,
+                })
+            })
+            .collect();
+        v.sort_by_key(|o| o.line);
+        v
+    };
+    let plan = timer::Plan::new(&outputs, period_ns, origin).map_err(|e| match e {
+        CaptureError::Empty { .. } => coded(
+            EXIT_DATAERR,
+            format!(
+                "{origin}: trigger = \"timer\" but the capture holds no command or status \
+                 frame of absd to take the step times from"
+            ),
+        ),
+        e => coded(EXIT_DATAERR, e),
+    })?;
+    for o in recorded
+        .commands
+        .iter_mut()
+        .chain(recorded.status.iter_mut())
+    {
+        o.step = o.t.map(|t| plan.index(t));
+    }
+    let inputs: Vec<&Captured> = ctx
+        .cap
+        .frames
+        .iter()
+        .filter(|c| {
+            ctx.input_ids
+                .contains(&(c.frame.raw_id(), c.frame.is_extended()))
+        })
+        .collect();
+    // How long after candump saw a frame absd's loop could use it is not in the capture:
+    // take the candidate delay that reproduces the most commands (content, not counter).
+    let mut best: Option<(usize, f64, Streams, FrameStepper, u64, Vec<String>)> = None;
+    for delay_us in RECEIVE_DELAYS_US {
+        let mut st = FrameStepper::new(step_cfg).map_err(|e| coded(EXIT_CONFIG, e))?;
+        let mut ev = Vec::new();
+        let (streams, last) = replay_timer(&mut st, &inputs, &plan, delay_us * 1e-6, &mut ev);
+        let score = compare(recorded, &streams, ctx.iface, ctx.r, last).cmd_same_content;
+        if best.as_ref().is_none_or(|b| score > b.0) {
+            best = Some((score, delay_us, streams, st, last, ev));
+        }
+    }
+    let Some((_, delay_us, streams, stepper, last_trigger_line, events)) = best else {
+        unreachable!("RECEIVE_DELAYS_US is not empty")
+    };
+    let timing_note = format!(
+        "{}; receive delay taken as {delay_us:.0} us",
+        plan.describe()
+    );
+    Ok(Replay {
+        streams,
+        stepper,
+        last_trigger_line,
+        events,
+        timing_note,
+    })
+}
+
+/// Frame mode: one step per accepted trigger sample, the capture's frames fed in order.
+fn replay_frame_triggered(step_cfg: &Resolved, cap: &Capture) -> anyhow::Result<Replay> {
     let stamp = |t: Option<f64>| t.map_or(0, |t| (t.max(0.0) * 1e9) as u64);
     let mut events: Vec<String> = Vec::new();
-    let timing_note;
-    let replayed;
-    let last_trigger_line;
-    let mut stepper;
-    if timer {
-        let period_ns = step_cfg.period_ns.max(1);
-        let outputs: Vec<timer::Output> = {
-            let mut v: Vec<timer::Output> = recorded
-                .commands
-                .iter()
-                .map(|o| (o, true))
-                .chain(recorded.status.iter().map(|o| (o, false)))
-                .filter_map(|(o, command)| {
-                    o.t.map(|t| timer::Output {
-                        line: o.line,
-                        t,
-                        command,
-                    })
-                })
-                .collect();
-            v.sort_by_key(|o| o.line);
-            v
-        };
-        let plan = timer::Plan::new(&outputs, period_ns, &origin).map_err(|e| match e {
-            CaptureError::Empty { .. } => coded(
-                EXIT_DATAERR,
-                format!(
-                    "{origin}: trigger = \"timer\" but the capture holds no command or status \
-                     frame of absd to take the step times from"
-                ),
-            ),
-            e => coded(EXIT_DATAERR, e),
-        })?;
-        for o in recorded
-            .commands
-            .iter_mut()
-            .chain(recorded.status.iter_mut())
-        {
-            o.step = o.t.map(|t| plan.index(t));
-        }
-        let inputs: Vec<&Captured> = cap
-            .frames
-            .iter()
-            .filter(|c| input_ids.contains(&(c.frame.raw_id(), c.frame.is_extended())))
-            .collect();
-        // How long after candump saw a frame absd's loop could use it is not in the capture:
-        // take the candidate delay that reproduces the most commands (content, not counter).
-        let mut best: Option<(usize, f64, Streams, FrameStepper, u64, Vec<String>)> = None;
-        for delay_us in RECEIVE_DELAYS_US {
-            let mut st = FrameStepper::new(&step_cfg).map_err(|e| coded(EXIT_CONFIG, e))?;
-            let mut ev = Vec::new();
-            let (streams, last) = replay_timer(&mut st, &inputs, &plan, delay_us * 1e-6, &mut ev);
-            let score = compare(&recorded, &streams, &iface, &r, last).cmd_same_content;
-            if best.as_ref().is_none_or(|b| score > b.0) {
-                best = Some((score, delay_us, streams, st, last, ev));
-            }
-        }
-        let Some((_, delay_us, streams, st, last, ev)) = best else {
-            unreachable!("RECEIVE_DELAYS_US is not empty")
-        };
-        timing_note = format!(
-            "{}; receive delay taken as {delay_us:.0} us",
-            plan.describe()
-        );
-        (replayed, stepper, last_trigger_line, events) = (streams, st, last, ev);
-    } else {
-        stepper = FrameStepper::new(&step_cfg).map_err(|e| coded(EXIT_CONFIG, e))?;
-        timing_note = format!(
-            "frame trigger: one step per accepted {} sample, virtual time = steps x {} ms",
-            step_cfg
-                .slots
-                .get(step_cfg.trigger_slot)
-                .map_or("trigger", |s| s.name.as_str()),
-            step_cfg.config.loop_.period_ms
-        );
-        let mut streams = Streams::default();
-        let mut last = 0;
+    let mut stepper = FrameStepper::new(step_cfg).map_err(|e| coded(EXIT_CONFIG, e))?;
+    let timing_note = format!(
+        "frame trigger: one step per accepted {} sample, virtual time = steps x {} ms",
+        step_cfg
+            .slots
+            .get(step_cfg.trigger_slot)
+            .map_or("trigger", |s| s.name.as_str()),
+        step_cfg.config.loop_.period_ms
+    );
+    let mut streams = Streams::default();
+    let mut last = 0;
+    {
         let mut on_event = event_sink(&mut events);
         for c in &cap.frames {
             if let Some(out) = stepper.feed(&c.frame, stamp(c.t), &mut on_event) {
@@ -386,53 +472,77 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 last = c.line;
             }
         }
-        (replayed, last_trigger_line) = (streams, last);
     }
-    let stepper = stepper;
+    Ok(Replay {
+        streams,
+        stepper,
+        last_trigger_line: last,
+        events,
+        timing_note,
+    })
+}
 
-    // The replayed frames.
-    {
-        let sink: Box<dyn Write> = match &args.output {
-            Some(p) => Box::new(
-                std::fs::File::create(p)
-                    .map_err(|e| coded(EXIT_NOINPUT, format!("{}: {e}", p.display())))?,
-            ),
-            None => Box::new(std::io::stdout().lock()),
+/// The replayed frames as `candump -L` lines (to `-o FILE` or stdout), interleaved as the
+/// daemon sends them, under an open-loop banner when the configuration differs.
+fn write_replayed(
+    args: &Args,
+    open_loop: bool,
+    origin: &str,
+    iface: &str,
+    replayed: &Streams,
+) -> anyhow::Result<()> {
+    let sink: Box<dyn Write> = match &args.output {
+        Some(p) => Box::new(
+            std::fs::File::create(p)
+                .map_err(|e| coded(EXIT_NOINPUT, format!("{}: {e}", p.display())))?,
+        ),
+        None => Box::new(std::io::stdout().lock()),
+    };
+    let mut w = BufWriter::with_capacity(1 << 16, sink);
+    if open_loop {
+        writeln!(
+            w,
+            "# open loop: what {} would have commanded on the inputs of {origin}; the inputs are \
+             what the vehicle did under the recorded commands, not under these",
+            args.what_if.as_deref().unwrap_or(&args.config).display()
+        )?;
+    }
+    // Interleave as the daemon sends: per step the command, then the status pages.
+    let (mut i, mut j) = (0, 0);
+    while i < replayed.commands.len() || j < replayed.status.len() {
+        let take_cmd = match (replayed.commands.get(i), replayed.status.get(j)) {
+            (Some(c), Some(s)) => c.line <= s.line,
+            (Some(_), None) => true,
+            _ => false,
         };
-        let mut w = BufWriter::with_capacity(1 << 16, sink);
-        if open_loop {
-            writeln!(
-                w,
-                "# open loop: what {} would have commanded on the inputs of {origin}; the inputs are \
-                 what the vehicle did under the recorded commands, not under these",
-                args.what_if.as_deref().unwrap_or(&args.config).display()
-            )?;
-        }
-        // Interleave as the daemon sends: per step the command, then the status pages.
-        let (mut i, mut j) = (0, 0);
-        while i < replayed.commands.len() || j < replayed.status.len() {
-            let take_cmd = match (replayed.commands.get(i), replayed.status.get(j)) {
-                (Some(c), Some(s)) => c.line <= s.line,
-                (Some(_), None) => true,
-                _ => false,
-            };
-            let o = if take_cmd {
-                i += 1;
-                &replayed.commands[i - 1]
-            } else {
-                j += 1;
-                &replayed.status[j - 1]
-            };
-            let t = o.t.unwrap_or(0.0);
-            writeln!(w, "{}", format_log_line(t, &iface, &o.frame))?;
-        }
-        w.flush()?;
+        let o = if take_cmd {
+            i += 1;
+            &replayed.commands[i - 1]
+        } else {
+            j += 1;
+            &replayed.status[j - 1]
+        };
+        let t = o.t.unwrap_or(0.0);
+        writeln!(w, "{}", format_log_line(t, iface, &o.frame))?;
     }
+    w.flush()?;
+    Ok(())
+}
 
-    let c = stepper.counters();
+/// The stderr summary of a replay: transitions (with --events), the open-loop warning, the
+/// step counters, and the capture lines and identifiers left out.
+fn write_summary(
+    err: &mut impl Write,
+    args: &Args,
+    open_loop: bool,
+    replay: &Replay,
+    cap: &Capture,
+    ignored: &Ignored,
+) -> anyhow::Result<()> {
+    let c = replay.stepper.counters();
     use std::sync::atomic::Ordering::Relaxed;
     if args.events {
-        for e in &events {
+        for e in &replay.events {
             writeln!(err, "replay: {e}")?;
         }
     }
@@ -445,8 +555,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     writeln!(
         err,
-        "replay: {timing_note}; {} steps, {} commands ({} withheld), {} status frames; {} input frames \
+        "replay: {}; {} steps, {} commands ({} withheld), {} status frames; {} input frames \
          rejected as the daemon would",
+        replay.timing_note,
         c.steps.load(Relaxed),
         c.commands_sent.load(Relaxed),
         c.commands_withheld.load(Relaxed),
@@ -483,10 +594,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             if v.len() > 5 { ", ..." } else { "" }
         )?;
     }
-    if !args.compare {
-        return Ok(ExitCode::SUCCESS);
-    }
-    let cmp = compare(&recorded, &replayed, &iface, &r, last_trigger_line);
+    Ok(())
+}
+
+/// The `--compare` lines on stderr: counts, how many identical, the first difference, frames
+/// on one side only, the uncompared tail.
+fn write_comparison(err: &mut impl Write, cmp: &Comparison) -> anyhow::Result<()> {
     let tail = cmp.tail;
     writeln!(
         err,
@@ -533,17 +646,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
              shutdown hand-back steps: a capture cannot reproduce them)"
         )?;
     }
-    if cmp.compared_cmd + cmp.compared_status == 0 {
-        return Err(coded(
-            EXIT_DATAERR,
-            format!("{origin}: --compare: the capture holds no command or status frame of absd"),
-        ));
-    }
-    Ok(if cmp.differ == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(())
 }
 
 /// Frame-by-frame comparison per stream (commands, status) in order. Recorded frames after the
