@@ -178,7 +178,71 @@ pub fn collect(
     let mut obs = Observer::new(r);
     let radius: [f64; 4] = std::array::from_fn(|k| r.config.wheels.as_array()[k].radius_m);
     let t0 = cap.frames.iter().find_map(|c| c.t).unwrap_or(0.0);
-    let mut d = ReportData {
+    let mut d = report_header(r, source, config, frame_mode, period_s);
+    if !frame_mode {
+        replay_on_deadlines(r, cap, source, t0, &mut d)?;
+    }
+    let mut tl = Timelines {
+        input_counts: vec![(0u64, 0u64); r.slots.len()],
+        ..Default::default()
+    };
+    let mut t = 0.0;
+    let mut steps = 0u64;
+    for c in &cap.frames {
+        if frame_mode {
+            if let Some(_out) = stepper.feed(&c.frame, 0, &mut |_| {}) {
+                t = steps as f64 * period_s;
+                steps += 1;
+                d.v_ref.push((t, stepper.core().v_ref));
+            }
+        } else {
+            t = c.t.unwrap_or(t0) - t0;
+        }
+        let observation = obs.observe(&c.frame);
+        record(r, &obs, observation, t, &radius, &mut d, &mut tl);
+    }
+    if !tl.seen_absd && tl.input_counts.iter().all(|c| c.0 == 0) {
+        return Err(ReportError::NothingOfAbsd);
+    }
+    d.t_end = t.max(d.v_ref.last().map_or(0.0, |p| p.0));
+    if frame_mode {
+        d.steps = steps;
+    }
+    d.skipped_lines = cap.skipped.len();
+    d.inputs = r
+        .slots
+        .iter()
+        .zip(&tl.input_counts)
+        .map(|(s, c)| (s.name.clone(), c.0, c.1))
+        .collect();
+    fill_timelines(&mut d, &tl);
+    d.summary = summarise(&d);
+    Ok(d)
+}
+
+/// What the frame loop gathers beside [`ReportData`]'s curves: per input slot (frames,
+/// rejected), whether absd's own frames were seen, and the status page 0 and command
+/// histories the mode, fault and intervention timelines are made from.
+#[derive(Default)]
+struct Timelines {
+    input_counts: Vec<(u64, u64)>,
+    seen_absd: bool,
+    state_t: Vec<f64>,
+    state_mode: Vec<u8>,
+    state_faults: Vec<Faults>,
+    cmd_t: Vec<f64>,
+    cmd_flags: Vec<[bool; 4]>,
+}
+
+/// The report's fixed fields (source, clock, controller, period) before any frame is read.
+fn report_header(
+    r: &Resolved,
+    source: &str,
+    config: &str,
+    frame_mode: bool,
+    period_s: f64,
+) -> ReportData {
+    ReportData {
         source: source.into(),
         config: config.into(),
         clock: if frame_mode {
@@ -196,160 +260,170 @@ pub fn collect(
         controller: r.config.controller.kind().into(),
         period_s,
         ..Default::default()
+    }
+}
+
+/// Timer mode: the deadlines from absd's own frames, the reference speed from replaying
+/// the inputs on them (receive delay 0: a report does not fit it to the commands).
+fn replay_on_deadlines(
+    r: &Resolved,
+    cap: &Capture,
+    source: &str,
+    t0: f64,
+    d: &mut ReportData,
+) -> Result<(), ReportError> {
+    let is = |f: &crate::frame::Frame, id: u32, ext: bool| {
+        use embedded_can::Frame as _;
+        f.raw_id() == id && f.is_extended() == ext
     };
-    if !frame_mode {
-        // Timer mode: the deadlines from absd's own frames, the reference speed from replaying
-        // the inputs on them (receive delay 0: a report does not fit it to the commands).
-        let is = |f: &crate::frame::Frame, id: u32, ext: bool| {
-            use embedded_can::Frame as _;
-            f.raw_id() == id && f.is_extended() == ext
-        };
-        let outputs: Vec<timer::Output> = cap
+    let outputs: Vec<timer::Output> = cap
+        .frames
+        .iter()
+        .filter_map(|c| {
+            let command = is(&c.frame, r.command.id, r.command.extended);
+            let status = r.status.is_some_and(|s| is(&c.frame, s.id, s.extended));
+            (command || status).then(|| timer::Output {
+                line: c.line,
+                t: c.t.unwrap_or(t0),
+                command,
+            })
+        })
+        .collect();
+    if !outputs.is_empty() {
+        let plan = timer::Plan::new(&outputs, r.period_ns, source)?;
+        let filters = r.filters();
+        let inputs: Vec<&crate::capture::Captured> = cap
             .frames
             .iter()
-            .filter_map(|c| {
-                let command = is(&c.frame, r.command.id, r.command.extended);
-                let status = r.status.is_some_and(|s| is(&c.frame, s.id, s.extended));
-                (command || status).then(|| timer::Output {
-                    line: c.line,
-                    t: c.t.unwrap_or(t0),
-                    command,
-                })
+            .filter(|c| {
+                use embedded_can::Frame as _;
+                filters.contains(&(c.frame.raw_id(), c.frame.is_extended()))
             })
             .collect();
-        if !outputs.is_empty() {
-            let plan = timer::Plan::new(&outputs, r.period_ns, source)?;
-            let filters = r.filters();
-            let inputs: Vec<&crate::capture::Captured> = cap
-                .frames
-                .iter()
-                .filter(|c| {
-                    use embedded_can::Frame as _;
-                    filters.contains(&(c.frame.raw_id(), c.frame.is_extended()))
-                })
-                .collect();
-            let mut st = FrameStepper::new(r)?;
-            let v_ref = &mut d.v_ref;
-            let mut n = 0u64;
-            timer::replay(
-                &mut st,
-                &inputs,
-                &plan,
-                0.0,
-                &mut |_| {},
-                |step, _, s, _| {
-                    v_ref.push((step.read_t - t0, s.core().v_ref));
-                    n += 1;
-                },
-            );
-            d.steps = n;
+        let mut st = FrameStepper::new(r)?;
+        let v_ref = &mut d.v_ref;
+        let mut n = 0u64;
+        timer::replay(
+            &mut st,
+            &inputs,
+            &plan,
+            0.0,
+            &mut |_| {},
+            |step, _, s, _| {
+                v_ref.push((step.read_t - t0, s.core().v_ref));
+                n += 1;
+            },
+        );
+        d.steps = n;
+    }
+    Ok(())
+}
+
+/// One observed frame at report time `t` into the curves and counters it feeds.
+fn record(
+    r: &Resolved,
+    obs: &Observer,
+    observation: Observation,
+    t: f64,
+    radius: &[f64; 4],
+    d: &mut ReportData,
+    tl: &mut Timelines,
+) {
+    match observation {
+        Observation::Input { slot } => {
+            tl.input_counts[slot].0 += 1;
+            record_input(r, obs, slot, t, radius, d);
+        }
+        Observation::InputRejected { slot, .. } => {
+            tl.input_counts[slot].0 += 1;
+            tl.input_counts[slot].1 += 1;
+        }
+        Observation::Command(cmd) => {
+            tl.seen_absd = true;
+            d.commands += 1;
+            if !cmd.intact {
+                d.commands_bad += 1;
+                return;
+            }
+            tl.cmd_t.push(t);
+            tl.cmd_flags.push(cmd.abs);
+            for k in 0..4 {
+                d.wheels[k].cmd_bar.push((t, cmd.pressure_bar[k]));
+                d.wheels[k].intervening_cmds += u64::from(cmd.abs[k]);
+            }
+        }
+        Observation::Status(s) => {
+            tl.seen_absd = true;
+            d.status_frames += 1;
+            match s {
+                StatusObs::State(st) => {
+                    tl.state_t.push(t);
+                    tl.state_mode.push(st.mode);
+                    tl.state_faults.push(st.faults);
+                    d.cnt_overrun = Some(st.cnt_overrun);
+                    d.cnt_rx_rejected = Some(st.cnt_rx_rejected);
+                    for k in 0..4 {
+                        d.wheels[k].controlling_status += u64::from(st.wheel_state[k] == 1);
+                        d.wheels[k].degraded_status += u64::from(st.wheel_state[k] == 2);
+                    }
+                }
+                StatusObs::Slip(s) => (0..4).for_each(|k| d.wheels[k].slip.push((t, s[k]))),
+                StatusObs::Mu(m) => (0..4).for_each(|k| d.wheels[k].mu.push((t, m[k]))),
+                StatusObs::Bad => d.status_bad += 1,
+            }
+        }
+        Observation::Other => d.other_frames += 1,
+    }
+}
+
+/// An accepted input frame of `slot`: the wheel speeds, driver's pressure and ground speed it
+/// carries (finite values only).
+fn record_input(
+    r: &Resolved,
+    obs: &Observer,
+    slot: usize,
+    t: f64,
+    radius: &[f64; 4],
+    d: &mut ReportData,
+) {
+    for (k, w) in r.wheels.iter().enumerate() {
+        if w.slot == slot {
+            let v = obs.input(*w) * radius[k];
+            if v.is_finite() {
+                d.wheels[k].speed.push((t, v));
+            }
         }
     }
-    let mut input_counts = vec![(0u64, 0u64); r.slots.len()];
-    let mut t = 0.0;
-    let mut steps = 0u64;
-    let (mut state_t, mut state_mode, mut state_faults) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut cmd_t, mut cmd_flags) = (Vec::new(), Vec::new());
-    let mut seen_absd = false;
-    for c in &cap.frames {
-        if frame_mode {
-            if let Some(_out) = stepper.feed(&c.frame, 0, &mut |_| {}) {
-                t = steps as f64 * period_s;
-                steps += 1;
-                d.v_ref.push((t, stepper.core().v_ref));
-            }
-        } else {
-            t = c.t.unwrap_or(t0) - t0;
-        }
-        match obs.observe(&c.frame) {
-            Observation::Input { slot } => {
-                input_counts[slot].0 += 1;
-                for (k, w) in r.wheels.iter().enumerate() {
-                    if w.slot == slot {
-                        let v = obs.input(*w) * radius[k];
-                        if v.is_finite() {
-                            d.wheels[k].speed.push((t, v));
-                        }
-                    }
-                }
-                if slot == r.driver_pressure.slot {
-                    let p = obs.input(r.driver_pressure);
-                    if p.is_finite() {
-                        d.driver_bar.push((t, p));
-                    }
-                }
-                if let Some(g) = r.reference_speed.filter(|g| g.slot == slot) {
-                    let v = obs.input(g);
-                    if v.is_finite() {
-                        d.ground.push((t, v));
-                    }
-                }
-            }
-            Observation::InputRejected { slot, .. } => {
-                input_counts[slot].0 += 1;
-                input_counts[slot].1 += 1;
-            }
-            Observation::Command(cmd) => {
-                seen_absd = true;
-                d.commands += 1;
-                if !cmd.intact {
-                    d.commands_bad += 1;
-                    continue;
-                }
-                cmd_t.push(t);
-                cmd_flags.push(cmd.abs);
-                for k in 0..4 {
-                    d.wheels[k].cmd_bar.push((t, cmd.pressure_bar[k]));
-                    d.wheels[k].intervening_cmds += u64::from(cmd.abs[k]);
-                }
-            }
-            Observation::Status(s) => {
-                seen_absd = true;
-                d.status_frames += 1;
-                match s {
-                    StatusObs::State(st) => {
-                        state_t.push(t);
-                        state_mode.push(st.mode);
-                        state_faults.push(st.faults);
-                        d.cnt_overrun = Some(st.cnt_overrun);
-                        d.cnt_rx_rejected = Some(st.cnt_rx_rejected);
-                        for k in 0..4 {
-                            d.wheels[k].controlling_status += u64::from(st.wheel_state[k] == 1);
-                            d.wheels[k].degraded_status += u64::from(st.wheel_state[k] == 2);
-                        }
-                    }
-                    StatusObs::Slip(s) => (0..4).for_each(|k| d.wheels[k].slip.push((t, s[k]))),
-                    StatusObs::Mu(m) => (0..4).for_each(|k| d.wheels[k].mu.push((t, m[k]))),
-                    StatusObs::Bad => d.status_bad += 1,
-                }
-            }
-            Observation::Other => d.other_frames += 1,
+    if slot == r.driver_pressure.slot {
+        let p = obs.input(r.driver_pressure);
+        if p.is_finite() {
+            d.driver_bar.push((t, p));
         }
     }
-    if !seen_absd && input_counts.iter().all(|c| c.0 == 0) {
-        return Err(ReportError::NothingOfAbsd);
+    if let Some(g) = r.reference_speed.filter(|g| g.slot == slot) {
+        let v = obs.input(g);
+        if v.is_finite() {
+            d.ground.push((t, v));
+        }
     }
-    d.t_end = t.max(d.v_ref.last().map_or(0.0, |p| p.0));
-    if frame_mode {
-        d.steps = steps;
-    }
-    d.skipped_lines = cap.skipped.len();
-    d.inputs = r
-        .slots
-        .iter()
-        .zip(&input_counts)
-        .map(|(s, c)| (s.name.clone(), c.0, c.1))
-        .collect();
-    // Mode and fault timelines from status page 0.
+}
+
+/// Mode and fault timelines from status page 0, and the ABS-flag intervals from the commands,
+/// each closing at the report's end.
+fn fill_timelines(d: &mut ReportData, tl: &Timelines) {
     let end = d.t_end;
     for m in 0..4u8 {
-        for (a, b) in intervals(&state_t, |i| state_mode[i] == m, end) {
+        for (a, b) in intervals(&tl.state_t, |i| tl.state_mode[i] == m, end) {
             d.modes.push((a, b, m));
         }
     }
     d.modes.sort_by(|a, b| a.0.total_cmp(&b.0));
     for (bit, name) in Faults::ALL.iter().enumerate() {
-        let iv = intervals(&state_t, |i| state_faults[i].bits() >> bit & 1 == 1, end);
+        let iv = intervals(
+            &tl.state_t,
+            |i| tl.state_faults[i].bits() >> bit & 1 == 1,
+            end,
+        );
         if !iv.is_empty() {
             d.faults.push(FaultHistory {
                 name,
@@ -357,9 +431,7 @@ pub fn collect(
             });
         }
     }
-    d.intervening = std::array::from_fn(|k| intervals(&cmd_t, |i| cmd_flags[i][k], end));
-    d.summary = summarise(&d);
-    Ok(d)
+    d.intervening = std::array::from_fn(|k| intervals(&tl.cmd_t, |i| tl.cmd_flags[i][k], end));
 }
 
 /// Integral of `v` over [from, to] (trapezoids), `v` sorted by time.
