@@ -29,7 +29,7 @@
 use super::scenario::{RoadSegment, Scenario, ScenarioError, SegmentStart};
 use super::tyre::Burckhardt;
 use crate::actuator::Actuator;
-use crate::control::{StepInput, WheelController};
+use crate::control::{StepInput, StepOutput, WheelController};
 use serde::Serialize;
 
 /// Speed above which a locked wheel counts towards `lock_time_s` (15 km/h).
@@ -226,19 +226,8 @@ pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> 
                 origin: "scenario".into(),
                 source,
             })?;
-    let n_sub = sc.substeps();
     let h = sc.plant_step_s();
-    let mut act = match &sc.actuator {
-        Some(a) if !a.is_ideal() => {
-            Some(
-                Actuator::new(a, h, 0.0).map_err(|source| ScenarioError::Actuator {
-                    origin: "scenario".into(),
-                    source,
-                })?,
-            )
-        }
-        _ => None,
-    };
+    let mut act = scenario_actuator(sc, h)?;
     let plant = Plant {
         m: sc.vehicle.mass_kg,
         r: sc.vehicle.wheel_radius_m,
@@ -250,29 +239,30 @@ pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> 
         .iter()
         .map(|r| r.curve.max_slope())
         .fold(0.0, f64::max);
-    let stiff_num = plant.r * plant.r * plant.fz * max_slope / plant.j;
-
-    let v0 = sc.initial_speed_mps;
-    let mut st = State {
-        v: v0,
-        omega: v0 / plant.r,
-        x: 0.0,
+    let mut plant_run = PlantRun {
+        sc,
+        plant,
+        h,
+        n_sub: sc.substeps(),
+        stiff_num: plant.r * plant.r * plant.fz * max_slope / plant.j,
+        st: State {
+            v: sc.initial_speed_mps,
+            omega: sc.initial_speed_mps / plant.r,
+            x: 0.0,
+        },
+        t: 0.0,
+        plant_steps: 0,
     };
-    let mut t = 0.0;
     let mut rows = Vec::new();
-    let mut seg_start: Vec<Option<f64>> = vec![None; sc.road.len()];
-    seg_start[0] = Some(0.0);
-    let mut seg_acc = vec![Acc::default(); sc.road.len()];
-    let (mut n_stats, mut se, mut n_ref, mut util, mut ref_sum) = (0usize, 0.0, 0usize, 0.0, 0.0);
-    let mut lock_time = 0.0;
+    let mut stats = RunStats::new(sc.road.len());
     let mut stop: Option<(f64, f64)> = None;
     let steps_max = (sc.sim.max_time_s / sc.period_s).ceil() as usize;
 
-    let mut plant_steps: u64 = 0;
-    'outer: for _ in 0..steps_max {
+    for _ in 0..steps_max {
+        let (t, st) = (plant_run.t, plant_run.st);
         let seg = active_segment(&sc.road, t, st.x);
-        if seg_start[seg].is_none() {
-            seg_start[seg] = Some(t);
+        if stats.seg_start[seg].is_none() {
+            stats.seg_start[seg] = Some(t);
         }
         let driver = sc.driver.demand(t);
         let out = ctl.step(&StepInput {
@@ -285,7 +275,6 @@ pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> 
             held: false,
         });
         let slip = plant.slip(st.v, st.omega);
-        let road = &sc.road[seg];
         if trace {
             rows.push(TraceRow {
                 t_s: t,
@@ -300,102 +289,187 @@ pub fn run_with(sc: &Scenario, trace: bool) -> Result<SimResult, ScenarioError> 
                 slip_ref: out.slip_ref,
             });
         }
-        if st.v > LOCK_SPEED_MPS && slip > LOCK_SLIP {
-            lock_time += sc.period_s;
+        stats.sample(sc, seg, t, st.v, slip, &out);
+        stop = plant_run.hold_period(&mut act, out.torque_nm);
+        if stop.is_some() {
+            break;
         }
-        if st.v > STATS_MIN_SPEED_MPS {
-            n_stats += 1;
-            util += road.curve.mu(slip) / road.curve.peak().1;
-            if out.slip_ref > 0.0 {
-                n_ref += 1;
-                se += (slip - out.slip_ref).powi(2);
-                ref_sum += out.slip_ref;
+    }
+    let (dist, time, stopped) = match stop {
+        Some((x, t)) => (x, t, true),
+        None => (plant_run.st.x, plant_run.t, false),
+    };
+    Ok(SimResult {
+        metrics: stats.metrics(sc, dist, time, stopped),
+        trace: rows,
+    })
+}
+
+/// The scenario's actuator, or None for an ideal one (the command is the wheel's torque).
+fn scenario_actuator(sc: &Scenario, h: f64) -> Result<Option<Actuator>, ScenarioError> {
+    Ok(match &sc.actuator {
+        Some(a) if !a.is_ideal() => {
+            Some(
+                Actuator::new(a, h, 0.0).map_err(|source| ScenarioError::Actuator {
+                    origin: "scenario".into(),
+                    source,
+                })?,
+            )
+        }
+        _ => None,
+    })
+}
+
+/// The plant's side of a run: its state and clock, advanced one control period at a time.
+struct PlantRun<'a> {
+    sc: &'a Scenario,
+    plant: Plant,
+    /// Plant step (s).
+    h: f64,
+    /// Plant steps per control period.
+    n_sub: usize,
+    /// r² Fz max μ'(λ) / J: the stiffness bound before dividing by v.
+    stiff_num: f64,
+    st: State,
+    t: f64,
+    plant_steps: u64,
+}
+
+impl PlantRun<'_> {
+    /// One control period with `torque_nm` held: the plant steps (each split further where the
+    /// wheel equation is stiff), the actuator between; Some((x, t)) at the stop crossing.
+    fn hold_period(&mut self, act: &mut Option<Actuator>, torque_nm: f64) -> Option<(f64, f64)> {
+        let sc = self.sc;
+        let h = self.h;
+        for _ in 0..self.n_sub {
+            let seg = active_segment(&sc.road, self.t, self.st.x);
+            let curve = sc.road[seg].curve;
+            let applied = match act.as_mut() {
+                Some(a) => a.step(torque_nm),
+                None => torque_nm,
+            };
+            let k = self.stiff_num / self.st.v.max(0.01);
+            let n = ((h * k).ceil() as usize).clamp(1, 1000);
+            let hh = h / n as f64;
+            let before = self.st;
+            for _ in 0..n {
+                self.st = self.plant.rk4(self.st, applied, &curve, hh);
             }
-            if seg_start[seg].is_some_and(|t0| t - t0 >= MU_SETTLE_S) {
-                let a = &mut seg_acc[seg];
+            self.plant_steps += 1;
+            // From the step count, not by summing h: segment switches by time
+            // then happen on the exact step, not one step late after rounding.
+            self.t = self.plant_steps as f64 * h;
+            let st = self.st;
+            if st.v < sc.sim.stop_below_mps {
+                // Linear interpolation to the crossing within this step.
+                let f = ((before.v - sc.sim.stop_below_mps) / (before.v - st.v)).clamp(0.0, 1.0);
+                let tc = self.t - h + f * h;
+                let xc = before.x + f * (st.x - before.x);
+                return Some((xc, tc));
+            }
+        }
+        None
+    }
+}
+
+/// The running sums the metrics are made from, sampled once per control period.
+struct RunStats {
+    /// When each road segment became active.
+    seg_start: Vec<Option<f64>>,
+    seg_acc: Vec<Acc>,
+    n_stats: usize,
+    se: f64,
+    n_ref: usize,
+    util: f64,
+    ref_sum: f64,
+    lock_time: f64,
+}
+
+impl RunStats {
+    /// Empty sums for a road of `segments` segments, the first active from t = 0.
+    fn new(segments: usize) -> RunStats {
+        let mut seg_start: Vec<Option<f64>> = vec![None; segments];
+        seg_start[0] = Some(0.0);
+        RunStats {
+            seg_start,
+            seg_acc: vec![Acc::default(); segments],
+            n_stats: 0,
+            se: 0.0,
+            n_ref: 0,
+            util: 0.0,
+            ref_sum: 0.0,
+            lock_time: 0.0,
+        }
+    }
+
+    /// One control-period sample: lock time, utilisation, slip error and the segment's μ̂.
+    fn sample(&mut self, sc: &Scenario, seg: usize, t: f64, v: f64, slip: f64, out: &StepOutput) {
+        let road = &sc.road[seg];
+        if v > LOCK_SPEED_MPS && slip > LOCK_SLIP {
+            self.lock_time += sc.period_s;
+        }
+        if v > STATS_MIN_SPEED_MPS {
+            self.n_stats += 1;
+            self.util += road.curve.mu(slip) / road.curve.peak().1;
+            if out.slip_ref > 0.0 {
+                self.n_ref += 1;
+                self.se += (slip - out.slip_ref).powi(2);
+                self.ref_sum += out.slip_ref;
+            }
+            if self.seg_start[seg].is_some_and(|t0| t - t0 >= MU_SETTLE_S) {
+                let a = &mut self.seg_acc[seg];
                 a.n += 1;
                 a.mu_hat += out.mu_hat;
                 a.mu_hat2 += out.mu_hat * out.mu_hat;
                 a.mu += road.curve.mu(slip);
             }
         }
-        for _ in 0..n_sub {
-            let seg = active_segment(&sc.road, t, st.x);
-            let curve = sc.road[seg].curve;
-            let applied = match act.as_mut() {
-                Some(a) => a.step(out.torque_nm),
-                None => out.torque_nm,
-            };
-            let k = stiff_num / st.v.max(0.01);
-            let n = ((h * k).ceil() as usize).clamp(1, 1000);
-            let hh = h / n as f64;
-            let before = st;
-            for _ in 0..n {
-                st = plant.rk4(st, applied, &curve, hh);
-            }
-            plant_steps += 1;
-            // From the step count, not by summing h: segment switches by time
-            // then happen on the exact step, not one step late after rounding.
-            t = plant_steps as f64 * h;
-            if st.v < sc.sim.stop_below_mps {
-                // Linear interpolation to the crossing within this step.
-                let f = ((before.v - sc.sim.stop_below_mps) / (before.v - st.v)).clamp(0.0, 1.0);
-                let tc = t - h + f * h;
-                let xc = before.x + f * (st.x - before.x);
-                stop = Some((xc, tc));
-                break 'outer;
-            }
+    }
+
+    /// The run's summary from the sums and where (and whether) it stopped.
+    fn metrics(&self, sc: &Scenario, dist: f64, time: f64, stopped: bool) -> Metrics {
+        let ideal = sc.ideal_distance_m();
+        let segments = sc
+            .road
+            .iter()
+            .zip(&self.seg_acc)
+            .zip(&self.seg_start)
+            .map(|((r, a), start)| {
+                let n = a.n as f64;
+                let mean = (a.n > 0).then(|| a.mu_hat / n);
+                SegmentStats {
+                    surface: r.label(),
+                    start_s: *start,
+                    mu_peak: r.curve.peak().1,
+                    mu_hat_mean: mean,
+                    mu_hat_std: mean.map(|m| (a.mu_hat2 / n - m * m).max(0.0).sqrt()),
+                    mu_mean: (a.n > 0).then(|| a.mu / n),
+                    samples: a.n,
+                }
+            })
+            .collect();
+        Metrics {
+            controller: sc.controller.kind().to_string(),
+            stopping_distance_m: dist,
+            stopping_time_s: time,
+            stopped,
+            ideal_distance_m: ideal,
+            ratio: ideal.map(|i| dist / i),
+            slip_rmse: (self.n_ref > 0).then(|| (self.se / self.n_ref as f64).sqrt()),
+            lock_time_s: self.lock_time,
+            mu_utilisation: if self.n_stats > 0 {
+                self.util / self.n_stats as f64
+            } else {
+                0.0
+            },
+            slip_ref_mean: if self.n_ref > 0 {
+                self.ref_sum / self.n_ref as f64
+            } else {
+                0.0
+            },
+            segments,
         }
     }
-    let (dist, time, stopped) = match stop {
-        Some((x, t)) => (x, t, true),
-        None => (st.x, t, false),
-    };
-    let ideal = sc.ideal_distance_m();
-    let segments = sc
-        .road
-        .iter()
-        .zip(&seg_acc)
-        .zip(&seg_start)
-        .map(|((r, a), start)| {
-            let n = a.n as f64;
-            let mean = (a.n > 0).then(|| a.mu_hat / n);
-            SegmentStats {
-                surface: r.label(),
-                start_s: *start,
-                mu_peak: r.curve.peak().1,
-                mu_hat_mean: mean,
-                mu_hat_std: mean.map(|m| (a.mu_hat2 / n - m * m).max(0.0).sqrt()),
-                mu_mean: (a.n > 0).then(|| a.mu / n),
-                samples: a.n,
-            }
-        })
-        .collect();
-    let metrics = Metrics {
-        controller: sc.controller.kind().to_string(),
-        stopping_distance_m: dist,
-        stopping_time_s: time,
-        stopped,
-        ideal_distance_m: ideal,
-        ratio: ideal.map(|i| dist / i),
-        slip_rmse: (n_ref > 0).then(|| (se / n_ref as f64).sqrt()),
-        lock_time_s: lock_time,
-        mu_utilisation: if n_stats > 0 {
-            util / n_stats as f64
-        } else {
-            0.0
-        },
-        slip_ref_mean: if n_ref > 0 {
-            ref_sum / n_ref as f64
-        } else {
-            0.0
-        },
-        segments,
-    };
-    Ok(SimResult {
-        metrics,
-        trace: rows,
-    })
 }
 
 /// Writes the traces as CSV with the columns
