@@ -66,159 +66,182 @@ fn num(x: f64) -> String {
     format!("{x}")
 }
 
+/// The whole listing: a header line, then each message's block.
 fn format_listing(db: &Database) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "{}: {} messages", db.origin(), db.messages().len());
     for m in db.messages() {
         let _ = writeln!(s);
-        let _ = writeln!(s, "{} {}", m.name, m.id_text());
-        if m.short_name != m.name {
-            let _ = writeln!(
-                s,
-                "  short name: {} (SystemMessageLongSymbol gives the name above)",
-                m.short_name
-            );
-        }
-        let _ = writeln!(
-            s,
-            "  id:         {} ({} bits, {})",
-            m.id_text(),
-            if m.extended { 29 } else { 11 },
-            if m.extended { "extended" } else { "standard" }
-        );
-        let _ = writeln!(
-            s,
-            "  length:     {} bytes{}",
-            m.size,
-            match (m.is_fd(), fd_padded_len(m.size)) {
-                (false, _) => String::new(),
-                (true, p) if p == m.size => " (CAN FD)".to_string(),
-                (true, p) => format!(" (CAN FD, padded to {p} on the bus)"),
-            }
-        );
-        let _ = writeln!(
-            s,
-            "  cycle time: {}",
-            m.cycle_time_ms
-                .map_or("-".to_string(), |c| format!("{c} ms"))
-        );
-        let _ = writeln!(
-            s,
-            "  senders:    {}",
-            if m.senders.is_empty() {
-                "-".to_string()
-            } else {
-                m.senders.join(", ")
-            }
-        );
-        if let Some(e) = &m.e2e {
-            let role = |c: Option<absd::dbc::SignalCodec>| {
-                c.and_then(|c| m.signals.iter().find(|s| s.codec == c))
-                    .map_or("-".to_string(), |s| s.name.clone())
-            };
-            match e.checksum {
-                Checksum::AbsCrc8 => {
-                    let data_id = if e.crc.is_some() {
-                        format!("data id 0x{:02X}, ", e.data_id)
-                    } else {
-                        String::new()
-                    };
-                    let _ = writeln!(
-                        s,
-                        "  e2e:        {data_id}alive counter {}, CRC-8 SAE J1850 {}",
-                        role(e.counter),
-                        role(e.crc)
-                    );
-                }
-                Checksum::Vehicle(f) => {
-                    let _ = writeln!(
-                        s,
-                        "  e2e:        {} checksum {}, counter {} (family from the DBC's name, as opendbc)",
-                        f.name(),
-                        role(e.crc),
-                        role(e.counter)
-                    );
-                }
-            }
-        }
-        if let Some(why) = &m.unsupported {
-            let _ = writeln!(s, "  NOT DECODED: {why}");
-        }
-        let others: Vec<String> = db
-            .messages_by_name(&m.name)
-            .into_iter()
-            .filter(|o| !std::ptr::eq(*o, m))
-            .map(Message::id_text)
-            .collect();
-        if !others.is_empty() {
-            let _ = writeln!(
-                s,
-                "  name:       also given to {}; a config names this one \"{}\"",
-                others.join(", "),
-                m.id_text()
-            );
-        }
-        if let Some(c) = &m.comment {
-            let _ = writeln!(s, "  comment:    {c}");
-        }
-        let shorts = m.signals.iter().any(|x| x.short_name != x.name);
-        let mut header = vec![
-            "signal", "start", "len", "order", "type", "factor", "offset", "min", "max", "unit",
-            "mux",
-        ];
-        if shorts {
-            header.push("short name");
-        }
-        let mut rows: Vec<Vec<String>> = vec![header.iter().map(|h| h.to_string()).collect()];
-        for sig in &m.signals {
-            let c = &sig.codec;
-            let mut row = vec![
-                sig.name.clone(),
-                c.start_bit().to_string(),
-                c.len().to_string(),
-                match c.byte_order() {
-                    ByteOrder::Intel => "intel",
-                    ByteOrder::Motorola => "motorola",
-                }
-                .to_string(),
-                match c.kind() {
-                    ValueKind::Unsigned => "unsigned",
-                    ValueKind::Signed => "signed",
-                    ValueKind::Float32 => "float32",
-                    ValueKind::Float64 => "float64",
-                }
-                .to_string(),
-                num(c.factor()),
-                num(c.offset()),
-                if c.has_range() {
-                    num(c.min())
-                } else {
-                    "-".into()
-                },
-                if c.has_range() {
-                    num(c.max())
-                } else {
-                    "-".into()
-                },
-                if sig.unit.is_empty() {
-                    "-".into()
-                } else {
-                    sig.unit.clone()
-                },
-                mux_label(m, &sig.mux),
-            ];
-            if shorts {
-                row.push(if sig.short_name == sig.name {
-                    "-".into()
-                } else {
-                    sig.short_name.clone()
-                });
-            }
-            rows.push(row);
-        }
-        table(&mut s, &rows, "    ");
+        write_message_facts(&mut s, db, m);
+        table(&mut s, &signal_rows(m), "    ");
     }
     s
+}
+
+/// One message's lines above its signal table: name, id, length, timing,
+/// senders, protection, why it is not decoded, shared names, comment.
+fn write_message_facts(s: &mut String, db: &Database, m: &Message) {
+    let _ = writeln!(s, "{} {}", m.name, m.id_text());
+    if m.short_name != m.name {
+        let _ = writeln!(
+            s,
+            "  short name: {} (SystemMessageLongSymbol gives the name above)",
+            m.short_name
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  id:         {} ({} bits, {})",
+        m.id_text(),
+        if m.extended { 29 } else { 11 },
+        if m.extended { "extended" } else { "standard" }
+    );
+    let _ = writeln!(
+        s,
+        "  length:     {} bytes{}",
+        m.size,
+        match (m.is_fd(), fd_padded_len(m.size)) {
+            (false, _) => String::new(),
+            (true, p) if p == m.size => " (CAN FD)".to_string(),
+            (true, p) => format!(" (CAN FD, padded to {p} on the bus)"),
+        }
+    );
+    let _ = writeln!(
+        s,
+        "  cycle time: {}",
+        m.cycle_time_ms
+            .map_or("-".to_string(), |c| format!("{c} ms"))
+    );
+    let _ = writeln!(
+        s,
+        "  senders:    {}",
+        if m.senders.is_empty() {
+            "-".to_string()
+        } else {
+            m.senders.join(", ")
+        }
+    );
+    if let Some(e) = &m.e2e {
+        write_e2e(s, m, e);
+    }
+    if let Some(why) = &m.unsupported {
+        let _ = writeln!(s, "  NOT DECODED: {why}");
+    }
+    let others: Vec<String> = db
+        .messages_by_name(&m.name)
+        .into_iter()
+        .filter(|o| !std::ptr::eq(*o, m))
+        .map(Message::id_text)
+        .collect();
+    if !others.is_empty() {
+        let _ = writeln!(
+            s,
+            "  name:       also given to {}; a config names this one \"{}\"",
+            others.join(", "),
+            m.id_text()
+        );
+    }
+    if let Some(c) = &m.comment {
+        let _ = writeln!(s, "  comment:    {c}");
+    }
+}
+
+/// The `e2e:` line: which signals carry the counter and the checksum, and
+/// by which rule (absd's CRC-8 or a vehicle family's).
+fn write_e2e(s: &mut String, m: &Message, e: &absd::dbc::E2eSpec) {
+    let role = |c: Option<absd::dbc::SignalCodec>| {
+        c.and_then(|c| m.signals.iter().find(|s| s.codec == c))
+            .map_or("-".to_string(), |s| s.name.clone())
+    };
+    match e.checksum {
+        Checksum::AbsCrc8 => {
+            let data_id = if e.crc.is_some() {
+                format!("data id 0x{:02X}, ", e.data_id)
+            } else {
+                String::new()
+            };
+            let _ = writeln!(
+                s,
+                "  e2e:        {data_id}alive counter {}, CRC-8 SAE J1850 {}",
+                role(e.counter),
+                role(e.crc)
+            );
+        }
+        Checksum::Vehicle(f) => {
+            let _ = writeln!(
+                s,
+                "  e2e:        {} checksum {}, counter {} (family from the DBC's name, as opendbc)",
+                f.name(),
+                role(e.crc),
+                role(e.counter)
+            );
+        }
+    }
+}
+
+/// The signal table of one message, header row first (with a `short name`
+/// column only when some signal has a long name).
+fn signal_rows(m: &Message) -> Vec<Vec<String>> {
+    let shorts = m.signals.iter().any(|x| x.short_name != x.name);
+    let mut header = vec![
+        "signal", "start", "len", "order", "type", "factor", "offset", "min", "max", "unit", "mux",
+    ];
+    if shorts {
+        header.push("short name");
+    }
+    let mut rows: Vec<Vec<String>> = vec![header.iter().map(|h| h.to_string()).collect()];
+    for sig in &m.signals {
+        rows.push(signal_row(m, sig, shorts));
+    }
+    rows
+}
+
+/// One signal's row of the table, as absd compiled it.
+fn signal_row(m: &Message, sig: &absd::dbc::Signal, shorts: bool) -> Vec<String> {
+    let c = &sig.codec;
+    let mut row = vec![
+        sig.name.clone(),
+        c.start_bit().to_string(),
+        c.len().to_string(),
+        match c.byte_order() {
+            ByteOrder::Intel => "intel",
+            ByteOrder::Motorola => "motorola",
+        }
+        .to_string(),
+        match c.kind() {
+            ValueKind::Unsigned => "unsigned",
+            ValueKind::Signed => "signed",
+            ValueKind::Float32 => "float32",
+            ValueKind::Float64 => "float64",
+        }
+        .to_string(),
+        num(c.factor()),
+        num(c.offset()),
+        if c.has_range() {
+            num(c.min())
+        } else {
+            "-".into()
+        },
+        if c.has_range() {
+            num(c.max())
+        } else {
+            "-".into()
+        },
+        if sig.unit.is_empty() {
+            "-".into()
+        } else {
+            sig.unit.clone()
+        },
+        mux_label(m, &sig.mux),
+    ];
+    if shorts {
+        row.push(if sig.short_name == sig.name {
+            "-".into()
+        } else {
+            sig.short_name.clone()
+        });
+    }
+    row
 }
 
 /// `M`, `m3`, `m3M`, `m1-3,5` (with the switch's name when the message has
