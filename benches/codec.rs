@@ -1,7 +1,7 @@
 //! Codec benchmark: decode WHEEL_SPEEDS (four speeds + alive counter) and
 //! encode BRAKE_PRESSURE_CMD (four pressures, four flags, counter, CRC), in
 //! ns per frame; then, in the same run, cantools on the same frames via
-//! tests/bench/cantools_codec.py, and the ratio.
+//! benches/scripts/cantools_codec.py, and the ratio.
 //!
 //! Run: `cargo bench --bench codec` (python: $ABSD_BENCH_PYTHON, else
 //! .venv/bin/python, else python3).
@@ -128,7 +128,7 @@ fn cantools_figures(s: &Setup, dbc: &Path) -> Option<(f64, f64, String)> {
         ));
     }
     std::fs::write(&file, text).ok()?;
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bench/cantools_codec.py");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/scripts/cantools_codec.py");
     let out = std::process::Command::new(python())
         .arg(script)
         .arg(dbc)

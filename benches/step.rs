@@ -7,7 +7,7 @@
 //! builds the three status pages, as at 1 kHz with 10 ms messages. The rear
 //! wheels run at 30 % slip so the controllers intervene (the expensive path).
 //!
-//! Then tests/bench/python_loop.py does the same work with cantools and
+//! Then benches/scripts/python_loop.py does the same work with cantools and
 //! python-can message objects (no bus) and the ratio is printed. Run with
 //! `cargo bench --bench step`; ABSD_PYTHON selects the interpreter (default:
 //! .venv/bin/python, else python3). Target: <= 2 us per step.
@@ -157,7 +157,7 @@ fn process_cpu_ns() -> u64 {
 
 /// The daemon's threads (timer-mode loop at 1 kHz and receive thread) on the
 /// in-memory bus with no traffic: CPU share of one core over 5 s. This is the
-/// host-side companion of tests/bench/daemon_vm.sh, which measures `absd run`
+/// host-side companion of benches/scripts/daemon_vm.sh, which measures `absd run`
 /// on vcan0 in the VM (where TCG inflates CPU use).
 fn idle_timer_cpu() {
     let r = resolved(&[("ABSD__LOOP__TRIGGER", "timer")]);
@@ -230,7 +230,7 @@ fn main() {
             }
         });
     let out = std::process::Command::new(&py)
-        .arg(root().join("tests/bench/python_loop.py"))
+        .arg(root().join("benches/scripts/python_loop.py"))
         .arg(root().join("dbc/abs.dbc"))
         .output();
     match out {

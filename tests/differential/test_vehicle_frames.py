@@ -1,4 +1,4 @@
-"""The plant's vehicle frames (tests/plant/vehicle_codec.py) as absd reads them, on the host.
+"""The plant's vehicle frames (tests/plant/opendbc_codec.py) as absd reads them, on the host.
 
 The vehicle end-to-end stops (tests/e2e/test_vehicles.py) need vcan0 and a guest; this checks
 the same mapping without a bus: for each car, a few plant steps with known wheel speeds,
@@ -21,7 +21,7 @@ from compare import REPO, find_absd  # noqa: E402
 from corpus import opendbc_files, opendbc_generated  # noqa: E402
 
 sys.path.insert(0, str(REPO))
-from tests.plant.vehicle_codec import CARS, G, KMH_PER_MPS, VehicleCodec  # noqa: E402
+from tests.plant.opendbc_codec import CARS, G, KMH_PER_MPS, VehicleCodec  # noqa: E402
 
 RADIUS = 0.31
 

@@ -14,7 +14,7 @@ import pytest
 from tests.plant import runner
 from tests.plant.absd import DEFAULT_CONFIG
 from tests.plant.scenario import load
-from tests.plant.vehicle import WHEELS
+from tests.plant.car_dynamics import WHEELS
 
 T_FAULT = 1.0
 CONTROLLING, DEGRADED = 1, 2

@@ -1,5 +1,5 @@
 """Real cars end to end on vcan0: absd configured with a vehicle example (systemd/examples),
-the plant sending that car's frames as its DBC packs them (tests/plant/vehicle_codec.py:
+the plant sending that car's frames as its DBC packs them (tests/plant/opendbc_codec.py:
 opendbc's CANPacker, checksums and counters included), one stop each, against the same stop
 with abs.dbc.
 
@@ -28,7 +28,7 @@ import pytest
 from tests.plant import absd as absd_mod
 from tests.plant import runner
 from tests.plant.scenario import load
-from tests.plant.vehicle_codec import CARS, VehicleCodec
+from tests.plant.opendbc_codec import CARS, VehicleCodec
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = "wet_cobblestone"

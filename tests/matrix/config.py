@@ -44,7 +44,7 @@ import tomllib
 from pathlib import Path
 
 from tests.plant.brakes import BrakeParams
-from tests.plant.vehicles import DataSheet
+from tests.plant.car_catalogue import DataSheet
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_BASE = REPO / "tests" / "e2e" / "absd-test.toml"
@@ -135,7 +135,7 @@ def resolve_actuator_keys(form: str, base: dict, binary: Path | None = None) -> 
     import tempfile
 
     from tests.plant.brakes import HYDRAULICS
-    from tests.plant.vehicles import DATA_SHEETS
+    from tests.plant.car_catalogue import DATA_SHEETS
 
     probe = copy.deepcopy(base)
     probe["controller"] = {"kind": "two-time-scale", "actuator_aware": True}

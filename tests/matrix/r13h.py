@@ -46,8 +46,8 @@ from tests.plant.driver import DriverParams  # noqa: E402
 from tests.plant.road import Road  # noqa: E402
 from tests.plant.scenario import Scenario  # noqa: E402
 from tests.plant.tyre import surface  # noqa: E402
-from tests.plant.vehicle import G  # noqa: E402
-from tests.plant.vehicles import DATA_SHEETS  # noqa: E402
+from tests.plant.car_dynamics import G  # noqa: E402
+from tests.plant.car_catalogue import DATA_SHEETS  # noqa: E402
 
 HYD = "15+3ms"
 SURFACES = {  # family -> {"high": (name, peak), "low": (name, peak)}

@@ -52,7 +52,7 @@ from tests.matrix import config as cfg  # noqa: E402
 from tests.matrix import judge, transport  # noqa: E402
 from tests.plant import metrics, pipe, runner  # noqa: E402
 from tests.plant.brakes import HYDRAULICS  # noqa: E402
-from tests.plant.vehicles import DATA_SHEETS  # noqa: E402
+from tests.plant.car_catalogue import DATA_SHEETS  # noqa: E402
 
 
 def _slim(m: dict) -> dict:

@@ -8,7 +8,7 @@ import pytest
 from tests.matrix import cells, config
 from tests.plant.absd import absd_bin
 from tests.plant.brakes import HYDRAULICS
-from tests.plant.vehicles import DATA_SHEETS
+from tests.plant.car_catalogue import DATA_SHEETS
 
 
 def test_wheels_vehicle_and_actuator_come_from_the_data_sheet():

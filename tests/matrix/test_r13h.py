@@ -5,7 +5,7 @@ import pytest
 from tests.matrix import r13h
 from tests.plant.runner import COLUMNS
 from tests.plant.tyre import surface
-from tests.plant.vehicles import DATA_SHEETS
+from tests.plant.car_catalogue import DATA_SHEETS
 
 
 def _rows(speeds, dt=0.1):

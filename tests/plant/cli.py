@@ -32,8 +32,8 @@ def _run(a) -> int:
     try:
         if a.mode == "lockstep":
             codec = None
-            if a.vehicle:  # a real car's frames (vehicle_codec.py; absd with its example config)
-                from . import vehicle_codec as vc
+            if a.vehicle:  # a real car's frames (opendbc_codec.py; absd with its example config)
+                from . import opendbc_codec as vc
 
                 codec = vc.VehicleCodec(vc.CARS[a.vehicle], scn.vehicle.wheel_radius_m)
             res = runner.run_lockstep(scn, bus, daemon=not a.no_daemon, codec=codec)

@@ -52,7 +52,7 @@ import json
 import math
 from pathlib import Path
 
-from .vehicle import G, WHEELS
+from .car_dynamics import G, WHEELS
 
 LOCK_SLIP = 0.95
 LOCK_MIN_SPEED = 15.0 / 3.6

@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .vehicle import WHEELS  # noqa: E402
+from .car_dynamics import WHEELS  # noqa: E402
 
 COLORS = dict(zip(WHEELS, ("tab:blue", "tab:orange", "tab:green", "tab:red")))
 

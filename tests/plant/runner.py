@@ -21,7 +21,7 @@ from .brakes import Brakes
 from .driver import Driver
 from .scenario import Scenario
 from .sensors import WheelSensors
-from .vehicle import WHEELS, Vehicle
+from .car_dynamics import WHEELS, Vehicle
 
 DT = 0.001
 V_STOP = 0.05  # m/s: the stop has ended
@@ -124,7 +124,7 @@ class Plant:
         t, f, c, v = self.t, self.scn.faults, self.codec, self.veh
         if self.k_stop is not None and self.k >= self.k_stop:
             return []
-        if hasattr(c, "sensor_frames"):  # a vehicle's own frames (vehicle_codec.py)
+        if hasattr(c, "sensor_frames"):  # a vehicle's own frames (opendbc_codec.py)
             out = c.sensor_frames(self)
             self.wss = list(v.omega)
             self.st["sensor_frames_sent"] += len(out)

@@ -17,7 +17,7 @@ from .driver import DriverParams
 from .road import Road
 from .sensors import SensorParams
 from .tyre import Curve, surface
-from .vehicle import WHEELS, VehicleParams
+from .car_dynamics import WHEELS, VehicleParams
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import threading
 
 from . import codec as cc
-from .vehicle import WHEELS
+from .car_dynamics import WHEELS
 
 
 class StandIn(threading.Thread):

@@ -9,7 +9,7 @@ from tests.plant import metrics
 from tests.plant.runner import COLUMNS, Plant, RunResult
 from tests.plant.scenario import ScenarioError, load, parse
 from tests.plant.tests.test_crc_codec import dbc_with_page3
-from tests.plant.vehicle import WHEELS
+from tests.plant.car_dynamics import WHEELS
 
 FACTORS = (1.0, 0.75, 1.25, 0.8)
 

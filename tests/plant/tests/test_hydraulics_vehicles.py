@@ -6,8 +6,8 @@ import pytest
 
 from tests.plant.brakes import HYDRAULICS, BrakeParams, Brakes
 from tests.plant.scenario import ScenarioError, parse
-from tests.plant.vehicle import G
-from tests.plant.vehicles import DATA_SHEETS
+from tests.plant.car_dynamics import G
+from tests.plant.car_catalogue import DATA_SHEETS
 
 
 def _step_response(p: BrakeParams, n: int, cmd=100.0):

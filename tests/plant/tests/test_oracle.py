@@ -8,8 +8,8 @@ from tests.plant import runner
 from tests.plant.road import Road
 from tests.plant.scenario import Scenario
 from tests.plant.tyre import surface
-from tests.plant.vehicle import G
-from tests.plant.vehicles import DATA_SHEETS
+from tests.plant.car_dynamics import G
+from tests.plant.car_catalogue import DATA_SHEETS
 
 SUBSTEP = 0.0005  # 1 ms plant step, 2 substeps
 

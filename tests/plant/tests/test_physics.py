@@ -10,7 +10,7 @@ from tests.plant.road import Road
 from tests.plant.runner import Plant, run_lockstep
 from tests.plant.scenario import load
 from tests.plant.tyre import SURFACES, contact_forces, surface
-from tests.plant.vehicle import G, Vehicle, VehicleParams
+from tests.plant.car_dynamics import G, Vehicle, VehicleParams
 
 # (slip at peak, peak mu) from the reference sheet's table
 SHEET_PEAKS = {"dry_asphalt": (0.17, 1.17), "wet_asphalt": (0.13, 0.80), "dry_concrete": (0.16, 1.09),

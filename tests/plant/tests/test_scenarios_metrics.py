@@ -7,7 +7,7 @@ import pytest
 from tests.plant import metrics
 from tests.plant.runner import COLUMNS, RunResult
 from tests.plant.scenario import ScenarioError, all_scenarios, parse
-from tests.plant.vehicle import G
+from tests.plant.car_dynamics import G
 
 MIN = 'v0_mps = 10.0\n[road]\nsurface = "snow"\n'
 

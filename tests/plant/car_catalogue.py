@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .vehicle import G, VehicleParams
+from .car_dynamics import G, VehicleParams
 
 
 @dataclass(frozen=True)

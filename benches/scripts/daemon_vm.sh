@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Measures `absd run` on vcan0. Needs a kernel with vcan: run it inside the VM,
-#   tests/vm/run-in-vm --timeout 300 -- tests/bench/daemon_vm.sh
+#   tests/vm/run-in-vm --timeout 300 -- benches/scripts/daemon_vm.sh
 # or directly on a Linux box with vcan0 up.
 #   1. timer mode at 1 kHz with no traffic for $IDLE_S s: CPU use of the
 #      process (utime+stime from /proc/PID/stat over wall time) and peak RSS

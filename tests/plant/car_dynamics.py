@@ -60,7 +60,7 @@ class VehicleParams:
     def from_dict(cls, d: dict, where: str = "[vehicle]") -> "VehicleParams":
         """Overrides from a scenario table; unknown keys are an error naming the key."""
         from .params import kwargs_from_table
-        from .vehicles import DATA_SHEETS
+        from .car_catalogue import DATA_SHEETS
 
         p = cls(**kwargs_from_table(cls, d, where, {n: s.vehicle for n, s in DATA_SHEETS.items()}, "vehicle"))
         if p.substeps < 1 or p.mass_kg <= 0 or p.wheel_radius_m <= 0 or p.wheel_inertia_kgm2 <= 0:
