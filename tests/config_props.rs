@@ -12,17 +12,17 @@
 //! repeats). The threaded daemon itself runs the extreme accepted
 //! configurations in `extreme_configs_run_the_threaded_daemon`.
 
-mod daemon_support;
+mod support;
 
-use absd::config::{self, EnvSource, Resolved};
+use absd::config::Resolved;
 use absd::frame::Frame;
 use absd::runtime::core::{Core, StepContext};
 use absd::runtime::rx::RxDecoder;
 use absd::runtime::snapshot::Snapshot;
 use absd::runtime::telemetry::Counters;
-use daemon_support::*;
 use proptest::prelude::*;
 use std::fmt::Write as _;
+use support::*;
 
 #[derive(Clone, Debug)]
 struct Gen {
@@ -123,7 +123,7 @@ fn gen() -> impl Strategy<Value = Gen> {
 
 /// The e2e test config with the generated values in place of its own.
 fn render(g: &Gen) -> String {
-    let base = std::fs::read_to_string(root().join("tests/e2e/absd-test.toml")).unwrap();
+    let base = std::fs::read_to_string(test_toml()).unwrap();
     let mut out = String::new();
     let mut section = String::new();
     for line in base.lines() {
@@ -190,13 +190,7 @@ fn accept(text: &str) -> Option<Resolved> {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("absd.toml");
     std::fs::write(&p, text).unwrap();
-    let mut env = std::collections::HashMap::new();
-    env.insert(
-        "ABSD__DBC__PATH".to_string(),
-        root().join("dbc/abs.dbc").display().to_string(),
-    );
-    let loaded = config::load(&p, EnvSource::Map(env)).ok()?;
-    config::resolve(&loaded).ok()
+    load_config::<&str>(&p, &[]).ok()
 }
 
 struct Rng(u64);

@@ -3,15 +3,15 @@
 //! against the DBC; `absd check-config` exits 0 / 78; the shipped example
 //! configs (systemd/absd.toml, systemd/examples/*) validate.
 
-mod daemon_support;
+mod support;
 
 use absd::config::{self, EnvSource, Trigger};
-use daemon_support::root;
 use std::collections::HashMap;
 use std::process::Command;
+use support::{load_vehicle_config, root, test_toml, venv_opendbc_dir, without_tables};
 
 fn base_text() -> String {
-    std::fs::read_to_string(root().join("tests/e2e/absd-test.toml")).unwrap()
+    std::fs::read_to_string(test_toml()).unwrap()
 }
 
 fn parse_err(text: &str, env: &[(&str, &str)]) -> String {
@@ -132,7 +132,7 @@ fn check_config(path: &std::path::Path, env: &[(&str, String)]) -> std::process:
 
 #[test]
 fn check_config_exit_codes() {
-    let ok = check_config(&root().join("tests/e2e/absd-test.toml"), &[]);
+    let ok = check_config(&test_toml(), &[]);
     assert!(
         ok.status.success(),
         "{}",
@@ -148,10 +148,7 @@ fn check_config_exit_codes() {
     let out = check_config(&bad, &[]);
     assert_eq!(out.status.code(), Some(78));
     assert!(String::from_utf8_lossy(&out.stderr).contains("period"));
-    let out = check_config(
-        &root().join("tests/e2e/absd-test.toml"),
-        &[("ABSD__LOOP__PERIOD_MS", "-1".into())],
-    );
+    let out = check_config(&test_toml(), &[("ABSD__LOOP__PERIOD_MS", "-1".into())]);
     assert_eq!(
         out.status.code(),
         Some(78),
@@ -175,15 +172,10 @@ fn shipped_example_config_validates() {
 
 /// opendbc's DBC directory: $ABSD_OPENDBC_DIR or the repo's .venv (tests/setup-venv.sh).
 fn opendbc_dir() -> Option<std::path::PathBuf> {
-    if let Some(d) = std::env::var_os("ABSD_OPENDBC_DIR") {
-        return Some(d.into());
+    match std::env::var_os("ABSD_OPENDBC_DIR") {
+        Some(d) => Some(d.into()),
+        None => venv_opendbc_dir(),
     }
-    let lib = root().join(".venv/lib");
-    std::fs::read_dir(lib)
-        .ok()?
-        .flatten()
-        .map(|e| e.path().join("site-packages/opendbc/dbc"))
-        .find(|p| p.is_dir())
 }
 
 #[test]
@@ -214,19 +206,7 @@ fn vehicle_examples_validate_against_opendbc() {
 }
 
 fn example(file: &str, dbc: &std::path::Path) -> absd::config::Resolved {
-    let abs = root().join("dbc/abs.dbc").display().to_string();
-    let env: HashMap<String, String> = [
-        ("ABSD__DBC__PATH".to_string(), dbc.display().to_string()),
-        ("ABSD__DBC__EXTRA".to_string(), abs),
-    ]
-    .into_iter()
-    .collect();
-    let loaded = config::load(
-        &root().join("systemd/examples").join(file),
-        EnvSource::Map(env),
-    )
-    .unwrap();
-    config::resolve(&loaded).unwrap()
+    load_vehicle_config(&root().join("systemd/examples").join(file), dbc).unwrap()
 }
 
 /// Decodes one frame and returns the four wheel values of this frame (rad/s;
@@ -292,18 +272,7 @@ fn vehicle_frames_decode_to_rad_per_s() {
 
 /// The test config with the `[wheels.<w>.actuator]` tables removed.
 fn without_actuator_tables(text: &str) -> String {
-    let mut out = String::new();
-    let mut skip = false;
-    for line in text.lines() {
-        if line.starts_with('[') {
-            skip = line.ends_with(".actuator]");
-        }
-        if !skip {
-            out.push_str(line);
-            out.push('\n');
-        }
-    }
-    out
+    without_tables(text, |header| header.ends_with(".actuator]"))
 }
 
 #[test]
@@ -667,7 +636,7 @@ fn held_sample_k1t_applies_to_held_wheels_and_is_refused_where_it_would_do_nothi
     let with = |extra: &[(&str, &str)]| {
         let mut o: Vec<(&str, &str)> = at_100_hz.iter().map(|(k, v)| (k.as_str(), *v)).collect();
         o.extend_from_slice(extra);
-        daemon_support::try_test_config(&o)
+        support::try_test_config(&o)
     };
     // Timer mode, 10 ms wheel messages: every wheel is held, the key is taken.
     let r = with(&[
@@ -683,7 +652,7 @@ fn held_sample_k1t_applies_to_held_wheels_and_is_refused_where_it_would_do_nothi
         "{e}"
     );
     // Timer mode at the loop's rate: not held either.
-    let e = daemon_support::try_test_config(&[
+    let e = support::try_test_config(&[
         ("loop.trigger", "timer"),
         ("controller.held_sample_k1t", "1.5"),
     ])

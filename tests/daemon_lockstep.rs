@@ -3,15 +3,15 @@
 //! plant: expected step numbers follow from the timeouts (3 x 10 ms, 5 x 1 ms)
 //! and the recovery count (10) of tests/e2e/absd-test.toml.
 
-mod daemon_support;
+mod support;
 
 use absd::control::{StepInput, WheelController};
 use absd::estimate::{RefSpeedInput, ReferenceSpeed};
 use absd::runtime::telemetry::{Event, InputId};
 use absd::supervisor::{FaultReason, SensorFault, Transition};
-use daemon_support::*;
 use std::sync::atomic::Ordering::Relaxed;
 use std::time::Duration;
+use support::*;
 
 const R: f64 = 0.31;
 const V: f64 = 20.0;
@@ -21,10 +21,6 @@ fn free() -> f64 {
 }
 fn locked() -> f64 {
     0.5 * V / R
-}
-
-fn frame_config() -> absd::config::Resolved {
-    test_config(&[("loop.idle_timeout_periods", "5000")])
 }
 
 fn events(h: &Harness) -> Vec<Event> {

@@ -3,11 +3,11 @@
 //! the commands' alive counter and cadence unbroken; refused while a wheel
 //! intervenes; refused at once for settings only read at start.
 
-mod daemon_support;
+mod support;
 
 use absd::runtime::daemon::{needs_restart, ReloadError, ReloadOutcome};
-use daemon_support::*;
 use std::time::{Duration, Instant};
+use support::*;
 
 const R: f64 = 0.31;
 const V: f64 = 20.0;

@@ -2,10 +2,10 @@
 //! in km/h with one unit left blank in the DBC, configured through
 //! environment overrides on top of the e2e test config.
 
-mod daemon_support;
+mod support;
 
 use absd::frame::{make_id, Frame};
-use daemon_support::*;
+use support::*;
 
 const R: f64 = 0.31;
 const V: f64 = 20.0;

@@ -3,21 +3,10 @@
 //! demand only status frames go out. Counts are bounded loosely: this is a
 //! functional check of timer mode on a noisy shared host, not a timing claim.
 
-mod daemon_support;
+mod support;
 
-use daemon_support::*;
 use std::time::{Duration, Instant};
-
-fn timer_config() -> absd::config::Resolved {
-    // Generous timeouts: the feeder thread shares a noisy 2-core host, and
-    // timeouts are tested deterministically in frame mode (daemon_lockstep).
-    test_config(&[
-        ("loop.trigger", "timer"),
-        ("supervisor.driver_timeout_periods", "30"),
-        ("supervisor.reference_speed_timeout_periods", "30"),
-        ("supervisor.wheel_speed_timeout_periods", "100"),
-    ])
-}
+use support::*;
 
 #[test]
 fn no_traffic_gives_status_but_no_commands() {

@@ -3,15 +3,14 @@
 //! vehicle checksum families chosen from the DBC's name or the config, padded
 //! frames accepted and short ones rejected, and the shipped vehicle examples.
 
+mod support;
+
 use absd::config::{self, resolve::resolve_with, EnvSource};
 use absd::dbc::Database;
 use absd::frame::{make_id, Frame};
 use absd::runtime::rx::{Reject, RxDecoder, Verdict};
 use std::path::{Path, PathBuf};
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use support::{load_vehicle_config, root, test_toml, venv_opendbc_dir, without_tables};
 
 fn abs() -> Database {
     Database::from_file(&root().join("dbc/abs.dbc")).unwrap()
@@ -42,18 +41,8 @@ BA_ "SystemSignalLongSymbol" SG_ 300 P_1234567890123456789012345_0000 "MASTER_CY
 "#;
 
 fn config_text(driver_msg: &str, driver_sig: &str, extra: &str) -> String {
-    let base = std::fs::read_to_string(root().join("tests/e2e/absd-test.toml")).unwrap();
-    let mut out = String::new();
-    let mut skip = false;
-    for line in base.lines() {
-        if line.starts_with('[') {
-            skip = line.starts_with("[inputs");
-        }
-        if !skip {
-            out.push_str(line);
-            out.push('\n');
-        }
-    }
+    let base = std::fs::read_to_string(test_toml()).unwrap();
+    let mut out = without_tables(&base, |header| header.starts_with("[inputs"));
     out.push_str(&format!(
         r#"
 [inputs.wheel_speed.fl]
@@ -299,16 +288,6 @@ fn padded_frames_are_taken_and_short_ones_rejected() {
     ));
 }
 
-/// Where opendbc's DBC files are (the project venv).
-fn opendbc_dir() -> Option<PathBuf> {
-    let lib = root().join(".venv/lib");
-    std::fs::read_dir(lib)
-        .ok()?
-        .flatten()
-        .map(|e| e.path().join("site-packages/opendbc/dbc"))
-        .find(|p| p.is_dir())
-}
-
 /// opendbc's generated DBC `name` written to `dir` (opendbc builds some at run time).
 fn generated(name: &str, dir: &Path) -> PathBuf {
     let out = dir.join(format!("{name}.dbc"));
@@ -330,7 +309,7 @@ fn generated(name: &str, dir: &Path) -> PathBuf {
 /// (by the file name its `dbc.path` gives) with abs.dbc as the extra file.
 #[test]
 fn every_vehicle_example_validates() {
-    let Some(dir) = opendbc_dir() else {
+    let Some(dir) = venv_opendbc_dir() else {
         eprintln!("skipped: no opendbc (run tests/setup-venv.sh)");
         return;
     };
@@ -350,18 +329,8 @@ fn every_vehicle_example_validates() {
         } else {
             generated(dbc_name.trim_end_matches(".dbc"), tmp.path())
         };
-        let env = [
-            ("ABSD__DBC__PATH".to_string(), dbc.display().to_string()),
-            (
-                "ABSD__DBC__EXTRA".to_string(),
-                root().join("dbc/abs.dbc").display().to_string(),
-            ),
-        ]
-        .into_iter()
-        .collect();
-        let loaded = config::load(&path, EnvSource::Map(env))
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let r = config::resolve(&loaded).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let r =
+            load_vehicle_config(&path, &dbc).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         // The integrity checks the README's table of examples states.
         let checked: Vec<String> = r
             .slots

@@ -1,29 +1,14 @@
 //! `absd decode` and `absd dbc` as a user runs them: stdin in, stdout/stderr
 //! and exit code out. Expected values are computed by hand in the comments.
 
-use std::io::Write;
+mod support;
+
 use std::path::PathBuf;
-use std::process::{Command, Output, Stdio};
+use std::process::Output;
+use support::absd;
 
 fn abs_dbc() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("dbc/abs.dbc")
-}
-
-fn absd(args: &[&str], stdin: &str) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_absd"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(stdin.as_bytes())
-        .unwrap();
-    child.wait_with_output().unwrap()
 }
 
 fn json_lines(out: &Output) -> Vec<serde_json::Value> {

@@ -7,12 +7,12 @@
 //! roll freely in these runs, so any reduced pressure was caused by forged
 //! data).
 
-mod daemon_support;
+mod support;
 
 use absd::frame::Frame;
-use daemon_support::*;
 use embedded_can::Frame as _;
 use std::time::{Duration, Instant};
+use support::*;
 
 const R: f64 = 0.31;
 const V: f64 = 20.0;
@@ -20,10 +20,6 @@ const DRIVER: f64 = 100.0;
 
 fn free() -> f64 {
     V / R
-}
-
-fn frame_config() -> absd::config::Resolved {
-    test_config(&[("loop.idle_timeout_periods", "5000")])
 }
 
 /// xorshift64*: a reproducible attacker.

@@ -2,46 +2,16 @@
 //! command lines that absd accepted or crashed on. One test per finding; the
 //! name says which.
 
-mod daemon_support;
+mod support;
 
-use absd::config::{self, ConfigError, EnvSource};
-use daemon_support::root;
-use std::collections::HashMap;
+use absd::config::{self, EnvSource};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-
-fn test_toml() -> PathBuf {
-    root().join("tests/e2e/absd-test.toml")
-}
-
-/// Loads and resolves the e2e test config with dotted-key overrides.
-fn load_with(overrides: &[(&str, &str)]) -> Result<config::Resolved, ConfigError> {
-    load_file_with(&test_toml(), overrides)
-}
-
-fn load_file_with(
-    path: &Path,
-    overrides: &[(&str, &str)],
-) -> Result<config::Resolved, ConfigError> {
-    let mut env: HashMap<String, String> = HashMap::new();
-    env.insert(
-        "ABSD__DBC__PATH".into(),
-        root().join("dbc/abs.dbc").display().to_string(),
-    );
-    for (k, v) in overrides {
-        env.insert(
-            format!("ABSD__{}", k.replace('.', "__").to_uppercase()),
-            v.to_string(),
-        );
-    }
-    let loaded = config::load(path, EnvSource::Map(env))?;
-    config::resolve(&loaded)
-}
+use support::{absd, load_config, load_test_config, root, test_toml};
 
 /// The error must name exactly `key`.
 fn refused(overrides: &[(&str, &str)], key: &str) -> String {
-    let text = match load_with(overrides) {
+    let text = match load_test_config(overrides) {
         Ok(_) => panic!("{overrides:?} accepted"),
         Err(e) => e.to_string(),
     };
@@ -50,23 +20,6 @@ fn refused(overrides: &[(&str, &str)], key: &str) -> String {
         "{overrides:?}: error does not name `{key}`: {text}"
     );
     text
-}
-
-fn absd(args: &[&str], stdin: &str) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_absd"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(stdin.as_bytes())
-        .unwrap();
-    child.wait_with_output().unwrap()
 }
 
 #[test]
@@ -87,7 +40,7 @@ fn decode_of_a_length_65_line_is_an_error_not_a_panic() {
 #[test]
 fn telemetry_interval_1e20_is_refused() {
     refused(&[("telemetry.interval_s", "1e20")], "telemetry.interval_s");
-    assert!(load_with(&[("telemetry.interval_s", "86400")]).is_ok());
+    assert!(load_test_config(&[("telemetry.interval_s", "86400")]).is_ok());
 }
 
 #[test]
@@ -132,7 +85,7 @@ fn cycle_ms_of_zero_or_below_is_refused() {
             "inputs.driver.pressure.cycle_ms",
         );
     }
-    assert!(load_with(&[("inputs.driver.pressure.cycle_ms", "20")]).is_ok());
+    assert!(load_test_config(&[("inputs.driver.pressure.cycle_ms", "20")]).is_ok());
 }
 
 #[test]
@@ -195,9 +148,9 @@ fn iface_as_a_path_with_nul_or_an_integer_is_refused() {
         .replace("iface = \"vcan0\"", "iface = 0");
     let p = dir.path().join("c.toml");
     std::fs::write(&p, text).unwrap();
-    let e = load_file_with(&p, &[]).unwrap_err().to_string();
+    let e = load_config::<&str>(&p, &[]).unwrap_err().to_string();
     assert!(e.contains("can.iface") && e.contains("string"), "{e}");
-    assert!(load_with(&[("can.iface", "can-1.x_2")]).is_ok());
+    assert!(load_test_config(&[("can.iface", "can-1.x_2")]).is_ok());
 }
 
 #[test]
@@ -304,7 +257,7 @@ fn non_utf8_scenario_exits_65_missing_one_66() {
 
 #[test]
 fn every_numeric_key_is_bounded_documented_and_refused_outside() {
-    let base = load_with(&[]).unwrap();
+    let base = load_test_config(&[]).unwrap();
     let doc = std::fs::read_to_string(root().join("systemd/absd.toml")).unwrap();
     let bounds = base.config.numeric_bounds();
     assert!(bounds.len() > 40, "{} keys", bounds.len());
@@ -360,7 +313,7 @@ fn glitch_after_a_gap_is_never_used() {
     // normal frames. Used, the glitch would release the front-left brake.
     use absd::runtime::core::Core;
     use absd::runtime::snapshot::Snapshot;
-    let r = load_with(&[("loop.trigger", "timer")]).unwrap();
+    let r = load_test_config(&[("loop.trigger", "timer")]).unwrap();
     let mut core = Core::new(&r).unwrap();
     let snap = Snapshot::default();
     let v = 20.0;
@@ -421,7 +374,7 @@ fn a_gap_under_the_timeout_then_a_late_loop_is_not_a_lost_sensor() {
     use absd::runtime::telemetry::{Event, InputId};
     use absd::supervisor::{FaultReason, Transition};
     const MS: u64 = 1_000_000;
-    let r = load_with(&[("loop.trigger", "timer")]).unwrap();
+    let r = load_test_config(&[("loop.trigger", "timer")]).unwrap();
     let mut core = Core::new(&r).unwrap();
     let snap = Snapshot::default();
     let free = 20.0 / 0.31;
@@ -491,7 +444,7 @@ fn samples_count_as_held_only_where_the_message_is_slower_than_the_loop() {
     use absd::runtime::core::Core;
     use absd::runtime::snapshot::Snapshot;
     let run = |overrides: &[(&str, &str)], every: u64| -> Vec<[bool; 4]> {
-        let r = load_with(overrides).unwrap();
+        let r = load_test_config(overrides).unwrap();
         let mut core = Core::new(&r).unwrap();
         let snap = Snapshot::default();
         let put = |slot: usize, vals: &[(usize, f64)], t: u64| publish(&snap, slot, vals, t);

@@ -3,17 +3,17 @@
 //! sender without the key (alone or interleaved) and replays of recorded
 //! authentic frames are rejected and change nothing; the key's file rules.
 
-mod daemon_support;
+mod support;
 
-use absd::config::{self, EnvSource};
+use absd::config;
 use absd::dbc::Database;
 use absd::e2e::secoc::{self, Authenticator, FreshnessCheck, SecOcKey};
 use absd::frame::{make_id, Frame};
-use daemon_support::{root, Harness};
 use embedded_can::Frame as _;
 use std::collections::HashMap;
 use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
+use support::{load_config, root, test_toml, Harness};
 
 const KEY: [u8; 16] = [
     0x8f, 0x1c, 0x2a, 0x4b, 0x6d, 0x0e, 0x3f, 0x5a, 0x7c, 0x9b, 0x1d, 0x2e, 0x4f, 0x6a, 0x8c, 0x0b,
@@ -28,18 +28,7 @@ fn key_file(dir: &Path, mode: u32) -> std::path::PathBuf {
 }
 
 fn load(overrides: &[(&str, String)]) -> Result<config::Resolved, config::ConfigError> {
-    let mut env: HashMap<String, String> = HashMap::new();
-    for (k, v) in overrides {
-        env.insert(
-            format!("ABSD__{}", k.replace('.', "__").to_uppercase()),
-            v.clone(),
-        );
-    }
-    let loaded = config::load(
-        &root().join("tests/e2e/absd-test.toml"),
-        EnvSource::Map(env),
-    )?;
-    config::resolve(&loaded)
+    load_config(&test_toml(), overrides)
 }
 
 fn secoc_config(key: &Path) -> config::Resolved {

@@ -3,24 +3,15 @@
 //! shared host. Bounds are loose on counts and strict on the invariants: no
 //! command above the driver's demand, none below it on free-rolling wheels.
 
-mod daemon_support;
+mod support;
 
 use absd::frame::{make_id, Frame};
-use daemon_support::*;
 use embedded_can::Frame as _;
 use std::time::{Duration, Instant};
+use support::*;
 
 const V: f64 = 15.0;
 const DRIVER: f64 = 40.0;
-
-fn timer_config() -> absd::config::Resolved {
-    test_config(&[
-        ("loop.trigger", "timer"),
-        ("supervisor.driver_timeout_periods", "30"),
-        ("supervisor.reference_speed_timeout_periods", "30"),
-        ("supervisor.wheel_speed_timeout_periods", "100"),
-    ])
-}
 
 fn run(attack: impl Fn(u64) -> Vec<Frame>) -> (Vec<Command>, Vec<Command>, Vec<bool>) {
     let r = timer_config();

@@ -12,18 +12,18 @@
 //! no input message was judged compromised (status page 0: FLT_RX_INTEGRITY
 //! and CNT_RX_INTEGRITY stay 0): sending frames is not enough.
 
-mod daemon_support;
+mod support;
 
 use absd::can_io::memory::{self, Injector, TestPort};
 use absd::can_io::CanBus;
 use absd::config::Resolved;
 use absd::runtime::daemon::{start, ReloadOutcome, Running, StartOptions};
-use daemon_support::*;
 use embedded_can::Frame as _;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::*};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+use support::*;
 
 const R: f64 = 0.31;
 const V: f64 = 20.0;

@@ -3,16 +3,16 @@
 //! sends its wheel speeds at 100 Hz against the 1 kHz loop), and the errors
 //! of a switch that would do nothing.
 
-mod daemon_support;
+mod support;
 
 use absd::candump::format_log_line;
-use daemon_support::*;
 use std::io::Write;
 use std::process::{Command, Stdio};
+use support::*;
 
 /// The e2e test config with `trigger`, written where absd can read it.
 fn config_file(dir: &tempfile::TempDir, trigger: &str) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(root().join("tests/e2e/absd-test.toml")).unwrap();
+    let text = std::fs::read_to_string(test_toml()).unwrap();
     let dbc = root().join("dbc/abs.dbc");
     let text = text
         .replace(

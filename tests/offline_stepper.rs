@@ -3,12 +3,12 @@
 //! the same frames in must give the same frames out, byte for byte, through a
 //! braking stop with rejected frames, a lost wheel sensor and its recovery.
 
-mod daemon_support;
+mod support;
 
 use absd::frame::Frame;
 use absd::runtime::offline::FrameStepper;
-use daemon_support::*;
 use embedded_can::Frame as _;
+use support::*;
 
 const R: f64 = 0.31;
 
@@ -51,7 +51,7 @@ fn bytes(f: &Frame) -> (u32, Vec<u8>) {
 
 #[test]
 fn offline_stepper_sends_what_the_frame_mode_daemon_sends() {
-    let r = test_config(&[("loop.idle_timeout_periods", "5000")]);
+    let r = frame_config();
     let mut live = Harness::start(&r);
     let mut offline = FrameStepper::new(&r).unwrap();
     let mut counters = [0u8; 3];

@@ -5,21 +5,21 @@
 //! signals are ignored, SIGTERM hands the brakes back and returns Ok.
 //! One test function: signals and $NOTIFY_SOCKET are process-wide.
 
-mod daemon_support;
+mod support;
 
 use absd::can_io::memory;
 use absd::runtime::service::{self, ServiceOptions};
-use daemon_support::*;
 use std::os::unix::net::UnixDatagram;
 use std::sync::atomic::{AtomicBool, Ordering::*};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use support::*;
 
 const V: f64 = 20.0;
 const FREE: f64 = V / 0.31;
 
 fn write_config(path: &std::path::Path, extra: &str) {
-    let text = std::fs::read_to_string(root().join("tests/e2e/absd-test.toml")).unwrap();
+    let text = std::fs::read_to_string(test_toml()).unwrap();
     let dbc = root().join("dbc/abs.dbc");
     let text = text.replace(
         "path = \"dbc/abs.dbc\"",

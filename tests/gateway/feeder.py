@@ -1,7 +1,7 @@
 """Feeds absd's inputs on a SocketCAN interface with the Python standard library only (the
 systemd guest runs it with Debian's python3, no venv): WHEEL_SPEEDS every 1 ms, VEHICLE_MOTION
 and DRIVER_BRAKE every 10 ms, with alive counters and CRC-8 SAE J1850 as dbc/abs.dbc defines
-them (the bit packing mirrors tests/daemon_support/mod.rs, independent of absd's codec).
+them (the bit packing mirrors tests/support/mod.rs, independent of absd's codec).
 
     python3 feeder.py --seconds 5 --driver 100 --speed 20 --slip 0.5
 

@@ -2,6 +2,7 @@
 //! checked cell is compared with the frames decoded independently here, by signal name with the
 //! DBC, not with the monitor's own decoder.
 
+use crate::support::test_config;
 use absd::capture;
 use absd::dbc::Database;
 use absd::monitor::{ui, Model};
@@ -14,21 +15,6 @@ const CAPTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/data/wet_cobblestone-lockstep.log"
 );
-
-fn config() -> absd::config::resolve::Resolved {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut env = std::collections::HashMap::new();
-    env.insert(
-        "ABSD__DBC__PATH".to_string(),
-        root.join("dbc/abs.dbc").display().to_string(),
-    );
-    let l = absd::config::load(
-        &root.join("tests/e2e/absd-test.toml"),
-        absd::config::EnvSource::Map(env),
-    )
-    .unwrap();
-    absd::config::resolve(&l).unwrap()
-}
 
 fn dbc() -> Database {
     Database::from_file(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("dbc/abs.dbc"))
@@ -75,7 +61,7 @@ fn rendered(model: &mut Model) -> (Vec<String>, ratatui::buffer::Buffer) {
 }
 
 fn model_at(cap: &capture::Capture, at: f64) -> Model {
-    let mut m = Model::new(&config(), "test");
+    let mut m = Model::new(&test_config(&[]), "test");
     let t0 = cap.frames[0].t.unwrap();
     for c in &cap.frames {
         if c.t.unwrap() - t0 > at {

@@ -6,7 +6,7 @@
 //! proves the same property on the host, through the whole command line (parsing, stamping,
 //! comparison), against the daemon's own threads.
 
-use crate::daemon_support::*;
+use crate::support::*;
 
 use absd::candump::format_log_line;
 use absd::frame::{make_id, Frame};
@@ -35,7 +35,7 @@ fn stderr(o: &Output) -> String {
 /// 20 m/s with the front wheels at 30 % slip, FL's sensor lost for steps 400..430, a corrupted
 /// VEHICLE_MOTION at step 700, and another ECU's frame 0x123 every 50 steps.
 fn live_run() -> Vec<(f64, Frame)> {
-    let r = test_config(&[("loop.idle_timeout_periods", "5000")]);
+    let r = frame_config();
     let mut h = Harness::start(&r);
     let mut out = Vec::new();
     let other = Frame::data_frame(make_id(0x123, false).unwrap(), &[1, 2, 3]).unwrap();

@@ -3,25 +3,11 @@
 //! mangled at random from a valid one: bytes flipped, lines cut, swapped, duplicated, junk and
 //! unknown identifiers inserted. Every rejection names a line that exists.
 
+use crate::support::test_config;
 use absd::capture::{self, CaptureError, Format};
 use absd::monitor::Model;
 use absd::runtime::offline::FrameStepper;
 use proptest::prelude::*;
-
-fn config() -> absd::config::resolve::Resolved {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let mut env = std::collections::HashMap::new();
-    env.insert(
-        "ABSD__DBC__PATH".to_string(),
-        root.join("dbc/abs.dbc").display().to_string(),
-    );
-    let loaded = absd::config::load(
-        &root.join("tests/e2e/absd-test.toml"),
-        absd::config::EnvSource::Map(env),
-    )
-    .unwrap();
-    absd::config::resolve(&loaded).unwrap()
-}
 
 /// The first 400 lines of the recorded e2e capture.
 fn valid_lines() -> Vec<String> {
@@ -109,7 +95,7 @@ proptest! {
     #[test]
     fn mangled_captures_never_panic(edits in proptest::collection::vec(edit(), 1..6),
                                     asc in any::<bool>()) {
-        let r = config();
+        let r = test_config(&[]);
         let mut lines: Vec<Vec<u8>> = valid_lines().into_iter().map(String::into_bytes).collect();
         for e in &edits {
             apply(&mut lines, e);

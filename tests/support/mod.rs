@@ -1,19 +1,114 @@
-//! Shared helpers of the in-memory daemon tests: an independent bit packer
-//! and CRC-8 (so the tests do not check absd's codec against itself), the
-//! abs.dbc frames the plant sends, and a lockstep harness on the memory bus.
+//! The one support module of the Rust test binaries (`mod support;` in each): the test configs
+//! (the e2e test config and any config file, with dotted-key overrides as `ABSD__` variables
+//! give them), `absd` as a user runs it, an independent bit packer and CRC-8 (so the tests do
+//! not check absd's codec against itself), the abs.dbc frames the plant sends, and a lockstep
+//! harness on the memory bus. (The counting allocator is `tests/alloc_count`, apart: it
+//! replaces the global allocator of the binary that declares it.)
 #![allow(dead_code)]
 
 use absd::can_io::memory::{self, TestPort};
-use absd::config::{self, EnvSource, Resolved};
+use absd::config::{self, ConfigError, EnvSource, Resolved};
 use absd::frame::{make_id, Frame};
 use absd::runtime::daemon::{start, Running, StartOptions};
 use embedded_can::Frame as _;
 use std::collections::HashMap;
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command as Process, Output, Stdio};
 use std::time::{Duration, Instant};
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The e2e test config, tests/e2e/absd-test.toml (frame trigger, abs.dbc).
+pub fn test_toml() -> PathBuf {
+    root().join("tests/e2e/absd-test.toml")
+}
+
+/// Loads and resolves the config file at `path` as absd does with the `ABSD__` variables of
+/// `overrides` set (dotted keys: `("can.iface", "vcan1")` is `ABSD__CAN__IFACE=vcan1`); the DBC
+/// is dbc/abs.dbc unless `dbc.path` is among them.
+pub fn load_config<V: AsRef<str>>(
+    path: &Path,
+    overrides: &[(&str, V)],
+) -> Result<Resolved, ConfigError> {
+    let mut env: HashMap<String, String> = HashMap::new();
+    env.insert(
+        "ABSD__DBC__PATH".into(),
+        root().join("dbc/abs.dbc").display().to_string(),
+    );
+    for (k, v) in overrides {
+        env.insert(
+            format!("ABSD__{}", k.replace('.', "__").to_uppercase()),
+            v.as_ref().to_string(),
+        );
+    }
+    let loaded = config::load(path, EnvSource::Map(env))?;
+    config::resolve(&loaded)
+}
+
+/// The e2e test config with overrides (see [`load_config`]).
+pub fn load_test_config(overrides: &[(&str, &str)]) -> Result<Resolved, ConfigError> {
+    load_config(&test_toml(), overrides)
+}
+
+/// A shipped vehicle config (systemd/examples) on its car's DBC `dbc`, with abs.dbc as the
+/// extra DBC (what the car's bus does not carry).
+pub fn load_vehicle_config(path: &Path, dbc: &Path) -> Result<Resolved, ConfigError> {
+    let abs = root().join("dbc/abs.dbc");
+    load_config(
+        path,
+        &[
+            ("dbc.path", dbc.display().to_string()),
+            ("dbc.extra", abs.display().to_string()),
+        ],
+    )
+}
+
+/// opendbc's DBC directory in the project venv (tests/setup-venv.sh), if it is there.
+pub fn venv_opendbc_dir() -> Option<PathBuf> {
+    let lib = root().join(".venv/lib");
+    std::fs::read_dir(lib)
+        .ok()?
+        .flatten()
+        .map(|e| e.path().join("site-packages/opendbc/dbc"))
+        .find(|p| p.is_dir())
+}
+
+/// The TOML `text` without the tables whose header line `drop` picks (a table runs to the next
+/// header line).
+pub fn without_tables(text: &str, drop: impl Fn(&str) -> bool) -> String {
+    let mut out = String::new();
+    let mut skip = false;
+    for line in text.lines() {
+        if line.starts_with('[') {
+            skip = drop(line);
+        }
+        if !skip {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// `absd ARGS` with `stdin` written to it: its exit status, stdout and stderr.
+pub fn absd(args: &[&str], stdin: &str) -> Output {
+    let mut child = Process::new(env!("CARGO_BIN_EXE_absd"))
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
 }
 
 /// CRC-8 SAE J1850: poly 0x1D, init 0xFF, xorout 0xFF, not reflected.
@@ -165,20 +260,23 @@ pub fn test_config(overrides: &[(&str, &str)]) -> Resolved {
 
 /// [`test_config`], with the load or resolve error as text.
 pub fn try_test_config(overrides: &[(&str, &str)]) -> Result<Resolved, String> {
-    let path = root().join("tests/e2e/absd-test.toml");
-    let mut env: HashMap<String, String> = HashMap::new();
-    env.insert(
-        "ABSD__DBC__PATH".into(),
-        root().join("dbc/abs.dbc").display().to_string(),
-    );
-    for (k, v) in overrides {
-        env.insert(
-            format!("ABSD__{}", k.replace('.', "__").to_uppercase()),
-            v.to_string(),
-        );
-    }
-    let loaded = config::load(&path, EnvSource::Map(env)).map_err(|e| e.to_string())?;
-    config::resolve(&loaded).map_err(|e| e.to_string())
+    load_test_config(overrides).map_err(|e| e.to_string())
+}
+
+/// The e2e test config (frame trigger) with the idle timeout out of the way of slow steps.
+pub fn frame_config() -> Resolved {
+    test_config(&[("loop.idle_timeout_periods", "5000")])
+}
+
+/// The e2e test config in timer mode. Generous timeouts: the feeder thread shares a noisy
+/// 2-core host, and timeouts are tested deterministically in frame mode (daemon_lockstep).
+pub fn timer_config() -> Resolved {
+    test_config(&[
+        ("loop.trigger", "timer"),
+        ("supervisor.driver_timeout_periods", "30"),
+        ("supervisor.reference_speed_timeout_periods", "30"),
+        ("supervisor.wheel_speed_timeout_periods", "100"),
+    ])
 }
 
 /// What one lockstep step produced.
