@@ -44,7 +44,7 @@ STARTS_PER_MODE = 10  # x 2 modes = the issue's 20 starts
 CONTROL_WITHIN_S = 0.100
 RESTART_WITHIN_S = 1.0
 READY_TO_CONTROL_S = 0.060  # a restarted absd, from READY=1 to control: 7-35 ms measured
-RESTART_DISTANCE_TOL = 0.03  # measured against the oracle: restart +0.6-0.8 % (frame), +1.2-1.3 % (timer); reload +0.0-0.3 %
+RESTART_DISTANCE_TOL = 0.03  # measured against the oracle (RestartSec=0, 10 restarts): restart -0.1 … +1.4 %; reload +0.0-0.1 %
 V, SLIP, DRIVER, R = 20.0, 0.3, 100.0, 0.31
 SCENARIO = "wet_cobblestone"
 KILL_AT_S = 0.8
