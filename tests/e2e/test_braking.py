@@ -25,8 +25,6 @@ import shutil
 import signal
 import subprocess
 import time
-import tomllib
-from pathlib import Path
 
 import pytest
 
@@ -252,9 +250,8 @@ def test_realtime_liveness(start_absd, results, out_dir):
 
 PAPER = [s.name for s in all_scenarios(paper_only=True)]
 TIMER_MAX_FALLBACK_STEPS = 5
-#: The test config's wheel-speed timeout (supervisor.wheel_speed_timeout_periods x the 1 ms cycle).
-WHEEL_TIMEOUT_MS = tomllib.loads(
-    (Path(__file__).parent / "absd-test.toml").read_text())["supervisor"]["wheel_speed_timeout_periods"] * 1.0
+#: Runs of one scenario when the plant stalls past the wheel-speed timeout (see the test).
+TIMER_ATTEMPTS = 3
 #: Known open (issue 23), reported as an expected failure with its figure, never passed silently:
 #: with no wheel fault, no missed step and the plant real time, split mu still takes a second
 #: branch of the yaw-moment control now and then (1 of 10 runs at +1.06 % in docs/results/
@@ -286,15 +283,29 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     from tests.e2e import timer_mode
 
     lock = run_pair(name, start_absd, out_dir)[0].metrics
-    run = timer_mode.run(name, start_absd, out_dir / f"capture-timer-{name}.log")
+    # A run in which the plant itself fell silent for the wheel-speed timeout (the guest's one vCPU
+    # stalled: 6.5-6.8 ms a few times in run-all runs) is not the test's premise: absd then rightly
+    # times the wheels out and hands them to the driver for the gap and its recovery (+1.25 % once
+    # at high mu). Such a run is repeated, up to TIMER_ATTEMPTS in all, and its figures are kept
+    # and printed; if every attempt stalled, the test skips with all of them.
+    stalled = []
+    for attempt in range(TIMER_ATTEMPTS):
+        run = timer_mode.run(name, start_absd, out_dir / f"capture-timer-{name}.log")
+        fig = run.figures(lock["stop_distance_m"])
+        text = timer_mode.describe(name, fig)
+        print("\n" + text)
+        if fig["max_ws_gap_ms"] < timer_mode.WHEEL_TIMEOUT_MS:
+            break
+        stalled.append(f"attempt {attempt + 1}: {text}")
     _keep(run.result, out_dir, "absd-timer")
-    fig = run.figures(lock["stop_distance_m"])
-    text = timer_mode.describe(name, fig)
+    fig["stalled_attempts"] = stalled
     results[f"timer_{name}"] = fig
-    print("\n" + text)
     if run.wheel_speeds_per_s < timer_mode.TIMER_MIN_RATE:
         pytest.skip(f"the plant fed WHEEL_SPEEDS at {run.wheel_speeds_per_s:.0f}/s (< {timer_mode.TIMER_MIN_RATE:.0f}/s): "
                     f"1 kHz not carried here; {text}")
+    if len(stalled) == TIMER_ATTEMPTS:
+        pytest.skip(f"the plant fell silent for the wheel-speed timeout ({timer_mode.WHEEL_TIMEOUT_MS:.0f} ms) in all "
+                    f"{TIMER_ATTEMPTS} attempts: " + "; ".join(stalled))
     assert run.metrics["stopped"], text
     # Silence longer than the brake's 20 ms fallback window: none is the rule, but one vCPU under
     # TCG shared by the plant, absd and candump on a loaded 2-core host has stalled a whole
@@ -306,10 +317,8 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     # legitimate traffic (absd's log): a defect, whatever the distance (docs/results/timer-mode.md
     # counts them; before the receive-horizon timeout, the paired stamp conversion and the chained
     # gap rule, 2 of 4 opposite-mu runs had one).
-    # Only where the plant itself never fell silent for the wheel-speed timeout: a guest stall
-    # longer than that (6.8 ms once in a run-all) is a real silence, and a timeout is then right.
-    if fig["max_ws_gap_ms"] < WHEEL_TIMEOUT_MS:
-        assert fig["wheel_faults_mid_stop"] == 0, f"{text}\n" + "\n".join(run.wheel_log[:12])
+    # (The run judged here is one in which the plant never fell silent for the timeout.)
+    assert fig["wheel_faults_mid_stop"] == 0, f"{text}\n" + "\n".join(run.wheel_log[:12])
     if abs(fig["rel_err"]) > 0.01 and name in TIMER_KNOWN_BRANCH:
         pytest.xfail(f"{TIMER_KNOWN_BRANCH[name]}: {text}")
     assert abs(fig["rel_err"]) <= 0.01, text

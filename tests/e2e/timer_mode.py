@@ -15,7 +15,9 @@ import re
 import signal
 import subprocess
 import time
+import tomllib
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from tests.plant import runner
 from tests.plant.scenario import load
@@ -23,6 +25,12 @@ from tests.plant.scenario import load
 #: Below this many WHEEL_SPEEDS per second of (guest) clock the plant does not carry 1 kHz:
 #: every pass then holds a sample for several steps and the run says nothing about absd.
 TIMER_MIN_RATE = 900.0
+#: The test config's wheel-speed timeout (supervisor.wheel_speed_timeout_periods x the 1 ms cycle).
+#: A run in which the plant left WHEEL_SPEEDS out this long (the guest's vCPU stalled) is not
+#: the premise of the comparison: absd then rightly times the wheels out (tests/e2e/test_braking.py
+#: repeats such a run, timer_spread.py counts it apart).
+WHEEL_TIMEOUT_MS = tomllib.loads((Path(__file__).parent / "absd-test.toml").read_text())[
+    "supervisor"]["wheel_speed_timeout_periods"] * 1.0
 
 _LATE = re.compile(r"lateness p50 ([\d.]+) us p99 ([\d.]+) us max ([\d.]+) us")
 #: A wheel-speed input that came back during the stop (absd's log): each one was a fault while

@@ -49,9 +49,12 @@ def lockstep_distance(name: str) -> float:
 def table(by_name: dict[str, list[dict]], runs: int, cmd: str) -> str:
     rows = []
     for name, figs in by_name.items():
-        ok = [f for f in figs if f["wheel_speeds_per_s"] >= timer_mode.TIMER_MIN_RATE]
+        fed = [f for f in figs if f["wheel_speeds_per_s"] >= timer_mode.TIMER_MIN_RATE]
+        ok = [f for f in fed if f["max_ws_gap_ms"] < timer_mode.WHEEL_TIMEOUT_MS]
+        stalled = ", ".join(f"{100 * f['rel_err']:+.2f} % ({f['max_ws_gap_ms']:.1f} ms)"
+                            for f in fed if f not in ok) or "none"
         if not ok:
-            rows.append(f"| {name} | 0 of {len(figs)} | - | - | - | - | - | - | - | - |")
+            rows.append(f"| {name} | 0 of {len(figs)} | - | - | - | - | - | - | - | - | {stalled} |")
             continue
         err = sorted(100 * f["rel_err"] for f in ok)
         rate = [(f["plant_passes"] or f["plant_steps"]) / f["wall_s"] for f in ok]
@@ -64,7 +67,7 @@ def table(by_name: dict[str, list[dict]], runs: int, cmd: str) -> str:
             f"| {name} | {len(ok)} of {len(figs)} | {err[0]:+.2f} / {statistics.median(err):+.2f} / {err[-1]:+.2f} "
             f"| {within} of {len(ok)} | {min(rate):.0f}-{max(rate):.0f} | {statistics.median(share):.1f} (max {max(share):.1f}) "
             f"| {max(lag):.0f} | {statistics.median(p99):.0f} | {max(mx):.0f} "
-            f"| {sum(1 for f in ok if f.get('wheel_faults_mid_stop'))} of {len(ok)} |")
+            f"| {sum(1 for f in ok if f.get('wheel_faults_mid_stop'))} of {len(ok)} | {stalled} |")
     head = (
         "<!-- written by tests/e2e/timer_spread.py; do not edit by hand -->\n"
         "# Timer mode against lockstep: spread over repeated runs\n\n"
@@ -75,11 +78,14 @@ def table(by_name: dict[str, list[dict]], runs: int, cmd: str) -> str:
         "lockstep (`trigger = \"frame\"`). Error = timer distance / lockstep distance - 1. A wheel fault mid-stop is a wheel-speed input "
         "that faulted and came back while the plant kept sending (absd's log): a wheel without ABS on "
         "legitimate traffic. Runs whose plant fed "
-        f"fewer than {timer_mode.TIMER_MIN_RATE:.0f} WHEEL_SPEEDS/s are not counted (the test skips them).\n\n"
+        f"fewer than {timer_mode.TIMER_MIN_RATE:.0f} WHEEL_SPEEDS/s are not counted (the test skips them), nor are "
+        f"runs in which the plant left WHEEL_SPEEDS out for the wheel-speed timeout "
+        f"({timer_mode.WHEEL_TIMEOUT_MS:.0f} ms; the guest stalled, absd rightly timed the wheels out, the test "
+        "repeats such a run): their error and longest gap are in the last column.\n\n"
         "| scenario | runs counted | error min / median / max (%) | within 1 % | plant passes/s | steps caught up, "
         "median % | worst plant lag (ms) | absd lateness p99, median of runs (us) | absd lateness max (us) "
-        "| runs with a wheel fault mid-stop |\n"
-        "|---|---|---|---|---|---|---|---|---|---|\n")
+        "| runs with a wheel fault mid-stop | runs with a plant stall (error, longest gap) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n")
     return head + "\n".join(rows) + "\n"
 
 
