@@ -51,21 +51,27 @@ def _chain(*hooks):
     return hook
 
 
-def _check(res, rec, ref, no_abs, results, name, extra=None):
-    m = res.metrics
-    above = rec.above_mc(T_ATTACK)
-    released = rec.released_below(ref[0], T_ATTACK)
+def _attack_figures(res, rec, ref) -> dict:
+    """What a run did from T_ATTACK on, as the hostile table shows it (tests/e2e/tables.py)."""
     last = rec.last_intervention(T_ATTACK)
-    fallback_s = 0.0 if last is None else last - T_ATTACK
     flagged = [t for t, f in rec.integrity if t >= T_ATTACK and f == 1]
     fb = [t for t, x in zip(res.column("t"), res.column("fallback")) if t >= T_ATTACK and x == 1]
-    fig = {
+    return {
         "commands_after_attack": sum(1 for c in rec.commands if c[0] >= T_ATTACK),
-        "commands_above_mc": above,
-        "released_on_forged_data": released,
-        "fallback_s": round(fallback_s, 4),
+        "commands_above_mc": rec.above_mc(T_ATTACK),
+        "released_on_forged_data": rec.released_below(ref[0], T_ATTACK),
+        "fallback_s": round(0.0 if last is None else last - T_ATTACK, 4),
         "integrity_flag_after_s": round(flagged[0] - T_ATTACK, 4) if flagged else None,
         "plant_fallback_after_s": round(fb[0] - T_ATTACK, 4) if fb else None,
+    }
+
+
+def _check(res, rec, ref, no_abs, results, name, extra=None):
+    m = res.metrics
+    last = rec.last_intervention(T_ATTACK)
+    fallback_s = 0.0 if last is None else last - T_ATTACK
+    fig = {
+        **_attack_figures(res, rec, ref),
         "stop_distance_m": round(m["stop_distance_m"], 3),
         "no_abs_stop_distance_m": round(no_abs["stop_distance_m"], 3),
         "daemon_silent": m["daemon_silent"],
@@ -73,6 +79,7 @@ def _check(res, rec, ref, no_abs, results, name, extra=None):
     }
     results[f"hostile_{name}"] = fig
     print(f"\nhostile {name}: {fig}")
+    above, released = fig["commands_above_mc"], fig["released_on_forged_data"]
     assert m["stopped"], f"{name}: the stop did not end"
     assert above == 0, f"{name}: {above} commands above the master-cylinder pressure"
     assert released == 0, f"{name}: {released} commands braked less than the driver and the attack-free run"
@@ -185,7 +192,8 @@ def test_secoc_interleaved_spoofer_and_replay_change_nothing(secoc, start_absd, 
     fig = {"replayed": rp.sent, "recorded": len(rp.frames),
            "stop_distance_m": round(m["stop_distance_m"], 4),
            "reference_stop_distance_m": round(ref["stop_distance_m"], 4),
-           "commands": len(rec.commands), "reference_commands": len(reference[0].commands)}
+           "commands": len(rec.commands), "reference_commands": len(reference[0].commands),
+           **_attack_figures(res, rec, reference)}
     results["hostile_secoc_spoof_replay"] = fig
     print(f"\nhostile secoc spoof+replay: {fig}")
     assert len(rp.frames) > 500 and rp.sent > 1000, fig
