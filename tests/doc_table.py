@@ -48,3 +48,22 @@ def write(path: Path, name: str, cmd: str, body: str) -> bool:
     if new != old:
         path.write_text(new)
     return new != old
+
+
+def run(who: str, path: Path | None, name: str, cmd: str, render) -> int:
+    """A writer's command line: render() the table, then print it, or write it into the block
+    NAME of the file at path. Returns the exit status: 1 (and the reason on stderr, the file
+    left as it was) when render or write fails with OSError, ValueError or KeyError."""
+    import sys
+
+    try:
+        md = render()
+        if path is None:
+            print(md)
+        else:
+            changed = write(path, name, cmd, md)
+            print(f"{path}: table {name} {'rewritten' if changed else 'unchanged'}", file=sys.stderr)
+    except (OSError, ValueError, KeyError) as e:
+        print(f"{who}: {e}", file=sys.stderr)
+        return 1
+    return 0

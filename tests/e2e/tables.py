@@ -86,20 +86,12 @@ def main(argv=None) -> int:
     ap.add_argument("--summary", type=Path, default=ROOT / "out" / "e2e" / "summary.json")
     ap.add_argument("--write", type=Path, help="replace the hostile table's block in this Markdown file")
     a = ap.parse_args(argv)
-    try:
-        s = json.loads(a.summary.read_text())
-        when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(a.summary.stat().st_mtime))
-        md = table(s, f"`{a.summary.name}` of {when}")
-        if a.write:
-            changed = doc_table.write(a.write, NAME, CMD, md)
-            print(f"{a.write}: table {NAME} {'rewritten' if changed else 'unchanged'}", file=sys.stderr)
-        else:
-            print(md)
-    except (OSError, ValueError, KeyError) as e:
-        print(f"tests.e2e.tables: {a.summary}: {e}", file=sys.stderr)
-        return 1
-    return 0
 
+    def render() -> str:
+        when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(a.summary.stat().st_mtime))
+        return table(json.loads(a.summary.read_text()), f"`{a.summary.name}` of {when}")
+
+    return doc_table.run(f"tests.e2e.tables: {a.summary}", a.write, NAME, CMD, render)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -203,19 +203,8 @@ def main(argv=None) -> int:
     ap.add_argument("tables", nargs="+", type=Path, help="docs/results/matrix-*.md (tests/matrix/run --md)")
     ap.add_argument("--write", type=Path, help="replace the sweep summary's block in this Markdown file")
     a = ap.parse_args(argv)
-    try:
-        parsed = {t["sweep"]: t for t in map(parse, a.tables)}
-        md = table(parsed)
-        if a.write:
-            changed = doc_table.write(a.write, NAME, CMD, md)
-            print(f"{a.write}: table {NAME} {'rewritten' if changed else 'unchanged'}", file=sys.stderr)
-        else:
-            print(md)
-    except (OSError, ValueError, KeyError) as e:
-        print(f"tests.matrix.summary: {e}", file=sys.stderr)
-        return 1
-    return 0
-
+    return doc_table.run("tests.matrix.summary", a.write, NAME, CMD,
+                         lambda: table({t["sweep"]: t for t in map(parse, a.tables)}))
 
 if __name__ == "__main__":
     sys.exit(main())
