@@ -2,7 +2,12 @@
 //! ideal v0²/(2 g μ_peak), quarter car from 10 m/s (last table 30 m/s), 2000 N m demand, 1 ms
 //! control period, plant RK4 at 10 kHz, on the seven surfaces of the sheet.
 //!
-//! `cargo run --release --example compare_controllers`
+//! `cargo run --release --example compare_controllers [-- --write docs/control-law.md]`
+//!
+//! With `--write FILE` the first two tables (ideal actuator; lag) also replace the blocks
+//! `<!-- table:compare-ideal ...-->` … `<!-- /table:compare-ideal -->` and `compare-lag` in FILE
+//! (the same markers as tests/doc_table.py writes; they must be in FILE once each), so that the
+//! doc's figures are this program's output.
 //!
 //! The last table repeats the main cases from 30 m/s, where nothing was tuned.
 //!
@@ -41,38 +46,86 @@ fn ratio(surface: Surface, ctl: ControllerConfig, plant: Option<ActuatorConfig>,
 
 type Column = (String, ControllerConfig, Option<ActuatorConfig>);
 
-fn table(columns: &[Column], v0: f64) {
-    print!("| surface | ideal (m) |");
+/// Prints the table of these columns from v0 and returns it.
+fn table(columns: &[Column], v0: f64) -> String {
+    use std::fmt::Write;
+    let mut out = String::from("| surface | ideal (m) |");
     for (name, _, _) in columns {
-        print!(" {name} |");
+        let _ = write!(out, " {name} |");
     }
-    println!();
-    print!("|---|---:|");
-    for _ in columns {
-        print!("---:|");
-    }
-    println!();
+    out.push_str("\n|---|---:|");
+    out.push_str(&"---:|".repeat(columns.len()));
+    out.push('\n');
     let mut worst = vec![0.0f64; columns.len()];
     for s in Surface::ALL {
         let mut sc = Scenario::paper(s, paper());
         sc.initial_speed_mps = v0;
         let ideal = sc.ideal_distance_m().unwrap_or(f64::NAN);
-        print!("| {s} | {ideal:.2} |");
+        let _ = write!(out, "| {s} | {ideal:.2} |");
         for (i, (_, ctl, plant)) in columns.iter().enumerate() {
             let r = ratio(s, ctl.clone(), *plant, v0);
             worst[i] = worst[i].max(r);
-            print!(" {r:.3} |");
+            let _ = write!(out, " {r:.3} |");
         }
-        println!();
+        out.push('\n');
     }
-    print!("| worst | |");
+    out.push_str("| worst | |");
     for w in worst {
-        print!(" {w:.3} |");
+        let _ = write!(out, " {w:.3} |");
     }
-    println!();
+    out.push('\n');
+    print!("{out}");
+    out
+}
+
+const WRITE_CMD: &str =
+    "`cargo run --release --example compare_controllers -- --write docs/control-law.md`";
+
+/// `text` with the block `name`'s content replaced by `body` (tests/doc_table.py's rules: one
+/// opening marker at a line start, one closing marker after it).
+fn replace_block(text: &str, name: &str, body: &str) -> Result<String, String> {
+    let open = format!("<!-- table:{name} ");
+    let close = format!("<!-- /table:{name} -->");
+    let starts: Vec<usize> = text
+        .match_indices(&open)
+        .map(|(i, _)| i)
+        .filter(|&i| i == 0 || text.as_bytes()[i - 1] == b'\n')
+        .collect();
+    let (s, e) = match (starts.as_slice(), text.matches(&close).count()) {
+        ([s], 1) => (*s, text.find(&close).unwrap_or(0)),
+        _ => return Err(format!("expected one `{open}...-->` and one `{close}`")),
+    };
+    let opened = text[s..].find("-->\n").is_some_and(|i| s + i + 4 <= e);
+    if !opened {
+        return Err(format!("`{close}` does not follow `{open}...-->`"));
+    }
+    Ok(format!(
+        "{}<!-- table:{name} written by {WRITE_CMD}; do not edit by hand -->\n\n{}\n\n{}",
+        &text[..s],
+        body.trim_matches('\n'),
+        &text[e..]
+    ))
+}
+
+fn write_blocks(path: &str, blocks: &[(&str, &str)]) -> Result<(), String> {
+    let mut text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+    for (name, body) in blocks {
+        text =
+            replace_block(&text, name, body).map_err(|e| format!("{path}: table {name}: {e}"))?;
+    }
+    std::fs::write(path, text).map_err(|e| format!("{path}: {e}"))
 }
 
 fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let write_to = match args.as_slice() {
+        [] => None,
+        [flag, path] if flag == "--write" => Some(path.clone()),
+        _ => {
+            eprintln!("usage: compare_controllers [--write docs/control-law.md]");
+            std::process::exit(64);
+        }
+    };
     let none = ControllerConfig::PassThrough(PassThroughConfig {});
     let pid = pid();
     let rule = rule_based();
@@ -83,7 +136,7 @@ fn main() {
     };
 
     println!("### Ideal actuator\n");
-    table(
+    let ideal = table(
         &[
             c("no ABS", &none, None),
             c("paper", &paper(), None),
@@ -95,7 +148,7 @@ fn main() {
     );
 
     println!("\n### 10 ms lag, and 20 ms lag + 2 ms dead time\n");
-    table(
+    let lagged = table(
         &[
             c("paper 10ms", &paper(), Some(l10)),
             c("PID 10ms", &pid, Some(l10)),
@@ -167,5 +220,16 @@ fn main() {
         let f = ratio(s, paper(), None, 10.0);
         let a = ratio(s, adaptive(), None, 10.0);
         println!("| {s} | {f:.4} | {a:.4} | {:+.4} |", a - f);
+    }
+    if let Some(path) = write_to {
+        let blocks = [
+            ("compare-ideal", ideal.as_str()),
+            ("compare-lag", lagged.as_str()),
+        ];
+        if let Err(e) = write_blocks(&path, &blocks) {
+            eprintln!("compare_controllers: {e}");
+            std::process::exit(1);
+        }
+        eprintln!("{path}: tables compare-ideal, compare-lag written");
     }
 }
