@@ -1,5 +1,6 @@
-//! The vehicle checksum families verify a frame without allocating (they run
-//! in the receive path): counted with a global allocator, per thread.
+//! The vehicle checksum families verify a frame, and the per-frame check
+//! (checksum + alive counter) judges it, without allocating (they run in the
+//! receive path): counted with a global allocator, per thread.
 
 mod alloc_count;
 
@@ -22,6 +23,7 @@ fn every_family_verifies_without_allocating() {
             let spec = m.vehicle_e2e(family).unwrap();
             let payload = &mut data[..m.size];
             absd::e2e::protect(&spec, payload, 3);
+            let mut check = absd::e2e::FrameCheck::for_spec(Some(&spec));
             let before = allocations();
             let first = absd::e2e::verify(&spec, payload);
             for _ in 0..100 {
@@ -33,7 +35,9 @@ fn every_family_verifies_without_allocating() {
                 );
                 payload[m.size - 1] ^= 1;
                 let _ = absd::e2e::verify(&spec, payload);
+                let _ = check.check(&spec, payload);
                 payload[m.size - 1] ^= 1;
+                let _ = check.check(&spec, payload);
             }
             assert_eq!(allocations(), before, "{name} {} allocated", m.name);
         }

@@ -21,11 +21,22 @@
 //! matched to messages by identifier, never by name (a DBC may give one name
 //! to several identifiers).
 //!
-//! `--integrity` checks each frame as the daemon would: absd's CRC-8 profile,
+//! `--integrity` checks each frame as the daemon does: absd's CRC-8 profile,
 //! or the vehicle family's checksum (from the DBC's file name as opendbc
-//! infers it, or `--checksum FAMILY`), and the alive counter against the
-//! previous frame of the same message. The verdict is the JSON key
-//! `integrity` ("ok", "no check", or what failed) or a `[...]` suffix in text.
+//! infers it, or `--checksum FAMILY`), and the alive counter, through the
+//! daemon's own per-frame rule (`e2e::FrameCheck`, one per identifier). The
+//! verdict is the JSON key `integrity` ("ok", "no check", or what failed) or
+//! a `[...]` suffix in text. SecOC MACs are not checked (decode has no key).
+//!
+//! Until issue 21 decode had a counter rule of its own: every frame's counter
+//! was compared with the previous frame's, whether that one had passed its
+//! checksum or not (opendbc CANParser's rule). The daemon never takes the
+//! counter of a frame that failed its checksum; it takes the frame to have
+//! used the next value. The two differ after a checksum failure whose
+//! counter field was corrupted too (decode used to report the next good
+//! frame as a skip; the daemon accepts it), and for a corrupted copy followed
+//! by the frame itself (decode used to report a repeat; the daemon accepts
+//! it). Decode now reports what the daemon does.
 //!
 //! JSON numbers: signals whose value is an integer by construction (integer
 //! field, whole factor and offset) are printed as exact integers, so 64-bit
@@ -34,7 +45,7 @@
 
 use absd::candump;
 use absd::dbc::{Database, DbcError, E2eSpec, Family, Message, Signal};
-use absd::e2e::{self, AliveCheck, AliveVerdict};
+use absd::e2e::{FrameCheck, FrameVerdict};
 use embedded_can::Frame as _;
 use std::collections::HashMap;
 use std::io::{BufRead, BufWriter, Write};
@@ -82,32 +93,27 @@ fn parse_family(s: &str) -> Result<Family, String> {
     })
 }
 
-/// The integrity verdict of one frame, from the message's spec and the
-/// previous counter of that message. Every frame's counter is compared with
-/// the previous frame's, whether that one passed its checksum or not (as
-/// opendbc's CANParser does), so one corrupted frame is one failure.
+/// The integrity verdict of one frame, from the message's spec and that
+/// message's [`FrameCheck`]: the daemon's receive rule, frame for frame.
 fn integrity(
     spec: Option<&E2eSpec>,
-    alive: &mut HashMap<(u32, bool), AliveCheck>,
+    checks: &mut HashMap<(u32, bool), FrameCheck>,
     key: (u32, bool),
     data: &[u8],
 ) -> String {
     let Some(spec) = spec else {
         return "no check".into();
     };
-    let counter = spec.counter.and_then(|c| {
-        let raw = c.decode_raw(data)?;
-        let verdict = alive
-            .entry(key)
-            .or_insert_with(|| AliveCheck::for_bits(c.len()))
-            .check(raw);
-        Some((raw, verdict))
-    });
-    match (e2e::verify(spec, data), counter) {
-        (Err(e), _) => e.to_string(),
-        (Ok(_), Some((c, AliveVerdict::Repeated))) => format!("counter {c} repeated"),
-        (Ok(_), Some((c, AliveVerdict::Skipped(n)))) => format!("counter {c} skipped {n}"),
-        (Ok(_), _) => "ok".into(),
+    let check = checks
+        .entry(key)
+        .or_insert_with(|| FrameCheck::for_spec(Some(spec)));
+    match check.check(spec, data) {
+        FrameVerdict::Accepted { .. } => "ok".into(),
+        FrameVerdict::Checksum(e) => e.to_string(),
+        FrameVerdict::Repeated { counter } => format!("counter {counter} repeated"),
+        FrameVerdict::Skipped { counter, skipped } => {
+            format!("counter {counter} skipped {skipped}")
+        }
     }
 }
 
@@ -144,7 +150,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         HashMap::new()
     };
-    let mut alive: HashMap<(u32, bool), AliveCheck> = HashMap::new();
+    let mut checks: HashMap<(u32, bool), FrameCheck> = HashMap::new();
     let (mut decoded, mut short, mut long, mut raw) = (0u64, 0u64, 0u64, 0u64);
     let stdin = std::io::stdin();
     let mut input = stdin.lock();
@@ -237,7 +243,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             let key = (msg.id, msg.extended);
             integrity(
                 specs.get(&key).and_then(Option::as_ref),
-                &mut alive,
+                &mut checks,
                 key,
                 f.data(),
             )

@@ -13,9 +13,16 @@
 //! [`verify`] and [`protect`] dispatch on the message's [`Checksum`] to those
 //! (`vehicle`, one file per family), and the alive counter works the same for
 //! both, at the counter field's width (Honda's 2 bits to Chrysler's 16).
+//!
+//! What a received frame's fields add up to (checksum, then the counter
+//! against the sequence so far) is [`frame_check`]: one rule for the daemon's
+//! receive side and for `absd decode --integrity`.
 
+pub mod frame_check;
 pub mod secoc;
 pub mod vehicle;
+
+pub use frame_check::{AliveCheck, AliveVerdict, FrameCheck, FrameVerdict};
 
 use crate::dbc::{Checksum, E2eSpec};
 
@@ -143,69 +150,6 @@ pub fn verify(spec: &E2eSpec, data: &[u8]) -> Result<Option<u64>, E2eError> {
     }
 }
 
-/// What a received alive counter says about the frames since the last one.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum AliveVerdict {
-    /// First counter seen (after `new` or `reset`).
-    First,
-    /// Exactly one more than the last.
-    Ok,
-    /// Same as the last: a stale or repeated frame.
-    Repeated,
-    /// This many counter values were skipped (frames lost or a sender reset).
-    Skipped(u64),
-}
-
-/// Tracks one sender's alive counter (4 bits, mod 16, unless told otherwise).
-#[derive(Clone, Copy, Debug)]
-pub struct AliveCheck {
-    last: Option<u64>,
-    /// Counter values 0..=mask, wrapping to 0 (mask = 2^bits - 1).
-    mask: u64,
-}
-
-impl Default for AliveCheck {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl AliveCheck {
-    /// A checker for a 4-bit counter (mod 16).
-    pub fn new() -> Self {
-        Self::for_bits(4)
-    }
-
-    /// A checker for a counter field of `bits` bits (mod 2^bits, 1..=64).
-    pub fn for_bits(bits: u8) -> Self {
-        let bits = bits.clamp(1, 64) as u32;
-        AliveCheck {
-            last: None,
-            mask: u64::MAX >> (64 - bits),
-        }
-    }
-
-    /// Classifies `counter` against the previous one and remembers it.
-    pub fn check(&mut self, counter: u64) -> AliveVerdict {
-        let counter = counter & self.mask;
-        let verdict = match self.last {
-            None => AliveVerdict::First,
-            Some(last) => match counter.wrapping_sub(last) & self.mask {
-                0 => AliveVerdict::Repeated,
-                1 => AliveVerdict::Ok,
-                n => AliveVerdict::Skipped(n - 1),
-            },
-        };
-        self.last = Some(counter);
-        verdict
-    }
-
-    /// Forgets the last counter (next check is `First`).
-    pub fn reset(&mut self) {
-        self.last = None;
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -269,29 +213,5 @@ mod tests {
         // Wheel speeds: counter only.
         let ws = db.message_by_name("WHEEL_SPEEDS").unwrap().e2e.unwrap();
         assert_eq!(verify(&ws, &[0, 0, 0, 0, 0, 0, 0, 0xA0]), Ok(Some(0xA)));
-    }
-
-    #[test]
-    fn alive_counter() {
-        let mut a = AliveCheck::new();
-        assert_eq!(a.check(14), AliveVerdict::First);
-        assert_eq!(a.check(15), AliveVerdict::Ok);
-        assert_eq!(a.check(0), AliveVerdict::Ok);
-        assert_eq!(a.check(0), AliveVerdict::Repeated);
-        assert_eq!(a.check(3), AliveVerdict::Skipped(2));
-        assert_eq!(a.check(2), AliveVerdict::Skipped(14)); // went backwards: 15 steps ahead mod 16
-        a.reset();
-        assert_eq!(a.check(9), AliveVerdict::First);
-        // A 16-bit counter (Chrysler's TRIP) wraps at 65536, not at 256.
-        let mut w = AliveCheck::for_bits(16);
-        w.check(0x01FF);
-        assert_eq!(w.check(0x0200), AliveVerdict::Ok);
-        assert_eq!(w.check(0x0301), AliveVerdict::Skipped(0x100));
-        w.check(0xFFFF);
-        assert_eq!(w.check(0), AliveVerdict::Ok);
-        let mut b = AliveCheck::for_bits(2);
-        b.check(3);
-        assert_eq!(b.check(0), AliveVerdict::Ok);
-        assert_eq!(b.check(2), AliveVerdict::Skipped(1));
     }
 }

@@ -9,13 +9,12 @@
 //! wheels) stay usable and the loop's supervisor counts the bad sample for
 //! that one input. The decoder allocates nothing per frame.
 //!
-//! Alive counter: a repeated or skipped counter rejects the frame, except
-//! that frames rejected for their CRC are taken to have used their counter
-//! values: after k CRC failures a jump of k + 1 is in sequence, so a burst of
-//! corrupted frames is counted once per frame, not once more for the gap.
-//! Every counter rejection is also a *break* of the sequence, which the
-//! loop's integrity monitor weighs (one break: a lost frame or a new sender;
-//! two close together: two senders).
+//! Checksum and alive counter: [`e2e::FrameCheck`], the one per-frame rule
+//! that `absd decode --integrity` applies too (a repeated or skipped counter
+//! rejects the frame, except that frames rejected for their CRC are taken to
+//! have used their counter values). Every counter rejection is also a
+//! *break* of the sequence, which the loop's integrity monitor weighs (one
+//! break: a lost frame or a new sender; two close together: two senders).
 //!
 //! Every frame on an input identifier, whatever its verdict, is counted in
 //! the slot's stream counters before its sample is published, so the loop
@@ -37,7 +36,7 @@
 
 use super::snapshot::{Slot, Snapshot};
 use super::telemetry::Counters;
-use crate::e2e::{self, AliveCheck, AliveVerdict};
+use crate::e2e::{self, FrameCheck, FrameVerdict};
 use crate::frame::Frame;
 use crate::plan::{Conversion, RateClock, RxMessage, ValueSpec, MAX_VALUES};
 use crate::supervisor::integrity::RateBucket;
@@ -73,22 +72,13 @@ pub enum Verdict {
 
 struct MsgState {
     spec: RxMessage,
-    alive: AliveCheck,
-    /// Frames rejected for their CRC since the last CRC-valid one.
-    crc_gap: u8,
+    /// Checksum and alive counter, per frame.
+    check: FrameCheck,
     last: [f64; MAX_VALUES],
     rate: Option<(RateBucket, RateClock)>,
     /// The rate clock's time of the previous frame (restart detection).
     last_t: Option<u64>,
     fresh: crate::e2e::secoc::FreshnessCheck,
-}
-
-/// An alive-counter checker for the counter's width (4 bits in abs.dbc).
-fn alive_for(spec: &RxMessage) -> AliveCheck {
-    match spec.e2e.and_then(|e| e.counter) {
-        Some(c) => AliveCheck::for_bits(c.len()),
-        None => AliveCheck::new(),
-    }
 }
 
 /// Decoder for all input messages (one per receive thread).
@@ -129,8 +119,7 @@ impl RxDecoder {
                 .iter()
                 .map(|s| MsgState {
                     spec: s.clone(),
-                    alive: alive_for(s),
-                    crc_gap: 0,
+                    check: FrameCheck::for_spec(s.e2e.as_ref()),
                     last: [f64::NAN; MAX_VALUES],
                     rate: s.rx_rate.map(|r| {
                         (
@@ -148,8 +137,7 @@ impl RxDecoder {
     /// Forgets alive-counter history (after a reopen the sequence restarts).
     pub fn reset(&mut self) {
         for m in &mut self.msgs {
-            m.alive.reset();
-            m.crc_gap = 0;
+            m.check.reset();
             m.last_t = None;
             if let Some((b, _)) = &mut m.rate {
                 b.reset();
@@ -199,30 +187,20 @@ impl RxDecoder {
         }
         let mut in_sequence = false;
         if let Some(spec) = &m.spec.e2e {
-            match e2e::verify(spec, data) {
-                Err(_) => {
-                    // The frame still took its counter value: the skip it leaves
-                    // in the sequence is this rejection, not a second one.
-                    m.crc_gap = m.crc_gap.wrapping_add(1);
+            match m.check.check(spec, data) {
+                FrameVerdict::Accepted { in_sequence: s } => in_sequence = s,
+                FrameVerdict::Checksum(_) => {
                     return Verdict::Rejected {
                         slot,
                         reason: Reject::Crc,
                     };
                 }
-                Ok(Some(counter)) => {
-                    let gap = std::mem::take(&mut m.crc_gap);
-                    match m.alive.check(counter) {
-                        AliveVerdict::First | AliveVerdict::Ok => in_sequence = gap == 0,
-                        AliveVerdict::Skipped(n) if n == gap as u64 => {}
-                        AliveVerdict::Repeated | AliveVerdict::Skipped(_) => {
-                            return Verdict::Rejected {
-                                slot,
-                                reason: Reject::Counter,
-                            };
-                        }
-                    }
+                FrameVerdict::Repeated { .. } | FrameVerdict::Skipped { .. } => {
+                    return Verdict::Rejected {
+                        slot,
+                        reason: Reject::Counter,
+                    };
                 }
-                Ok(None) => {}
             }
         }
         let mut bad = 0;

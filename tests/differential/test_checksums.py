@@ -9,11 +9,17 @@ generated, and for every message of it with a checksum or counter signal:
   packer fills in the counter, incrementing per frame, and the checksum), written as a candump
   log and checked by `absd decode --integrity`, which must accept every one of them;
 * every single-bit corruption of one frame (and 16 random ones of each further frame) is sent
-  right after the frame before it; the reference verdict is opendbc's own: the family's
-  `calc_checksum` over the corrupted payload against the checksum field, and its counter rule
-  (previous + 1 modulo the field width). absd must reject exactly the frames the reference
-  rejects. Flips the family's algorithm cannot see (bits no checksum covers, in messages with a
-  counter only) are accepted by both and counted.
+  right after the frame before it; the reference verdict is the family's `calc_checksum`
+  (opendbc's own) over the corrupted payload against the checksum field, and absd's counter rule
+  written out here (`AbsdCounterRule`: the daemon's, which `absd decode --integrity` applies).
+  absd must reject exactly the frames the reference rejects. Flips the family's algorithm cannot
+  see (bits no checksum covers, in messages with a counter only) are accepted by both and
+  counted.
+
+The counter rule is absd's, not opendbc CANParser's (previous frame + 1, whatever that frame's
+checksum said): a frame that fails its checksum never moves absd's counter and is taken to have
+used the next value. The two differ only on a frame right after a checksum failure (a packed
+frame opendbc itself rejects, then a frame that repeats the last counter absd took).
 
 absd infers the family from the DBC's file name, as opendbc does; the generated DBCs are written
 under their opendbc names (corpus.py). Excluded, and counted: standard identifiers over 0x7FF
@@ -83,16 +89,34 @@ def random_values(msg, rng: random.Random) -> dict[str, float]:
     return vals
 
 
-def reference_accepts(msg, prev: bytes | None, data: bytes) -> bool:
-    """opendbc's per-frame verdict: every checksum matches, the counter follows the previous one
-    (no previous frame: the checksum only)."""
-    for s in msg.sigs.values():
-        if s.calc_checksum is not None and get_raw_value(data, s) != s.calc_checksum(msg.address, s, bytearray(data)):
-            return False
-        if s.type == SignalType.COUNTER and prev is not None:
-            if (get_raw_value(prev, s) + 1) & ((1 << s.size) - 1) != get_raw_value(data, s):
+class AbsdCounterRule:
+    """The reference verdict on one message's frames, in order: opendbc's checksums, then absd's
+    alive-counter rule (src/e2e/frame_check.rs). A frame that fails its checksum is
+    rejected and leaves the counter taken as it was, one more failure in the gap; a counter
+    exactly one on from the last one taken is accepted, as is a skip of exactly as many values
+    as failures since; a repeat or any other skip is rejected and its counter taken."""
+
+    def __init__(self, msg):
+        self.msg = msg
+        self.counter = next((s for s in msg.sigs.values() if s.type == SignalType.COUNTER), None)
+        self.last: int | None = None
+        self.gap = 0
+
+    def accepts(self, data: bytes) -> bool:
+        msg = self.msg
+        for s in msg.sigs.values():
+            if s.calc_checksum is not None and get_raw_value(data, s) != s.calc_checksum(msg.address, s, bytearray(data)):
+                self.gap += 1
                 return False
-    return True
+        if self.counter is None:
+            return True
+        c = get_raw_value(data, self.counter)
+        last, gap = self.last, self.gap
+        self.last, self.gap = c, 0
+        if last is None:
+            return True
+        step = (c - last) % (1 << self.counter.size)
+        return step == 1 or (step >= 2 and step - 1 == gap)
 
 
 def absd_verdicts(absd: Path, dbc: Path, lines: list[str]) -> list[str]:
@@ -135,8 +159,9 @@ def test_vehicle_checksums_against_opendbc():
             stats = per_family[fam]
             stats["messages"] += 1
             frames = [bytes(packer.pack(address, random_values(msg, rng))) for _ in range(FRAMES)]
-            for k, f in enumerate(frames):
-                ok = reference_accepts(msg, frames[k - 1] if k else None, f)
+            packed_ref, flip_ref = AbsdCounterRule(msg), AbsdCounterRule(msg)
+            for f in frames:
+                ok = packed_ref.accepts(f)
                 if not ok:
                     # The checksum field is not where the family's algorithm expects it
                     # (the packed checksum covers itself): opendbc rejects its own frame.
@@ -152,14 +177,15 @@ def test_vehicle_checksums_against_opendbc():
                     bad[b // 8] ^= 1 << (b % 8)
                     flip_lines.append(line(2 * len(flip_expect), address, frames[j - 1]))
                     flip_lines.append(line(2 * len(flip_expect) + 1, address, bytes(bad)))
-                    flip_expect.append(reference_accepts(msg, frames[j - 1], bytes(bad)))
+                    flip_ref.accepts(frames[j - 1])
+                    flip_expect.append(flip_ref.accepts(bytes(bad)))
                     flip_where.append((fam, msg.name, j, b))
         if not valid_lines:
             continue
         # Valid frames, in the order packed (counters consecutive per message).
         for ln, (exp, mname), v in zip(valid_lines, valid_expect, absd_verdicts(absd, path, valid_lines)):
             if exp != (v == "ok"):
-                disagreements.append(f"{name} {mname}: packed frame {ln}: opendbc {'accepts' if exp else 'rejects'}, absd: {v}")
+                disagreements.append(f"{name} {mname}: packed frame {ln}: reference {'accepts' if exp else 'rejects'}, absd: {v}")
         # Corruptions: every second verdict is the corrupted frame's.
         verdicts = absd_verdicts(absd, path, flip_lines)[1::2]
         for exp, got, (fam, mname, j, b) in zip(flip_expect, verdicts, flip_where):
@@ -168,7 +194,7 @@ def test_vehicle_checksums_against_opendbc():
             if exp:
                 stats["undetectable by the algorithm (both accept)"] += 1
             if exp != (got == "ok"):
-                disagreements.append(f"{name} {mname} frame {j} bit {b}: opendbc {'accepts' if exp else 'rejects'}, absd: {got}")
+                disagreements.append(f"{name} {mname} frame {j} bit {b}: reference {'accepts' if exp else 'rejects'}, absd: {got}")
     elapsed = time.monotonic() - started
     total = Counter()
     for st in per_family.values():

@@ -1,0 +1,299 @@
+//! The verdict on one received frame's protection fields: its CRC or vehicle
+//! checksum, then its alive counter against the sequence so far. One rule, one
+//! function ([`FrameCheck::check`]), called by the daemon's receive side
+//! (`runtime::rx`, per input message) and by `absd decode --integrity` (per
+//! identifier of a capture), so that what decode reports is what the daemon
+//! would have done with the frame.
+//!
+//! The counter rule: a counter exactly one on (modulo the field's width)
+//! continues the sequence; a repeated counter, or a skip of values, breaks it
+//! and rejects the frame, except that a frame rejected for its checksum is
+//! taken to have used its counter value. After k checksum failures a jump of
+//! k + 1 is in order, so a burst of corrupted frames is k failures, not k + 1;
+//! the frame that ends the burst is accepted but not *in sequence* (the rate
+//! check of `runtime::rx` charges it). A frame that fails its checksum never
+//! moves the remembered counter (its counter field is as untrustworthy as the
+//! rest of it); a counter rejection does (the next frame is judged against it).
+//!
+//! Allocation-free and `Copy`: the receive side runs it on the 1 kHz path.
+
+use super::{verify, E2eError};
+use crate::dbc::E2eSpec;
+
+/// What a received alive counter says about the frames since the last one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AliveVerdict {
+    /// First counter seen (after `new` or `reset`).
+    First,
+    /// Exactly one more than the last.
+    Ok,
+    /// Same as the last: a stale or repeated frame.
+    Repeated,
+    /// This many counter values were skipped (frames lost or a sender reset).
+    Skipped(u64),
+}
+
+/// Tracks one sender's alive counter (4 bits, mod 16, unless told otherwise).
+#[derive(Clone, Copy, Debug)]
+pub struct AliveCheck {
+    last: Option<u64>,
+    /// Counter values 0..=mask, wrapping to 0 (mask = 2^bits - 1).
+    mask: u64,
+}
+
+impl Default for AliveCheck {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl AliveCheck {
+    /// A checker for a 4-bit counter (mod 16).
+    pub fn new() -> Self {
+        Self::for_bits(4)
+    }
+
+    /// A checker for a counter field of `bits` bits (mod 2^bits, 1..=64).
+    pub fn for_bits(bits: u8) -> Self {
+        let bits = bits.clamp(1, 64) as u32;
+        AliveCheck {
+            last: None,
+            mask: u64::MAX >> (64 - bits),
+        }
+    }
+
+    /// Classifies `counter` against the previous one and remembers it.
+    pub fn check(&mut self, counter: u64) -> AliveVerdict {
+        let counter = counter & self.mask;
+        let verdict = match self.last {
+            None => AliveVerdict::First,
+            Some(last) => match counter.wrapping_sub(last) & self.mask {
+                0 => AliveVerdict::Repeated,
+                1 => AliveVerdict::Ok,
+                n => AliveVerdict::Skipped(n - 1),
+            },
+        };
+        self.last = Some(counter);
+        verdict
+    }
+
+    /// Forgets the last counter (next check is `First`).
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+}
+
+/// The verdict of [`FrameCheck::check`] on one frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameVerdict {
+    /// The frame passes. `in_sequence`: its counter continued (or started)
+    /// the sequence with no checksum failure since the previous counter;
+    /// false for a message without a counter, and for the frame that ends a
+    /// burst of checksum failures.
+    Accepted { in_sequence: bool },
+    /// The CRC or checksum does not match, or the payload is too short for
+    /// the protection fields.
+    Checksum(E2eError),
+    /// The counter repeats the previous one.
+    Repeated { counter: u64 },
+    /// The counter skipped this many values since the last counter taken
+    /// (checksum failures since then included), and the checksum failures
+    /// do not account for the skip.
+    Skipped { counter: u64, skipped: u64 },
+}
+
+/// The per-frame integrity state of one message's sender: its alive counter
+/// and the checksum failures since the last counter.
+#[derive(Clone, Copy, Debug)]
+pub struct FrameCheck {
+    alive: AliveCheck,
+    /// Frames rejected for their checksum since the last counter judged.
+    crc_gap: u8,
+}
+
+impl FrameCheck {
+    /// A check for the counter field of `spec` (its width), or a 4-bit
+    /// counter when there is none.
+    pub fn for_spec(spec: Option<&E2eSpec>) -> Self {
+        FrameCheck {
+            alive: match spec.and_then(|e| e.counter) {
+                Some(c) => AliveCheck::for_bits(c.len()),
+                None => AliveCheck::new(),
+            },
+            crc_gap: 0,
+        }
+    }
+
+    /// Judges one frame of the message `spec` protects (see the module doc).
+    pub fn check(&mut self, spec: &E2eSpec, data: &[u8]) -> FrameVerdict {
+        match verify(spec, data) {
+            Err(e) => {
+                // The frame still took its counter value: the skip it leaves
+                // in the sequence is this rejection, not a second one.
+                self.crc_gap = self.crc_gap.wrapping_add(1);
+                FrameVerdict::Checksum(e)
+            }
+            Ok(Some(counter)) => {
+                let gap = std::mem::take(&mut self.crc_gap);
+                match self.alive.check(counter) {
+                    AliveVerdict::First | AliveVerdict::Ok => FrameVerdict::Accepted {
+                        in_sequence: gap == 0,
+                    },
+                    AliveVerdict::Skipped(n) if n == gap as u64 => {
+                        FrameVerdict::Accepted { in_sequence: false }
+                    }
+                    AliveVerdict::Repeated => FrameVerdict::Repeated { counter },
+                    AliveVerdict::Skipped(skipped) => FrameVerdict::Skipped { counter, skipped },
+                }
+            }
+            Ok(None) => FrameVerdict::Accepted { in_sequence: false },
+        }
+    }
+
+    /// Forgets the sequence (after a reopen it restarts).
+    pub fn reset(&mut self) {
+        self.alive.reset();
+        self.crc_gap = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dbc::Database;
+    use crate::e2e::protect;
+
+    #[test]
+    fn alive_counter() {
+        let mut a = AliveCheck::new();
+        assert_eq!(a.check(14), AliveVerdict::First);
+        assert_eq!(a.check(15), AliveVerdict::Ok);
+        assert_eq!(a.check(0), AliveVerdict::Ok);
+        assert_eq!(a.check(0), AliveVerdict::Repeated);
+        assert_eq!(a.check(3), AliveVerdict::Skipped(2));
+        assert_eq!(a.check(2), AliveVerdict::Skipped(14)); // went backwards: 15 steps ahead mod 16
+        a.reset();
+        assert_eq!(a.check(9), AliveVerdict::First);
+        // A 16-bit counter (Chrysler's TRIP) wraps at 65536, not at 256.
+        let mut w = AliveCheck::for_bits(16);
+        w.check(0x01FF);
+        assert_eq!(w.check(0x0200), AliveVerdict::Ok);
+        assert_eq!(w.check(0x0301), AliveVerdict::Skipped(0x100));
+        w.check(0xFFFF);
+        assert_eq!(w.check(0), AliveVerdict::Ok);
+        let mut b = AliveCheck::for_bits(2);
+        b.check(3);
+        assert_eq!(b.check(0), AliveVerdict::Ok);
+        assert_eq!(b.check(2), AliveVerdict::Skipped(1));
+    }
+
+    /// The rule the daemon and `absd decode --integrity` share, frame by
+    /// frame, on VEHICLE_MOTION (CRC-8 in byte 7, 4-bit counter). Each
+    /// expected verdict follows from the module doc's rule, not from a run.
+    #[test]
+    fn counter_rule_with_skips_repeats_wraps_and_checksum_failures() {
+        let db = Database::parse(include_str!("../../dbc/abs.dbc"), "abs.dbc").unwrap();
+        let spec = db.message_by_name("VEHICLE_MOTION").unwrap().e2e.unwrap();
+        let good = |c: u8| {
+            let mut d = [0x12, 0x34, 0x56, 0x78, 0x9A, 0xBC, 0x0E, 0];
+            protect(&spec, &mut d, c);
+            d
+        };
+        let corrupt = |c: u8| {
+            let mut d = good(c);
+            d[0] ^= 0x01; // the CRC no longer matches
+            d
+        };
+        // A corrupted frame whose counter field was hit too (counter 9 instead of 13).
+        let mut counter_hit = good(13);
+        counter_hit[6] = (counter_hit[6] & 0x0F) | (9 << 4);
+        let ok = FrameVerdict::Accepted { in_sequence: true };
+        let ends_burst = FrameVerdict::Accepted { in_sequence: false };
+        let crc = |d: &[u8; 8]| FrameVerdict::Checksum(verify(&spec, d).unwrap_err());
+        let steps: Vec<([u8; 8], FrameVerdict)> = vec![
+            (good(14), ok), // the first counter starts the sequence
+            (good(15), ok),
+            (good(0), ok), // 15 -> 0: the 4-bit wrap is one on
+            (good(0), FrameVerdict::Repeated { counter: 0 }),
+            (good(1), ok), // judged against the repeated 0
+            (
+                good(3),
+                FrameVerdict::Skipped {
+                    counter: 3,
+                    skipped: 1,
+                },
+            ),
+            (corrupt(4), crc(&corrupt(4))),
+            (corrupt(5), crc(&corrupt(5))),
+            (good(6), ends_burst), // 3 -> 6 skips 2 = the two checksum failures
+            (good(7), ok),
+            (corrupt(8), crc(&corrupt(8))),
+            // 7 -> 10 skips 2, one failure explains one: a counter break
+            (
+                good(10),
+                FrameVerdict::Skipped {
+                    counter: 10,
+                    skipped: 2,
+                },
+            ),
+            (good(11), ok), // the break's counter is the one judged against
+            // A corrupted copy, then the frame itself: the copy's counter
+            // was never taken, so 11 -> 12 is in order (not a repeat).
+            (corrupt(12), crc(&corrupt(12))),
+            (good(12), ends_burst),
+            // A corrupted frame with a corrupted counter: its counter is
+            // not remembered, 12 -> 14 is one failure's skip.
+            (counter_hit, crc(&counter_hit)),
+            (good(14), ends_burst),
+            (good(15), ok),
+            (good(15), FrameVerdict::Repeated { counter: 15 }),
+            // Went backwards: 15 -> 2 is 3 ahead mod 16, 2 skipped.
+            (
+                good(2),
+                FrameVerdict::Skipped {
+                    counter: 2,
+                    skipped: 2,
+                },
+            ),
+            (good(3), ok),
+        ];
+        let mut check = FrameCheck::for_spec(Some(&spec));
+        for (i, (data, want)) in steps.iter().enumerate() {
+            assert_eq!(check.check(&spec, data), *want, "frame {i}");
+        }
+        assert!(matches!(
+            check.check(&spec, &good(3)[..4]),
+            FrameVerdict::Checksum(E2eError::TooShort)
+        ));
+        // After a reset the next counter starts a new sequence, and the
+        // checksum failure before it is forgotten.
+        check.reset();
+        assert_eq!(check.check(&spec, &good(9)), ok);
+        // A message without a counter is never in sequence.
+        let no_counter = E2eSpec {
+            counter: None,
+            ..spec
+        };
+        let mut plain = FrameCheck::for_spec(Some(&no_counter));
+        assert_eq!(plain.check(&no_counter, &good(1)), ends_burst);
+        assert_eq!(plain.check(&no_counter, &good(1)), ends_burst);
+        // The counter's width is the field's: WHEEL_SPEEDS' 4 bits wrap at 16.
+        let ws = db.message_by_name("WHEEL_SPEEDS").unwrap().e2e.unwrap();
+        let mut wheels = FrameCheck::for_spec(Some(&ws));
+        for (c, want) in [
+            (15u8, ok),
+            (0, ok),
+            (
+                2,
+                FrameVerdict::Skipped {
+                    counter: 2,
+                    skipped: 1,
+                },
+            ),
+        ] {
+            let mut d = [0u8; 8];
+            protect(&ws, &mut d, c);
+            assert_eq!(wheels.check(&ws, &d), want, "counter {c}");
+        }
+    }
+}
