@@ -10,7 +10,7 @@
 //! `decode:0` (or `encode:`), subtract, divide by 100000.
 
 use absd::dbc::{Database, SignalCodec};
-use absd::e2e;
+use absd::protection;
 use criterion::Criterion;
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -80,7 +80,7 @@ fn encode_one(s: &Setup, p: &[f64; 4], flags: u8, counter: u8) -> [u8; 8] {
     for (i, c) in s.flags.iter().enumerate() {
         c.encode_raw(&mut data, (flags >> i) as u64 & 1).unwrap();
     }
-    e2e::protect(&s.spec, &mut data, counter);
+    protection::protect(&s.spec, &mut data, counter);
     data
 }
 
@@ -156,7 +156,7 @@ fn main() {
     let s = setup(&db);
     // The encoder must produce what the decoder reads back.
     let f = encode_one(&s, &s.commands[0].0, 5, 7);
-    assert_eq!(e2e::verify(&s.spec, &f), Ok(Some(7)));
+    assert_eq!(protection::verify(&s.spec, &f), Ok(Some(7)));
 
     // Instruction counts: `ABSD_CODEC_COUNT=decode:N` (or encode:N) runs only
     // N frames and exits, for `valgrind --tool=callgrind`; the difference of

@@ -12,7 +12,7 @@
 //! (or `verify:N`, `crc:N`) and with N = 0, subtract, divide by N.
 
 use absd::dbc::Database;
-use absd::e2e::{self, secoc};
+use absd::protection::{self, secoc};
 use criterion::Criterion;
 use std::hint::black_box;
 use std::path::Path;
@@ -53,11 +53,11 @@ fn main() {
         })
         .collect();
     let sign = |d: &mut [u8; 16], fv: u64| {
-        e2e::protect_counter(&ce, d, fv as u8);
+        protection::protect_counter(&ce, d, fv as u8);
         secoc::protect(&auth, &cs, ce.crc, d, fv);
-        e2e::protect_crc(&ce, d);
+        protection::protect_crc(&ce, d);
     };
-    let crc_only = |d: &mut [u8; 16], c: u8| e2e::protect(&ce, d, c);
+    let crc_only = |d: &mut [u8; 16], c: u8| protection::protect(&ce, d, c);
     {
         let mut rx = secoc::FreshnessCheck::default();
         for f in &ws_frames {

@@ -58,7 +58,7 @@ fn encode(db: &Database, msg: &str, values: &[(&str, f64)], counter: u8) -> Fram
             .expect("encodable");
     }
     if let Some(spec) = &m.e2e {
-        absd::e2e::protect(spec, &mut data, counter);
+        absd::protection::protect(spec, &mut data, counter);
     }
     Frame::data_frame(make_id(m.id, m.extended).unwrap(), &data).unwrap()
 }

@@ -10,8 +10,9 @@ pub mod files;
 
 // DBC loading and the compiled, allocation-free signal codec.
 pub mod dbc;
-// Alive counters and CRC-8 of protected messages.
-pub mod e2e;
+// Frame protection (end-to-end CRC, vehicle checksums, SecOC) and the
+// per-frame integrity verdict of received frames.
+pub mod protection;
 // Parsing candump output (log and human formats).
 pub mod candump;
 // Whole captures (candump, Vector ASC) for replay, report and monitor.

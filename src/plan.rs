@@ -8,11 +8,11 @@
 //! It exists so that runtime, capture, report and monitor can read what the
 //! loop runs without reaching into the configuration's schema or its
 //! resolver: `config` produces a plan, `runtime` runs it, and this module
-//! sits below both (it uses only `dbc` and `e2e`).
+//! sits below both (it uses only `dbc` and `protection`).
 
 use crate::dbc::units::SpeedUnit;
 use crate::dbc::{E2eSpec, SecOcSpec, SignalCodec};
-use crate::e2e::secoc::Authenticator;
+use crate::protection::secoc::Authenticator;
 
 /// Most distinct input messages absd listens to.
 pub const MAX_SLOTS: usize = 8;

@@ -22,19 +22,19 @@ fn every_family_verifies_without_allocating() {
         for m in db.messages() {
             let spec = m.vehicle_e2e(family).unwrap();
             let payload = &mut data[..m.size];
-            absd::e2e::protect(&spec, payload, 3);
-            let mut check = absd::e2e::FrameCheck::for_spec(Some(&spec));
+            absd::protection::protect(&spec, payload, 3);
+            let mut check = absd::protection::FrameCheck::for_spec(Some(&spec));
             let before = allocations();
-            let first = absd::e2e::verify(&spec, payload);
+            let first = absd::protection::verify(&spec, payload);
             for _ in 0..100 {
                 assert_eq!(
-                    absd::e2e::verify(&spec, payload),
+                    absd::protection::verify(&spec, payload),
                     first,
                     "{name} {}",
                     m.name
                 );
                 payload[m.size - 1] ^= 1;
-                let _ = absd::e2e::verify(&spec, payload);
+                let _ = absd::protection::verify(&spec, payload);
                 let _ = check.check(&spec, payload);
                 payload[m.size - 1] ^= 1;
                 let _ = check.check(&spec, payload);

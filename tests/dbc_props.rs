@@ -220,9 +220,9 @@ fn exercise(db: &Database, payload: &[u8], value: f64) {
             let _ = s.codec.encode(&mut buf[..1], value);
         }
         if let Some(e) = &m.e2e {
-            absd::e2e::protect(e, &mut buf[..m.size.min(64)], 3);
-            let _ = absd::e2e::verify(e, &buf[..m.size.min(64)]);
-            let _ = absd::e2e::verify(e, &buf[..2]);
+            absd::protection::protect(e, &mut buf[..m.size.min(64)], 3);
+            let _ = absd::protection::verify(e, &buf[..m.size.min(64)]);
+            let _ = absd::protection::verify(e, &buf[..2]);
         }
     }
 }

@@ -7,8 +7,8 @@ mod support;
 
 use absd::config;
 use absd::dbc::Database;
-use absd::e2e::secoc::{self, Authenticator, FreshnessCheck, SecOcKey};
 use absd::frame::{make_id, Frame};
+use absd::protection::secoc::{self, Authenticator, FreshnessCheck, SecOcKey};
 use embedded_can::Frame as _;
 use std::collections::HashMap;
 use std::os::unix::fs::PermissionsExt;
@@ -70,7 +70,7 @@ impl Sender {
         }
         let c = self.counter.entry(m.id).or_insert(0);
         if let Some(e) = &m.e2e {
-            absd::e2e::protect_counter(e, &mut d, *c);
+            absd::protection::protect_counter(e, &mut d, *c);
         }
         *c = (*c + 1) & 15;
         let fv = self.fv.entry(m.id).or_insert(1);
@@ -83,7 +83,7 @@ impl Sender {
         );
         *fv += 1;
         if let Some(e) = &m.e2e {
-            absd::e2e::protect_crc(e, &mut d);
+            absd::protection::protect_crc(e, &mut d);
         }
         Frame::fd_frame(make_id(m.id, false).unwrap(), &d).unwrap()
     }

@@ -185,7 +185,7 @@ impl Observer {
             let intact = d.len() >= c.size
                 && c.e2e
                     .as_ref()
-                    .is_none_or(|e| crate::e2e::verify(e, d).is_ok());
+                    .is_none_or(|e| crate::protection::verify(e, d).is_ok());
             let mut o = CommandObs {
                 pressure_bar: [f64::NAN; 4],
                 abs: [false; 4],
@@ -211,7 +211,7 @@ impl Observer {
             && st
                 .e2e
                 .as_ref()
-                .is_none_or(|e| crate::e2e::verify(e, d).is_ok());
+                .is_none_or(|e| crate::protection::verify(e, d).is_ok());
         if !intact {
             return Observation::Status(StatusObs::Bad);
         }

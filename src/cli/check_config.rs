@@ -38,10 +38,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .map_or(String::new(), |s| format!(", status 0x{:X}", s.id)),
         match c.secoc.as_ref().and_then(|s| s.source()) {
             None => String::new(),
-            Some(absd::e2e::secoc::KeySource::File(p)) => {
+            Some(absd::protection::secoc::KeySource::File(p)) => {
                 format!("; SecOC on, key file {}", p.display())
             }
-            Some(absd::e2e::secoc::KeySource::Credential(n)) => {
+            Some(absd::protection::secoc::KeySource::Credential(n)) => {
                 format!("; SecOC on, key from credential {n}")
             }
         },

@@ -24,7 +24,7 @@
 //! `--integrity` checks each frame as the daemon does: absd's CRC-8 profile,
 //! or the vehicle family's checksum (from the DBC's file name as opendbc
 //! infers it, or `--checksum FAMILY`), and the alive counter, through the
-//! daemon's own per-frame rule (`e2e::FrameCheck`, one per identifier). The
+//! daemon's own per-frame rule (`protection::FrameCheck`, one per identifier). The
 //! verdict is the JSON key `integrity` ("ok", "no check", or what failed) or
 //! a `[...]` suffix in text. SecOC MACs are not checked (decode has no key).
 //!
@@ -45,7 +45,7 @@
 
 use absd::candump;
 use absd::dbc::{Database, DbcError, E2eSpec, Family, Message, Signal};
-use absd::e2e::{FrameCheck, FrameVerdict};
+use absd::protection::{FrameCheck, FrameVerdict};
 use embedded_can::Frame as _;
 use std::collections::HashMap;
 use std::io::{BufRead, BufWriter, Write};

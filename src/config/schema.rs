@@ -96,7 +96,7 @@ pub struct Config {
     pub warnings: Vec<String>,
 }
 
-/// `[secoc]`: the key of the AES-128-CMAC profile (`e2e::secoc`). With this
+/// `[secoc]`: the key of the AES-128-CMAC profile (`protection::secoc`). With this
 /// table every message absd reads or sends must carry SecOC fields in the
 /// DBC; without it none may (no message is quietly left unverified).
 #[derive(Clone, Debug, Deserialize)]
@@ -115,8 +115,8 @@ pub struct SecocConfig {
 
 impl SecocConfig {
     /// Where the key comes from (validated: exactly one of the two keys).
-    pub fn source(&self) -> Option<crate::e2e::secoc::KeySource> {
-        use crate::e2e::secoc::KeySource;
+    pub fn source(&self) -> Option<crate::protection::secoc::KeySource> {
+        use crate::protection::secoc::KeySource;
         match (&self.key_file, &self.key_credential) {
             (Some(p), None) => Some(KeySource::File(p.clone())),
             (None, Some(n)) => Some(KeySource::Credential(n.clone())),

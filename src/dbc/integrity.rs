@@ -8,8 +8,8 @@
 //! `COUNTER` signal counts +1 per frame. Real vehicle DBCs carry no attribute
 //! that says so. A config can override the choice per message when a file has
 //! been renamed (`inputs.checksum`). The algorithms themselves are in
-//! `absd::e2e::vehicle`; this module only names them, so that `dbc` stays free
-//! of the `e2e` layer that uses it.
+//! `absd::protection::vehicle`; this module only names them, so that `dbc`
+//! stays free of the `protection` layer that uses it.
 
 /// The algorithm behind a message's checksum field.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

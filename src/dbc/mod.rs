@@ -43,11 +43,11 @@
 //!
 //! End-to-end protection is data too: the `AbsE2eDataId` message attribute
 //! and the `AbsE2eRole` signal attribute ("AliveCounter", "Crc8SaeJ1850")
-//! compile into an [`E2eSpec`] that `absd::e2e` applies; the roles
+//! compile into an [`E2eSpec`] that `absd::protection` applies; the roles
 //! "SecOcFreshness" and "SecOcMac" with `AbsSecOcDataId` into a [`SecOcSpec`];
 //! a real vehicle's checksum family is inferred from the DBC's file name and
 //! its `CHECKSUM` / `COUNTER` signals, as opendbc's CANParser does (see
-//! `absd::e2e::vehicle`).
+//! `absd::protection::vehicle`).
 
 pub mod busload;
 mod codec;

@@ -38,10 +38,10 @@ use super::telemetry::{Counters, Event, InputId};
 use crate::config::Resolved;
 use crate::control::{Controller, CrossWheel, StepInput, StepOutput, WheelController, WheelParams};
 use crate::dbc::{E2eSpec, SecOcSpec, SignalCodec};
-use crate::e2e::secoc::Authenticator;
 use crate::estimate::{BrakeGain, GainSample, RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
 use crate::plan::{CommandSpec, InputRef, StatusSpec, MAX_SLOTS, MAX_VALUES};
+use crate::protection::secoc::Authenticator;
 use crate::supervisor::integrity::{IntegrityEvent, IntegrityMonitor, IntegritySpec, StreamCounts};
 use crate::supervisor::wheel_sensor::{self, Verdict as WheelVerdict};
 use crate::supervisor::{
@@ -1255,14 +1255,14 @@ impl TxSequence {
         data: &mut [u8],
     ) {
         if let Some(spec) = &e2e {
-            crate::e2e::protect_counter(spec, data, self.counter);
+            crate::protection::protect_counter(spec, data, self.counter);
         }
         if let (Some(sec), Some(auth)) = (&secoc, auth) {
-            crate::e2e::secoc::protect(auth, sec, e2e.and_then(|e| e.crc), data, self.fv);
+            crate::protection::secoc::protect(auth, sec, e2e.and_then(|e| e.crc), data, self.fv);
             self.fv += 1;
         }
         if let Some(spec) = &e2e {
-            crate::e2e::protect_crc(spec, data);
+            crate::protection::protect_crc(spec, data);
         }
         self.counter = (self.counter + 1) & 0x0F;
     }

@@ -9,7 +9,7 @@
 //! wheels) stay usable and the loop's supervisor counts the bad sample for
 //! that one input. The decoder allocates nothing per frame.
 //!
-//! Checksum and alive counter: [`e2e::FrameCheck`], the one per-frame rule
+//! Checksum and alive counter: [`protection::FrameCheck`], the one per-frame rule
 //! that `absd decode --integrity` applies too (a repeated or skipped counter
 //! rejects the frame, except that frames rejected for their CRC are taken to
 //! have used their counter values). Every counter rejection is also a
@@ -36,9 +36,9 @@
 
 use super::snapshot::{Slot, Snapshot};
 use super::telemetry::Counters;
-use crate::e2e::{self, FrameCheck, FrameVerdict};
 use crate::frame::Frame;
 use crate::plan::{Conversion, RateClock, RxMessage, ValueSpec, MAX_VALUES};
+use crate::protection::{self, FrameCheck, FrameVerdict};
 use crate::supervisor::integrity::RateBucket;
 use embedded_can::Frame as _;
 use std::sync::atomic::Ordering::Relaxed;
@@ -78,7 +78,7 @@ struct MsgState {
     rate: Option<(RateBucket, RateClock)>,
     /// The rate clock's time of the previous frame (restart detection).
     last_t: Option<u64>,
-    fresh: crate::e2e::secoc::FreshnessCheck,
+    fresh: crate::protection::secoc::FreshnessCheck,
 }
 
 /// Decoder for all input messages (one per receive thread).
@@ -170,7 +170,7 @@ impl RxDecoder {
             .spec
             .e2e
             .as_ref()
-            .is_none_or(|spec| spec.crc.is_none() || e2e::verify(spec, data).is_ok());
+            .is_none_or(|spec| spec.crc.is_none() || protection::verify(spec, data).is_ok());
         if crc_ok {
             if let Some(sec) = &m.spec.secoc {
                 let crc = m.spec.e2e.and_then(|e| e.crc);

@@ -46,7 +46,7 @@
 //!   interleaved one, and it heals as one (a random flood whose first
 //!   forged frame happened to fit the counter looks like a sender change
 //!   for one frame). (What an attacker who stops, waits and restarts can do
-//!   is the limit of any unauthenticated scheme; `e2e::secoc` is the answer.)
+//!   is the limit of any unauthenticated scheme; `protection::secoc` is the answer.)
 //! - Silence for the timeout ends every compromise (the sender restarted).
 //!
 //! Where each thing is judged: the rate per frame on the receive side (the

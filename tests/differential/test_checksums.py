@@ -91,7 +91,7 @@ def random_values(msg, rng: random.Random) -> dict[str, float]:
 
 class AbsdCounterRule:
     """The reference verdict on one message's frames, in order: opendbc's checksums, then absd's
-    alive-counter rule (src/e2e/frame_check.rs). A frame that fails its checksum is
+    alive-counter rule (src/protection/frame_check.rs). A frame that fails its checksum is
     rejected and leaves the counter taken as it was, one more failure in the gap; a counter
     exactly one on from the last one taken is accepted, as is a skip of exactly as many values
     as failures since; a repeat or any other skip is rejected and its counter taken."""

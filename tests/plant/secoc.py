@@ -1,4 +1,4 @@
-"""The plant's side of absd's SecOC profile (src/e2e/secoc.rs, tests/BUS-CONTRACT.md).
+"""The plant's side of absd's SecOC profile (src/protection/secoc.rs, tests/BUS-CONTRACT.md).
 
 An independent implementation: AES-128-CMAC from the ``cryptography`` package (OpenSSL), the
 fields found through the DBC's AbsE2eRole "SecOcFreshness" / "SecOcMac" and AbsSecOcDataId

@@ -18,8 +18,8 @@ pub use lookup::MessageRef;
 
 use super::{Config, ConfigError, Loaded};
 use crate::dbc::Database;
-use crate::e2e::secoc::Authenticator;
 use crate::plan::{CommandSpec, InputRef, RxMessage, StatusSpec};
+use crate::protection::secoc::Authenticator;
 use lookup::Ctx;
 
 /// The configuration compiled against the DBC.

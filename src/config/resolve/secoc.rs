@@ -5,8 +5,8 @@
 use super::lookup::Ctx;
 use crate::config::{Config, ConfigError};
 use crate::dbc::{Message, SecOcSpec};
-use crate::e2e::secoc::Authenticator;
 use crate::plan::{SecOcRx, StatusSpec};
+use crate::protection::secoc::Authenticator;
 
 /// SecOC: all or nothing. With [secoc] every message absd reads or sends
 /// must carry the fields, and each input slot gets the keyed verifier;
@@ -64,10 +64,11 @@ pub(super) fn resolve<'a>(
         )
     })?;
     let key_name = match src {
-        crate::e2e::secoc::KeySource::File(_) => "secoc.key_file",
-        crate::e2e::secoc::KeySource::Credential(_) => "secoc.key_credential",
+        crate::protection::secoc::KeySource::File(_) => "secoc.key_file",
+        crate::protection::secoc::KeySource::Credential(_) => "secoc.key_credential",
     };
-    let key = crate::e2e::secoc::load_key(&src).map_err(|e| cx.err(key_name, e.to_string()))?;
+    let key =
+        crate::protection::secoc::load_key(&src).map_err(|e| cx.err(key_name, e.to_string()))?;
     let auth = Authenticator::new(&key);
     for (slot, m) in cx.slots.iter_mut().zip(&cx.slot_msgs) {
         let spec = m.secoc.expect("checked above");

@@ -161,7 +161,7 @@ impl FrameCheck {
 mod tests {
     use super::*;
     use crate::dbc::Database;
-    use crate::e2e::protect;
+    use crate::protection::protect;
 
     #[test]
     fn alive_counter() {

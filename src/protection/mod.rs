@@ -1,4 +1,14 @@
-//! Alive counters and CRC-8 of protected messages (see tests/BUS-CONTRACT.md).
+//! Frame protection: what makes a frame checkable by its receiver (CRC-8,
+//! vehicle checksums, alive counters, SecOC), and the verdict on each received
+//! frame's fields ([`frame_check`]). See tests/BUS-CONTRACT.md.
+//!
+//! This is input integrity's one home for the per-frame part: `dbc` only says
+//! which check a message carries (`dbc::integrity`), `runtime::rx` applies
+//! what is here to every input frame, `absd decode --integrity` applies the
+//! same to a capture, and `supervisor::integrity` weighs the resulting stream
+//! counters over time. (Called end-to-end protection, E2E, in AUTOSAR and in
+//! the DBC attributes' names; not `e2e` here, so that it is never confused with
+//! the end-to-end tests under tests/e2e.)
 //!
 //! Why CRC-8 SAE J1850 over `[data ID] ++ payload without the CRC byte`:
 //! the data ID makes a frame that ended up under the wrong identifier (a
