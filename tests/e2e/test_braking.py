@@ -294,28 +294,29 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
 
     lock = run_pair(name, start_absd, out_dir)[0].metrics
     # A run in which the plant itself fell silent for the wheel-speed timeout (the guest's one vCPU
-    # stalled: 6.5-6.8 ms a few times in run-all runs) is not the test's premise: absd then rightly
-    # times the wheels out and hands them to the driver for the gap and its recovery (+1.25 % once
-    # at high mu). Such a run is repeated, up to TIMER_ATTEMPTS in all, and its figures are kept
-    # and printed; if every attempt stalled, the test skips with all of them.
-    stalled = []
+    # stalled: 5.6-9.0 ms in the runs of a whole e2e suite, none in 40 runs of timer_spread.py) is
+    # not the test's premise: the plant then integrates the stalled steps on one held command and
+    # absd may rightly time the wheels out (+1.25 % once at high mu, +7.89 % once at opposite mu,
+    # both without an absd fault). Such a run is repeated, up to TIMER_ATTEMPTS in all, its figures
+    # kept and printed. If every attempt stalled, the least stalled one (shortest WHEEL_SPEEDS gap)
+    # is judged, as every run was before this rule, without the wheel-fault check.
+    attempts = []
     for attempt in range(TIMER_ATTEMPTS):
-        run = timer_mode.run(name, start_absd, out_dir / f"capture-timer-{name}.log")
+        run = timer_mode.run(name, start_absd, out_dir / f"capture-timer-{name}-{attempt}.log")
         fig = run.figures(lock["stop_distance_m"])
         text = timer_mode.describe(name, fig)
-        print("\n" + text)
+        print(f"\nattempt {attempt + 1}: {text}")
+        attempts.append((run, fig, text))
         if fig["max_ws_gap_ms"] < timer_mode.WHEEL_TIMEOUT_MS:
             break
-        stalled.append(f"attempt {attempt + 1}: {text}")
+    run, fig, text = min(attempts, key=lambda a: a[1]["max_ws_gap_ms"])
+    stalled = fig["max_ws_gap_ms"] >= timer_mode.WHEEL_TIMEOUT_MS
     _keep(run.result, out_dir, "absd-timer")
-    fig["stalled_attempts"] = stalled
+    fig["attempts"] = [t for _, _, t in attempts]
     results[f"timer_{name}"] = fig
     if run.wheel_speeds_per_s < timer_mode.TIMER_MIN_RATE:
         pytest.skip(f"the plant fed WHEEL_SPEEDS at {run.wheel_speeds_per_s:.0f}/s (< {timer_mode.TIMER_MIN_RATE:.0f}/s): "
                     f"1 kHz not carried here; {text}")
-    if len(stalled) == TIMER_ATTEMPTS:
-        pytest.skip(f"the plant fell silent for the wheel-speed timeout ({timer_mode.WHEEL_TIMEOUT_MS:.0f} ms) in all "
-                    f"{TIMER_ATTEMPTS} attempts: " + "; ".join(stalled))
     assert run.metrics["stopped"], text
     # Silence longer than the brake's 20 ms fallback window: none is the rule, but one vCPU under
     # TCG shared by the plant, absd and candump on a loaded 2-core host has stalled a whole
@@ -327,8 +328,10 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     # legitimate traffic (absd's log): a defect, whatever the distance (docs/results/timer-mode.md
     # counts them; before the receive-horizon timeout, the paired stamp conversion and the chained
     # gap rule, 2 of 4 opposite-mu runs had one).
-    # (The run judged here is one in which the plant never fell silent for the timeout.)
-    assert fig["wheel_faults_mid_stop"] == 0, f"{text}\n" + "\n".join(run.wheel_log[:12])
+    # Only where the plant itself never fell silent for the wheel-speed timeout: after a guest
+    # stall longer than that a timeout is right.
+    if not stalled:
+        assert fig["wheel_faults_mid_stop"] == 0, f"{text}\n" + "\n".join(run.wheel_log[:12])
     known = TIMER_KNOWN_BRANCH.get(name)
     if known and 0.01 < abs(fig["rel_err"]) <= known[0]:
         pytest.xfail(f"{known[1]} (known up to {100 * known[0]:.1f} %): {text}")
