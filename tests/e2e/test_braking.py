@@ -307,10 +307,10 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
         text = timer_mode.describe(name, fig)
         print(f"\nattempt {attempt + 1}: {text}")
         attempts.append((run, fig, text))
-        if fig["max_ws_gap_ms"] < timer_mode.WHEEL_TIMEOUT_MS:
+        if not timer_mode.stalled(fig):
             break
     run, fig, text = min(attempts, key=lambda a: a[1]["max_ws_gap_ms"])
-    stalled = fig["max_ws_gap_ms"] >= timer_mode.WHEEL_TIMEOUT_MS
+    stalled = timer_mode.stalled(fig)
     _keep(run.result, out_dir, "absd-timer")
     fig["attempts"] = [t for _, _, t in attempts]
     results[f"timer_{name}"] = fig

@@ -32,6 +32,11 @@ TIMER_MIN_RATE = 900.0
 WHEEL_TIMEOUT_MS = tomllib.loads((Path(__file__).parent / "absd-test.toml").read_text())[
     "supervisor"]["wheel_speed_timeout_periods"] * 1.0
 
+
+def stalled(fig: dict) -> bool:
+    """The run's plant left WHEEL_SPEEDS out for the wheel-speed timeout (``TimerRun.figures``)."""
+    return fig["max_ws_gap_ms"] >= WHEEL_TIMEOUT_MS
+
 _LATE = re.compile(r"lateness p50 ([\d.]+) us p99 ([\d.]+) us max ([\d.]+) us")
 #: A wheel-speed input that came back during the stop (absd's log): each one was a fault while
 #: the plant kept sending, i.e. a wheel without ABS on legitimate traffic. The fault at the end

@@ -50,9 +50,9 @@ def table(by_name: dict[str, list[dict]], runs: int, cmd: str) -> str:
     rows = []
     for name, figs in by_name.items():
         fed = [f for f in figs if f["wheel_speeds_per_s"] >= timer_mode.TIMER_MIN_RATE]
-        ok = [f for f in fed if f["max_ws_gap_ms"] < timer_mode.WHEEL_TIMEOUT_MS]
+        ok = [f for f in fed if not timer_mode.stalled(f)]
         stalled = ", ".join(f"{100 * f['rel_err']:+.2f} % ({f['max_ws_gap_ms']:.1f} ms)"
-                            for f in fed if f not in ok) or "none"
+                            for f in fed if timer_mode.stalled(f)) or "none"
         if not ok:
             rows.append(f"| {name} | 0 of {len(figs)} | - | - | - | - | - | - | - | - | {stalled} |")
             continue
