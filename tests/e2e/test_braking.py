@@ -293,11 +293,15 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     from tests.e2e import timer_mode
 
     lock = run_pair(name, start_absd, out_dir)[0].metrics
-    # A run in which the plant itself fell silent for the wheel-speed timeout (the guest's one vCPU
-    # stalled: 5.6-9.0 ms in the runs of a whole e2e suite, none in 40 runs of timer_spread.py) is
-    # not the test's premise: the plant then integrates the stalled steps on one held command and
-    # absd may rightly time the wheels out (+1.25 % once at high mu, +7.89 % once at opposite mu,
-    # both without an absd fault). Such a run is repeated, up to TIMER_ATTEMPTS in all, its figures
+    # A run in which the plant itself fell silent for the wheel-speed timeout is not the test's
+    # premise. In a whole e2e suite most runs had such a gap (4.5-9.0 ms). Two causes, both of the
+    # rig and both mended: absd's frames from before the stop, drained in the plant's first
+    # passes (the gap at the start of a run; now dropped, runner._run_realtime), and the guest's
+    # lazy 9p writeback of the earlier tests' output taking its one vCPU mid-stop (now flushed
+    # before each run, timer_mode.run). With both mended, a whole suite's runs had 1.3-1.5 ms gaps
+    # at the first attempt. Should it happen again: the plant then integrates the stalled steps on
+    # one held command and absd may rightly time the wheels out (+1.25 % once at high mu, +7.89 %
+    # once at opposite mu, both without an absd fault). Such a run is repeated, up to TIMER_ATTEMPTS in all, its figures
     # kept and printed. If every attempt stalled, the least stalled one (shortest WHEEL_SPEEDS gap)
     # is judged, as every run was before this rule, without the wheel-fault check.
     attempts = []

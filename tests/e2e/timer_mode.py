@@ -11,6 +11,7 @@ come from the capture's kernel timestamps: WHEEL_SPEEDS the plant sent, commands
 
 from __future__ import annotations
 
+import os
 import re
 import signal
 import subprocess
@@ -89,6 +90,10 @@ def _rate(times: list[float]) -> float:
 
 def run(name: str, start_absd, capture_path) -> TimerRun:
     """One timer-mode stop of scenario ``name``; ``start_absd(trigger)`` returns a tests.plant.absd.Absd."""
+    # Every earlier test's output not yet on the host (the QEMU guest mounts it 9p cache=loose
+    # and writes back lazily): written now, not by the kernel's flusher mid-stop, where it stalled
+    # the plant 4-8 ms at a time on the guest's one vCPU after the lockstep scenarios (issue 23).
+    os.sync()
     f = open(capture_path, "w")
     dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=f, stderr=subprocess.PIPE)
     try:

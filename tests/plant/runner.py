@@ -413,7 +413,8 @@ def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunRe
     slower than absd's clock. (An earlier version stretched plant time instead: at 950 passes/s
     absd's 1 kHz loop and the plant's time base drifted apart by 5 %, which moved the split-mu stop
     by up to 1.8 %; issue 23.) The run's stats say how real-time the plant was: ``passes``,
-    ``catch_up_steps`` (steps integrated without frames of their own), ``max_lag_ms``.
+    ``catch_up_steps`` (steps integrated without frames of their own), ``max_lag_ms``, and
+    ``stale_frames_dropped`` (absd's frames from before the stop, see ``_run_realtime``).
     """
     plant = Plant(scn)
     io = frame_io(bus)  # receive timestamps are read times; the e2e suite times absd with candump
@@ -435,6 +436,14 @@ def run_realtime(scn: Scenario, bus, daemon: bool = True, on_step=None) -> RunRe
 
 def _run_realtime(plant: Plant, io, daemon: bool, on_step) -> RunResult:
     scn, st = plant.scn, plant.st
+    # What absd sent before the stop (it runs before the plant's first frame, e.g. its status
+    # frames) answers no wheel speed of this run: dropped. Drained in the first passes instead,
+    # the backlog held the second WHEEL_SPEEDS back by 4-9 ms in the QEMU guest (issue 23), longer
+    # than absd's wheel-speed timeout, and a car's bus has no such gap.
+    stale = 0
+    while stale < 100_000 and io.recv(0.0) is not None:
+        stale += 1
+    st["stale_frames_dropped"] = stale
     t0 = time.monotonic()
     last_slow = -1
     while not plant.done():

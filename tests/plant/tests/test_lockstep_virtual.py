@@ -134,3 +134,17 @@ def test_realtime_smoke(buses):
     m = res.metrics
     assert m["commands"] >= len(res.rows) // 2
     assert m["cmd_mean_period_ms"] > 0.0 and m["cmd_max_gap_ms"] >= m["cmd_mean_period_ms"]
+
+
+def test_realtime_drops_what_absd_sent_before_the_stop(buses):
+    """absd runs before the plant's first frame: its earlier frames answer nothing and are dropped
+    before the stop starts (drained in the first passes, they delayed the second WHEEL_SPEEDS)."""
+    scn = load("wet_cobblestone")
+    scn.t_max_s = 0.05
+    absd_side, plant_bus = buses(), buses()
+    for _ in range(300):
+        absd_side.send(can.Message(arbitration_id=cc.ID_BRAKE_CMD, data=bytes(8), is_extended_id=False))
+    res = runner.run_realtime(scn, plant_bus, daemon=True)
+    assert res.stats["stale_frames_dropped"] == 300
+    # none of them reached the plant: neither as a command nor as a rejected one
+    assert res.stats["commands"] == 0 and res.stats["commands_rejected"] == 0
