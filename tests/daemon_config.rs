@@ -668,3 +668,27 @@ fn held_sample_k1t_applies_to_held_wheels_and_is_refused_where_it_would_do_nothi
         assert!(e.contains("held_sample_k1t"), "{bad}: {e}");
     }
 }
+
+#[test]
+fn held_on_repeat_is_taken_at_the_loops_rate_and_refused_where_the_wheel_is_held_anyway() {
+    let key = "inputs.wheel_speed.rl.held_on_repeat";
+    // Frame mode, and timer mode at the 1 ms cycle: every frame would be a sample.
+    for trigger in ["frame", "timer"] {
+        let r = support::try_test_config(&[("loop.trigger", trigger), (key, "true")])
+            .unwrap_or_else(|e| panic!("{trigger}: {e}"));
+        assert!(
+            (0..4).all(|k| r.wheel_held_on_repeat(k) == (k == 2)),
+            "{trigger}"
+        );
+    }
+    // Timer mode, a 100 Hz wheel message: held between its frames already.
+    let mut o: Vec<(String, &str)> = ["fl", "fr", "rl", "rr"]
+        .iter()
+        .map(|w| (format!("inputs.wheel_speed.{w}.cycle_ms"), "10"))
+        .collect();
+    o.push(("loop.trigger".into(), "timer"));
+    o.push((key.into(), "true"));
+    let o: Vec<(&str, &str)> = o.iter().map(|(k, v)| (k.as_str(), *v)).collect();
+    let e = support::try_test_config(&o).expect_err("a switch that does nothing");
+    assert!(e.contains(key) && e.contains("do nothing"), "{e}");
+}

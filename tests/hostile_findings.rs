@@ -436,46 +436,70 @@ fn a_gap_under_the_timeout_then_a_late_loop_is_not_a_lost_sensor() {
 }
 
 #[test]
-fn samples_count_as_held_only_where_the_message_is_slower_than_the_loop() {
+fn samples_count_as_held_where_the_message_is_slower_than_the_loop_or_repeats_a_turning_wheel() {
     // Timer mode at 1 ms. With abs.dbc's 1 ms WHEEL_SPEEDS cycle a step
     // without a frame is clock jitter: the last value stands as a sample
     // (held = false). With `cycle_ms = 10` (a 100 Hz car) the 9 steps between
-    // frames are held (the law predicts the slip between samples).
+    // frames are held (the law predicts the slip between samples). At the
+    // 1 ms cycle, a frame that repeats a turning wheel's value exactly (a
+    // tone ring between edges) is held too; a standing wheel's 0 is not.
     use absd::runtime::core::Core;
     use absd::runtime::snapshot::Snapshot;
-    let run = |overrides: &[(&str, &str)], every: u64| -> Vec<[bool; 4]> {
-        let r = load_test_config(overrides).unwrap();
-        let mut core = Core::new(&r).unwrap();
-        let snap = Snapshot::default();
-        let put = |slot: usize, vals: &[(usize, f64)], t: u64| publish(&snap, slot, vals, t);
-        let ctx = step_context();
-        let (drv, pedal, vm, ax) = (
-            r.driver_pressure,
-            r.pedal.unwrap(),
-            r.reference_speed.unwrap(),
-            r.ax.unwrap(),
-        );
-        let free = 20.0 / 0.31;
-        let mut held = vec![];
-        for k in 0..60u64 {
-            let t = k * 1_000_000;
-            if k % 10 == 0 {
-                put(drv.slot, &[(drv.value, 100.0), (pedal.value, 1.0)], t);
-                put(vm.slot, &[(vm.value, 20.0), (ax.value, -5.0)], t);
+    let run =
+        |overrides: &[(&str, &str)], every: u64, speed: &dyn Fn(u64) -> f64| -> Vec<[bool; 4]> {
+            let r = load_test_config(overrides).unwrap();
+            let mut core = Core::new(&r).unwrap();
+            let snap = Snapshot::default();
+            let put = |slot: usize, vals: &[(usize, f64)], t: u64| publish(&snap, slot, vals, t);
+            let ctx = step_context();
+            let (drv, pedal, vm, ax) = (
+                r.driver_pressure,
+                r.pedal.unwrap(),
+                r.reference_speed.unwrap(),
+                r.ax.unwrap(),
+            );
+            let mut held = vec![];
+            for k in 0..60u64 {
+                let t = k * 1_000_000;
+                if k % 10 == 0 {
+                    put(drv.slot, &[(drv.value, 100.0), (pedal.value, 1.0)], t);
+                    put(vm.slot, &[(vm.value, 20.0), (ax.value, -5.0)], t);
+                }
+                if k % every == 0 {
+                    let w: Vec<(usize, f64)> =
+                        (0..4).map(|i| (r.wheels[i].value, speed(k))).collect();
+                    put(r.wheels[0].slot, &w, t);
+                }
+                core.read_inputs(&snap);
+                core.step(t, ctx, &mut |_| {});
+                held.push(core.wheels_held());
             }
-            if k % every == 0 {
-                let w: Vec<(usize, f64)> = (0..4).map(|i| (r.wheels[i].value, free)).collect();
-                put(r.wheels[0].slot, &w, t);
-            }
-            core.read_inputs(&snap);
-            core.step(t, ctx, &mut |_| {});
-            held.push(core.wheels_held());
-        }
-        held
-    };
+            held
+        };
+    let free = 20.0 / 0.31;
+    let slowing = |k: u64| free - 0.01 * k as f64;
     // 1 ms cycle, a frame only every 2nd step (jitter, and within the timeout).
-    let fast = run(&[("loop.trigger", "timer")], 2);
+    let fast = run(&[("loop.trigger", "timer")], 2, &slowing);
     assert!(fast.iter().all(|h| *h == [false; 4]), "{fast:?}");
+    // A frame every step, the value new at every 4th (a tone ring's edges):
+    // every frame a sample, unless the wheels are marked held_on_repeat.
+    let edges = |k: u64| slowing(k / 4 * 4);
+    let plain = run(&[("loop.trigger", "timer")], 1, &edges);
+    assert!(plain.iter().all(|h| *h == [false; 4]), "{plain:?}");
+    let ring_keys: Vec<(&str, &str)> = vec![
+        ("loop.trigger", "timer"),
+        ("inputs.wheel_speed.fl.held_on_repeat", "true"),
+        ("inputs.wheel_speed.fr.held_on_repeat", "true"),
+        ("inputs.wheel_speed.rl.held_on_repeat", "true"),
+        ("inputs.wheel_speed.rr.held_on_repeat", "true"),
+    ];
+    let ring = run(&ring_keys, 1, &edges);
+    for (k, h) in ring.iter().enumerate().skip(10) {
+        assert_eq!(*h, [k % 4 != 0; 4], "step {k}: {ring:?}");
+    }
+    // A standing wheel repeats 0: a sample every step, marked or not.
+    let stand = run(&ring_keys, 1, &|_| 0.0);
+    assert!(stand.iter().all(|h| *h == [false; 4]), "{stand:?}");
     let slow: Vec<(&str, &str)> = vec![
         ("loop.trigger", "timer"),
         ("inputs.wheel_speed.fl.cycle_ms", "10"),
@@ -483,7 +507,7 @@ fn samples_count_as_held_only_where_the_message_is_slower_than_the_loop() {
         ("inputs.wheel_speed.rl.cycle_ms", "10"),
         ("inputs.wheel_speed.rr.cycle_ms", "10"),
     ];
-    let slow = run(&slow, 10);
+    let slow = run(&slow, 10, &slowing);
     for (k, h) in slow.iter().enumerate().skip(10) {
         let want = k % 10 != 0;
         assert_eq!(*h, [want; 4], "step {k}: {slow:?}");

@@ -225,6 +225,16 @@ pub struct WheelSpeedInput {
     pub scale: f64,
     #[serde(default)]
     pub cycle_ms: Option<f64>,
+    /// A frame that repeats this wheel's last value exactly, while the wheel
+    /// turns, is an earlier sample held, not a new one: set it for a sender
+    /// that computes the speed from tone-ring edges and sends it at the
+    /// loop's rate (the value changes only at an edge). The law then
+    /// regulates the slip its wheel model predicts between new values
+    /// (`control::two_time_scale`, held samples). Off (the default): every
+    /// frame is a new sample. Refused where the wheel's message is already
+    /// held between frames (timer mode, a cycle of 2 loop periods or more).
+    #[serde(default)]
+    pub held_on_repeat: bool,
     /// Treat the all-ones raw value as "signal not available".
     #[serde(default = "yes")]
     pub sna_all_ones: bool,

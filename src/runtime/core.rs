@@ -50,7 +50,7 @@ use crate::supervisor::{
 };
 use std::sync::atomic::Ordering::Relaxed;
 
-/// Timer mode: the most steps a wheel speed counts as held (64 ms at
+/// The most steps in a row a wheel speed counts as held (64 ms at
 /// 1 kHz: longer than a 50 Hz car's cycle and a tone ring's dropout).
 pub const MAX_HELD_STEPS: u32 = 64;
 
@@ -183,14 +183,18 @@ pub struct Core {
     /// The latest raw rim speed of each wheel (m/s; NaN when unknown): the
     /// other wheels a sensor is judged against.
     wheel_raw_mps: [f64; 4],
-    /// Timer mode: this step's wheel speed is an earlier step's (no new
-    /// sample accepted: a car that sends at 50-100 Hz), for at most
-    /// [`MAX_HELD_STEPS`] steps in a row.
+    /// This step's wheel speed is an earlier step's (timer mode, no new
+    /// sample accepted: a car that sends at 50-100 Hz; or the same value
+    /// again: a tone ring between edges), for at most [`MAX_HELD_STEPS`]
+    /// steps in a row.
     wheel_held: [bool; 4],
     held_steps: [u32; 4],
     /// Timer mode and the wheel's message cycle is >= 2 periods: its
     /// samples are held between frames by design (`wheel_held`).
     wheel_slow: [bool; 4],
+    /// `inputs.wheel_speed.<w>.held_on_repeat`: a frame repeating the
+    /// wheel's last value is held (never with `wheel_slow`).
+    held_on_repeat: [bool; 4],
     ref_mon: InputMonitor,
     ax_mon: InputMonitor,
     driver_mon: InputMonitor,
@@ -324,6 +328,7 @@ impl Core {
             wheel_held: [false; 4],
             held_steps: [0; 4],
             wheel_slow: std::array::from_fn(|i| r.wheel_held(i)),
+            held_on_repeat: std::array::from_fn(|i| r.wheel_held_on_repeat(i)),
             ref_mon: mon(r.reference_speed),
             ax_mon: mon(r.ax),
             driver_mon: mon(Some(r.driver_pressure)),
@@ -628,6 +633,7 @@ impl Core {
         for (k, &verdict) in wverdict.iter().enumerate() {
             let ir = self.wheels[k];
             let mut accepted = false;
+            let mut repeat = false;
             let t = if let Some(c) = self.input_compromised(ir) {
                 self.wheel_sensor[k].reset();
                 self.wheel_mon[k].force_fault(FaultReason::Compromised(c))
@@ -648,7 +654,9 @@ impl Core {
                     }
                     Some(WheelVerdict::Good) => {
                         accepted = true;
-                        self.wheel_val[k] = self.value(ir);
+                        let v = self.value(ir);
+                        repeat = self.held_on_repeat[k] && v != 0.0 && v == self.wheel_val[k];
+                        self.wheel_val[k] = v;
                         self.wheel_mon[k].update_read(Sample::Good, at, now_ns, read)
                     }
                     // The first sample after a gap: not used, but the sensor is alive.
@@ -658,14 +666,23 @@ impl Core {
                     _ => self.wheel_mon[k].update_read(Sample::Nothing, at, now_ns, read),
                 }
             };
-            // Held: no new sample accepted this step from a wheel whose
-            // message's cycle is at least two periods (a car that sends at
-            // 50-100 Hz), for at most MAX_HELD_STEPS. Where the cycle is the
-            // period, a step without a frame is the jitter of two clocks, and
-            // the last value stands as a sample, as it always did there. A frame that repeats
-            // the value (a tone ring between edges, a constant wheel) is a
-            // new sample: the wheel may really be at that speed.
-            let held = self.wheel_slow[k] && !accepted && self.held_steps[k] < MAX_HELD_STEPS;
+            // Held, for at most MAX_HELD_STEPS in a row:
+            // - no new sample accepted this step from a wheel whose message's
+            //   cycle is at least two periods (a car that sends at 50-100 Hz).
+            //   Where the cycle is the period, a step without a frame is the
+            //   jitter of two clocks, and the last value stands as a sample;
+            // - with `held_on_repeat` (a sender that times tone-ring edges and
+            //   sends at the loop's rate): a frame that repeats the wheel's
+            //   last value exactly while it turns, i.e. between two edges.
+            //   The law then regulates the slip its wheel model predicts from
+            //   the last new value instead of a staircase, and the estimator
+            //   updates over the whole interval at the next new value
+            //   (control::two_time_scale). Off by default: on an ideal sensor
+            //   a slowly turning wheel repeats under the signal's resolution
+            //   too, and holding that lengthened the base matrix's stops
+            //   (docs/results.md, "A tone ring read at 1 kHz").
+            let held = ((self.wheel_slow[k] && !accepted) || repeat)
+                && self.held_steps[k] < MAX_HELD_STEPS;
             self.held_steps[k] = if held { self.held_steps[k] + 1 } else { 0 };
             self.wheel_held[k] = held;
             if t == Transition::Fault(FaultReason::Timeout) {

@@ -109,12 +109,16 @@ class Variant:
     """How a cell departs from the base matrix (issue 17). rate_hz: WHEEL_SPEEDS per second;
     trigger: how absd steps on them ("frame": one step per frame, period 1000 / rate_hz ms;
     "timer": its 1 kHz loop on held samples, over the pipe's ticks); sensor: "ideal" or
-    "tone_ring" (tests/plant/sensors.py); gain: the plant's brake gain over the data sheet's."""
+    "tone_ring" (tests/plant/sensors.py); gain: the plant's brake gain over the data sheet's;
+    held_on_repeat: absd's config says that the sender repeats a value between tone-ring edges
+    (`inputs.wheel_speed.<w>.held_on_repeat`, a fact about the car's bus like `cycle_ms`; the
+    sensor sweep runs the tone ring at 1 kHz both without and with it)."""
 
     rate_hz: int = 1000
     trigger: str = "frame"
     sensor: str = "ideal"
     gain: float = 1.0
+    held_on_repeat: bool = False
 
     @property
     def loop(self) -> tuple[str, int] | None:
@@ -127,6 +131,7 @@ class Variant:
         parts = [f"{self.trigger}-{self.rate_hz}Hz"] if self.loop else []
         parts += [self.sensor] if self.sensor != "ideal" else []
         parts += [f"gain{self.gain:g}"] if self.gain != 1.0 else []
+        parts += ["held_on_repeat"] if self.held_on_repeat else []
         return "+".join(parts)
 
     @property
@@ -223,6 +228,7 @@ SWEEPS: dict[str, Sweep] = {
     "rate": Sweep(("uniform", "jump"), (Variant(1000, "timer"), Variant(100, "timer"), Variant(50, "timer"),
                                         Variant(100, "frame"), Variant(50, "frame"))),
     "sensor": Sweep(("uniform", "jump", "split"), (Variant(sensor="tone_ring"),
+                                                   Variant(sensor="tone_ring", held_on_repeat=True),
                                                    Variant(100, "timer", "tone_ring"))),
     "gain": Sweep(("uniform",), tuple(Variant(gain=g) for g in GAINS)),
     "checkerboard": Sweep(("checkerboard",), (BASE,), sweep_roads=True),
@@ -237,7 +243,8 @@ SWEEP_CI: dict[str, list[Cell]] = {
              Cell(*_H, "dry_asphalt", Variant(100, "frame"))],
     "sensor": [Cell(*_H, "dry_asphalt", Variant(sensor="tone_ring")),
                Cell(*_S, "mf_wet", Variant(sensor="tone_ring")),
-               Cell(*_H, "dry>cobble_wet", Variant(sensor="tone_ring"))],
+               Cell(*_H, "dry>cobble_wet", Variant(sensor="tone_ring")),
+               Cell(*_S, "mf_wet", Variant(sensor="tone_ring", held_on_repeat=True))],
     "gain": [Cell(*_S, "mf_wet", Variant(gain=0.75)), Cell(*_H, "dry_asphalt", Variant(gain=1.25))],
     "checkerboard": [Cell(*_H, "checker dry/snow 5m")],
 }

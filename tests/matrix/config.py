@@ -68,9 +68,11 @@ def load_base(path: Path | str = DEFAULT_BASE) -> dict:
 
 
 def cell_config(base: dict, sheet: DataSheet, hyd: BrakeParams, actuator_keys: str = "legacy",
-                iface: str | None = None, loop: tuple[str, float] | None = None) -> dict:
+                iface: str | None = None, loop: tuple[str, float] | None = None,
+                held_on_repeat: bool = False) -> dict:
     """The base config with the data sheet's wheel, vehicle and actuator figures written in;
-    loop = (trigger, rate_hz) for a car whose wheel speeds come slower (input_rate)."""
+    loop = (trigger, rate_hz) for a car whose wheel speeds come slower (input_rate);
+    held_on_repeat for a sender that repeats a value between tone-ring edges."""
     if actuator_keys not in ACTUATOR_FORMS:
         raise ValueError(f"actuator_keys must be one of {ACTUATOR_FORMS}, not {actuator_keys!r}")
     d = copy.deepcopy(base)
@@ -103,6 +105,10 @@ def cell_config(base: dict, sheet: DataSheet, hyd: BrakeParams, actuator_keys: s
         d.setdefault("can", {})["iface"] = iface
     if loop is not None:
         input_rate(d, *loop)
+    if held_on_repeat:
+        ws = d.setdefault("inputs", {}).setdefault("wheel_speed", {})
+        for w in WHEEL_KEYS:
+            ws.setdefault(w, {})["held_on_repeat"] = True
     return d
 
 

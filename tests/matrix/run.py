@@ -105,19 +105,20 @@ def load_base(base_path: Path, sets: dict | None = None) -> dict:
 
 def configs_for(base_path: Path, label: str, selected, out_dir: Path, actuator_keys: str, iface: str,
                 sets: dict | None = None) -> dict:
-    """{(vehicle, hydraulics, loop): path} of the generated configs of one base (loop: the
-    cell variant's (trigger, rate_hz), None for the base's)."""
+    """{(vehicle, hydraulics, loop, held_on_repeat): path} of the generated configs of one base
+    (loop: the cell variant's (trigger, rate_hz), None for the base's; held_on_repeat: the
+    variant's wheel-speed sender repeats a value between tone-ring edges)."""
     base = load_base(base_path, sets)
     out = {}
-    for v, h, loop in sorted({_config_key(c) for c in selected}, key=str):
-        d = cfg.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], actuator_keys, iface, loop)
-        tag = f"-{loop[0]}{loop[1]}" if loop else ""
-        out[(v, h, loop)] = cfg.write(d, out_dir / f"absd-{label}-{v}-{h}{tag}.toml")
+    for v, h, loop, rep in sorted({_config_key(c) for c in selected}, key=str):
+        d = cfg.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], actuator_keys, iface, loop, rep)
+        tag = (f"-{loop[0]}{loop[1]}" if loop else "") + ("-edges" if rep else "")
+        out[(v, h, loop, rep)] = cfg.write(d, out_dir / f"absd-{label}-{v}-{h}{tag}.toml")
     return out
 
 
 def _config_key(c) -> tuple:
-    return c.vehicle, c.hydraulics, c.variant.loop
+    return c.vehicle, c.hydraulics, c.variant.loop, c.variant.held_on_repeat
 
 
 def is_adaptive(base_path: Path, sets: dict | None = None) -> bool:

@@ -52,6 +52,8 @@ def _variant(tag: str) -> cells_mod.Variant:
             kw.update(trigger=m[1], rate_hz=int(m[2]))
         elif m := re.fullmatch(r"gain([\d.]+)", part):
             kw["gain"] = float(m[1])
+        elif part == "held_on_repeat":
+            kw["held_on_repeat"] = True
         elif part:
             kw["sensor"] = part
     return cells_mod.Variant(**kw)
@@ -155,7 +157,8 @@ def rate_rows(t: dict, base: dict | None) -> list[list[str]]:
 def sensor_rows(t: dict) -> list[list[str]]:
     rs = t["rows"]
     parts = []
-    for lab, v in (("at 1 kHz", "tone_ring"), ("at 100 Hz", "timer-100Hz+tone_ring")):
+    for lab, v in (("at 1 kHz", "tone_ring"), ("at 1 kHz with held_on_repeat", "tone_ring+held_on_repeat"),
+                   ("at 100 Hz", "timer-100Hz+tone_ring")):
         parts.append(f"{lab}: {_dist(_of(rs, v, 'uniform'), 'uniform cells')}, "
                      f"{_dist(_of(rs, v, 'jump'), 'jumps', worst=False)}, {_split(_of(rs, v, 'split'))}")
     res = "; ".join(parts) + f". {_false_wss(rs).capitalize()}; whether every stop ended is not in this table."

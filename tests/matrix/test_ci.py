@@ -93,6 +93,8 @@ SWEEP_XFAIL: dict[tuple[str, str], str] = {
     ("hatchback/burckhardt/10ms/dry_asphalt@tone_ring", "mu_hat"): "5.8 %",
     ("suv/mf/15+3ms/mf_wet@tone_ring", "distance"): "1.164 (limit 1.03)",
     ("suv/mf/15+3ms/mf_wet@tone_ring", "mu_hat"): "20.7 %",
+    ("suv/mf/15+3ms/mf_wet@tone_ring+held_on_repeat", "distance"): "1.123 (limit 1.03)",
+    ("suv/mf/15+3ms/mf_wet@tone_ring+held_on_repeat", "mu_hat"): "10.0 %",
     ("hatchback/burckhardt/10ms/dry>cobble_wet@tone_ring", "distance"): "1.147 (limit 1.04)",
     ("suv/mf/15+3ms/mf_wet@gain0.75", "gain_distance"): "1.0174 of the true-gain cell (limit 1 %)",
     ("suv/mf/15+3ms/mf_wet@gain0.75", "distance"): "1.036 (limit 1.03)",

@@ -80,17 +80,34 @@ def test_a_gain_cell_gets_the_data_sheet_config():
     assert run._config_key(c.with_variant(cells.Variant(gain=0.75))) == run._config_key(c)
 
 
+def test_held_on_repeat_writes_its_key_and_nothing_else():
+    from tests.matrix import run
+
+    c = cells.Cell("suv", "mf", "15+3ms", "mf_wet")
+    ring = cells.Variant(sensor="tone_ring", held_on_repeat=True)
+    assert ring.tag == "tone_ring+held_on_repeat"
+    assert run._config_key(c.with_variant(ring)) != run._config_key(c.with_variant(cells.Variant(sensor="tone_ring")))
+    base = config.load_base()
+    sheet, hyd = DATA_SHEETS["suv"], HYDRAULICS["15+3ms"]
+    d = config.cell_config(base, sheet, hyd, "per-wheel", held_on_repeat=True)
+    assert [d["inputs"]["wheel_speed"][w]["held_on_repeat"] for w in config.WHEEL_KEYS] == [True] * 4
+    plain = config.cell_config(base, sheet, hyd, "per-wheel")
+    assert not any("held_on_repeat" in plain["inputs"]["wheel_speed"][w] for w in config.WHEEL_KEYS)
+    d["inputs"]["wheel_speed"] = plain["inputs"]["wheel_speed"]
+    assert d == plain  # the key and nothing else
+
+
 @pytest.mark.skipif(not absd_bin().exists(), reason=f"no absd binary at {absd_bin()}")
 def test_absd_accepts_every_generated_config(tmp_path):
     """Base cells and the timer variants; the frame variants at a 10 or 20 ms period are absd's
     to accept or refuse (its discrete-law checks against the period: the matrix reports it)."""
     base = config.load_base()
     form = config.resolve_actuator_keys("auto", base)
-    loops = [None] + [("timer", r) for r in (1000, 100, 50)]
+    loops = [(None, False), (None, True)] + [(("timer", r), False) for r in (1000, 100, 50)]
     for v, h in sorted({(c.vehicle, c.hydraulics) for c in cells.all_cells()}):
-        for loop in loops:
-            d = config.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], form, loop=loop)
-            p = config.write(d, tmp_path / f"{v}-{h}-{loop}.toml")
+        for loop, rep in loops:
+            d = config.cell_config(base, DATA_SHEETS[v], HYDRAULICS[h], form, loop=loop, held_on_repeat=rep)
+            p = config.write(d, tmp_path / f"{v}-{h}-{loop}-{rep}.toml")
             r = subprocess.run([str(absd_bin()), "check-config", "--config", str(p)], capture_output=True, text=True)
             assert r.returncode == 0, f"{v} {h} {loop} ({form}): {r.stdout}{r.stderr}"
             assert config.check(p) is None

@@ -22,6 +22,8 @@ config A: 0/2 targets PASS (distance 0/2)
 def test_variant_tags():
     v = summary._variant("timer-100Hz+tone_ring+gain0.75")
     assert (v.trigger, v.rate_hz, v.sensor, v.gain) == ("timer", 100, "tone_ring", 0.75)
+    v = summary._variant("tone_ring+held_on_repeat")
+    assert (v.sensor, v.held_on_repeat, v.tag) == ("tone_ring", True, "tone_ring+held_on_repeat")
     assert summary._variant("base") == summary.cells_mod.BASE
     assert summary._variant("frame-50Hz").tag == "frame-50Hz"
 

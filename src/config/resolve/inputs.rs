@@ -503,6 +503,15 @@ pub(super) fn wheel_refs(
             cycle_ns,
         };
     }
+    for (k, w) in cfg.inputs.wheel_speed.as_array().into_iter().enumerate() {
+        if w.held_on_repeat && held(cfg, &wheels[k]) {
+            return Err(cx.err(
+                &format!("inputs.wheel_speed.{}.held_on_repeat", WHEEL_NAMES[k]),
+                "this wheel's speed is already held between its frames (timer mode, a message \
+                 cycle of 2 loop periods or more), so it would do nothing; remove it",
+            ));
+        }
+    }
     if let crate::control::ControllerConfig::TwoTimeScale(t) = &cfg.controller {
         if t.held_sample_k1t.is_some() && !wheels.iter().any(|w| held(cfg, w)) {
             return Err(cx.err(

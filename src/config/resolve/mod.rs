@@ -56,6 +56,12 @@ impl Resolved {
     pub fn wheel_held(&self, k: usize) -> bool {
         held(&self.config, &self.wheels[k])
     }
+
+    /// Whether a frame repeating wheel `k`'s last value counts as held
+    /// (`inputs.wheel_speed.<w>.held_on_repeat`).
+    pub fn wheel_held_on_repeat(&self, k: usize) -> bool {
+        self.config.inputs.wheel_speed.as_array()[k].held_on_repeat
+    }
 }
 
 fn held(cfg: &Config, wheel: &InputRef) -> bool {
