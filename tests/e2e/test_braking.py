@@ -252,25 +252,6 @@ PAPER = [s.name for s in all_scenarios(paper_only=True)]
 TIMER_MAX_FALLBACK_STEPS = 5
 #: Runs of one scenario when the plant stalls past the wheel-speed timeout (see the test).
 TIMER_ATTEMPTS = 3
-#: Known open (issue 23), reported as an expected failure with its figure, never passed silently,
-#: and only up to the error that branch has been measured at (beyond it the test fails). Both
-#: with no wheel fault, no missed step, no plant stall and the plant real time; every other check
-#: of the run (stop, missed steps, wheel faults) still fails the test.
-#: - split mu takes a second branch of the yaw-moment control now and then (1 of 10 runs at
-#:   +1.06 % in one spread, 0 of 10 in the next, docs/results/timer-mode.md; one run-all run at
-#:   +1.70 %, 27.72 m: the issue's original figure);
-#: - high mu has a second mode at 48.42-48.43 m (+1.23-1.25 %; 1 of 10 runs in
-#:   docs/results/timer-mode.md, and the CI run of 993e640): from 0.3 s on, a wheel's law leaves
-#:   the intervention for the driver's 150 bar for ~10 ms again and again (203 commands with a
-#:   wheel at 150 bar in 0.3-1.2 s against 46 in a normal run), where the inputs of the two runs
-#:   differed by a few 0.1 km/h at 0.25 s: likely a bistable start of the law and its adaptive
-#:   search, not a time-base error (the plant's time and rates were as in the normal runs).
-TIMER_KNOWN_BRANCH = {
-    "split_mu": (0.02, "issue 23 open: split mu's second yaw-moment branch (the high-mu rear wheel "
-                       "held near slip 0.07), over the 1 % limit"),
-    "high_mu": (0.015, "issue 23 open: high mu's second mode (a wheel's law handing back to the "
-                       "driver's pressure for ~10 ms again and again), over the 1 % limit"),
-}
 
 
 @pytest.mark.parametrize("name", PAPER)
@@ -283,8 +264,12 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     integrates the steps it missed, so absd sees a held sample but never a plant that runs slower
     than its own clock. Issue 23: with a plant that stretched its time (about 950 steps/s), 1 of 10
     split-mu runs took a second branch of the yaw-moment control (the high-mu rear wheel held near
-    slip 0.07 for the whole stop, +1.8 %); with the honest clock 0 of 10 did. Below TIMER_MIN_RATE wheel-speed frames per second the test skips with its
-    figures. In the QEMU guest the virtual clock (tests/vm/README.md, ABSD_VM_VIRTUAL_TIME) counts
+    slip 0.07 for the whole stop, +1.8 %); with the honest clock 0 of 10 did. A second mode of
+    high mu (+1.23-1.25 %, a wheel handing back to the driver's pressure ~10 ms at a time), seen
+    in 1 of 10 runs and one CI run while the plant's start had a 4.5-9 ms gap, has not been seen
+    in the runs since that gap was mended (docs/results/timer-mode.md); the 1 % limit holds for
+    every scenario, with no allowance. Below TIMER_MIN_RATE wheel-speed frames per second the
+    test skips with its figures. In the QEMU guest the virtual clock (tests/vm/README.md, ABSD_VM_VIRTUAL_TIME) counts
     the plant's instructions, not the host's load. tests/e2e/timer_spread.py repeats this run and
     writes the spread (docs/results/timer-mode.md).
     """
@@ -336,7 +321,4 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     # stall longer than that a timeout is right.
     if not stalled:
         assert fig["wheel_faults_mid_stop"] == 0, f"{text}\n" + "\n".join(run.wheel_log[:12])
-    known = TIMER_KNOWN_BRANCH.get(name)
-    if known and 0.01 < abs(fig["rel_err"]) <= known[0]:
-        pytest.xfail(f"{known[1]} (known up to {100 * known[0]:.1f} %): {text}")
     assert abs(fig["rel_err"]) <= 0.01, text
