@@ -486,13 +486,16 @@ fn samples_count_as_held_where_the_message_is_slower_than_the_loop_or_repeats_a_
     let edges = |k: u64| slowing(k / 4 * 4);
     let plain = run(&[("loop.trigger", "timer")], 1, &edges);
     assert!(plain.iter().all(|h| *h == [false; 4]), "{plain:?}");
-    let ring_keys: Vec<(&str, &str)> = vec![
-        ("loop.trigger", "timer"),
-        ("inputs.wheel_speed.fl.held_on_repeat", "true"),
-        ("inputs.wheel_speed.fr.held_on_repeat", "true"),
-        ("inputs.wheel_speed.rl.held_on_repeat", "true"),
-        ("inputs.wheel_speed.rr.held_on_repeat", "true"),
-    ];
+    // Timer mode, and `key = value` on each wheel-speed input.
+    let timer_with = |key: &str, value: &'static str| -> Vec<(String, &'static str)> {
+        let mut o = vec![("loop.trigger".to_string(), "timer")];
+        o.extend(
+            ["fl", "fr", "rl", "rr"].map(|w| (format!("inputs.wheel_speed.{w}.{key}"), value)),
+        );
+        o
+    };
+    let ring_keys = timer_with("held_on_repeat", "true");
+    let ring_keys: Vec<(&str, &str)> = ring_keys.iter().map(|(k, v)| (k.as_str(), *v)).collect();
     let ring = run(&ring_keys, 1, &edges);
     for (k, h) in ring.iter().enumerate().skip(10) {
         assert_eq!(*h, [k % 4 != 0; 4], "step {k}: {ring:?}");
@@ -500,13 +503,8 @@ fn samples_count_as_held_where_the_message_is_slower_than_the_loop_or_repeats_a_
     // A standing wheel repeats 0: a sample every step, marked or not.
     let stand = run(&ring_keys, 1, &|_| 0.0);
     assert!(stand.iter().all(|h| *h == [false; 4]), "{stand:?}");
-    let slow: Vec<(&str, &str)> = vec![
-        ("loop.trigger", "timer"),
-        ("inputs.wheel_speed.fl.cycle_ms", "10"),
-        ("inputs.wheel_speed.fr.cycle_ms", "10"),
-        ("inputs.wheel_speed.rl.cycle_ms", "10"),
-        ("inputs.wheel_speed.rr.cycle_ms", "10"),
-    ];
+    let slow = timer_with("cycle_ms", "10");
+    let slow: Vec<(&str, &str)> = slow.iter().map(|(k, v)| (k.as_str(), *v)).collect();
     let slow = run(&slow, 10, &slowing);
     for (k, h) in slow.iter().enumerate().skip(10) {
         let want = k % 10 != 0;
