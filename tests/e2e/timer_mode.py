@@ -91,8 +91,9 @@ def _rate(times: list[float]) -> float:
 def run(name: str, start_absd, capture_path) -> TimerRun:
     """One timer-mode stop of scenario ``name``; ``start_absd(trigger)`` returns a tests.plant.absd.Absd."""
     # Every earlier test's output not yet on the host (the QEMU guest mounts it 9p cache=loose
-    # and writes back lazily): written now, not by the kernel's flusher mid-stop, where it stalled
-    # the plant 4-8 ms at a time on the guest's one vCPU after the lockstep scenarios (issue 23).
+    # and writes back lazily): written now, not by the kernel's flusher mid-stop on the guest's
+    # one vCPU, the likely cause of the plant's 4-8 ms gaps in the first timer runs after the
+    # lockstep scenarios of a whole suite (issue 23; none came with this sync).
     os.sync()
     f = open(capture_path, "w")
     dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=f, stderr=subprocess.PIPE)
