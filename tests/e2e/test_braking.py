@@ -269,8 +269,8 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     in 1 of 10 runs and one CI run while the plant's start had a 4.5-9 ms gap, has not been seen
     in the runs since that gap was mended (docs/results/timer-mode.md); the 1 % limit holds for
     every scenario, with no allowance. Below TIMER_MIN_RATE wheel-speed frames per second the
-    test skips with its figures. In the QEMU guest the virtual clock (tests/vm/README.md, ABSD_VM_VIRTUAL_TIME) counts
-    the plant's instructions, not the host's load. tests/e2e/timer_spread.py repeats this run and
+    test skips with its figures. In the QEMU guest the virtual clock (tests/vm/README.md,
+    ABSD_VM_VIRTUAL_TIME) counts the plant's instructions, not the host's load. tests/e2e/timer_spread.py repeats this run and
     writes the spread (docs/results/timer-mode.md).
     """
     if shutil.which("candump") is None:
@@ -283,11 +283,11 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     # rig and both mended: absd's frames from before the stop, drained in the plant's first
     # passes (the gap at the start of a run; now dropped, runner._run_realtime), and the guest's
     # lazy 9p writeback of the earlier tests' output taking its one vCPU mid-stop (now flushed
-    # before each run, timer_mode.run). With both mended, a whole suite's runs had 1.3-1.5 ms gaps
-    # at the first attempt. Should it happen again: the plant then integrates the stalled steps on
-    # one held command and absd may rightly time the wheels out (+1.25 % once at high mu, +7.89 %
-    # once at opposite mu, both without an absd fault). Such a run is repeated, up to TIMER_ATTEMPTS in all, its figures
-    # kept and printed. If every attempt stalled, the least stalled one (shortest WHEEL_SPEEDS gap)
+    # before each run, timer_mode.run). With both mended, three whole suites' runs had 1.2-4.1 ms
+    # gaps at the first attempt. Should it happen again: the plant then integrates the stalled
+    # steps on one held command and absd may rightly time the wheels out (+1.25 % once at high mu,
+    # +7.89 % once at opposite mu, both without an absd fault). Such a run is repeated, up to
+    # TIMER_ATTEMPTS in all, its figures kept and printed. If every attempt stalled, the least stalled one (shortest WHEEL_SPEEDS gap)
     # is judged, as every run was before this rule, without the wheel-fault check.
     attempts = []
     for attempt in range(TIMER_ATTEMPTS):
