@@ -12,7 +12,7 @@
 //! repeats). The threaded daemon itself runs the extreme accepted
 //! configurations in `extreme_configs_run_the_threaded_daemon`.
 
-mod support;
+use crate::support;
 
 use absd::config::Resolved;
 use absd::frame::Frame;

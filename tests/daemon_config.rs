@@ -3,7 +3,7 @@
 //! against the DBC; `absd check-config` exits 0 / 78; the shipped example
 //! configs (systemd/absd.toml, systemd/examples/*) validate.
 
-mod support;
+use crate::support;
 
 use absd::config::{self, EnvSource, Trigger};
 use std::collections::HashMap;

@@ -3,7 +3,7 @@
 //! plant: expected step numbers follow from the timeouts (3 x 10 ms, 5 x 1 ms)
 //! and the recovery count (10) of tests/e2e/absd-test.toml.
 
-mod support;
+use crate::support;
 
 use absd::control::{StepInput, WheelController};
 use absd::estimate::{RefSpeedInput, ReferenceSpeed};

@@ -3,7 +3,7 @@
 //! the commands' alive counter and cadence unbroken; refused while a wheel
 //! intervenes; refused at once for settings only read at start.
 
-mod support;
+use crate::support;
 
 use absd::runtime::daemon::{needs_restart, ReloadError, ReloadOutcome};
 use std::time::{Duration, Instant};

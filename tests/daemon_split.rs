@@ -2,7 +2,7 @@
 //! in km/h with one unit left blank in the DBC, configured through
 //! environment overrides on top of the e2e test config.
 
-mod support;
+use crate::support;
 
 use absd::frame::{make_id, Frame};
 use support::*;

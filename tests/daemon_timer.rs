@@ -3,7 +3,7 @@
 //! demand only status frames go out. Counts are bounded loosely: this is a
 //! functional check of timer mode on a noisy shared host, not a timing claim.
 
-mod support;
+use crate::support;
 
 use std::time::{Duration, Instant};
 use support::*;

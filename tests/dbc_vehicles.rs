@@ -3,7 +3,7 @@
 //! vehicle checksum families chosen from the DBC's name or the config, padded
 //! frames accepted and short ones rejected, and the shipped vehicle examples.
 
-mod support;
+use crate::support;
 
 use absd::config::{self, resolve::resolve_with, EnvSource};
 use absd::dbc::Database;

@@ -1,7 +1,7 @@
 //! `absd decode` and `absd dbc` as a user runs them: stdin in, stdout/stderr
 //! and exit code out. Expected values are computed by hand in the comments.
 
-mod support;
+use crate::support;
 
 use std::path::PathBuf;
 use std::process::Output;

@@ -7,7 +7,7 @@
 //! roll freely in these runs, so any reduced pressure was caused by forged
 //! data).
 
-mod support;
+use crate::support;
 
 use absd::frame::Frame;
 use embedded_can::Frame as _;
@@ -47,8 +47,16 @@ struct Seen {
     integrity_count: Vec<u64>,
 }
 
-fn quiet(h: &Harness) -> Seen {
+/// `after`: the loop's step count before a clean wheel-speed frame was sent;
+/// that frame triggers a step, which is waited for first (a loaded host can
+/// delay it beyond the 3 ms that otherwise count as quiet).
+fn quiet(h: &Harness, after: Option<u64>) -> Seen {
     let t = Instant::now();
+    if let Some(n) = after {
+        while h.run().steps() <= n && t.elapsed() < Duration::from_secs(2) {
+            std::thread::sleep(Duration::from_micros(100));
+        }
+    }
     loop {
         let n = h.run().steps();
         std::thread::sleep(Duration::from_millis(3));
@@ -76,6 +84,7 @@ fn quiet(h: &Harness) -> Seen {
 /// One plant step without waiting for exactly one command (an attacker's
 /// accepted frames trigger steps of their own).
 fn plant_step(h: &mut Harness, ws: Option<[Option<f64>; 4]>, extra: &[Frame]) -> Seen {
+    let clean = (ws.is_some() && extra.is_empty()).then(|| h.run().steps());
     if h.k.is_multiple_of(10) {
         h.send_slow(Some(V), Some(DRIVER));
     }
@@ -87,7 +96,7 @@ fn plant_step(h: &mut Harness, ws: Option<[Option<f64>; 4]>, extra: &[Frame]) ->
         h.port.send(wheel_speeds(w, c));
     }
     h.k += 1;
-    quiet(h)
+    quiet(h, clean)
 }
 
 fn assert_never_above_nor_released(cmds: &[Command], what: &str) {

@@ -2,7 +2,7 @@
 //! command lines that absd accepted or crashed on. One test per finding; the
 //! name says which.
 
-mod support;
+use crate::support;
 
 use absd::config::{self, EnvSource};
 use std::io::Write;

@@ -3,7 +3,7 @@
 //! sender without the key (alone or interleaved) and replays of recorded
 //! authentic frames are rejected and change nothing; the key's file rules.
 
-mod support;
+use crate::support;
 
 use absd::config;
 use absd::dbc::Database;

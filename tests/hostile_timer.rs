@@ -3,7 +3,7 @@
 //! shared host. Bounds are loose on counts and strict on the invariants: no
 //! command above the driver's demand, none below it on free-rolling wheels.
 
-mod support;
+use crate::support;
 
 use absd::frame::{make_id, Frame};
 use embedded_can::Frame as _;

@@ -12,7 +12,7 @@
 //! no input message was judged compromised (status page 0: FLT_RX_INTEGRITY
 //! and CNT_RX_INTEGRITY stay 0): sending frames is not enough.
 
-mod support;
+use crate::support;
 
 use absd::can_io::memory::{self, Injector, TestPort};
 use absd::can_io::CanBus;

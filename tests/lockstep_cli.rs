@@ -3,7 +3,7 @@
 //! sends its wheel speeds at 100 Hz against the 1 kHz loop), and the errors
 //! of a switch that would do nothing.
 
-mod support;
+use crate::support;
 
 use absd::candump::format_log_line;
 use std::io::Write;

@@ -3,7 +3,7 @@
 //! the same frames in must give the same frames out, byte for byte, through a
 //! braking stop with rejected frames, a lost wheel sensor and its recovery.
 
-mod support;
+use crate::support;
 
 use absd::frame::Frame;
 use absd::runtime::offline::FrameStepper;

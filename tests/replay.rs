@@ -8,8 +8,6 @@
 //! - `monitor_view`: the monitor's cells on ratatui's TestBackend from the recorded e2e capture;
 //! - `report_html`: the report page's figures and summary against the frames.
 
-mod support;
-
 #[path = "viewing/monitor_view.rs"]
 mod monitor_view;
 #[path = "viewing/replay_cli.rs"]
