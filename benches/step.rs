@@ -150,6 +150,12 @@ impl Bench {
 
 use embedded_can::Frame as _;
 
+/// One step, as the only function the instruction count collects.
+#[inline(never)]
+fn counted_step(b: &mut Bench) -> u64 {
+    b.step()
+}
+
 /// Process CPU time (user + system) in ns.
 fn process_cpu_ns() -> u64 {
     absd::can_io::clock_ns(libc::CLOCK_PROCESS_CPUTIME_ID)
@@ -188,6 +194,26 @@ fn main() {
     // `cargo bench` passes --bench; `cargo test --benches` runs this once quickly.
     let quick = !std::env::args().any(|a| a == "--bench");
     let mut b = Bench::new();
+    // Instruction count: `ABSD_STEP_COUNT=N` runs N steps to warm up, then N
+    // steps through `counted_step`, and exits, for `valgrind --tool=callgrind
+    // --toggle-collect='*counted_step*'`: the collected Ir over N is
+    // instructions per step (benches/scripts/speed_table.py does it).
+    if let Ok(n) = std::env::var("ABSD_STEP_COUNT") {
+        let n: u64 = n.parse().expect("ABSD_STEP_COUNT=N");
+        let mut sink = 0u64;
+        for _ in 0..n {
+            sink = sink.wrapping_add(b.step());
+        }
+        for _ in 0..n {
+            sink = sink.wrapping_add(counted_step(std::hint::black_box(&mut b)));
+        }
+        assert!(
+            b.core.report[2].intervening,
+            "the rear wheels are being controlled"
+        );
+        println!("{n} counted steps (sink {})", sink % 10);
+        return;
+    }
     let n: u64 = if quick { 1_000 } else { 200_000 };
     let rounds = if quick { 1 } else { 15 };
     let mut sink = 0u64;

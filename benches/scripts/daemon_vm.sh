@@ -39,7 +39,7 @@ t1=$(date +%s.%N); c1=$(cpu_ticks $pid)
 hz=$(getconf CLK_TCK)
 awk -v c0="$c0" -v c1="$c1" -v t0="$t0" -v t1="$t1" -v hz="$hz" \
     'BEGIN { printf "idle: CPU %.2f %% of one core over %.1f s (utime+stime %d ticks at %d Hz)\n", 100*(c1-c0)/hz/(t1-t0), t1-t0, c1-c0, hz }'
-grep -E 'VmHWM|VmRSS' "/proc/$pid/status" | tr -s ' \t' ' ' | sed 's/^/idle: /'
+grep -E 'VmHWM|VmRSS|VmLck' "/proc/$pid/status" | tr -s ' \t' ' ' | sed 's/^/idle: /'
 echo "idle: status frames seen (of 30 awaited): $(wc -l < "$work/status.txt")"
 
 echo "== feeding DRIVER_BRAKE/VEHICLE_MOTION every 10 ms"

@@ -73,3 +73,75 @@ def test_hostile_table_writes_its_block(tmp_path):
     text = doc.read_text()
     assert "| SecOC on: 1778 replayed authentic frames (of 872 recorded)" in text
     assert text.count("<!-- table:hostile written by ") == 1 and text.count("<!-- /table:hostile -->") == 1
+
+
+def _speed_table():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("speed_table", ROOT / "benches/scripts/speed_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# What the benches print (their println! formats), with figures made up for the test.
+CODEC_OUT = """\
+absd   decode WHEEL_SPEEDS:           20.0 ns/frame (target <= 100)
+absd   encode BRAKE_PRESSURE_CMD:     80.0 ns/frame (target <= 100)
+cantools 45.1.0 decode:             2000.0 ns/frame
+cantools 45.1.0 encode (no CRC):   24000.0 ns/frame
+"""
+CONTROL_OUT = "".join(
+    f"four_wheel_step/{k}\n                        time:   [{lo} {u} {mid} {u} {hi} {u}]\n"
+    for k, lo, mid, hi, u in [("two-time-scale", 69.0, 70.0, 71.0, "ns"), ("adaptive", 90, 93.4, 95, "ns"),
+                              ("aware-20ms+2ms", 0.15, 0.153, 0.16, "µs"), ("pid", 78, 79, 80, "ns"),
+                              ("rule-based", 79, 80, 81, "ns")])
+STEP_OUT = """\
+rust step (decode + supervise + ref speed + 4 controllers + encode): median 500 ns, min 450 ns CPU time per step (15 rounds of 200000; sink 3)
+target <= 2000 ns: met
+idle timer mode (in-memory bus, no traffic): CPU 2.50 % of one core over 5.0 s, 5000 steps (1000 per s), 0 overruns, 600 status frames
+python step median_us 40.0 p10_us 39.0
+"""
+VM_OUT = """\
+idle: CPU 16.50 % of one core over 10.0 s (utime+stime 165 ticks at 100 Hz)
+idle: VmHWM: 6144 kB
+idle: VmRSS: 6000 kB
+idle: VmLck: 5120 kB
+"""
+
+
+def test_speed_table_reads_what_the_benches_print():
+    st = _speed_table()
+    c = st.parse_codec(CODEC_OUT)
+    assert (c["decode_ns"], c["encode_ns"], c["cantools"]) == (20.0, 80.0, "45.1.0")
+    assert (c["cantools_decode_ns"], c["cantools_encode_ns"]) == (2000.0, 24000.0)
+    k = st.parse_criterion(CONTROL_OUT, "four_wheel_step")
+    assert k["two-time-scale"] == 70.0 and k["aware-20ms+2ms"] == pytest.approx(153.0)
+    assert set(k) == set(st.KINDS)
+    s = st.parse_step(STEP_OUT)
+    assert (s["median_ns"], s["idle_cpu_pct"], s["python_us"]) == (500.0, 2.5, 40.0)
+    assert st.parse_vm(VM_OUT) == {"cpu_pct": 16.5, "hwm_kb": 6144.0, "lck_kb": 5120.0}
+    assert "lck_kb" not in st.parse_vm(VM_OUT.replace("idle: VmLck: 5120 kB\n", ""))
+    with pytest.raises(ValueError):
+        st.parse_step("rust step: no median here\n")
+    with pytest.raises(ValueError):
+        st.parse_criterion("other_group/x\n time: [1 ns 2 ns 3 ns]\n", "four_wheel_step")
+    assert st.callgrind_total("events: Ir\nsummary: 1234\ntotals: 1200\n") == 1200
+
+
+def test_speed_table_rows_from_the_figures():
+    st = _speed_table()
+    f = {"codec": st.parse_codec(CODEC_OUT), "control_ns": st.parse_criterion(CONTROL_OUT, "four_wheel_step"),
+         "step": st.parse_step(STEP_OUT), "vm": st.parse_vm(VM_OUT), "vm_in_guest": True,
+         "instructions": {"decode": 204, "encode": 607, "two-time-scale": 811, "adaptive": 986,
+                          "aware-20ms+2ms": 1287, "pid": 636, "rule-based": 531, "step": 8257}}
+    md = st.render(f)
+    rows = md.splitlines()
+    assert rows[0] == "| what | figure | target | command |" and len(rows) == 2 + 9
+    assert "| 20.0 ns, 204 instructions |" in md and "| 80.0 ns, 607 instructions |" in md
+    assert "absd 100× / 300× faster" in md
+    assert "| 70 ns, 811 instructions |" in md and "93 / 153 / 79 / 80 ns; 986 / 1287 / 636 / 531" in md
+    assert "500 ns median CPU time, 8257 instructions" in md and "40.0 µs: absd 80× faster" in md
+    assert "2.50 % of one core" in md and "peak RSS 6.0 MiB (VmHWM; mlockall as the test config sets it, 5.0 MiB locked)" in md
+    assert "16.5 % CPU in the QEMU guest" in md
+    f.pop("vm")
+    assert "not measured in this run (--no-vm)" in st.render(f)
