@@ -1,6 +1,8 @@
-"""The generated tables' writers without a bus: tests/doc_table.py (the markers) and the hostile
+"""The generated tables' writers without a bus: tests/doc_table.py (the markers), the hostile
 table of docs/results.md (tests/e2e/tables.py) from a hand-written summary.json
-(data/hostile-summary.json: a CI run's figures)."""
+(data/hostile-summary.json: a CI run's figures), the speed table's parsing and rows
+(benches/scripts/speed_table.py) on bench output written here, and docs/service.md's gateway
+table (tests/gateway/table.py) from data/gateway-figures (a fresh-clone run's figures)."""
 
 import json
 from pathlib import Path
@@ -145,3 +147,32 @@ def test_speed_table_rows_from_the_figures():
     assert "16.5 % CPU in the QEMU guest" in md
     f.pop("vm")
     assert "not measured in this run (--no-vm)" in st.render(f)
+
+
+def test_gateway_table_from_a_runs_figures():
+    from tests.gateway import table
+    fig = table.parse((DATA / "gateway-figures").read_text())  # a fresh-clone run's figures
+    assert fig["ctl_sigkill_s"].startswith("0.319 s (SIGKILL and restart")
+    md = table.render(fig)
+    rows = {r.split(" | ")[0].lstrip("| "): r.split(" | ")[1].rstrip(" |") for r in md.splitlines()[2:]}
+    assert len(rows) == len(table.ROWS)
+    assert rows["SIGKILL / SIGABRT / SIGSEGV and restart on a live bus, to a command controlling a slipping wheel"] \
+        == "0.319 s / 0.315 s / 2.472 s"
+    assert rows["wet_cobblestone in lockstep against the systemd-managed absd"] == "13.792 m (ideal 13.414 m) / 9.04 s"
+    assert rows["the process"] == "CapEff=0000000000000000 NoNewPrivs=1 Seccomp=2 uid=63457"
+
+
+def test_gateway_table_refuses_a_partial_run(tmp_path):
+    from tests.gateway import table
+    text = (DATA / "gateway-figures").read_text()
+    partial = "\n".join(line for line in text.splitlines() if not line.startswith("ctl_sigsegv_s "))
+    with pytest.raises(KeyError, match="ctl_sigsegv_s"):
+        table.render(table.parse(partial))
+    doc = tmp_path / "service.md"
+    doc.write_text(_doc().replace("table:t", "table:gateway"))
+    (tmp_path / "figures").write_text(partial)
+    assert table.main(["--figures", str(tmp_path / "figures"), "--write", str(doc)]) == 1
+    assert doc.read_text() == _doc().replace("table:t", "table:gateway")  # left as it was
+    (tmp_path / "figures").write_text(text)
+    assert table.main(["--figures", str(tmp_path / "figures"), "--write", str(doc)]) == 0
+    assert "| 0.319 s / 0.315 s / 2.472 s |" in doc.read_text()
