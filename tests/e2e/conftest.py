@@ -4,7 +4,9 @@ Run it where vcan0 can exist: ``tests/with-vcan .venv/bin/python -m pytest -q -s
 (directly on a kernel with vcan, else inside the QEMU guest). ``-m "not slow"`` leaves out the
 long stops (ice, snow: ~17 s and ~8 s of plant time, minutes in a TCG guest); ``-k split_mu``
 etc. selects scenarios by name. Environment: ABSD_BIN (default target/release/absd),
-ABSD_E2E_OUT (metrics, traces and summary; default out/e2e), ABSD_E2E_PLOTS=1 to write PNGs.
+ABSD_E2E_OUT (metrics, traces and summary; default out/e2e), ABSD_E2E_SUMMARY (the summary's file
+name there; default summary.json; tests/e2e/run gives each of its two sessions its own),
+ABSD_E2E_PLOTS=1 to write PNGs.
 
 Quality assertions use lockstep mode (absd ``trigger = "frame"``, deterministic); realtime mode
 (``trigger = "timer"``) gets liveness checks only.
@@ -102,5 +104,6 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
             f"{f(a.get('max_lateral_m'), '%6.2f')} {f(r.get('mu_max_rel_err'), '%7.3f')}")
     out = Path(os.environ.get("ABSD_E2E_OUT", ROOT / "out" / "e2e"))
     out.mkdir(parents=True, exist_ok=True)
-    (out / "summary.json").write_text(json.dumps(_RESULTS, indent=2, default=float) + "\n")
-    tr.write_line(f"written: {out / 'summary.json'}")
+    name = os.environ.get("ABSD_E2E_SUMMARY", "summary.json")
+    (out / name).write_text(json.dumps(_RESULTS, indent=2, default=float) + "\n")
+    tr.write_line(f"written: {out / name}")
