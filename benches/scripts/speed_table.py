@@ -120,24 +120,29 @@ def parse_criterion(text: str, group: str) -> dict:
     return out
 
 
+def _fields(text: str, what: str, required: dict[str, str], optional: dict[str, str]) -> dict:
+    """{key: number} of each pattern's first group; a required one missing is a ValueError."""
+    out = {k: _num(p, text, what) for k, p in required.items()}
+    for k, p in optional.items():
+        m = re.search(p, text)
+        if m:
+            out[k] = float(m.group(1))
+    return out
+
+
 def parse_step(text: str) -> dict:
     """benches/step.rs's lines."""
-    out = {"median_ns": _num(r"rust step .*?: median ([\d.]+) ns", text, "step"),
-           "idle_cpu_pct": _num(r"idle timer mode .*?: CPU ([\d.]+) %", text, "step")}
-    m = re.search(r"python step median_us ([\d.]+)", text)
-    if m:
-        out["python_us"] = float(m.group(1))
-    return out
+    return _fields(text, "step",
+                   {"median_ns": r"rust step .*?: median ([\d.]+) ns",
+                    "idle_cpu_pct": r"idle timer mode .*?: CPU ([\d.]+) %"},
+                   {"python_us": r"python step median_us ([\d.]+)"})
 
 
 def parse_vm(text: str) -> dict:
     """benches/scripts/daemon_vm.sh's lines."""
-    out = {"cpu_pct": _num(r"idle: CPU ([\d.]+) %", text, "daemon_vm"),
-           "hwm_kb": _num(r"idle: VmHWM: (\d+) kB", text, "daemon_vm")}
-    m = re.search(r"idle: VmLck: (\d+) kB", text)
-    if m:
-        out["lck_kb"] = float(m.group(1))
-    return out
+    return _fields(text, "daemon_vm",
+                   {"cpu_pct": r"idle: CPU ([\d.]+) %", "hwm_kb": r"idle: VmHWM: (\d+) kB"},
+                   {"lck_kb": r"idle: VmLck: (\d+) kB"})
 
 
 def render(f: dict) -> str:
@@ -219,9 +224,8 @@ def measure(vm: bool) -> dict:
     ir["step"] = instructions([step], {"ABSD_STEP_COUNT": str(N_COUNT)}, toggle="*counted_step*") / N_COUNT
     f["instructions"] = ir
     if vm:
-        out = sh(["tests/with-vcan", "benches/scripts/daemon_vm.sh"])
-        f["vm"] = parse_vm(out)
-        f["vm_in_guest"] = "with-vcan: no vcan in this kernel" in out or not Path("/sys/module/vcan").exists()
+        f["vm_in_guest"] = subprocess.run(["tests/with-vcan", "--probe"], cwd=REPO).returncode != 0
+        f["vm"] = parse_vm(sh(["tests/with-vcan", "benches/scripts/daemon_vm.sh"]))
     return f
 
 
