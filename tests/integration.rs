@@ -33,3 +33,33 @@ mod offline_stepper;
 mod refspeed;
 mod replay;
 mod reproduce;
+
+/// With `autotests = false` a new `tests/NAME.rs` that is neither a module
+/// here nor a `[[test]]` of Cargo.toml would never be built: refuse that.
+#[test]
+fn every_test_file_is_built() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let here = std::fs::read_to_string(root.join("tests/integration.rs")).unwrap();
+    let cargo = std::fs::read_to_string(root.join("Cargo.toml")).unwrap();
+    let mut missing = vec![];
+    for e in std::fs::read_dir(root.join("tests")).unwrap() {
+        let p = e.unwrap().path();
+        let Some(name) = p.file_name().and_then(|n| n.to_str()) else {
+            continue;
+        };
+        let Some(stem) = name.strip_suffix(".rs") else {
+            continue;
+        };
+        if stem == "integration"
+            || here.contains(&format!("\nmod {stem};\n"))
+            || cargo.contains(&format!("path = \"tests/{name}\""))
+        {
+            continue;
+        }
+        missing.push(name.to_string());
+    }
+    assert!(
+        missing.is_empty(),
+        "tests/ files that no test target builds: {missing:?}"
+    );
+}
