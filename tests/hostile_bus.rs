@@ -47,16 +47,8 @@ struct Seen {
     integrity_count: Vec<u64>,
 }
 
-/// `after`: the loop's step count before a clean wheel-speed frame was sent;
-/// that frame triggers a step, which is waited for first (a loaded host can
-/// delay it beyond the 3 ms that otherwise count as quiet).
-fn quiet(h: &Harness, after: Option<u64>) -> Seen {
+fn quiet(h: &Harness) -> Seen {
     let t = Instant::now();
-    if let Some(n) = after {
-        while h.run().steps() <= n && t.elapsed() < Duration::from_secs(2) {
-            std::thread::sleep(Duration::from_micros(100));
-        }
-    }
     loop {
         let n = h.run().steps();
         std::thread::sleep(Duration::from_millis(3));
@@ -96,7 +88,12 @@ fn plant_step(h: &mut Harness, ws: Option<[Option<f64>; 4]>, extra: &[Frame]) ->
         h.port.send(wheel_speeds(w, c));
     }
     h.k += 1;
-    quiet(h, clean)
+    // A clean wheel-speed frame triggers a step: wait for it first (a loaded
+    // host can delay it beyond the 3 ms that otherwise count as quiet).
+    if let Some(n) = clean {
+        h.wait_steps(n + 1);
+    }
+    quiet(h)
 }
 
 fn assert_never_above_nor_released(cmds: &[Command], what: &str) {
