@@ -270,8 +270,8 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     in the runs since that gap was mended (docs/results/timer-mode.md); the 1 % limit holds for
     every scenario, with no allowance. Below TIMER_MIN_RATE wheel-speed frames per second the
     test skips with its figures. In the QEMU guest the virtual clock (tests/vm/README.md,
-    ABSD_VM_VIRTUAL_TIME) counts the plant's instructions, not the host's load. tests/e2e/timer_spread.py repeats this run and
-    writes the spread (docs/results/timer-mode.md).
+    ABSD_VM_VIRTUAL_TIME) counts the plant's instructions, not the host's load.
+    tests/e2e/timer_spread.py repeats this run and writes the spread (docs/results/timer-mode.md).
     """
     if shutil.which("candump") is None:
         pytest.skip("candump (can-utils) not installed")
@@ -287,8 +287,9 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     # gaps at the first attempt. Should it happen again: the plant then integrates the stalled
     # steps on one held command and absd may rightly time the wheels out (+1.25 % once at high mu,
     # +7.89 % once at opposite mu, both without an absd fault). Such a run is repeated, up to
-    # TIMER_ATTEMPTS in all, its figures kept and printed. If every attempt stalled, the least stalled one (shortest WHEEL_SPEEDS gap)
-    # is judged, as every run was before this rule, without the wheel-fault check.
+    # TIMER_ATTEMPTS in all, its figures kept and printed. If every attempt stalled, the least
+    # stalled one (shortest WHEEL_SPEEDS gap) is judged, as every run was before this rule,
+    # without the wheel-fault check.
     attempts = []
     for attempt in range(TIMER_ATTEMPTS):
         run = timer_mode.run(name, start_absd, out_dir / f"capture-timer-{name}-{attempt}.log")
