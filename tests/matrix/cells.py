@@ -112,13 +112,17 @@ class Variant:
     "tone_ring" (tests/plant/sensors.py); gain: the plant's brake gain over the data sheet's;
     held_on_repeat: absd's config says that the sender repeats a value between tone-ring edges
     (`inputs.wheel_speed.<w>.held_on_repeat`, a fact about the car's bus like `cycle_ms`; the
-    sensor sweep runs the tone ring at 1 kHz both without and with it)."""
+    sensor sweep runs the tone ring at 1 kHz both without and with it); noise_radps: gaussian
+    noise on the ideal sensor's every reading (rad/s; the plant's ``noise_radps``), the simplest
+    departure from a perfect sensor: it breaks the left/right symmetry that a uniform road with
+    an exact sensor gives the two wheels of an axle, which no real car has."""
 
     rate_hz: int = 1000
     trigger: str = "frame"
     sensor: str = "ideal"
     gain: float = 1.0
     held_on_repeat: bool = False
+    noise_radps: float = 0.0
 
     @property
     def loop(self) -> tuple[str, int] | None:
@@ -132,6 +136,7 @@ class Variant:
         parts += [self.sensor] if self.sensor != "ideal" else []
         parts += [f"gain{self.gain:g}"] if self.gain != 1.0 else []
         parts += ["held_on_repeat"] if self.held_on_repeat else []
+        parts += [f"noise{self.noise_radps:g}"] if self.noise_radps else []
         return "+".join(parts)
 
     @property
@@ -181,7 +186,8 @@ class Cell:
         return Scenario(name=self.safe_name, road=road, v0_mps=v0, description=self.id, t_max_s=math.ceil(t_max),
                         vehicle=dataclasses.replace(sheet.vehicle, brake_gain_factor=var.gain),
                         brakes=dataclasses.replace(HYDRAULICS[self.hydraulics]), driver=driver,
-                        sensor=SensorParams(model=var.sensor, rate_hz=var.rate_hz))
+                        sensor=SensorParams(model=var.sensor, rate_hz=var.rate_hz),
+                        noise_radps=var.noise_radps)
 
     @property
     def safe_name(self) -> str:
@@ -224,12 +230,16 @@ class Sweep:
 
 
 GAINS = (0.75, 0.8, 1.0, 1.25)
+#: The sensor sweep's noise on the ideal sensor (rad/s): 5 steps of the signal's 0.01 rad/s, 0.1 %
+#: of a wheel at 50 rad/s (a tone ring's 0.3 % pitch error is 3 times that).
+NOISE_RADPS = 0.05
 SWEEPS: dict[str, Sweep] = {
     "rate": Sweep(("uniform", "jump"), (Variant(1000, "timer"), Variant(100, "timer"), Variant(50, "timer"),
                                         Variant(100, "frame"), Variant(50, "frame"))),
     "sensor": Sweep(("uniform", "jump", "split"), (Variant(sensor="tone_ring"),
                                                    Variant(sensor="tone_ring", held_on_repeat=True),
-                                                   Variant(100, "timer", "tone_ring"))),
+                                                   Variant(100, "timer", "tone_ring"),
+                                                   Variant(noise_radps=NOISE_RADPS))),
     "gain": Sweep(("uniform",), tuple(Variant(gain=g) for g in GAINS)),
     "checkerboard": Sweep(("checkerboard",), (BASE,), sweep_roads=True),
 }
@@ -244,7 +254,8 @@ SWEEP_CI: dict[str, list[Cell]] = {
     "sensor": [Cell(*_H, "dry_asphalt", Variant(sensor="tone_ring")),
                Cell(*_S, "mf_wet", Variant(sensor="tone_ring")),
                Cell(*_H, "dry>cobble_wet", Variant(sensor="tone_ring")),
-               Cell(*_S, "mf_wet", Variant(sensor="tone_ring", held_on_repeat=True))],
+               Cell(*_S, "mf_wet", Variant(sensor="tone_ring", held_on_repeat=True)),
+               Cell(*_H, "cobblestone_dry", Variant(noise_radps=NOISE_RADPS))],
     "gain": [Cell(*_S, "mf_wet", Variant(gain=0.75)), Cell(*_H, "dry_asphalt", Variant(gain=1.25))],
     "checkerboard": [Cell(*_H, "checker dry/snow 5m")],
 }

@@ -38,7 +38,8 @@ KIND = {(f, r.name): r.kind for f in cells_mod.FAMILIES for r in cells_mod.ROADS
 SENDS = {
     "rate": "wheel speeds at 1000 / 100 / 50 Hz, absd's 1 kHz timer loop on held samples",
     "frame": "absd stepping on each frame at 10 / 20 ms",
-    "sensor": "a 48-tooth tone ring, 0.3 % pitch error, 60 ms dropout",
+    "sensor": (f"a 48-tooth tone ring, 0.3 % pitch error, 60 ms dropout; the ideal sensor with "
+               f"{cells_mod.NOISE_RADPS:g} rad/s gaussian noise"),
     "gain": "the brakes 0.75 / 0.8 / 1.25 × the data sheet",
     "checkerboard": "5 m × 1.5 m patches of dry asphalt and snow",
 }
@@ -54,6 +55,8 @@ def _variant(tag: str) -> cells_mod.Variant:
             kw["gain"] = float(m[1])
         elif part == "held_on_repeat":
             kw["held_on_repeat"] = True
+        elif m := re.fullmatch(r"noise([\d.]+)", part):
+            kw["noise_radps"] = float(m[1])
         elif part:
             kw["sensor"] = part
     return cells_mod.Variant(**kw)
@@ -158,7 +161,9 @@ def sensor_rows(t: dict) -> list[list[str]]:
     rs = t["rows"]
     parts = []
     for lab, v in (("at 1 kHz", "tone_ring"), ("at 1 kHz with held_on_repeat", "tone_ring+held_on_repeat"),
-                   ("at 100 Hz", "timer-100Hz+tone_ring")):
+                   ("at 100 Hz", "timer-100Hz+tone_ring"),
+                   (f"ideal sensor + {cells_mod.NOISE_RADPS:g} rad/s noise",
+                    cells_mod.Variant(noise_radps=cells_mod.NOISE_RADPS).tag)):
         parts.append(f"{lab}: {_dist(_of(rs, v, 'uniform'), 'uniform cells')}, "
                      f"{_dist(_of(rs, v, 'jump'), 'jumps', worst=False)}, {_split(_of(rs, v, 'split'))}")
     res = "; ".join(parts) + f". {_false_wss(rs).capitalize()}; whether every stop ended is not in this table."

@@ -30,6 +30,10 @@ def test_a_variant_reaches_the_plant_and_the_id():
     assert scn.vehicle.brake_gains() == [28.0, 28.0, 12.0, 12.0]  # the data sheet, for absd
     assert Cell("suv", "mf", "15+3ms", "mf_wet").scenario().sensor == type(scn.sensor)()
     assert c.variant.reference == Variant(100, "timer", "tone_ring", 1.0)
+    n = Cell("suv", "mf", "15+3ms", "mf_wet", Variant(noise_radps=0.05))
+    assert (n.id, n.scenario().noise_radps, n.scenario().sensor.model) == (
+        "suv/mf/15+3ms/mf_wet@noise0.05", 0.05, "ideal")
+    assert Cell("suv", "mf", "15+3ms", "mf_wet").scenario().noise_radps == 0.0
 
 
 def test_select_adds_the_reference_of_every_gain_cell_once():

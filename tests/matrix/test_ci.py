@@ -96,6 +96,10 @@ SWEEP_XFAIL: dict[tuple[str, str], str] = {
     ("suv/mf/15+3ms/mf_wet@tone_ring+held_on_repeat", "distance"): "1.123 (limit 1.03)",
     ("suv/mf/15+3ms/mf_wet@tone_ring+held_on_repeat", "mu_hat"): "10.0 %",
     ("hatchback/burckhardt/10ms/dry>cobble_wet@tone_ring", "distance"): "1.147 (limit 1.04)",
+    # 0.05 rad/s of noise on an exact sensor: the yaw-moment limit takes the two front wheels'
+    # out-of-phase cycles for a split axle and holds λr at split_slip_max 0.15 under a 0.40 peak
+    ("hatchback/burckhardt/10ms/cobblestone_dry@noise0.05", "distance"): "1.325 (limit 1.03)",
+    ("hatchback/burckhardt/10ms/cobblestone_dry@noise0.05", "mu_hat"): "24.6 %",
     ("suv/mf/15+3ms/mf_wet@gain0.75", "gain_distance"): "1.0174 of the true-gain cell (limit 1 %)",
     ("suv/mf/15+3ms/mf_wet@gain0.75", "distance"): "1.036 (limit 1.03)",
     ("hatchback/burckhardt/10ms/checker dry/snow 5m", "distance"): "1.291 (limit 1.05)",

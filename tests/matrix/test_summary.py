@@ -26,6 +26,8 @@ def test_variant_tags():
     assert (v.sensor, v.held_on_repeat, v.tag) == ("tone_ring", True, "tone_ring+held_on_repeat")
     assert summary._variant("base") == summary.cells_mod.BASE
     assert summary._variant("frame-50Hz").tag == "frame-50Hz"
+    v = summary._variant("noise0.05")
+    assert (v.sensor, v.noise_radps, v.tag) == ("ideal", 0.05, "noise0.05")
 
 
 def test_parse_and_checkerboard_row(tmp_path):
