@@ -1,8 +1,10 @@
 """The generated tables' writers without a bus: tests/doc_table.py (the markers), the hostile
 table of docs/results.md (tests/e2e/tables.py) from a hand-written summary.json
 (data/hostile-summary.json: a CI run's figures), the speed table's parsing and rows
-(benches/scripts/speed_table.py) on bench output written here, and docs/service.md's gateway
-table (tests/gateway/table.py) from data/gateway-figures (a fresh-clone run's figures)."""
+(benches/scripts/speed_table.py) on bench output written here, docs/service.md's gateway
+table (tests/gateway/table.py) from data/gateway-figures (a fresh-clone run's figures), and
+docs/arm64-gateway.md's tables (tests/arm64/gateway_table.py) from data/arm64-gateway (the
+figures, compare file and check lines of a whole tests/arm64/gateway run)."""
 
 import json
 from pathlib import Path
@@ -176,3 +178,44 @@ def test_gateway_table_refuses_a_partial_run(tmp_path):
     (tmp_path / "figures").write_text(text)
     assert table.main(["--figures", str(tmp_path / "figures"), "--write", str(doc)]) == 0
     assert "| 0.319 s / 0.315 s / 2.472 s |" in doc.read_text()
+
+
+def _arm64_run(tmp_path, compare=None, figures=None):
+    out = tmp_path / "out"
+    out.mkdir(parents=True)
+    for name in ("figures", "compare", "log"):
+        (out / name).write_text((DATA / "arm64-gateway" / name).read_text())
+    if compare is not None:
+        (out / "compare").write_text(compare)
+    if figures is not None:
+        (out / "figures").write_text(figures)
+    return out
+
+
+def test_arm64_gateway_table_from_a_runs_files(tmp_path):
+    from tests.arm64 import gateway_table as t
+    md = t.render(_arm64_run(tmp_path), subset=False)
+    assert md.startswith("`tests/arm64/gateway` (the whole arm64 suite): 634.1 s on the host (the image cached)")
+    assert "41 checks passed, 0 failed: `install`, " in md
+    for name, dist in (("high_mu", "47.83408647774921"), ("wet_cobblestone", "13.792125032013406")):
+        assert any(r.startswith(f"| {name} (guest: ") and r.endswith(f"| {dist} | {dist} | yes |")
+                   for r in md.splitlines()), name
+    sub = t.render(_arm64_run(tmp_path / "s"), subset=True)
+    assert sub.startswith("`tests/arm64/gateway --subset`") and len(t.SUBSET_ROWS) < len(t.FULL_ROWS)
+
+
+def test_arm64_gateway_table_shows_a_difference_and_refuses_a_partial_run(tmp_path):
+    from tests.arm64 import gateway_table as t
+    compare = (DATA / "arm64-gateway" / "compare").read_text().replace(
+        "split_mu 27.256177187479377 27.256177187479377", "split_mu 27.256177187479377 27.256177187479380")
+    md = t.render(_arm64_run(tmp_path, compare=compare), subset=False)
+    assert "| 27.256177187479377 | 27.256177187479380 | **no** |" in md
+    text = (DATA / "arm64-gateway" / "figures").read_text()
+    partial = "\n".join(line for line in text.splitlines() if not line.startswith("exec_to_ready_s "))
+    out = _arm64_run(tmp_path / "p", figures=partial)
+    doc = tmp_path / "arm64-gateway.md"
+    doc.write_text(_doc().replace("table:t", "table:arm64-gateway"))
+    assert t.main(["--out", str(out), "--write", str(doc)]) == 1
+    assert doc.read_text() == _doc().replace("table:t", "table:arm64-gateway")  # left as it was
+    assert t.main(["--out", str(_arm64_run(tmp_path / "f")), "--write", str(doc)]) == 0
+    assert "| 13.792125032013406 | 13.792125032013406 | yes |" in doc.read_text()
