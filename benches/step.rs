@@ -113,7 +113,7 @@ impl Bench {
             .collect();
         Bench {
             core: Core::new(&r).unwrap(),
-            dec: RxDecoder::new(&r.slots),
+            dec: RxDecoder::new(&r.plan.slots),
             ws,
             slow,
             i: 0,
@@ -168,7 +168,7 @@ fn process_cpu_ns() -> u64 {
 fn idle_timer_cpu() {
     let r = resolved(&[("ABSD__LOOP__TRIGGER", "timer")]);
     let (mut bus, port) = absd::can_io::memory::pair();
-    let (tx, rx) = absd::can_io::CanBus::open(&mut bus, &r.filters()).unwrap();
+    let (tx, rx) = absd::can_io::CanBus::open(&mut bus, &r.plan.filters()).unwrap();
     let run = absd::runtime::daemon::start(&r, bus, tx, rx, Default::default()).unwrap();
     std::thread::sleep(std::time::Duration::from_millis(500));
     let (c0, t0, s0) = (process_cpu_ns(), std::time::Instant::now(), run.steps());

@@ -14,6 +14,42 @@ use crate::dbc::units::SpeedUnit;
 use crate::dbc::{E2eSpec, SecOcSpec, SignalCodec};
 use crate::protection::secoc::Authenticator;
 
+/// Everything the receive thread and the loop run, compiled from one
+/// configuration: the input slots, where each input sits, the outputs'
+/// codecs, the period. `config::Resolved` carries it beside the
+/// configuration it came from (whose controller, supervision and telemetry
+/// sections `runtime::core` reads as they are).
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub slots: Vec<RxMessage>,
+    pub wheels: [InputRef; 4],
+    pub reference_speed: Option<InputRef>,
+    pub ax: Option<InputRef>,
+    pub yaw_rate: Option<InputRef>,
+    pub driver_pressure: InputRef,
+    pub pedal: Option<InputRef>,
+    /// Frame mode: the slot whose new samples trigger a step.
+    pub trigger_slot: usize,
+    pub command: CommandSpec,
+    pub status: Option<StatusSpec>,
+    pub period_ns: u64,
+    /// The keyed authenticator when `[secoc]` is configured.
+    pub secoc: Option<Authenticator>,
+    /// Per wheel: its speed is held between frames (timer mode and a
+    /// message cycle of at least 2 loop periods: a 50-100 Hz car).
+    pub wheel_held: [bool; 4],
+    /// Per wheel: a frame repeating the last value counts as held
+    /// (`inputs.wheel_speed.<w>.held_on_repeat`).
+    pub wheel_held_on_repeat: [bool; 4],
+}
+
+impl Plan {
+    /// Identifiers to pass through the kernel filter.
+    pub fn filters(&self) -> Vec<(u32, bool)> {
+        self.slots.iter().map(|s| (s.id, s.extended)).collect()
+    }
+}
+
 /// Most distinct input messages absd listens to.
 pub const MAX_SLOTS: usize = 8;
 /// Most values decoded from one input message.

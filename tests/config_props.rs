@@ -209,10 +209,10 @@ impl Rng {
 /// Runs `steps` steps; returns the number of commands sent.
 fn drive(r: &Resolved, steps: u64, seed: u64) -> u64 {
     let mut core = Core::new(r).expect("an accepted configuration builds");
-    let mut rx = RxDecoder::new(&r.slots);
+    let mut rx = RxDecoder::new(&r.plan.slots);
     let snap = Snapshot::default();
     let counters = Counters::default();
-    let period_ns = r.period_ns.max(1);
+    let period_ns = r.plan.period_ns.max(1);
     let slow_every = (10_000_000 / period_ns).max(1);
     let mut rng = Rng(seed | 1);
     let (mut v, mut driver) = (25.0f64, 0.0f64);

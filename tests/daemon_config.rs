@@ -213,12 +213,14 @@ fn example(file: &str, dbc: &std::path::Path) -> absd::config::Resolved {
 /// None for wheels carried by another message).
 fn wheels_of(r: &absd::config::Resolved, id: u32, data: &[u8]) -> [Option<f64>; 4] {
     use absd::runtime::rx::{RxDecoder, Verdict};
-    let mut dec = RxDecoder::new(&r.slots);
+    let mut dec = RxDecoder::new(&r.plan.slots);
     let f = absd::frame::Frame::data_frame(absd::frame::make_id(id, false).unwrap(), data).unwrap();
     let Verdict::Accepted { slot, .. } = dec.decode(&f) else {
         panic!("frame 0x{id:X} not accepted")
     };
-    std::array::from_fn(|k| (r.wheels[k].slot == slot).then(|| dec.values(slot)[r.wheels[k].value]))
+    std::array::from_fn(|k| {
+        (r.plan.wheels[k].slot == slot).then(|| dec.values(slot)[r.plan.wheels[k].value])
+    })
 }
 
 #[test]
@@ -394,7 +396,7 @@ fn refused(text: &str, parts: &[&str]) {
 
 /// The slot of the front-left wheel: (name, id, extended).
 fn wheel_slot(r: &absd::config::Resolved) -> (String, u32, bool) {
-    let s = &r.slots[r.wheels[0].slot];
+    let s = &r.plan.slots[r.plan.wheels[0].slot];
     (s.name.clone(), s.id, s.extended)
 }
 
@@ -413,7 +415,11 @@ fn a_name_given_to_two_messages_is_refused_with_their_identifiers() {
     // The identifier picks the message, and its signals.
     let r = resolve_text(&canopen_config("0x181")).unwrap();
     assert_eq!(wheel_slot(&r), (name.to_string(), 0x181, false));
-    assert!(r.wheels.iter().all(|w| w.slot == r.wheels[0].slot));
+    assert!(r
+        .plan
+        .wheels
+        .iter()
+        .all(|w| w.slot == r.plan.wheels[0].slot));
     // FL raw 0x2710 = 100 rad/s, RR raw -2 = -0.02 rad/s (signed, 0.01 rad/s).
     let w = wheels_of(&r, 0x181, &[0x10, 0x27, 0, 0, 0, 0, 0xFE, 0xFF]);
     assert!(
@@ -457,7 +463,7 @@ fn every_key_that_names_a_message_takes_the_identifier() {
         ],
     );
     let r = resolve_text(&trigger("0x181")).unwrap();
-    assert_eq!(r.slots[r.trigger_slot].id, 0x181);
+    assert_eq!(r.plan.slots[r.plan.trigger_slot].id, 0x181);
     refused(&trigger("0x301"), &["(0x301) is not an input message"]);
     let checksum = |k: &str| format!("{base}\n[inputs.checksum]\n{k} = \"none\"\n");
     refused(
@@ -588,6 +594,7 @@ fn a_message_absd_cannot_decode_is_refused_only_where_the_config_uses_it() {
     ))
     .unwrap();
     assert!(r
+        .plan
         .slots
         .iter()
         .any(|s| s.name == "FLIC" && s.extended && s.id == 0xA9_0000));
@@ -644,7 +651,7 @@ fn held_sample_k1t_applies_to_held_wheels_and_is_refused_where_it_would_do_nothi
         ("controller.held_sample_k1t", "1.5"),
     ])
     .expect("held wheels take held_sample_k1t");
-    assert!((0..4).all(|k| r.wheel_held(k)));
+    assert!((0..4).all(|k| r.plan.wheel_held[k]));
     // Frame mode (the test config's): nothing is held, so the key would do nothing.
     let e = with(&[("controller.held_sample_k1t", "1.5")]).expect_err("a switch that does nothing");
     assert!(
@@ -677,7 +684,7 @@ fn held_on_repeat_is_taken_at_the_loops_rate_and_refused_where_the_wheel_is_held
         let r = support::try_test_config(&[("loop.trigger", trigger), (key, "true")])
             .unwrap_or_else(|e| panic!("{trigger}: {e}"));
         assert!(
-            (0..4).all(|k| r.wheel_held_on_repeat(k) == (k == 2)),
+            (0..4).all(|k| r.plan.wheel_held_on_repeat[k] == (k == 2)),
             "{trigger}"
         );
     }

@@ -351,6 +351,7 @@ fn reference_speed_timeout_falls_back_to_estimate() {
 fn crc_and_counter_errors_are_rejected_and_counted() {
     let r = frame_config();
     let drv_slot = r
+        .plan
         .slots
         .iter()
         .position(|s| s.name == "DRIVER_BRAKE")

@@ -49,7 +49,8 @@ fn split_config() -> absd::config::Resolved {
         ("yaw_control.enabled", "false"),
     ]);
     assert_eq!(
-        r.slots
+        r.plan
+            .slots
             .iter()
             .map(|s| s.name.as_str())
             .collect::<Vec<_>>()

@@ -128,7 +128,7 @@ fn long_names_resolve_and_short_names_with_a_note() {
         short.notes
     );
     assert_eq!(
-        short.slots[short.driver_pressure.slot].name,
+        short.plan.slots[short.plan.driver_pressure.slot].name,
         "DRIVER_BRAKE_DEMAND_WITH_A_LONG_NAME"
     );
 }
@@ -136,9 +136,9 @@ fn long_names_resolve_and_short_names_with_a_note() {
 #[test]
 fn family_from_the_dbc_name_checks_frames_in_the_receive_path() {
     let r = resolve("toyota_test_car.dbc", LONG, "").unwrap();
-    let slot = r.wheels[0].slot;
-    assert!(r.slots[slot].e2e.is_some());
-    let mut dec = RxDecoder::new(&r.slots);
+    let slot = r.plan.wheels[0].slot;
+    assert!(r.plan.slots[slot].e2e.is_some());
+    let mut dec = RxDecoder::new(&r.plan.slots);
     let mut good = [0x03, 0xE8, 0x07, 0xD0, 0x0B, 0xB8, 0x00, 0];
     let mut frames = Vec::new();
     for c in 0..4u8 {
@@ -153,7 +153,7 @@ fn family_from_the_dbc_name_checks_frames_in_the_receive_path() {
         dec.decode(&frame(0xAA, &good)),
         Verdict::Accepted { .. }
     ));
-    assert!((dec.values(slot)[r.wheels[0].value] - 10.0).abs() < 1e-9);
+    assert!((dec.values(slot)[r.plan.wheels[0].value] - 10.0).abs() < 1e-9);
     // Next counter, one bit flipped: the checksum rejects it.
     let mut bad = frames[1];
     bad[2] ^= 0x10;
@@ -181,15 +181,15 @@ fn family_from_the_dbc_name_checks_frames_in_the_receive_path() {
     // choice: identical verdicts; "none": unchecked, with a note.
     let mut x = "[inputs.checksum]\nWHEEL_SPEEDS = \"toyota\"\n".to_string();
     let r2 = resolve("renamed_car.dbc", LONG, &x).unwrap();
-    assert_eq!(r2.slots[slot].e2e, r.slots[slot].e2e);
+    assert_eq!(r2.plan.slots[slot].e2e, r.plan.slots[slot].e2e);
     x = "[inputs.checksum]\nWHEEL_SPEEDS = \"none\"\n".into();
     let r3 = resolve("toyota_test_car.dbc", LONG, &x).unwrap();
-    assert!(r3.slots[slot].e2e.is_none());
+    assert!(r3.plan.slots[slot].e2e.is_none());
     assert!(r3
         .notes
         .iter()
         .any(|n| n.contains("without an integrity check")));
-    let mut dec = RxDecoder::new(&r3.slots);
+    let mut dec = RxDecoder::new(&r3.plan.slots);
     assert!(matches!(
         dec.decode(&frame(0xAA, &bad)),
         Verdict::Accepted { .. }
@@ -217,7 +217,7 @@ fn checksum_choice_from_the_environment() {
     .unwrap();
     let car = Database::parse(CAR, "toyota_test_car.dbc").unwrap();
     let r = resolve_with(&cfg, &[car, abs()], "test.toml").unwrap();
-    assert!(r.slots[r.wheels[0].slot].e2e.is_none());
+    assert!(r.plan.slots[r.plan.wheels[0].slot].e2e.is_none());
     assert!(
         r.notes
             .iter()
@@ -264,12 +264,12 @@ fn checksum_config_errors() {
 #[test]
 fn padded_frames_are_taken_and_short_ones_rejected() {
     let r = resolve("toyota_test_car.dbc", LONG, "").unwrap();
-    let slot = r.driver_pressure.slot;
-    let mut dec = RxDecoder::new(&r.slots);
+    let slot = r.plan.driver_pressure.slot;
+    let mut dec = RxDecoder::new(&r.plan.slots);
     // DBC length 5: an 8-byte classic frame is a padded one; 4 bytes are too short.
     let v = dec.decode(&frame(300, &[0xE8, 0x03, 0, 0, 0, 0xFF, 0xFF, 0xFF]));
     assert!(matches!(v, Verdict::Accepted { .. }), "{v:?}");
-    assert!((dec.values(slot)[r.driver_pressure.value] - 100.0).abs() < 1e-9);
+    assert!((dec.values(slot)[r.plan.driver_pressure.value] - 100.0).abs() < 1e-9);
     assert_eq!(
         dec.decode(&frame(300, &[0xE8, 0x03, 0, 0])),
         Verdict::Rejected {
@@ -333,6 +333,7 @@ fn every_vehicle_example_validates() {
             load_vehicle_config(&path, &dbc).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         // The integrity checks the README's table of examples states.
         let checked: Vec<String> = r
+            .plan
             .slots
             .iter()
             .filter_map(|s| match s.e2e.map(|e| e.checksum) {

@@ -320,12 +320,12 @@ fn glitch_after_a_gap_is_never_used() {
     let free = v / 0.31;
     let ctx = step_context();
     let (ws, drv, vm) = (
-        r.wheels[0].slot,
-        r.driver_pressure,
-        r.reference_speed.unwrap(),
+        r.plan.wheels[0].slot,
+        r.plan.driver_pressure,
+        r.plan.reference_speed.unwrap(),
     );
-    let ax = r.ax.unwrap();
-    let pedal = r.pedal.unwrap();
+    let ax = r.plan.ax.unwrap();
+    let pedal = r.plan.pedal.unwrap();
     let mut fl_pressures = vec![];
     for k in 0..60u64 {
         let t = k * 1_000_000;
@@ -345,7 +345,7 @@ fn glitch_after_a_gap_is_never_used() {
         };
         if let Some(fl) = fl {
             let w: Vec<(usize, f64)> = (0..4)
-                .map(|i| (r.wheels[i].value, if i == 0 { fl } else { free }))
+                .map(|i| (r.plan.wheels[i].value, if i == 0 { fl } else { free }))
                 .collect();
             publish(&snap, ws, &w, t);
         }
@@ -380,14 +380,14 @@ fn a_gap_under_the_timeout_then_a_late_loop_is_not_a_lost_sensor() {
     let free = 20.0 / 0.31;
     let ctx = step_context();
     let (drv, pedal, vm, ax) = (
-        r.driver_pressure,
-        r.pedal.unwrap(),
-        r.reference_speed.unwrap(),
-        r.ax.unwrap(),
+        r.plan.driver_pressure,
+        r.plan.pedal.unwrap(),
+        r.plan.reference_speed.unwrap(),
+        r.plan.ax.unwrap(),
     );
-    let w: Vec<(usize, f64)> = (0..4).map(|i| (r.wheels[i].value, free)).collect();
+    let w: Vec<(usize, f64)> = (0..4).map(|i| (r.plan.wheels[i].value, free)).collect();
     let wheels = |t: u64| {
-        publish(&snap, r.wheels[0].slot, &w, t);
+        publish(&snap, r.plan.wheels[0].slot, &w, t);
         snap.advance_horizon(t);
     };
     let mut faults = vec![];
@@ -453,10 +453,10 @@ fn samples_count_as_held_where_the_message_is_slower_than_the_loop_or_repeats_a_
             let put = |slot: usize, vals: &[(usize, f64)], t: u64| publish(&snap, slot, vals, t);
             let ctx = step_context();
             let (drv, pedal, vm, ax) = (
-                r.driver_pressure,
-                r.pedal.unwrap(),
-                r.reference_speed.unwrap(),
-                r.ax.unwrap(),
+                r.plan.driver_pressure,
+                r.plan.pedal.unwrap(),
+                r.plan.reference_speed.unwrap(),
+                r.plan.ax.unwrap(),
             );
             let mut held = vec![];
             for k in 0..60u64 {
@@ -467,8 +467,8 @@ fn samples_count_as_held_where_the_message_is_slower_than_the_loop_or_repeats_a_
                 }
                 if k % every == 0 {
                     let w: Vec<(usize, f64)> =
-                        (0..4).map(|i| (r.wheels[i].value, speed(k))).collect();
-                    put(r.wheels[0].slot, &w, t);
+                        (0..4).map(|i| (r.plan.wheels[i].value, speed(k))).collect();
+                    put(r.plan.wheels[0].slot, &w, t);
                 }
                 core.read_inputs(&snap);
                 core.step(t, ctx, &mut |_| {});

@@ -220,7 +220,7 @@ fn lone_spoofer_without_key_is_never_acted_on() {
         sent.iter().all(|f| f.raw_id() != 0x100),
         "no step, hence no command, on a forged frame"
     );
-    let c = &h.run().counters.slots[r.wheels[0].slot];
+    let c = &h.run().counters.slots[r.plan.wheels[0].slot];
     assert_eq!(
         c.rejected_auth.load(std::sync::atomic::Ordering::Relaxed),
         100

@@ -221,7 +221,7 @@ fn start_on_live_bus(
 ) -> (TestPort, Feeder, Running) {
     let (mut bus, port) = memory::pair();
     port.stamp_on_read(!kernel_stamps);
-    let (tx, rx) = bus.open(&r.filters()).unwrap();
+    let (tx, rx) = bus.open(&r.plan.filters()).unwrap();
     let feeder = Feeder::start(port.injector());
     std::thread::sleep(live_for);
     let run = start(r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
@@ -345,7 +345,7 @@ fn timer_mode_after_a_stalled_receive_thread() {
 fn started_mid_stop_ground_speed_after_the_wheels(trigger: &str) {
     let r = config(trigger);
     let (mut bus, port) = memory::pair();
-    let (tx, rx) = bus.open(&r.filters()).unwrap();
+    let (tx, rx) = bus.open(&r.plan.filters()).unwrap();
     let run = start(&r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
     let _feeder = Feeder::start_with(port.injector(), true, 30);
     let mut seen = Seen::default();
@@ -373,7 +373,7 @@ fn timer_mode_started_mid_stop_ground_speed_after_the_wheels() {
 fn restart_mid_stop(trigger: &str) {
     let r = config(trigger);
     let (mut bus, port) = memory::pair();
-    let (tx, rx) = bus.open(&r.filters()).unwrap();
+    let (tx, rx) = bus.open(&r.plan.filters()).unwrap();
     let _feeder = Feeder::start(port.injector());
     let run = start(&r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
     let mut first = Seen::default();
@@ -385,7 +385,9 @@ fn restart_mid_stop(trigger: &str) {
     std::thread::sleep(Duration::from_millis(50));
     // ...and the next one opens the same bus: what queued meanwhile comes first.
     let mut bus = port.bus();
-    let (tx, rx) = bus.open(&r.filters()).expect("the interface opens again");
+    let (tx, rx) = bus
+        .open(&r.plan.filters())
+        .expect("the interface opens again");
     let run = start(&r, bus, tx, rx, StartOptions::default()).expect("daemon restarts");
     let _ = port.drain();
     let mut second = Seen::default();
@@ -584,7 +586,7 @@ fn backlog_excess(trigger: &str, flood: bool) -> [u64; 3] {
     use absd::runtime::snapshot::Snapshot;
     use absd::runtime::telemetry::Counters;
     let r = config(trigger);
-    let mut dec = RxDecoder::new(&r.slots);
+    let mut dec = RxDecoder::new(&r.plan.slots);
     let (snap, counters) = (Snapshot::default(), Counters::default());
     // 300 ms of the car, all read at the same instant (one stamp).
     let (mut ws, mut slow) = (5u8, 9u8);

@@ -150,7 +150,7 @@ fn bit(c: &Option<SignalCodec>, d: &[u8]) -> bool {
 impl Observer {
     pub fn new(r: &Resolved) -> Self {
         Observer {
-            rx: RxDecoder::new(&r.slots),
+            rx: RxDecoder::new(&r.plan.slots),
             r: r.clone(),
         }
     }
@@ -180,7 +180,7 @@ impl Observer {
             Verdict::Unknown => {}
         }
         let (id, ext, d) = (f.raw_id(), f.is_extended(), f.data());
-        let c = &self.r.command;
+        let c = &self.r.plan.command;
         if id == c.id && ext == c.extended {
             let intact = d.len() >= c.size
                 && c.e2e
@@ -201,7 +201,7 @@ impl Observer {
             }
             return Observation::Command(o);
         }
-        let Some(st) = &self.r.status else {
+        let Some(st) = &self.r.plan.status else {
             return Observation::Other;
         };
         if id != st.id || ext != st.extended {

@@ -27,14 +27,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             absd::config::Trigger::Frame => "frame",
         },
         c.loop_.period_ms,
-        r.slots.len(),
-        r.slots
+        r.plan.slots.len(),
+        r.plan.slots
             .iter()
             .map(|s| format!("{} ({})", s.name, absd::dbc::id_text(s.id, s.extended)))
             .collect::<Vec<_>>()
             .join(", "),
-        r.command.id,
-        r.status
+        r.plan.command.id,
+        r.plan.status
             .map_or(String::new(), |s| format!(", status 0x{:X}", s.id)),
         match c.secoc.as_ref().and_then(|s| s.source()) {
             None => String::new(),

@@ -172,9 +172,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         kernel_timestamps: false,
         send_timeout: Duration::from_millis(1),
     });
-    let mut filters = r.filters();
-    filters.push((r.command.id, r.command.extended));
-    if let Some(s) = &r.status {
+    let mut filters = r.plan.filters();
+    filters.push((r.plan.command.id, r.plan.command.extended));
+    if let Some(s) = &r.plan.status {
         filters.push((s.id, s.extended));
     }
     let (tx, mut rx) = bus.open(&filters).map_err(|e| coded(EXIT_UNAVAILABLE, e))?;

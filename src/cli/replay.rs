@@ -273,7 +273,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(s) if !s.is_empty() && cap.format == Some(Format::Candump) => s.to_string(),
         _ => step_cfg.config.can.iface.clone(),
     };
-    let input_ids: Vec<(u32, bool)> = step_cfg.filters();
+    let input_ids: Vec<(u32, bool)> = step_cfg.plan.filters();
     let (mut recorded, ignored) = split_recorded(&cap, &r, &input_ids);
 
     let mut err = std::io::stderr().lock();
@@ -333,8 +333,8 @@ type Ignored = HashMap<(u32, bool), (u64, u64)>;
 /// identifier absd neither reads nor sends its first line and frame count.
 fn split_recorded(cap: &Capture, r: &Resolved, input_ids: &[(u32, bool)]) -> (Streams, Ignored) {
     let (cmd_id, status_id) = (
-        (r.command.id, r.command.extended),
-        r.status.map(|s| (s.id, s.extended)),
+        (r.plan.command.id, r.plan.command.extended),
+        r.plan.status.map(|s| (s.id, s.extended)),
     );
     let is_cmd = |f: &Frame| (f.raw_id(), f.is_extended()) == cmd_id;
     let is_status = |f: &Frame| Some((f.raw_id(), f.is_extended())) == status_id;
@@ -377,7 +377,7 @@ fn replay_on_recorded_deadlines(
     recorded: &mut Streams,
 ) -> anyhow::Result<Replay> {
     let (step_cfg, origin) = (ctx.step_cfg, ctx.origin);
-    let period_ns = step_cfg.period_ns.max(1);
+    let period_ns = step_cfg.plan.period_ns.max(1);
     let outputs: Vec<timer::Output> = {
         let mut v: Vec<timer::Output> = recorded
             .commands
@@ -457,8 +457,9 @@ fn replay_frame_triggered(step_cfg: &Resolved, cap: &Capture) -> anyhow::Result<
     let timing_note = format!(
         "frame trigger: one step per accepted {} sample, virtual time = steps x {} ms",
         step_cfg
+            .plan
             .slots
-            .get(step_cfg.trigger_slot)
+            .get(step_cfg.plan.trigger_slot)
             .map_or("trigger", |s| s.name.as_str()),
         step_cfg.config.loop_.period_ms
     );
@@ -694,9 +695,9 @@ fn compare(rec: &Streams, rep: &Streams, iface: &str, r: &Resolved, last_line: u
                     }
                     let equal = same(&a.frame, &b.frame);
                     let e2e = if is_cmd {
-                        r.command.e2e
+                        r.plan.command.e2e
                     } else {
-                        r.status.and_then(|s| s.e2e)
+                        r.plan.status.and_then(|s| s.e2e)
                     };
                     let content = same(
                         &masked(&a.frame, e2e.as_ref()),

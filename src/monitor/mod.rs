@@ -102,7 +102,7 @@ fn num(x: Option<f64>, prec: usize) -> String {
 impl Model {
     /// A model for the buses `r` describes; `source` names the interface or file in the title.
     pub fn new(r: &Resolved, source: &str) -> Self {
-        let n = r.slots.len();
+        let n = r.plan.slots.len();
         Model {
             obs: Observer::new(r),
             source: source.into(),
@@ -175,12 +175,13 @@ impl Model {
         let r = self.obs.resolved();
         let now = self.now.unwrap_or(0.0);
         let since = self.t0.map_or(0.0, |t0| now - t0);
-        let driver = self.obs.input(r.driver_pressure);
+        let driver = self.obs.input(r.plan.driver_pressure);
         let radius: [f64; 4] = {
             let w = r.config.wheels.as_array();
             [w[0].radius_m, w[1].radius_m, w[2].radius_m, w[3].radius_m]
         };
-        let speeds: [f64; 4] = std::array::from_fn(|k| self.obs.input(r.wheels[k]) * radius[k]);
+        let speeds: [f64; 4] =
+            std::array::from_fn(|k| self.obs.input(r.plan.wheels[k]) * radius[k]);
         let header = [
             "wheel",
             "state",
@@ -238,7 +239,7 @@ impl Model {
             self.cnt_overrun.map_or("–".into(), |c| c.to_string()),
         ));
         let mut rates = Vec::new();
-        for (k, s) in r.slots.iter().enumerate() {
+        for (k, s) in r.plan.slots.iter().enumerate() {
             rates.push(format!(
                 "{} {:.0}/s",
                 s.name,

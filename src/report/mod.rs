@@ -173,7 +173,7 @@ pub fn collect(
     config: &str,
 ) -> Result<ReportData, ReportError> {
     let frame_mode = r.config.loop_.trigger == Trigger::Frame;
-    let period_s = r.period_ns as f64 * 1e-9;
+    let period_s = r.plan.period_ns as f64 * 1e-9;
     let mut stepper = FrameStepper::new(r)?;
     let mut obs = Observer::new(r);
     let radius: [f64; 4] = std::array::from_fn(|k| r.config.wheels.as_array()[k].radius_m);
@@ -183,7 +183,7 @@ pub fn collect(
         replay_on_deadlines(r, cap, source, t0, &mut d)?;
     }
     let mut tl = Timelines {
-        input_counts: vec![(0u64, 0u64); r.slots.len()],
+        input_counts: vec![(0u64, 0u64); r.plan.slots.len()],
         ..Default::default()
     };
     let mut t = 0.0;
@@ -210,6 +210,7 @@ pub fn collect(
     }
     d.skipped_lines = cap.skipped.len();
     d.inputs = r
+        .plan
         .slots
         .iter()
         .zip(&tl.input_counts)
@@ -249,8 +250,9 @@ fn report_header(
             format!(
                 "absd's clock in trigger = \"frame\": one control step of {} ms per {} frame",
                 r.config.loop_.period_ms,
-                r.slots
-                    .get(r.trigger_slot)
+                r.plan
+                    .slots
+                    .get(r.plan.trigger_slot)
                     .map_or("trigger", |s| s.name.as_str())
             )
         } else {
@@ -280,8 +282,11 @@ fn replay_on_deadlines(
         .frames
         .iter()
         .filter_map(|c| {
-            let command = is(&c.frame, r.command.id, r.command.extended);
-            let status = r.status.is_some_and(|s| is(&c.frame, s.id, s.extended));
+            let command = is(&c.frame, r.plan.command.id, r.plan.command.extended);
+            let status = r
+                .plan
+                .status
+                .is_some_and(|s| is(&c.frame, s.id, s.extended));
             (command || status).then(|| timer::Output {
                 line: c.line,
                 t: c.t.unwrap_or(t0),
@@ -290,8 +295,8 @@ fn replay_on_deadlines(
         })
         .collect();
     if !outputs.is_empty() {
-        let plan = timer::Plan::new(&outputs, r.period_ns, source)?;
-        let filters = r.filters();
+        let plan = timer::Plan::new(&outputs, r.plan.period_ns, source)?;
+        let filters = r.plan.filters();
         let inputs: Vec<&crate::capture::Captured> = cap
             .frames
             .iter()
@@ -386,7 +391,7 @@ fn record_input(
     radius: &[f64; 4],
     d: &mut ReportData,
 ) {
-    for (k, w) in r.wheels.iter().enumerate() {
+    for (k, w) in r.plan.wheels.iter().enumerate() {
         if w.slot == slot {
             let v = obs.input(*w) * radius[k];
             if v.is_finite() {
@@ -394,13 +399,13 @@ fn record_input(
             }
         }
     }
-    if slot == r.driver_pressure.slot {
-        let p = obs.input(r.driver_pressure);
+    if slot == r.plan.driver_pressure.slot {
+        let p = obs.input(r.plan.driver_pressure);
         if p.is_finite() {
             d.driver_bar.push((t, p));
         }
     }
-    if let Some(g) = r.reference_speed.filter(|g| g.slot == slot) {
+    if let Some(g) = r.plan.reference_speed.filter(|g| g.slot == slot) {
         let v = obs.input(g);
         if v.is_finite() {
             d.ground.push((t, v));

@@ -261,9 +261,9 @@ impl Core {
         let mut built = Vec::with_capacity(4);
         for (i, p) in params.iter().enumerate() {
             // A held wheel's law runs on its sample clock (held_sample_k1t).
-            let ctl = if r.wheel_held(i) {
+            let ctl = if r.plan.wheel_held[i] {
                 cfg.controller
-                    .for_held_samples(r.wheels[i].cycle_ns as f64 * 1e-9)
+                    .for_held_samples(r.plan.wheels[i].cycle_ns as f64 * 1e-9)
             } else {
                 cfg.controller.clone()
             };
@@ -279,7 +279,7 @@ impl Core {
         let rec = sup.recovery_samples;
         let frame_mode = cfg.loop_.trigger == crate::config::Trigger::Frame;
         let integrity = std::array::from_fn(|s| {
-            let m = r.slots.get(s);
+            let m = r.plan.slots.get(s);
             let cycle_ns = m.map_or(1_000_000, |m| m.cycle_ns.max(1));
             IntegrityMonitor::new(IntegritySpec {
                 cycle_ns,
@@ -294,7 +294,7 @@ impl Core {
         let mon =
             |ir: Option<InputRef>| InputMonitor::new(ir.map_or(u64::MAX, |i| i.timeout_ns), rec);
         Ok(Core {
-            slots_used: r.slots.len(),
+            slots_used: r.plan.slots.len(),
             seen: [0; MAX_SLOTS],
             fresh: [false; MAX_SLOTS],
             stamp: [0; MAX_SLOTS],
@@ -313,27 +313,29 @@ impl Core {
                 fall_bar_per_s: sup.max_driver_fall_bar_per_s,
                 pedal_released_max_bar: sup.max_pressure_pedal_released_bar,
             }),
-            wheels: r.wheels,
-            reference: r.reference_speed,
-            ax: r.ax,
-            driver: r.driver_pressure,
-            pedal: r.pedal,
-            yaw: r.yaw_rate,
+            wheels: r.plan.wheels,
+            reference: r.plan.reference_speed,
+            ax: r.plan.ax,
+            driver: r.plan.driver_pressure,
+            pedal: r.plan.pedal,
+            yaw: r.plan.yaw_rate,
             params,
-            wheel_mon: std::array::from_fn(|i| InputMonitor::new(r.wheels[i].timeout_ns, rec)),
+            wheel_mon: std::array::from_fn(|i| InputMonitor::new(r.plan.wheels[i].timeout_ns, rec)),
             wheel_sensor: std::array::from_fn(|i| {
-                WheelSensor::new(sup.wheel_sensor_spec(params[i].radius_m, r.wheels[i].cycle_ns))
+                WheelSensor::new(
+                    sup.wheel_sensor_spec(params[i].radius_m, r.plan.wheels[i].cycle_ns),
+                )
             }),
             wheel_raw_mps: [f64::NAN; 4],
             wheel_held: [false; 4],
             held_steps: [0; 4],
-            wheel_slow: std::array::from_fn(|i| r.wheel_held(i)),
-            held_on_repeat: std::array::from_fn(|i| r.wheel_held_on_repeat(i)),
-            ref_mon: mon(r.reference_speed),
-            ax_mon: mon(r.ax),
-            driver_mon: mon(Some(r.driver_pressure)),
-            pedal_mon: mon(r.pedal),
-            yaw_mon: mon(r.yaw_rate),
+            wheel_slow: std::array::from_fn(|i| r.plan.wheel_held[i]),
+            held_on_repeat: std::array::from_fn(|i| r.plan.wheel_held_on_repeat[i]),
+            ref_mon: mon(r.plan.reference_speed),
+            ax_mon: mon(r.plan.ax),
+            driver_mon: mon(Some(r.plan.driver_pressure)),
+            pedal_mon: mon(r.plan.pedal),
+            yaw_mon: mon(r.plan.yaw_rate),
             load_shift_per_mps2: cfg
                 .vehicle
                 .as_ref()
@@ -359,14 +361,14 @@ impl Core {
             mass_kg: cfg
                 .vehicle
                 .as_ref()
-                .filter(|v| v.learns_brake_gain(r.ax.is_some()))
+                .filter(|v| v.learns_brake_gain(r.plan.ax.is_some()))
                 .map(|v| v.mass_kg),
-            command: r.command,
-            status: r.status,
+            command: r.plan.command,
+            status: r.plan.status,
             period_s,
             cmd_seq: TxSequence::START,
             status_seq: TxSequence::START,
-            secoc: r.secoc.clone(),
+            secoc: r.plan.secoc.clone(),
             next_status_ns: None,
             steps: 0,
             latched_overrun: false,

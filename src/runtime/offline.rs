@@ -48,11 +48,11 @@ impl FrameStepper {
     pub fn new(r: &Resolved) -> Result<FrameStepper, CoreError> {
         Ok(FrameStepper {
             core: Core::new(r)?,
-            dec: RxDecoder::new(&r.slots),
+            dec: RxDecoder::new(&r.plan.slots),
             snap: Snapshot::default(),
             counters: Counters::default(),
-            trigger_slot: r.trigger_slot,
-            period_ns: r.period_ns.max(1),
+            trigger_slot: r.plan.trigger_slot,
+            period_ns: r.plan.period_ns.max(1),
             next_ns: 0,
         })
     }

@@ -306,7 +306,7 @@ pub struct Harness {
 impl Harness {
     pub fn start(r: &Resolved) -> Harness {
         let (mut bus, port) = memory::pair();
-        let (tx, rx) = absd::can_io::CanBus::open(&mut bus, &r.filters()).unwrap();
+        let (tx, rx) = absd::can_io::CanBus::open(&mut bus, &r.plan.filters()).unwrap();
         let run = start(r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
         Harness {
             port,

@@ -18,52 +18,22 @@ pub use lookup::MessageRef;
 
 use super::{Config, ConfigError, Loaded};
 use crate::dbc::Database;
-use crate::plan::{CommandSpec, InputRef, RxMessage, StatusSpec};
-use crate::protection::secoc::Authenticator;
+use crate::plan::{InputRef, Plan};
 use lookup::Ctx;
 
-/// The configuration compiled against the DBC.
+/// The configuration compiled against the DBC: the plan the loop runs,
+/// beside the configuration it came from.
 #[derive(Clone, Debug)]
 pub struct Resolved {
     pub config: Config,
-    pub slots: Vec<RxMessage>,
-    pub wheels: [InputRef; 4],
-    pub reference_speed: Option<InputRef>,
-    pub ax: Option<InputRef>,
-    pub yaw_rate: Option<InputRef>,
-    pub driver_pressure: InputRef,
-    pub pedal: Option<InputRef>,
-    /// Frame mode: the slot whose new samples trigger a step.
-    pub trigger_slot: usize,
-    pub command: CommandSpec,
-    pub status: Option<StatusSpec>,
-    pub period_ns: u64,
-    /// The keyed authenticator when `[secoc]` is configured.
-    pub secoc: Option<Authenticator>,
+    pub plan: Plan,
     /// Things the operator should know that are not errors (a short name
     /// used where the DBC has a long one, an integrity check switched off).
     pub notes: Vec<String>,
 }
 
-impl Resolved {
-    /// Identifiers to pass through the kernel filter.
-    pub fn filters(&self) -> Vec<(u32, bool)> {
-        self.slots.iter().map(|s| (s.id, s.extended)).collect()
-    }
-
-    /// Whether wheel `k`'s speed is held between its frames: timer mode and
-    /// a message cycle of at least 2 loop periods (a 50-100 Hz car).
-    pub fn wheel_held(&self, k: usize) -> bool {
-        held(&self.config, &self.wheels[k])
-    }
-
-    /// Whether a frame repeating wheel `k`'s last value counts as held
-    /// (`inputs.wheel_speed.<w>.held_on_repeat`).
-    pub fn wheel_held_on_repeat(&self, k: usize) -> bool {
-        self.config.inputs.wheel_speed.as_array()[k].held_on_repeat
-    }
-}
-
+/// Whether a wheel's speed is held between its frames: timer mode and a
+/// message cycle of at least 2 loop periods (a 50-100 Hz car).
 fn held(cfg: &Config, wheel: &InputRef) -> bool {
     cfg.loop_.trigger != super::Trigger::Frame
         && wheel.cycle_ns as f64 >= 2.0 * cfg.loop_.period_ms * 1e6
@@ -139,10 +109,12 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         }
     };
     let secoc = secoc::resolve(&mut cx, cfg, cm, status.as_ref().zip(status_msg))?;
-    Ok(Resolved {
-        config: cfg.clone(),
+    let held_on_repeat = cfg.inputs.wheel_speed.as_array().map(|w| w.held_on_repeat);
+    let plan = Plan {
         secoc,
         slots: cx.slots,
+        wheel_held: wheels.map(|w| held(cfg, &w)),
+        wheel_held_on_repeat: held_on_repeat,
         wheels,
         reference_speed: others.reference_speed,
         ax: others.ax,
@@ -153,6 +125,10 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         command,
         status,
         period_ns: (cfg.loop_.period_ms * 1e6).round() as u64,
+    };
+    Ok(Resolved {
+        config: cfg.clone(),
+        plan,
         notes: cx.notes,
     })
 }

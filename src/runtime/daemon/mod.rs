@@ -212,7 +212,7 @@ pub fn start<B: CanBus>(
     let (reply_tx, reload_rx) = sync_channel::<ReloadReply>(1);
     let flag = Arc::new(AtomicBool::new(false));
     let stop_rx = Arc::new(AtomicBool::new(false));
-    let period_ns = r.period_ns.max(1);
+    let period_ns = r.plan.period_ns.max(1);
 
     let (loop_thread, realtime_warnings) = ControlLoop {
         core: Core::new(r)?,
@@ -228,7 +228,7 @@ pub fn start<B: CanBus>(
             reload_reply: reply_tx,
         },
         trigger: cfg.loop_.trigger,
-        trigger_slot: r.trigger_slot,
+        trigger_slot: r.plan.trigger_slot,
         period_ns,
         params: reload::loop_params(cfg),
         hist_every: if opts.histogram_interval.is_zero() {
@@ -249,9 +249,9 @@ pub fn start<B: CanBus>(
     let rx_thread = RxThread {
         bus,
         rx,
-        filters: r.filters(),
-        slots: r.slots.clone(),
-        trigger_slot: r.trigger_slot,
+        filters: r.plan.filters(),
+        slots: r.plan.slots.clone(),
+        trigger_slot: r.plan.trigger_slot,
         backoff: Backoff {
             min: Duration::from_millis(cfg.can.reopen_backoff_min_ms),
             max: Duration::from_millis(cfg.can.reopen_backoff_max_ms),

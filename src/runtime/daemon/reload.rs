@@ -96,14 +96,14 @@ pub fn needs_restart(old: &Resolved, new: &Resolved) -> Option<&'static str> {
     // The receive thread keeps the slots it started with; what the core
     // takes from them (silence for the integrity check) is rebuilt anyway.
     let layout = |r: &Resolved| {
-        let mut s = r.slots.clone();
+        let mut s = r.plan.slots.clone();
         for m in &mut s {
             m.silence_ns = 0;
             m.rx_rate = None;
         }
         dbg(&s)
     };
-    let rx_rate = |r: &Resolved| dbg(&r.slots.iter().map(|m| m.rx_rate).collect::<Vec<_>>());
+    let rx_rate = |r: &Resolved| dbg(&r.plan.slots.iter().map(|m| m.rx_rate).collect::<Vec<_>>());
     let named: [(&'static str, String, String); 10] = [
         ("[can]", dbg(&o.can), dbg(&n.can)),
         ("[dbc]", dbg(&o.dbc), dbg(&n.dbc)),
@@ -116,8 +116,8 @@ pub fn needs_restart(old: &Resolved, new: &Resolved) -> Option<&'static str> {
         ("loop.trigger", dbg(&o.loop_.trigger), dbg(&n.loop_.trigger)),
         (
             "loop.trigger_message",
-            dbg(&(&o.loop_.trigger_message, old.trigger_slot)),
-            dbg(&(&n.loop_.trigger_message, new.trigger_slot)),
+            dbg(&(&o.loop_.trigger_message, old.plan.trigger_slot)),
+            dbg(&(&n.loop_.trigger_message, new.plan.trigger_slot)),
         ),
         (
             "the decoding of the input messages (DBC layout, units, wheel radii)",

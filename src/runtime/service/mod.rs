@@ -133,7 +133,7 @@ fn log_config(path: &Path, r: &Resolved) {
         cfg.can.iface,
         cfg.loop_.trigger,
         cfg.loop_.period_ms,
-        r.slots.len()
+        r.plan.slots.len()
     );
 }
 
@@ -151,30 +151,9 @@ where
     let mut sig =
         Signals::install().map_err(|e| ServiceError::Internal(format!("signal handlers: {e}")))?;
     log_config(&opts.config_path, &resolved);
-    let wait = !opts.exit_on_missing_interface && resolved.config.can.wait_for_interface;
-    // Wait for the interface; a reload during the wait starts it over.
-    let (bus, tx, rx) = loop {
-        match wait_for_bus(&mut sig, &resolved, make_bus(&resolved), wait).await? {
-            Waited::Open(b, t, r) => break (b, t, r),
-            Waited::Stopped => return Ok(()),
-            Waited::Reload => match load(&opts.config_path) {
-                Ok(new) => {
-                    info!(
-                        event = "reload",
-                        outcome = "applied",
-                        "reload while waiting for the interface: configuration re-read, waiting for {}",
-                        new.config.can.iface
-                    );
-                    log_config(&opts.config_path, &new);
-                    resolved = new;
-                }
-                Err(e) => error!(
-                    event = "reload",
-                    outcome = "refused",
-                    "reload refused: {e}; keeping the configuration read before"
-                ),
-            },
-        }
+    let Some((bus, tx, rx)) = open_reloading(&opts, &mut sig, &mut resolved, &make_bus).await?
+    else {
+        return Ok(());
     };
     let tel = resolved.config.telemetry.clone();
     let mut run = start(
@@ -296,6 +275,46 @@ where
     Ok(())
 }
 
+/// Opens the interface, waiting for it when the config says so (`None`: a
+/// stop signal came first). A reload during the wait re-reads the
+/// configuration into `resolved` and starts the wait over.
+async fn open_reloading<B, F>(
+    opts: &ServiceOptions,
+    sig: &mut Signals,
+    resolved: &mut Resolved,
+    make_bus: &F,
+) -> Result<Option<(B, B::Tx, B::Rx)>, ServiceError>
+where
+    B: CanBus,
+    F: Fn(&Resolved) -> B,
+{
+    let wait = !opts.exit_on_missing_interface && resolved.config.can.wait_for_interface;
+    // Wait for the interface; a reload during the wait starts it over.
+    loop {
+        match wait_for_bus(sig, resolved, make_bus(resolved), wait).await? {
+            Waited::Open(b, t, r) => return Ok(Some((b, t, r))),
+            Waited::Stopped => return Ok(None),
+            Waited::Reload => match load(&opts.config_path) {
+                Ok(new) => {
+                    info!(
+                        event = "reload",
+                        outcome = "applied",
+                        "reload while waiting for the interface: configuration re-read, waiting for {}",
+                        new.config.can.iface
+                    );
+                    log_config(&opts.config_path, &new);
+                    *resolved = new;
+                }
+                Err(e) => error!(
+                    event = "reload",
+                    outcome = "refused",
+                    "reload refused: {e}; keeping the configuration read before"
+                ),
+            },
+        }
+    }
+}
+
 enum Waited<B: CanBus> {
     Open(B, B::Tx, B::Rx),
     Stopped,
@@ -316,7 +335,7 @@ async fn wait_for_bus<B: CanBus>(
         min: Duration::from_millis(cfg.can.reopen_backoff_min_ms),
         max: Duration::from_millis(cfg.can.reopen_backoff_max_ms),
     };
-    let filters = r.filters();
+    let filters = r.plan.filters();
     let iface = cfg.can.iface.clone();
     let o_stop = stop.clone();
     let waiting = Arc::new(AtomicBool::new(false));

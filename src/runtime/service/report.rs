@@ -38,6 +38,7 @@ pub fn status_line(r: &Resolved, run: &Running) -> String {
         faults.push("bus");
     }
     let rx: u64 = r
+        .plan
         .slots
         .iter()
         .enumerate()
@@ -97,7 +98,7 @@ pub fn log_counters(r: &Resolved, run: &Running, what: &'static str) {
         events_dropped = dropped,
         "{what}: steps {steps} overruns {overruns} trigger_skipped {skipped} commands sent {sent} withheld {withheld} status sent {status} tx_errors {tx_errors} bus_errors {bus_errors} reopens {reopens} events_dropped {dropped}",
     );
-    for (i, s) in r.slots.iter().enumerate() {
+    for (i, s) in r.plan.slots.iter().enumerate() {
         let sc = &c.slots[i];
         info!(
             event = what,
