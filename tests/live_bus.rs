@@ -61,22 +61,35 @@ impl Feeder {
     /// the front-left; `ground_after_ms`: VEHICLE_MOTION (the ground speed)
     /// only from that many milliseconds on, after the wheel speeds.
     fn start_with(inj: Injector, every_wheel: bool, ground_after_ms: u64) -> Feeder {
+        Feeder::start_car(inj, every_wheel, ground_after_ms, (V, DRIVER), (7, 11))
+    }
+
+    /// The car at ground speed `v` under the driver's `driver` bar, its
+    /// alive counters starting at `counters` (WHEEL_SPEEDS, then the 10 ms
+    /// messages).
+    fn start_car(
+        inj: Injector,
+        every_wheel: bool,
+        ground_after_ms: u64,
+        (v, driver): (f64, f64),
+        counters: (u8, u8),
+    ) -> Feeder {
         let stop = Arc::new(AtomicBool::new(false));
         let slip = Arc::new(AtomicU64::new(0.3f64.to_bits()));
         let (s, sl) = (stop.clone(), slip.clone());
         let thread = std::thread::spawn(move || {
             let t0 = Instant::now();
-            let (mut k, mut ws, mut slow) = (0u64, 7u8, 11u8);
+            let (mut k, (mut ws, mut slow)) = (0u64, counters);
             while !s.load(Acquire) {
                 if k.is_multiple_of(10) {
                     if k >= ground_after_ms {
-                        inj.send(vehicle_motion(V, -5.0, slow));
+                        inj.send(vehicle_motion(v, -5.0, slow));
                     }
-                    inj.send(driver_brake(DRIVER, true, slow));
+                    inj.send(driver_brake(driver, true, slow));
                     slow = (slow + 1) & 15;
                 }
-                let fl = V * (1.0 - f64::from_bits(sl.load(Relaxed))) / R;
-                let other = if every_wheel { fl } else { V / R };
+                let fl = v * (1.0 - f64::from_bits(sl.load(Relaxed))) / R;
+                let other = if every_wheel { fl } else { v / R };
                 inj.send(wheel_speeds(
                     [Some(fl), Some(other), Some(other), Some(other)],
                     ws,
@@ -102,6 +115,15 @@ impl Feeder {
         }
     }
 
+    /// Stops sending; returns the alive counters the next frames would
+    /// have carried (WHEEL_SPEEDS, then the 10 ms messages).
+    fn stop(mut self, counters: (u8, u8)) -> (u8, u8) {
+        self.stop.store(true, Release);
+        let k = self.thread.take().map_or(0, |t| t.join().unwrap());
+        let step = |c: u8, n: u64| ((u64::from(c) + n) & 15) as u8;
+        (step(counters.0, k), step(counters.1, k.div_ceil(10)))
+    }
+
     fn set_slip(&self, slip: f64) {
         self.slip.store(slip.to_bits(), Relaxed);
     }
@@ -125,12 +147,18 @@ struct Seen {
     status_pages: usize,
     /// (when, FLT_RX_INTEGRITY, CNT_RX_INTEGRITY) at every change, for the messages.
     integrity_changes: Vec<(Instant, u64, u64)>,
+    /// The driver's pressure when it is not [`DRIVER`].
+    driver: Option<f64>,
 }
 
 impl Seen {
     /// Commands that control the slipping wheel: flagged and below the driver.
-    fn controlling(c: &Command) -> bool {
-        c.abs[0] && c.bar[0] < DRIVER - 0.5
+    fn controlling(&self, c: &Command) -> bool {
+        c.abs[0] && c.bar[0] < self.driver() - 0.5
+    }
+
+    fn driver(&self) -> f64 {
+        self.driver.unwrap_or(DRIVER)
     }
 
     fn first_command(&self) -> Option<Instant> {
@@ -140,7 +168,7 @@ impl Seen {
     fn first_controlling_after(&self, t: Instant) -> Option<Instant> {
         self.commands
             .iter()
-            .find(|(at, c)| *at >= t && Self::controlling(c))
+            .find(|(at, c)| *at >= t && self.controlling(c))
             .map(|c| c.0)
     }
 
@@ -151,7 +179,7 @@ impl Seen {
         let mut last = t;
         let mut gap = Duration::ZERO;
         for (at, c) in self.commands.iter().filter(|(at, _)| *at >= t) {
-            if Self::controlling(c) {
+            if self.controlling(c) {
                 gap = gap.max(*at - last);
                 last = *at;
             }
@@ -163,7 +191,7 @@ impl Seen {
     fn assert_never_above_driver(&self) {
         for (_, c) in &self.commands {
             assert!(
-                c.bar.iter().all(|&p| p <= DRIVER + 1e-9),
+                c.bar.iter().all(|&p| p <= self.driver() + 1e-9),
                 "a command above the driver's pressure: {c:?}"
             );
         }
@@ -407,6 +435,99 @@ fn frame_mode_restart_mid_stop() {
 fn timer_mode_restart_mid_stop() {
     let _serial = one_at_a_time();
     restart_mid_stop("timer");
+}
+
+/// The whole bus falls silent for `silence` and comes back restarted, as
+/// after a gateway or ignition cycle with absd still running: every
+/// sender's alive counter starts elsewhere (a break on every message), and
+/// the car is slower (three quarters of the speed: every wheel speed
+/// jumps) under the driver's `driver` bar. Returns what absd sent from then
+/// on.
+fn the_bus_restarts(trigger: &str, silence: Duration, driver: f64) -> (Seen, Running) {
+    // The shipped idle timeout (systemd/absd.toml: 50 periods), not the
+    // test config's 1 s: frame mode sees a silence of the whole bus only
+    // through idle steps.
+    let r = test_config(&[
+        ("loop.trigger", trigger),
+        ("supervisor.wheel_speed_timeout_periods", "50"),
+        ("loop.idle_timeout_periods", "50"),
+    ]);
+    let (mut bus, port) = memory::pair();
+    let (tx, rx) = bus.open(&r.plan.filters()).unwrap();
+    let feeder = Feeder::start(port.injector());
+    let run = start(&r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
+    let mut before = Seen::default();
+    watch(&port, Duration::from_millis(150), &mut before);
+    assert_controls(&before, &format!("{trigger} mode, before the silence"));
+    let (ws, slow) = feeder.stop((7, 11));
+    let mut silent = Seen::default();
+    watch(&port, silence, &mut silent);
+    silent.assert_never_above_driver();
+    let restarted = ((ws + 8) & 15, (slow + 8) & 15);
+    let _feeder = Feeder::start_car(port.injector(), false, 0, (V * 0.75, driver), restarted);
+    let back = Instant::now();
+    let mut after = Seen {
+        driver: Some(driver),
+        ..Seen::default()
+    };
+    watch(&port, Duration::from_millis(300), &mut after);
+    after.commands.retain(|c| c.0 >= back);
+    (after, run)
+}
+
+/// After a silence longer than the identifiers' timeouts (0.5 s: ten times
+/// the wheel speeds' here, 25 times the 10 ms messages'; absd hands back
+/// meanwhile), new counters and new values, the driver now at 190 bar
+/// where the last frame said 100 (more than the master cylinder can rise
+/// in a cycle: without the silence a sender change, see below), are a
+/// sender restart: absd must control again, with no message judged
+/// compromised. In frame mode the silence shows in loop time through the
+/// idle steps (no trigger frame comes), in timer mode on the arrival
+/// stamps.
+fn the_bus_restarts_after_a_silence(trigger: &str) {
+    let (after, run) = the_bus_restarts(trigger, Duration::from_millis(500), DRIVER + 90.0);
+    let what = format!("{trigger} mode, after the bus restarted");
+    let took = assert_controls(&after, &what);
+    println!("{trigger} mode: controlling {took:?} after the bus restarted");
+    drop(run);
+}
+
+#[test]
+fn frame_mode_the_bus_restarts_after_a_silence() {
+    let _serial = one_at_a_time();
+    the_bus_restarts_after_a_silence("frame");
+}
+
+#[test]
+fn timer_mode_the_bus_restarts_after_a_silence() {
+    let _serial = one_at_a_time();
+    the_bus_restarts_after_a_silence("timer");
+}
+
+/// The same restart with no silence before it, and a driver demand that
+/// jumps by more than the master cylinder can rise in one or two 10 ms
+/// cycles (100 → 190 bar), is what a second sender taking over the
+/// identifiers looks like: a sender change, judged a compromise. What the
+/// tests above would see if absd missed the silence.
+fn a_restart_without_a_silence_is_a_sender_change(trigger: &str) {
+    let (after, run) = the_bus_restarts(trigger, Duration::ZERO, DRIVER + 90.0);
+    assert!(
+        after.integrity_flagged > 0 && after.integrity_count > 0,
+        "{trigger} mode: new counters and a driver-demand jump with no silence were not judged a compromise"
+    );
+    drop(run);
+}
+
+#[test]
+fn frame_mode_a_restart_without_a_silence_is_a_sender_change() {
+    let _serial = one_at_a_time();
+    a_restart_without_a_silence_is_a_sender_change("frame");
+}
+
+#[test]
+fn timer_mode_a_restart_without_a_silence_is_a_sender_change() {
+    let _serial = one_at_a_time();
+    a_restart_without_a_silence_is_a_sender_change("timer");
 }
 
 /// Asks `run` to reload the same config and watches until it answers (2 s at
