@@ -38,6 +38,7 @@ pub mod can_io;
 // Safety supervisor: freshness, E2E checks, plausibility, degradation.
 pub mod supervisor;
 // The 1 kHz control loop, trigger modes, status, telemetry, lifecycle.
+pub mod diag;
 pub mod runtime;
 
 // `absd monitor`: decoded bus state -> the text of a terminal view.
