@@ -30,9 +30,11 @@
 
 pub mod dtc;
 pub mod memory;
+pub mod store;
 
 pub use dtc::{Dtc, DtcInfo, Fault, Input, InputFault, DTC_COUNT, DTC_TABLE};
 pub use memory::{
     FaultMemory, FreezeFrame, LiveValues, Record, TestResult, UnknownGroup, AGING_CLEAN_CYCLES,
     CONFIRM_FAILED_REPORTS, GROUP_ALL, STATUS_AVAILABILITY_MASK,
 };
+pub use store::{FormatError, PersistStats, Persister, Store, StoreError};
