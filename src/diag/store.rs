@@ -240,7 +240,7 @@ pub fn decode(bytes: &[u8]) -> Result<FaultMemory, FormatError> {
                 got,
             }
         } else {
-            FormatError::TrailingData(tail.len() as u64 - 1)
+            FormatError::TrailingData((tail.len() - usize::from(tail[0] == b'\n')) as u64)
         });
     }
     let actual = CRC32.checksum(body);
@@ -310,7 +310,7 @@ impl Store {
     /// The stored memory: empty when there is no file. A file that is not
     /// a memory this build reads is renamed aside ([`StoreError::Refused`]).
     /// A temporary file left by a save that did not finish is removed (it
-    /// was never the memory).
+    /// was never the memory): load before starting the [`Persister`].
     pub fn load(&self) -> Result<FaultMemory, StoreError> {
         let path = self.path();
         match std::fs::remove_file(self.dir.join(TMP_NAME)) {
@@ -606,6 +606,9 @@ mod tests {
             .into_bytes();
         let mut trailing = good.clone();
         trailing.extend_from_slice(b"more");
+        let mut no_newline = good.clone();
+        no_newline.pop();
+        no_newline.push(b'x');
         let unknown_dtc = {
             let body = br#"{"operation_cycle":1,"dtcs":[{"dtc":1193046,"status":39,"debounce":1,"clean_cycles":0,"record":null}]}"#;
             let mut v =
@@ -649,6 +652,9 @@ mod tests {
             ),
             ("trailing", trailing, |e| {
                 matches!(e, FormatError::TrailingData(4))
+            }),
+            ("one byte instead of the end of line", no_newline, |e| {
+                matches!(e, FormatError::TrailingData(1))
             }),
             ("unknown DTC", unknown_dtc, |e| {
                 *e == FormatError::UnknownDtc(0x123456)
