@@ -560,4 +560,23 @@ mod tests {
         assert_eq!(code_text(e.number()), "C1014-62");
         assert!(e.to_string().contains("RR: off the other wheels"));
     }
+
+    /// docs/diagnostics.md lists every row as the table has it.
+    #[test]
+    fn the_documented_table_is_this_table() {
+        let doc = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/diagnostics.md"));
+        let rows = doc
+            .lines()
+            .filter(|l| l.starts_with("| C") || l.starts_with("| U"));
+        assert_eq!(rows.count(), DTC_COUNT, "one row per DTC");
+        for d in &DTC_TABLE {
+            let row = format!(
+                "| {} | 0x{:06X} | {} |",
+                code_text(d.number),
+                d.number,
+                d.name
+            );
+            assert!(doc.contains(&row), "docs/diagnostics.md lacks {row}");
+        }
+    }
 }
