@@ -56,8 +56,8 @@ pub const TMP_NAME: &str = "faults.json.tmp";
 pub const MAGIC: &str = "absd-fault-memory";
 /// The format this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
-/// The largest file accepted (the table's every DTC with a record is
-/// about 30 KiB).
+/// The largest file accepted: 16 times the largest memory (every DTC with
+/// a record, at the widest values: 62 kB, `a_full_memory_fits_the_size_limit`).
 pub const MAX_FILE_BYTES: u64 = 1 << 20;
 /// The longest header line.
 const MAX_HEADER: usize = 128;
@@ -751,6 +751,31 @@ mod tests {
         assert!(st.errors >= 1, "{st:?}");
         assert_eq!(st.writes, 0);
         assert!(st.last_error.unwrap().contains("create"));
+    }
+
+    /// The largest memory (every DTC with a record) is far below the limit.
+    #[test]
+    fn a_full_memory_fits_the_size_limit() {
+        let mut m = FaultMemory::new();
+        m.start_operation_cycle();
+        let ff = FreezeFrame::capture(&LiveValues {
+            v_ref_mps: -1e6,
+            wheel_mps: [-1e6; 4],
+            slip: [-1e5; 4],
+            mu_hat: [-1e5; 4],
+            command_bar: [-1e7; 4],
+            driver_bar: -1e7,
+            mode: 255,
+        });
+        for d in Dtc::all() {
+            for _ in 0..3 {
+                m.report(d, TestResult::Failed, &ff, u64::MAX);
+            }
+        }
+        let n = encode(&m).len() as u64;
+        eprintln!("a full memory: {n} bytes");
+        assert!(n * 8 < MAX_FILE_BYTES, "{n}");
+        assert_eq!(decode(&encode(&m)), Ok(m));
     }
 
     #[test]
