@@ -299,6 +299,12 @@ impl FaultMemory {
         Dtc::all().filter_map(|d| self.record(d).map(|r| (d, r)))
     }
 
+    /// Every DTC with its status, in table order: UDS 0x19 0x0A
+    /// (reportSupportedDTC).
+    pub fn supported(&self) -> impl Iterator<Item = (Dtc, u8)> + '_ {
+        Dtc::all().map(|d| (d, self.status(d)))
+    }
+
     /// ControlDTCSetting (UDS 0x85): `false` freezes every status.
     pub fn set_dtc_setting(&mut self, on: bool) {
         self.dtc_setting = on;
@@ -676,6 +682,12 @@ mod tests {
         let pending: Vec<_> = m.by_status_mask(PENDING_DTC).collect();
         assert_eq!(pending, vec![(a, 0x26), (b, 0x27)]);
         assert_eq!(m.count_by_status_mask(0), 0);
+        // 0x19 0x0A: every DTC, a passed one (status 0x00) too.
+        assert_eq!(m.supported().count(), DTC_COUNT);
+        let c = Dtc::from_index(7).unwrap();
+        m.report(c, TestResult::Passed, &ff(1.0), 3);
+        assert_eq!(m.count_by_status_mask(0xFF), DTC_COUNT - 1);
+        assert!(m.supported().any(|x| x == (c, 0x00)));
     }
 
     /// ControlDTCSetting off: reports change nothing; on again: they do.
@@ -814,6 +826,11 @@ mod tests {
                     }
                 }
             }
+            // Whatever the memory went through, the file holds it exactly
+            // (the DTC setting is not stored: a loaded memory has it on).
+            let mut stored = m.clone();
+            stored.set_dtc_setting(true);
+            prop_assert_eq!(super::super::store::decode(&super::super::store::encode(&m)), Ok(stored));
         }
 
         /// Many failed reports of one DTC confirm it, however interleaved
