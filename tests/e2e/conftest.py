@@ -6,7 +6,8 @@ long stops (ice, snow: ~17 s and ~8 s of plant time, minutes in a TCG guest); ``
 etc. selects scenarios by name. Environment: ABSD_BIN (default target/release/absd),
 ABSD_E2E_OUT (metrics, traces and summary; default out/e2e), ABSD_E2E_SUMMARY (the summary's file
 name there; default summary.json; tests/e2e/run gives each of its two sessions its own),
-ABSD_E2E_PLOTS=1 to write PNGs.
+ABSD_E2E_PLOTS=1 to write PNGs; ABSD_E2E_IFACE / ABSD_E2E_PLANT_IFACE put absd and the plant on
+other interfaces (tests/e2e/ifaces.py; default both vcan0; only test_braking.py follows them).
 
 Quality assertions use lockstep mode (absd ``trigger = "frame"``, deterministic); realtime mode
 (``trigger = "timer"``) gets liveness checks only.
@@ -25,9 +26,10 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from tests.e2e import ifaces  # noqa: E402
 from tests.plant import absd as absd_mod  # noqa: E402
 
-CHANNEL = "vcan0"
+CHANNEL = ifaces.ABSD
 _RESULTS: dict[str, dict] = {}
 
 
@@ -35,11 +37,22 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "slow: long stops (minutes inside a TCG guest)")
 
 
+def pytest_collection_modifyitems(config, items):
+    if ifaces.DEFAULT:
+        return
+    skip = pytest.mark.skip(reason=f"absd on {ifaces.ABSD}, plant on {ifaces.PLANT}: only "
+                                   f"{', '.join(ifaces.FOLLOWERS)} runs off the default vcan0 rig")
+    for item in items:
+        if item.path.name not in ifaces.FOLLOWERS:
+            item.add_marker(skip)
+
+
 @pytest.fixture(scope="session")
 def vcan():
-    why = absd_mod.ensure_vcan(CHANNEL)
-    if why:
-        pytest.skip(f"no {CHANNEL}: {why}")
+    for name in dict.fromkeys((ifaces.ABSD, ifaces.PLANT)):
+        why = absd_mod.ensure_vcan(name) if name.startswith("vcan") else absd_mod.ensure_up(name)
+        if why:
+            pytest.skip(f"no {name}: {why}")
     return CHANNEL
 
 
@@ -60,7 +73,7 @@ def start_absd(absd_binary):
     procs = []
 
     def start(trigger: str = "frame"):
-        p = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger=trigger)
+        p = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger=trigger, env=ifaces.absd_env() or None)
         procs.append(p)
         return p
 
@@ -86,7 +99,8 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
     if not _RESULTS:
         return
     tr = terminalreporter
-    tr.write_sep("=", "absd end-to-end figures (lockstep, vcan0)")
+    rig = "vcan0" if ifaces.DEFAULT else f"absd on {ifaces.ABSD}, plant on {ifaces.PLANT}"
+    tr.write_sep("=", f"absd end-to-end figures (lockstep, {rig})")
     hdr = (f"{'scenario':16s} {'absd m':>8s} {'/oracle':>7s} {'/ideal':>6s} {'no-ABS m':>9s} {'/oracle':>7s} "
            f"{'lock s':>7s} {'yaw':>6s} {'lat m':>6s} {'mu err':>7s}")
     tr.write_line(hdr)

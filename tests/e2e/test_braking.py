@@ -1,5 +1,8 @@
 """Every scenario end to end on vcan0: the real absd (lockstep) against no ABS.
 
+absd's and the plant's interfaces are tests/e2e/ifaces.py's (ABSD_E2E_IFACE, ABSD_E2E_PLANT_IFACE;
+default both vcan0): tests/can_port/run puts absd on can0 and the plant on can1 of the Kvaser guest.
+
 Assertions (issue 5, item 4), each failure message carries the measured figure:
 - with absd no wheel locks above 15 km/h: no sample with slip > 0.95 above 15 km/h on uniform
   and split roads; on roads whose friction jumps under the wheels (time/position jumps,
@@ -21,6 +24,7 @@ Plus a candump -L capture decoded by `absd decode` and by cantools, and a realti
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -28,6 +32,7 @@ import time
 
 import pytest
 
+from tests.e2e.ifaces import ABSD, PLANT
 from tests.plant import metrics, runner
 from tests.plant.scenario import all_scenarios, load
 
@@ -50,6 +55,15 @@ def _keep(res, out_dir, tag):
 
 
 _PAIRS: dict[str, tuple] = {}
+_TX_ERRORS = re.compile(r"\btx_errors (\d+)")
+
+
+def _tx_errors(log: str) -> int | None:
+    """absd's send failures (ENOBUFS and the like) as its last counter line in the log gave them;
+    None when it logged none (the periodic line comes every telemetry.interval_s, the final one
+    only after a clean shutdown)."""
+    found = _TX_ERRORS.findall(log)
+    return int(found[-1]) if found else None
 
 
 def run_pair(name, start_absd, out_dir):
@@ -59,11 +73,11 @@ def run_pair(name, start_absd, out_dir):
         return _PAIRS[name]
     scn = load(name)
     oracle = runner.run_oracle(load(name))
-    without = runner.run(scn, "lockstep", channel="vcan0", daemon=False)
+    without = runner.run(scn, "lockstep", channel=PLANT, daemon=False)
     metrics.with_oracle(without.metrics, oracle.metrics)
     _keep(without, out_dir, "noabs")
     d = start_absd("frame")
-    res = runner.run(load(name), "lockstep", channel="vcan0", daemon=True)
+    res = runner.run(load(name), "lockstep", channel=PLANT, daemon=True)
     # absd is stopped without waiting out its shutdown handback: in frame mode with no more
     # frames coming, each handback step waits for the idle timeout (10 x 1 s with the test
     # config). A clean SIGTERM exit is test_faults.py::test_sigterm_hands_back_to_driver's job.
@@ -85,7 +99,9 @@ def test_scenario(name, start_absd, out_dir, results):
             "max_yaw_deg", "max_lateral_m", "steering_correction_deg", "mfdd_mps2", "mean_slip_error",
             "stop_time_s")
     results[name] = {"absd": {k: m.get(k) for k in keys}, "noabs": {k: n.get(k) for k in keys}, "absd_exit": rc,
-                     "mu_check": m["mu_check"], "mu_max_rel_err": mu_err}
+                     "mu_check": m["mu_check"], "mu_max_rel_err": mu_err,
+                     "bus": {"absd_iface": ABSD, "plant_iface": PLANT, "commands": m.get("commands"),
+                             "missed_steps": m.get("missed_steps"), "absd_tx_errors": _tx_errors(d.log_text())}}
     bad = []
     if m["daemon_silent"]:
         bad.append(f"absd missed {m['missed_steps']} steps, first at t={m['first_miss_t_s']} s\n{d.log_text()[-2000:]}")
@@ -170,13 +186,13 @@ def test_candump_capture_decodes_the_same(start_absd, out_dir):
 
     log = out_dir / "capture-wet_cobblestone.log"
     with open(log, "w") as f:
-        dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=f, stderr=subprocess.PIPE)
+        dump = subprocess.Popen(["candump", "-L", ABSD], stdout=f, stderr=subprocess.PIPE)
         time.sleep(0.5)
         try:
             start_absd("frame")
             scn = load("wet_cobblestone")
             scn.t_max_s = 0.6
-            res = runner.run(scn, "lockstep", channel="vcan0", daemon=True)
+            res = runner.run(scn, "lockstep", channel=PLANT, daemon=True)
             time.sleep(0.3)
         finally:
             dump.send_signal(signal.SIGINT)
@@ -196,7 +212,7 @@ def test_candump_capture_decodes_the_same(start_absd, out_dir):
 
 def _capture(path):
     f = open(path, "w")
-    return f, subprocess.Popen(["candump", "-L", "vcan0"], stdout=f, stderr=subprocess.PIPE)
+    return f, subprocess.Popen(["candump", "-L", ABSD], stdout=f, stderr=subprocess.PIPE)
 
 
 def test_realtime_liveness(start_absd, results, out_dir):
@@ -215,7 +231,7 @@ def test_realtime_liveness(start_absd, results, out_dir):
         start_absd("timer")
         scn = load("wet_cobblestone")
         scn.t_max_s = 1.0
-        res = runner.run(scn, "realtime", channel="vcan0", daemon=True)
+        res = runner.run(scn, "realtime", channel=PLANT, daemon=True)
     finally:
         dump.send_signal(signal.SIGINT)
         dump.wait(10)

@@ -3,7 +3,7 @@
 Used by tests/e2e/test_braking.py (the 1 % comparison with lockstep) and by
 tests/e2e/timer_spread.py (the same run repeated, its spread written to docs/results/timer-mode.md).
 
-A run: candump -L captures vcan0, absd starts with ``trigger = "timer"``, the realtime plant
+A run: candump -L captures absd's interface (vcan0 unless tests/e2e/ifaces.py says otherwise), absd starts with ``trigger = "timer"``, the realtime plant
 (tests/plant/runner.py ``run_realtime``: plant time is the wall clock) brakes the scenario, absd
 stops (SIGTERM) and its final loop statistics (lateness, compute) are read from its log. Rates
 come from the capture's kernel timestamps: WHEEL_SPEEDS the plant sent, commands absd sent.
@@ -20,6 +20,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tests.e2e.ifaces import ABSD, PLANT
 from tests.plant import runner
 from tests.plant.scenario import load
 
@@ -96,12 +97,12 @@ def run(name: str, start_absd, capture_path) -> TimerRun:
     # lockstep scenarios of a whole suite (issue 23; none came with this sync).
     os.sync()
     f = open(capture_path, "w")
-    dump = subprocess.Popen(["candump", "-L", "vcan0"], stdout=f, stderr=subprocess.PIPE)
+    dump = subprocess.Popen(["candump", "-L", ABSD], stdout=f, stderr=subprocess.PIPE)
     try:
         time.sleep(0.3)
         d = start_absd("timer")
         t0 = time.monotonic()
-        res = runner.run(load(name), "realtime", channel="vcan0", daemon=True)
+        res = runner.run(load(name), "realtime", channel=PLANT, daemon=True)
         wall = time.monotonic() - t0
         d.stop(timeout=5.0)
     finally:

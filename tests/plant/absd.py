@@ -42,6 +42,17 @@ def ensure_vcan(channel: str = "vcan0") -> str | None:
     return None
 
 
+def ensure_up(channel: str) -> str | None:
+    """A CAN interface that is not ours to create (a real controller, e.g. can0): None when it
+    exists and is up, else the reason why not (its bit rate is set by whoever brought it up)."""
+    p = Path(f"/sys/class/net/{channel}")
+    if not p.exists():
+        return f"{channel} does not exist (the Kvaser guest has can0/can1: tests/vm/run-in-vm --can kvaser)"
+    if (p / "operstate").read_text().strip() == "down":
+        return f"{channel} is down (ip link set {channel} type can bitrate 500000 restart-ms 100; ip link set up {channel})"
+    return None
+
+
 def run_is_implemented(binary: Path) -> str | None:
     """None if `absd run` exists in this binary, else the reason it cannot be used."""
     if not binary.exists():
