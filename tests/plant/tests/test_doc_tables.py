@@ -2,9 +2,11 @@
 table of docs/results.md (tests/e2e/tables.py) from a hand-written summary.json
 (data/hostile-summary.json: a CI run's figures), the speed table's parsing and rows
 (benches/scripts/speed_table.py) on bench output written here, docs/service.md's gateway
-table (tests/gateway/table.py) from data/gateway-figures (a fresh-clone run's figures), and
+table (tests/gateway/table.py) from data/gateway-figures (a fresh-clone run's figures),
 docs/arm64-gateway.md's tables (tests/arm64/gateway_table.py) from data/arm64-gateway (the
-figures, compare file and check lines of a whole tests/arm64/gateway run)."""
+figures, compare file and check lines of a whole tests/arm64/gateway run), and docs/can-port.md's
+tables (tests/can_port/table.py) from data/can-port (a hand-written run.json and host.json of
+tests/can_port/run: two scenarios on vcan0 and can0/can1, the driver's figures)."""
 
 import json
 from pathlib import Path
@@ -219,3 +221,73 @@ def test_arm64_gateway_table_shows_a_difference_and_refuses_a_partial_run(tmp_pa
     assert doc.read_text() == _doc().replace("table:t", "table:arm64-gateway")  # left as it was
     assert t.main(["--out", str(_arm64_run(tmp_path / "f")), "--write", str(doc)]) == 0
     assert "| 13.792125032013406 | 13.792125032013406 | yes |" in doc.read_text()
+
+
+def _can_port_run(tmp_path, edit=None, subset=False):
+    """data/can-port (a hand-written whole run: two scenarios, the driver's figures) in a copy,
+    edited by edit(run) when given."""
+    out = tmp_path / "can-port"
+    out.mkdir(parents=True)
+    run = json.loads((DATA / "can-port" / "run.json").read_text())
+    run["subset"] = subset
+    if edit:
+        edit(run)
+    (out / "run.json").write_text(json.dumps(run))
+    (out / "host.json").write_text((DATA / "can-port" / "host.json").read_text())
+    return out
+
+
+def test_can_port_table_from_a_runs_json(tmp_path):
+    from tests.can_port import table as t
+    out = _can_port_run(tmp_path)
+    run = json.loads((out / "run.json").read_text())
+    rows = t.compare(run)
+    assert [r["scenario"] for r in rows] == ["high_mu", "wet_cobblestone"]
+    assert all(r["equal"] and r["noabs_equal"] for r in rows)
+    md = t.render(run, json.loads((out / "host.json").read_text()))
+    lines = md.splitlines()
+    assert ("| high_mu | 47.83408647774921 m | 47.83408647774921 m | yes | 57.0761528134921 m | 57.0761528134921 m "
+            "| yes | 3151 / 3151 | 0 / – |") in lines
+    # counters that rose over the can0 session, from 0: the rise; the state unchanged: as it is
+    assert "| qdisc requeues / drops | 412 / 0 | 865 / 0 |" in lines
+    assert "| can state | ERROR-ACTIVE | ERROR-ACTIVE |" in lines
+    assert "| TX frames / errors / dropped | 8043 / 0 / 0 | 17236 / 0 / 0 |" in lines
+    assert "500000 bit/s, restart-ms 100, txqueuelen 10, qdisc pfifo_fast" in md
+    assert "`tests/can_port/run` at 59fb6d6 (2026-12-24 12:30 UTC)" in md and "388 s on the host" in md
+
+
+def test_can_port_table_shows_a_difference_and_a_state_change(tmp_path):
+    from tests.can_port import table as t
+
+    def edit(run):
+        run["sessions"]["can0"]["summary"]["wet_cobblestone"]["absd"]["stop_distance_m"] = 13.792125032013407
+        run["ports"]["before"]["can0"]["requeues"] = 5
+        run["ports"]["after"]["can0"]["state"] = "ERROR-PASSIVE"
+    run = json.loads((_can_port_run(tmp_path, edit) / "run.json").read_text())
+    rows = {r["scenario"]: r for r in t.compare(run)}
+    assert not rows["wet_cobblestone"]["equal"] and rows["wet_cobblestone"]["noabs_equal"]
+    assert rows["high_mu"]["equal"]
+    md = t.render(run, {})
+    assert "| wet_cobblestone | 13.792125032013406 m | 13.792125032013407 m | **no** |" in md
+    assert "| can state | ERROR-ACTIVE → ERROR-PASSIVE | ERROR-ACTIVE |" in md
+    assert "| qdisc requeues / drops | +407 (5 → 412) / 0 | 865 / 0 |" in md
+
+
+def test_can_port_table_refuses_a_partial_run_and_writes_its_block(tmp_path):
+    from tests.can_port import table as t
+    doc = tmp_path / "can-port.md"
+    text = _doc().replace("table:t", "table:can-port") + _doc().replace("table:t", "table:can-port-subset")
+    doc.write_text(text)
+    # the can0 session never left its figures: nothing to compare, the file left as it was
+    partial = _can_port_run(tmp_path / "p", lambda run: run["sessions"]["can0"].update(summary={}))
+    assert t.main(["--out", str(partial), "--write", str(doc)]) == 1
+    no_ports = _can_port_run(tmp_path / "n", lambda run: run["ports"].pop("after"))
+    assert t.main(["--out", str(no_ports), "--write", str(doc)]) == 1
+    # a whole run's JSON is not the subset's block, nor the reverse
+    assert t.main(["--out", str(_can_port_run(tmp_path / "w")), "--subset", "--write", str(doc)]) == 1
+    assert doc.read_text() == text
+    assert t.main(["--out", str(_can_port_run(tmp_path / "s", subset=True)), "--subset", "--write", str(doc)]) == 0
+    new = doc.read_text()
+    head, sub = new.split("<!-- table:can-port-subset ")
+    assert "old" in head and "| high_mu | 47.83408647774921 m |" in sub
+    assert "written by `tests/can_port/run --subset`" in sub
