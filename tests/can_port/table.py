@@ -76,6 +76,13 @@ def _delta(before, after) -> str:
     return str(after) if before == after else f"{before} → {after}"
 
 
+def _clock(host: dict) -> str:
+    vt = host.get("virtual_time")
+    if vt is None:
+        return ""
+    return " (guest on virtual time, -icount)" if vt else " (guest on the host's clock, --host-time)"
+
+
 def render(run: dict, host: dict) -> str:
     """The two tables and the source line (KeyError / ValueError say what the run lacks)."""
     for k in ("vcan0", "can0"):
@@ -113,7 +120,7 @@ def render(run: dict, host: dict) -> str:
                 f"qdisc {cfg['qdisc']}; a count shown as +N rose by N over the session. "
                 f"Run: `{'tests/can_port/run --subset' if run.get('subset') else 'tests/can_port/run'}` "
                 f"at {host.get('commit', '?')} ({host.get('date', '?')}), kernel {run.get('kernel', '?')}, "
-                f"{'?' if wall is None else f'{wall:.0f}'} s on the host; {sess}."]
+                f"{'?' if wall is None else f'{wall:.0f}'} s on the host{_clock(host)}; {sess}."]
     return "\n".join(out)
 
 

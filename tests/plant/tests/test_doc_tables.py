@@ -253,7 +253,8 @@ def test_can_port_table_from_a_runs_json(tmp_path):
     assert "| can state | ERROR-ACTIVE | ERROR-ACTIVE |" in lines
     assert "| TX frames / errors / dropped | 8043 / 0 / 0 | 17236 / 0 / 0 |" in lines
     assert "500000 bit/s, restart-ms 100, txqueuelen 10, qdisc pfifo_fast" in md
-    assert "`tests/can_port/run` at 59fb6d6 (2026-12-24 12:30 UTC)" in md and "388 s on the host" in md
+    assert "`tests/can_port/run` at 59fb6d6 (2026-12-24 12:30 UTC)" in md
+    assert "388 s on the host (guest on virtual time, -icount)" in md
 
 
 def test_can_port_table_shows_a_difference_and_a_state_change(tmp_path):
