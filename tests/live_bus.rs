@@ -149,6 +149,8 @@ struct Seen {
     integrity_changes: Vec<(Instant, u64, u64)>,
     /// The driver's pressure when it is not [`DRIVER`].
     driver: Option<f64>,
+    /// (when, FLT_BUS) of every status page 0.
+    bus_flags: Vec<(Instant, bool)>,
 }
 
 impl Seen {
@@ -210,6 +212,7 @@ fn watch(port: &TestPort, d: Duration, seen: &mut Seen) {
                 let d = f.data();
                 seen.status_pages += 1;
                 if unpack(d, 0, 2) == 0 {
+                    seen.bus_flags.push((at, unpack(d, 18, 1) == 1));
                     let (flt, cnt) = (unpack(d, 22, 1), unpack(d, 48, 4));
                     seen.integrity_flagged += usize::from(flt == 1);
                     seen.integrity_count = seen.integrity_count.max(cnt);
@@ -528,6 +531,117 @@ fn frame_mode_a_restart_without_a_silence_is_a_sender_change() {
 fn timer_mode_a_restart_without_a_silence_is_a_sender_change() {
     let _serial = one_at_a_time();
     a_restart_without_a_silence_is_a_sender_change("timer");
+}
+
+/// A real controller's error frames (the kernel's sja1000 driver sends
+/// them; vcan never does): error-passive, then bus-off, then the restart
+/// that `restart-ms` makes. absd reports each state in the journal (one
+/// `BusState` event per change) and holds FLT_BUS in every status while
+/// the controller is error-passive or off the bus; after the restart it
+/// clears and absd still controls the slipping wheel.
+fn bus_states_are_reported_and_control_goes_on(trigger: &str) {
+    use absd::can_io::bus_state::{controller, ErrorFrame};
+    use absd::can_io::BusState;
+    use absd::runtime::telemetry::Event;
+    let r = config(trigger);
+    let (port, _feeder, run) = start_on_live_bus(&r, Duration::from_millis(20), true);
+    let mut before = Seen::default();
+    watch(&port, Duration::from_millis(100), &mut before);
+    assert_controls(&before, &format!("{trigger} mode, before the error frames"));
+    assert!(
+        before.bus_flags.iter().all(|f| !f.1),
+        "FLT_BUS on a healthy bus"
+    );
+    let state = || BusState::from_u8(run.counters.bus_state.load(Acquire));
+    // Error-passive: reported in the next status, about 10 ms.
+    let at = Instant::now();
+    port.send_bus_error(ErrorFrame::controller(controller::TX_PASSIVE));
+    let mut passive = Seen::default();
+    watch(&port, Duration::from_millis(60), &mut passive);
+    let flagged = passive
+        .bus_flags
+        .iter()
+        .find(|f| f.1)
+        .map(|f| f.0 - at)
+        .unwrap_or_else(|| panic!("{trigger} mode: error-passive never set FLT_BUS"));
+    assert!(
+        flagged <= Duration::from_millis(25),
+        "{trigger} mode: FLT_BUS {flagged:?} after the error frame"
+    );
+    assert_eq!(state(), BusState::Passive);
+    // Bus-off: FLT_BUS in every status for as long as it lasts (no further
+    // error frame comes while the controller is off the bus).
+    port.send_bus_error(ErrorFrame::of_class(
+        absd::can_io::bus_state::class::BUS_OFF,
+    ));
+    let mut off = Seen::default();
+    watch(&port, Duration::from_millis(150), &mut off);
+    assert_eq!(state(), BusState::Off);
+    let late: Vec<_> = off.bus_flags.iter().skip(2).collect();
+    assert!(
+        late.len() >= 8 && late.iter().all(|f| f.1),
+        "{trigger} mode: FLT_BUS while bus-off: {:?}",
+        off.bus_flags.iter().map(|f| f.1).collect::<Vec<_>>()
+    );
+    // The controller restarts: FLT_BUS clears within two status intervals.
+    let restarted = Instant::now();
+    port.send_bus_error(ErrorFrame::of_class(
+        absd::can_io::bus_state::class::RESTARTED,
+    ));
+    let mut after = Seen::default();
+    watch(&port, Duration::from_millis(150), &mut after);
+    assert_eq!(state(), BusState::Active);
+    let cleared = after
+        .bus_flags
+        .iter()
+        .find(|f| !f.1)
+        .map(|f| f.0 - restarted)
+        .unwrap_or_else(|| panic!("{trigger} mode: FLT_BUS never cleared after the restart"));
+    assert!(
+        cleared <= Duration::from_millis(35),
+        "{trigger} mode: FLT_BUS cleared {cleared:?} after the restart"
+    );
+    assert!(after.bus_flags.iter().skip_while(|f| f.1).all(|f| !f.1));
+    // Still controlling: the restart changes nothing of the inputs.
+    let back = after
+        .first_controlling_after(restarted)
+        .expect("controls after the restart");
+    assert!(back - restarted <= CONTROL_WITHIN);
+    assert!(after.longest_gap_after(back) <= MAX_GAP);
+    let states: Vec<_> = run
+        .events
+        .try_iter()
+        .filter_map(|e| match e {
+            Event::BusState { from, to } => Some((from, to)),
+            _ => None,
+        })
+        .collect();
+    use BusState::*;
+    assert_eq!(
+        states,
+        [(Active, Passive), (Passive, Off), (Off, Active)],
+        "{trigger} mode: the journal's state changes"
+    );
+    let c = &run.counters;
+    let n = |a: &AtomicU64| a.load(Relaxed);
+    assert_eq!(
+        (n(&c.bus_errors), n(&c.error_passive), n(&c.bus_off)),
+        (3, 1, 1)
+    );
+    println!("{trigger} mode: FLT_BUS {flagged:?} after error-passive, cleared {cleared:?} after the restart");
+    drop(run);
+}
+
+#[test]
+fn frame_mode_bus_states_are_reported_and_control_goes_on() {
+    let _serial = one_at_a_time();
+    bus_states_are_reported_and_control_goes_on("frame");
+}
+
+#[test]
+fn timer_mode_bus_states_are_reported_and_control_goes_on() {
+    let _serial = one_at_a_time();
+    bus_states_are_reported_and_control_goes_on("timer");
 }
 
 /// Asks `run` to reload the same config and watches until it answers (2 s at

@@ -230,9 +230,9 @@ impl TestPort {
         self.injector().send_stamped(frame, mono_ns);
     }
 
-    /// Delivers a controller error frame (SocketCAN error class bits).
-    pub fn send_bus_error(&self, class: u32) {
-        let _ = self.to_daemon.send(RxEvent::BusError(class));
+    /// Delivers a controller error frame.
+    pub fn send_bus_error(&self, frame: super::ErrorFrame) {
+        let _ = self.to_daemon.send(RxEvent::BusError(frame));
     }
 
     /// Waits up to `timeout` for the next frame the daemon sent.

@@ -14,8 +14,11 @@
 //! the next reads return in one burst; judged on read times such a burst is a
 //! flood, judged on arrival times it is the sender's own cycle.
 
+pub mod bus_state;
 pub mod memory;
 pub mod socketcan;
+
+pub use bus_state::{BusState, ErrorFrame};
 
 use crate::frame::Frame;
 use std::time::Duration;
@@ -39,8 +42,8 @@ pub enum RxEvent {
     /// A data frame.
     Frame(RxFrame),
     /// An error frame from the controller (bus-off, error passive, ...):
-    /// the raw SocketCAN error class bits.
-    BusError(u32),
+    /// its SocketCAN error class bits and payload (see [`bus_state`]).
+    BusError(ErrorFrame),
 }
 
 /// Errors of the CAN layer.

@@ -14,7 +14,9 @@
 //! for bus-off, controller problems and restarts are subscribed to so the
 //! supervisor can report them.
 
-use super::{arrival_ns, wall_mono_pair, BusError, CanBus, CanRx, CanTx, RxEvent, RxFrame};
+use super::{
+    arrival_ns, wall_mono_pair, BusError, CanBus, CanRx, CanTx, ErrorFrame, RxEvent, RxFrame,
+};
 use crate::frame::Frame;
 use embedded_can::Frame as _;
 use socketcan::{
@@ -25,10 +27,9 @@ use std::io::ErrorKind;
 use std::sync::Arc;
 use std::time::{Duration, UNIX_EPOCH};
 
-/// Error classes subscribed to: TX timeout, controller problems, bus-off, restarted.
-pub const ERROR_MASK: u32 = 0x001 | 0x004 | 0x040 | 0x100;
-/// Error class bit for bus-off.
-pub const CAN_ERR_BUSOFF: u32 = 0x040;
+/// Error classes subscribed to (`bus_state::SUBSCRIBED`): TX timeout, lost arbitration,
+/// controller problems, bus-off, restarted.
+pub const ERROR_MASK: u32 = super::bus_state::SUBSCRIBED;
 
 /// Receive buffer asked for (SO_RCVBUF; the kernel doubles the value for its
 /// bookkeeping and caps it at `net.core.rmem_max`, 208 KiB by default, room
@@ -204,7 +205,12 @@ fn convert(any: CanAnyFrame) -> Option<RxEvent> {
         CanAnyFrame::Normal(d) => Frame::data_frame(d.id(), d.data())?,
         CanAnyFrame::Fd(d) => Frame::fd_frame(d.id(), d.data())?,
         CanAnyFrame::Remote(_) => return None,
-        CanAnyFrame::Error(e) => return Some(RxEvent::BusError(e.error_bits())),
+        CanAnyFrame::Error(e) => {
+            return Some(RxEvent::BusError(ErrorFrame::from_parts(
+                e.error_bits(),
+                e.data(),
+            )))
+        }
     };
     Some(RxEvent::Frame(RxFrame {
         frame,

@@ -11,7 +11,7 @@
 use crate::plan::MAX_SLOTS;
 use crate::supervisor::{FaultReason, Transition};
 use hdrhistogram::Histogram;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering::Relaxed};
 
 /// Per input message counters (receive thread).
 #[derive(Default)]
@@ -57,7 +57,19 @@ pub struct Counters {
     pub slots: [SlotCounters; MAX_SLOTS],
     /// Input samples the loop's supervisor rejected (range, SNA, wheel acceleration).
     pub implausible: AtomicU64,
+    /// Error frames received.
     pub bus_errors: AtomicU64,
+    /// The controller's state (`can_io::BusState::as_u8`), as the receive
+    /// thread last decoded it from error frames; error-active after a reopen.
+    pub bus_state: AtomicU8,
+    /// Entries into bus-off, error-passive and error-warning.
+    pub bus_off: AtomicU64,
+    pub error_passive: AtomicU64,
+    pub error_warning: AtomicU64,
+    /// Error frames of these kinds.
+    pub tx_timeouts: AtomicU64,
+    pub lost_arbitration: AtomicU64,
+    pub controller_overflows: AtomicU64,
     pub reopens: AtomicU64,
     pub events_dropped: AtomicU64,
     pub bus_up: AtomicBool,
@@ -115,7 +127,13 @@ pub enum Event {
     BusUp {
         reopens: u64,
     },
-    BusErrorFrame(u32),
+    /// The first error frame since start (the rest are counted).
+    BusErrorFrame(crate::can_io::ErrorFrame),
+    /// The controller's state changed (error frames, or the interface came back).
+    BusState {
+        from: crate::can_io::BusState,
+        to: crate::can_io::BusState,
+    },
     ShutdownStarted,
 }
 

@@ -14,7 +14,7 @@
 
 use super::error::StartError;
 use super::reload::{LoopParams, ReloadReply, ReloadRequest};
-use crate::can_io::{monotonic_ns, CanTx};
+use crate::can_io::{monotonic_ns, BusState, CanTx};
 use crate::config::Trigger;
 use crate::frame::Frame;
 use crate::runtime::core::{Core, StepContext, StepOutputs};
@@ -242,7 +242,10 @@ impl<T: CanTx> ControlLoop<T> {
         let ctx = StepContext::with_totals(
             c,
             st.tx.is_some() && c.bus_up.load(Acquire),
-            c.bus_fault_latched.swap(false, AcqRel),
+            // FLT_BUS: an error frame or reopen since the last status, or
+            // a controller that is still error-passive or bus-off.
+            c.bus_fault_latched.swap(false, AcqRel)
+                || c.bus_state.load(Acquire) >= BusState::Passive.as_u8(),
             st.handback_left.is_some(),
         );
         let events = &self.channels.events;

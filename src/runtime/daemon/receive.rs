@@ -5,7 +5,7 @@
 
 use super::error::StartError;
 use super::open::{sleep_unless, Backoff};
-use crate::can_io::{monotonic_ns, CanBus, CanRx, RxEvent};
+use crate::can_io::{monotonic_ns, BusState, CanBus, CanRx, ErrorFrame, RxEvent};
 use crate::plan::RxMessage;
 use crate::runtime::rx::RxDecoder;
 use crate::runtime::snapshot::Snapshot;
@@ -66,10 +66,11 @@ impl<B: CanBus> RxThread<B> {
                             self.control_loop.unpark();
                         }
                     }
-                    Ok(Some(RxEvent::BusError(bits))) => {
+                    Ok(Some(RxEvent::BusError(f))) => {
                         if c.bus_errors.fetch_add(1, Relaxed) == 0 {
-                            emit(Event::BusErrorFrame(bits));
+                            emit(Event::BusErrorFrame(f));
                         }
+                        on_error_frame(c, &f, &emit);
                         c.bus_fault_latched.store(true, Release);
                     }
                     Ok(None) => {}
@@ -94,6 +95,9 @@ impl<B: CanBus> RxThread<B> {
                             dec.reset();
                             let n = c.reopens.fetch_add(1, Relaxed) + 1;
                             emit(Event::BusUp { reopens: n });
+                            // A new socket on an interface that came back:
+                            // the controller starts error-active.
+                            set_bus_state(c, BusState::Active, &emit);
                             c.bus_up.store(true, Release);
                             c.bus_fault_latched.store(true, Release);
                         }
@@ -103,4 +107,37 @@ impl<B: CanBus> RxThread<B> {
             }
         }
     }
+}
+
+/// Counts an error frame's kinds and moves the controller's state on.
+fn on_error_frame(c: &Counters, f: &ErrorFrame, emit: &impl Fn(Event)) {
+    if f.tx_timeout() {
+        c.tx_timeouts.fetch_add(1, Relaxed);
+    }
+    if f.lost_arbitration() {
+        c.lost_arbitration.fetch_add(1, Relaxed);
+    }
+    if f.overflow() {
+        c.controller_overflows.fetch_add(1, Relaxed);
+    }
+    let prev = BusState::from_u8(c.bus_state.load(Acquire));
+    set_bus_state(c, f.state_after(prev), emit);
+}
+
+/// Stores the controller's state; on a change counts the entry and says so.
+fn set_bus_state(c: &Counters, to: BusState, emit: &impl Fn(Event)) {
+    let from = BusState::from_u8(c.bus_state.swap(to.as_u8(), AcqRel));
+    if from == to {
+        return;
+    }
+    let entries = match to {
+        BusState::Off => Some(&c.bus_off),
+        BusState::Passive => Some(&c.error_passive),
+        BusState::Warning => Some(&c.error_warning),
+        BusState::Active => None,
+    };
+    if let Some(n) = entries {
+        n.fetch_add(1, Relaxed);
+    }
+    emit(Event::BusState { from, to });
 }

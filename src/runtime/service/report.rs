@@ -10,6 +10,7 @@
 //! (`steps`, `commands_sent`, ...) on stats and final lines, and per input
 //! message (`can_message`, `rx`, `dropped`, `dropped_crc`, ...).
 
+use crate::can_io::BusState;
 use crate::config::{self, Resolved};
 use crate::runtime::daemon::Running;
 use crate::runtime::telemetry::{describe_transition, slot_summary, Event, RateLimiter};
@@ -36,6 +37,10 @@ pub fn status_line(r: &Resolved, run: &Running) -> String {
     }
     if !c.bus_up.load(Relaxed) {
         faults.push("bus");
+    }
+    let bus = BusState::from_u8(c.bus_state.load(Relaxed));
+    if bus != BusState::Active {
+        faults.push(bus.name());
     }
     let rx: u64 = r
         .plan
@@ -98,6 +103,27 @@ pub fn log_counters(r: &Resolved, run: &Running, what: &'static str) {
         events_dropped = dropped,
         "{what}: steps {steps} overruns {overruns} trigger_skipped {skipped} commands sent {sent} withheld {withheld} status sent {status} tx_errors {tx_errors} bus_errors {bus_errors} reopens {reopens} events_dropped {dropped}",
     );
+    if bus_errors > 0 {
+        let n = |a: &std::sync::atomic::AtomicU64| a.load(Relaxed);
+        let bus_state = BusState::from_u8(c.bus_state.load(Relaxed)).name();
+        let (off, passive, warning) = (n(&c.bus_off), n(&c.error_passive), n(&c.error_warning));
+        let (timeouts, lost, overflows) = (
+            n(&c.tx_timeouts),
+            n(&c.lost_arbitration),
+            n(&c.controller_overflows),
+        );
+        info!(
+            event = what,
+            bus_state,
+            bus_off = off,
+            error_passive = passive,
+            error_warning = warning,
+            tx_timeouts = timeouts,
+            lost_arbitration = lost,
+            controller_overflows = overflows,
+            "{what}: CAN controller {bus_state}; entries: bus_off {off} error_passive {passive} error_warning {warning}; tx_timeouts {timeouts} lost_arbitration {lost} controller_overflows {overflows}",
+        );
+    }
     for (i, s) in r.plan.slots.iter().enumerate() {
         let sc = &c.slots[i];
         info!(
@@ -199,11 +225,33 @@ pub fn log_event(ev: Event, limiter: &mut RateLimiter, now_ns: u64) {
             reopens,
             "CAN interface reopened (reopen #{reopens})"
         ),
-        Event::BusErrorFrame(bits) => warn!(
+        Event::BusErrorFrame(f) => warn!(
             event = "bus",
             fault = "bus_error",
-            error_class = bits,
-            "CAN error frame (class 0x{bits:x}); further ones are only counted"
+            error_class = f.class,
+            "CAN error frame (class 0x{:x}, data {:02x?}); further ones are counted, state changes logged",
+            f.class,
+            f.data
+        ),
+        Event::BusState { from, to } if to == BusState::Active => info!(
+            event = "bus",
+            recovered = from.name(),
+            bus_state = to.name(),
+            "CAN controller back to error-active (was {}); commands reach the bus again",
+            from.name()
+        ),
+        Event::BusState { from, to } => warn!(
+            event = "bus",
+            fault = to.name(),
+            bus_state = to.name(),
+            "CAN controller {} (was {}){}",
+            to.name().replace('_', "-"),
+            from.name(),
+            match to {
+                BusState::Off => ": absd's commands cannot reach the brakes until the controller restarts (restart-ms); the brake system falls back to conventional braking",
+                BusState::Passive => ": frames may be delayed",
+                _ => "",
+            }
         ),
         Event::ShutdownStarted => info!(
             event = "stop",
