@@ -131,3 +131,54 @@ def test_sigkill_plant_falls_back(start_absd):
     fb = _after(res, "fallback", m["first_miss_t_s"] + 0.022)
     assert fb and all(x == 1 for _, x in fb)
     assert m["stopped"], "the stop did not end after absd was killed"
+
+
+def test_controller_error_frames_are_reported_and_absd_keeps_controlling(start_absd):
+    """A real controller's error frames (vcan has no controller: sent here from a raw socket, as
+    python-can sends ``is_error_frame`` messages): error-passive at 1.0 s, bus-off at 1.2 s, the
+    restart at 1.5 s. absd holds FLT_BUS in its status while error-passive or bus-off, clears it
+    after the restart, logs each state once, and controls throughout: its commands, and so the
+    stop, are those of the same run without error frames to the last digit (lockstep)."""
+    import can
+
+    from tests.e2e import ifaces
+
+    plan = [(1.0, 0x004, bytes([0, 0x20, 0, 0, 0, 0, 0, 0])),  # controller: TX passive
+            (1.2, 0x040, bytes(8)),  # bus-off
+            (1.5, 0x100, bytes(8))]  # restarted
+    errbus = can.Bus(interface="socketcan", channel=ifaces.ABSD, receive_own_messages=False)
+    sent = []
+
+    def hook(plant):
+        while len(sent) < len(plan) and plant.t >= plan[len(sent)][0]:
+            _, cls, data = plan[len(sent)]
+            errbus.send(can.Message(arbitration_id=cls, data=data, is_error_frame=True, is_extended_id=False))
+            sent.append(plant.t)
+
+    d = start_absd("frame")
+    try:
+        res = runner.run(load("wet_cobblestone"), "lockstep", daemon=True, on_step=hook)
+    finally:
+        errbus.shutdown()
+    d.stop(timeout=2.0)  # not waiting out the hand-back (see test_braking.run_pair)
+    log = d.log_text()
+    start_absd("frame")
+    plain = runner.run(load("wet_cobblestone"), "lockstep", daemon=True)
+    m = res.metrics
+    assert len(sent) == 3 and not m["daemon_silent"] and m["stopped"]
+    assert m["stop_distance_m"] == plain.metrics["stop_distance_m"], \
+        f"error frames changed the stop: {m['stop_distance_m']} m against {plain.metrics['stop_distance_m']} m"
+    flt = [(t, x) for t, x in zip(_col(res, "t"), _col(res, "flt_bus")) if not math.isnan(x)]  # NaN: no status yet
+    before = [x for t, x in flt if t < 1.0]
+    assert before and all(x == 0 for x in before), "FLT_BUS before any error frame"
+    # a few steps of slack after each frame: in lockstep it reaches absd's receive thread
+    # beside the plant's frames, and the status comes every 10 ms
+    held = [x for t, x in flt if 1.03 <= t < 1.5]
+    assert held and all(x == 1 for x in held), "FLT_BUS not held while error-passive, then bus-off"
+    after = [x for t, x in flt if t >= 1.55]
+    assert after and all(x == 0 for x in after), "FLT_BUS not cleared after the restart"
+    abs_after = [r for r in res.rows if r[0] >= 1.5]
+    ci = {c: i for i, c in enumerate(res.columns)}
+    assert any(r[ci[f"abs_{w}"]] == 1 for r in abs_after for w in WHEELS), "no ABS after the restart"
+    for text in ("CAN controller error-passive", "CAN controller bus-off", "back to error-active"):
+        assert text in log, f"absd's log does not say {text!r}\n{log[-2000:]}"

@@ -35,10 +35,14 @@ class PyCanIO:
         self.bus.send(self._msg(arbitration_id=fid, data=data, is_extended_id=False, is_fd=len(data) > 8))
 
     def recv(self, timeout: float):
-        m = self.bus.recv(timeout)
-        if m is None:
-            return None
-        return m.arbitration_id, bytes(m.data), m.timestamp
+        end = time.monotonic() + timeout
+        while True:
+            m = self.bus.recv(max(0.0, end - time.monotonic()))
+            if m is None:
+                return None
+            if m.is_error_frame or m.is_remote_frame:
+                continue  # a controller's error frame (its class bits may read as one of our ids)
+            return m.arbitration_id, bytes(m.data), m.timestamp
 
 
 class RawSocketcanIO:

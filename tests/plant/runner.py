@@ -27,7 +27,7 @@ DT = 0.001
 V_STOP = 0.05  # m/s: the stop has ended
 
 STATUS_SIGNALS = ("ABS_MODE", "CNT_RX_REJECTED", "CNT_OVERRUN", "FLT_SHUTDOWN", "FLT_RX_REJECT",
-                  "FLT_REF_SPEED", "FLT_DRIVER_DEMAND")
+                  "FLT_REF_SPEED", "FLT_DRIVER_DEMAND", "FLT_BUS")
 COLUMNS = (
     ["t", "X", "Y", "psi_deg", "u", "v", "r", "ax", "ay", "distance", "mc_bar", "sw_deg",
      "fallback", "cmd_age_ms"]

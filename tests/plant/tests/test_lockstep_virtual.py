@@ -148,3 +148,20 @@ def test_realtime_drops_what_absd_sent_before_the_stop(buses):
     assert res.stats["stale_frames_dropped"] == 300
     # none of them reached the plant: neither as a command nor as a rejected one
     assert res.stats["commands"] == 0 and res.stats["commands_rejected"] == 0
+
+
+def test_the_plant_skips_a_controllers_error_frames(buses):
+    """An error frame's class bits sit where an identifier would: CAN_ERR_RESTARTED is 0x100, the
+    command's id. The plant's frame I/O must skip error frames (a real port sends them to every
+    socket that asks, and python-can asks by default), not decode one as a command."""
+    from tests.plant.bus import frame_io
+
+    tx, rx = buses(), buses()
+    io = frame_io(rx)
+    tx.send(can.Message(arbitration_id=0x100, data=bytes(8), is_error_frame=True, is_extended_id=False))
+    tx.send(can.Message(arbitration_id=cc.ID_BRAKE_CMD, data=bytes([1, 2, 3, 4, 5, 6, 7, 8]),
+                        is_extended_id=False))
+    fid, data, _ = io.recv(1.0)
+    assert (fid, data) == (cc.ID_BRAKE_CMD, bytes([1, 2, 3, 4, 5, 6, 7, 8]))
+    tx.send(can.Message(arbitration_id=0x040, data=bytes(8), is_error_frame=True, is_extended_id=False))
+    assert io.recv(0.05) is None
