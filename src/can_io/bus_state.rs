@@ -8,9 +8,8 @@
 //! back after a restart) says whether absd's commands can reach the brakes
 //! at all: in bus-off they cannot, whatever absd computes. The **kinds**
 //! (TX timeout, lost arbitration, controller problems such as an overflowed
-//! buffer) are counted and reported. Both are decoded here, as plain data,
-//! so that the receive thread, the tests and `absd monitor` read them the
-//! same way.
+//! buffer) are counted and reported. Both are decoded here, as plain data
+//! the receive thread (`runtime::daemon::receive`) and the tests share.
 
 /// Error classes (the error frame's identifier bits, `CAN_ERR_*`).
 pub mod class {
