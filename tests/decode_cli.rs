@@ -400,14 +400,15 @@ fn integrity_verdicts() {
     // Toyota checksum of SPEED (0xB4): 8 (length) + 0xB4 + the first 7 bytes.
     // Frame 1: counter 5 in byte 6: 8 + 180 + 5 = 193 = 0xC1. Frame 2: counter 6 -> 0xC2.
     // Frame 3: counter 6 again (0xC2): repeated. Frame 4: counter 7, checksum wrong.
-    // Frame 6: counter 7 (0xC3). Frame 7: counter 9 (0xC5).
+    // Frame 6: counter 7 (0xC3). Frame 7: counter 9 (0xC5). Frame 8: counter 14 (0xCA).
     let input = "(1.0) can0 0B4#00000000000005C1\n\
                  (2.0) can0 0B4#00000000000006C2\n\
                  (3.0) can0 0B4#00000000000006C2\n\
                  (4.0) can0 0B4#00000000000007C2\n\
                  (5.0) can0 190#0000000000000000\n\
                  (6.0) can0 0B4#00000000000007C3\n\
-                 (7.0) can0 0B4#00000000000009C5\n";
+                 (7.0) can0 0B4#00000000000009C5\n\
+                 (8.0) can0 0B4#0000000000000ECA\n";
     let out = absd(
         &[
             "decode",
@@ -435,8 +436,11 @@ fn integrity_verdicts() {
     // The daemon's rule: frame 4 failed its checksum, so its counter 7 was never taken;
     // 7 again after 6 is in order (opendbc's rule, decode's before issue 21: a repeat).
     assert_eq!(v[5], "ok");
-    // 7 -> 9 with no checksum failure between: one value skipped.
-    assert_eq!(v[6], "counter 9 skipped 1");
+    // 7 -> 9 with no checksum failure between: one frame lost on the way (up to 3 in a
+    // row continue the sequence, protection::MAX_LOST_FRAMES).
+    assert_eq!(v[6], "ok");
+    // 9 -> 14: four values skipped, more than lost frames explain: a break.
+    assert_eq!(v[7], "counter 14 skipped 4");
     // The same frames read as another family: every checksum fails.
     let out = absd(
         &[

@@ -6,12 +6,15 @@
 //! would have done with the frame.
 //!
 //! The counter rule: a counter exactly one on (modulo the field's width)
-//! continues the sequence; a repeated counter, or a skip of values, breaks it
-//! and rejects the frame, except that a frame rejected for its checksum is
-//! taken to have used its counter value. After k checksum failures a jump of
-//! k + 1 is in order, so a burst of corrupted frames is k failures, not k + 1;
-//! the frame that ends the burst is accepted but not *in sequence* (the rate
-//! check of `runtime::rx` charges it). A frame that fails its checksum never
+//! continues the sequence; a repeated counter, or a skip of more values than
+//! the frames lost account for, breaks it and rejects the frame. A frame
+//! rejected for its checksum is taken to have used its counter value, and up
+//! to [`MAX_LOST_FRAMES`] frames in a row may have been lost on the way (a busy
+//! gateway): after k checksum failures a jump of k + 1 to k + 1 + 3 is in
+//! order, so a burst of corrupted frames is k failures, not k + 1, and 1 %
+//! to 20 % frame loss is not a second sender. The frame after such a gap is
+//! accepted but not *in sequence* (the rate check of `runtime::rx` charges
+//! it). A frame that fails its checksum never
 //! moves the remembered counter (its counter field is as untrustworthy as the
 //! rest of it); a counter rejection does (the next frame is judged against it).
 //!
@@ -81,7 +84,23 @@ impl AliveCheck {
     pub fn reset(&mut self) {
         self.last = None;
     }
+
+    /// How many frames in a row may be lost in transit and the next one
+    /// still continue the sender's sequence: [`MAX_LOST_FRAMES`], or fewer
+    /// for a narrow counter, so that a skip stays within a quarter of the
+    /// counter's range (a 2-bit counter: none; 3-bit: 1; 4-bit and wider: 3)
+    /// and never reads as a counter that went backwards.
+    pub fn max_lost(&self) -> u64 {
+        MAX_LOST_FRAMES.min(((self.mask >> 2) + 1).saturating_sub(1))
+    }
 }
+
+/// Frames in a row a message may lose on the way and its sequence still
+/// continue (see [`AliveCheck::max_lost`]). Frame loss of a few per cent on
+/// a busy gateway is legitimate traffic; a second sender's counter, random
+/// against the sender's, lands in that window 3 times in 16 and breaks the
+/// sequence the other 13.
+pub const MAX_LOST_FRAMES: u64 = 3;
 
 /// The verdict of [`FrameCheck::check`] on one frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -139,7 +158,12 @@ impl FrameCheck {
                     AliveVerdict::First | AliveVerdict::Ok => FrameVerdict::Accepted {
                         in_sequence: gap == 0,
                     },
-                    AliveVerdict::Skipped(n) if n == gap as u64 => {
+                    // The checksum failures since, and up to
+                    // `max_lost` frames lost on the way (a busy gateway):
+                    // the sender's own sequence, not a break.
+                    AliveVerdict::Skipped(n)
+                        if n >= gap as u64 && n - gap as u64 <= self.alive.max_lost() =>
+                    {
                         FrameVerdict::Accepted { in_sequence: false }
                     }
                     AliveVerdict::Repeated => FrameVerdict::Repeated { counter },
@@ -185,6 +209,12 @@ mod tests {
         b.check(3);
         assert_eq!(b.check(0), AliveVerdict::Ok);
         assert_eq!(b.check(2), AliveVerdict::Skipped(1));
+        // Frames that may be lost in a row: a quarter of the counter's range, at most 3.
+        let lost = |bits| AliveCheck::for_bits(bits).max_lost();
+        assert_eq!(
+            [lost(1), lost(2), lost(3), lost(4), lost(8), lost(16)],
+            [0, 0, 1, 3, 3, 3]
+        );
     }
 
     /// The rule the daemon and `absd decode --integrity` share, frame by
@@ -215,25 +245,32 @@ mod tests {
             (good(15), ok),
             (good(0), ok), // 15 -> 0: the 4-bit wrap is one on
             (good(0), FrameVerdict::Repeated { counter: 0 }),
-            (good(1), ok), // judged against the repeated 0
+            (good(1), ok),         // judged against the repeated 0
+            (good(3), ends_burst), // 1 -> 3: one frame lost on the way
+            // 3 -> 8: four lost, more than MAX_LOST_FRAMES: a counter break
             (
-                good(3),
+                good(8),
                 FrameVerdict::Skipped {
-                    counter: 3,
-                    skipped: 1,
+                    counter: 8,
+                    skipped: 4,
                 },
             ),
-            (corrupt(4), crc(&corrupt(4))),
+            (corrupt(9), crc(&corrupt(9))),
+            (corrupt(10), crc(&corrupt(10))),
+            (good(11), ends_burst), // 8 -> 11 skips 2 = the two checksum failures
+            (good(12), ok),
+            (corrupt(13), crc(&corrupt(13))),
+            (good(15), ends_burst), // 12 -> 15 skips 2: one failure, one frame lost
+            // 15 -> 4 skips 4, one failure explains one, three lost: still in order
+            (corrupt(0), crc(&corrupt(0))),
+            (good(4), ends_burst),
+            // 4 -> 10 skips 5, one failure and four lost: a break
             (corrupt(5), crc(&corrupt(5))),
-            (good(6), ends_burst), // 3 -> 6 skips 2 = the two checksum failures
-            (good(7), ok),
-            (corrupt(8), crc(&corrupt(8))),
-            // 7 -> 10 skips 2, one failure explains one: a counter break
             (
                 good(10),
                 FrameVerdict::Skipped {
                     counter: 10,
-                    skipped: 2,
+                    skipped: 5,
                 },
             ),
             (good(11), ok), // the break's counter is the one judged against
@@ -247,15 +284,18 @@ mod tests {
             (good(14), ends_burst),
             (good(15), ok),
             (good(15), FrameVerdict::Repeated { counter: 15 }),
-            // Went backwards: 15 -> 2 is 3 ahead mod 16, 2 skipped.
+            // Went backwards by 4: 15 -> 11 is 12 ahead mod 16, 11 skipped.
             (
-                good(2),
+                good(11),
                 FrameVerdict::Skipped {
-                    counter: 2,
-                    skipped: 2,
+                    counter: 11,
+                    skipped: 11,
                 },
             ),
-            (good(3), ok),
+            (good(12), ok),
+            // Backwards by 13 reads as 3 ahead (two lost): the limit of a
+            // 4-bit counter, and why the window is a quarter of its range.
+            (good(15), ends_burst),
         ];
         let mut check = FrameCheck::for_spec(Some(&spec));
         for (i, (data, want)) in steps.iter().enumerate() {
@@ -283,11 +323,12 @@ mod tests {
         for (c, want) in [
             (15u8, ok),
             (0, ok),
+            (2, ends_burst),
             (
-                2,
+                7,
                 FrameVerdict::Skipped {
-                    counter: 2,
-                    skipped: 1,
+                    counter: 7,
+                    skipped: 4,
                 },
             ),
         ] {

@@ -93,8 +93,9 @@ class AbsdCounterRule:
     """The reference verdict on one message's frames, in order: opendbc's checksums, then absd's
     alive-counter rule (src/protection/frame_check.rs). A frame that fails its checksum is
     rejected and leaves the counter taken as it was, one more failure in the gap; a counter
-    exactly one on from the last one taken is accepted, as is a skip of exactly as many values
-    as failures since; a repeat or any other skip is rejected and its counter taken."""
+    exactly one on from the last one taken is accepted, as is a skip of as many values as
+    failures since plus up to MAX_LOST frames lost on the way (3, or a quarter of a narrow
+    counter's range less one); a repeat or any other skip is rejected and its counter taken."""
 
     def __init__(self, msg):
         self.msg = msg
@@ -115,8 +116,10 @@ class AbsdCounterRule:
         self.last, self.gap = c, 0
         if last is None:
             return True
-        step = (c - last) % (1 << self.counter.size)
-        return step == 1 or (step >= 2 and step - 1 == gap)
+        size = 1 << self.counter.size
+        step = (c - last) % size
+        max_lost = min(3, size // 4 - 1) if size >= 4 else 0
+        return step == 1 or (step >= 2 and gap <= step - 1 <= gap + max_lost)
 
 
 def absd_verdicts(absd: Path, dbc: Path, lines: list[str]) -> list[str]:
