@@ -97,6 +97,12 @@ class Plant:
         self.k_sna = at(f.wheel_sna_after_s) if f.wheel_sna is not None else None
         self.k_stop = at(f.sensors_stop_after_s)
         self.k_crc = at(f.crc_corrupt_after_s)
+        # Frame loss on its own generator, so that a loss run's sensors and noise are the
+        # run's without loss; the stall's window of steps and the frames it holds back.
+        self.loss_rng = random.Random(scn.seed * 7919 + 1)
+        ks = at(f.stall_after_s)
+        self.stall = None if ks is None else range(ks, ks + max(1, round(f.stall_ms * 1e-3 / DT)))
+        self.held: list[tuple[int, bytes]] = []
         self.steer = 0.0
         self.last_cmd: list[float] | None = None
         self.last_flags = [0, 0, 0, 0]
@@ -105,7 +111,7 @@ class Plant:
         self.crc_corrupted = 0
         self.st = dict(commands=0, commands_rejected=0, status_frames=0, status_rejected=0,
                        missed_steps=0, first_miss_t=None, sensor_frames_sent=0, cmd_times=[],
-                       last_commands=[])
+                       last_commands=[], frames_lost=0, frames_stalled=0)
 
     @property
     def t(self) -> float:
@@ -142,7 +148,26 @@ class Plant:
         if self.sensors.due(self.k):
             sna = tuple(f.wheel_sna == i and self.k >= self.k_sna for i in range(4))
             out.append((cc.ID_WHEEL_SPEEDS, c.wheel_speeds(self._readings(), sna)))
+        out = self._gateway(out)
         self.st["sensor_frames_sent"] += len(out)
+        return out
+
+    def _gateway(self, out: list) -> list:
+        """What a busy or stalled gateway passes on of this step's frames: each lost with
+        probability faults.loss (the frame is built, so its alive counter moves on, as a lost
+        frame's does); during the stall none, then all it held back at once, before this step's."""
+        f = self.scn.faults
+        if f.loss > 0.0:
+            kept = [fr for fr in out if self.loss_rng.random() >= f.loss]
+            self.st["frames_lost"] += len(out) - len(kept)
+            out = kept
+        if self.stall is not None:
+            if self.k in self.stall:
+                self.held += out
+                self.st["frames_stalled"] += len(out)
+                return []
+            if self.held:
+                out, self.held = self.held + out, []
         return out
 
     def _readings(self) -> list[float]:

@@ -34,6 +34,9 @@ class Faults:
     crc_corrupt_after_s: float | None = None
     crc_corrupt_count: int = 0
     crc_corrupt_message: str = "VEHICLE_MOTION"  # or DRIVER_BRAKE
+    loss: float = 0.0  # each input frame lost with this probability (a busy gateway), own seed
+    stall_after_s: float | None = None  # every input frame held back for stall_ms from then...
+    stall_ms: float = 0.0  # ...and sent at once when it ends (a stalled gateway's queue)
 
 
 @dataclass
@@ -136,7 +139,7 @@ def _road(d: dict, where: str) -> Road:
 
 
 def _faults(d: dict, where: str) -> Faults:
-    _check_keys(d, {"wheel_sna", "sensors_stop", "crc_corrupt"}, where)
+    _check_keys(d, {"wheel_sna", "sensors_stop", "crc_corrupt", "loss", "stall"}, where)
     f = Faults()
     if "wheel_sna" in d:
         w = d["wheel_sna"]
@@ -157,6 +160,13 @@ def _faults(d: dict, where: str) -> Faults:
         f.crc_corrupt_message = w.get("message", "VEHICLE_MOTION")
         if f.crc_corrupt_message not in ("VEHICLE_MOTION", "DRIVER_BRAKE"):
             raise ScenarioError(f"{where}.crc_corrupt.message: VEHICLE_MOTION or DRIVER_BRAKE")
+    if "loss" in d:
+        f.loss = _num(d, "loss", where, lo=0.0, hi=1.0)
+    if "stall" in d:
+        w = d["stall"]
+        _check_keys(w, {"after_s", "ms"}, f"{where}.stall")
+        f.stall_after_s = _num(w, "after_s", f"{where}.stall", lo=0.0)
+        f.stall_ms = _num(w, "ms", f"{where}.stall", lo=1.0, hi=10_000.0)
     return f
 
 

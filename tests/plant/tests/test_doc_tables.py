@@ -292,3 +292,26 @@ def test_can_port_table_refuses_a_partial_run_and_writes_its_block(tmp_path):
     head, sub = new.split("<!-- table:can-port-subset ")
     assert "old" in head and "| high_mu | 47.83408647774921 m |" in sub
     assert "written by `tests/can_port/run --subset`" in sub
+
+
+def test_frame_loss_table_from_a_runs_figures(tmp_path):
+    """tests/matrix/frame_loss.py's table from a whole run's figures (data/frame-loss.json):
+    ratios to the case without loss, the distrusted inputs grouped by why, and the block
+    replaced in a document without touching the rest."""
+    from tests.matrix import frame_loss as fl
+
+    results = json.loads((DATA / "frame-loss.json").read_text())
+    block = fl.table(results)
+    rows = [r for r in block.splitlines() if r.startswith("| high_mu")]
+    assert [r.split(" | ")[1] for r in rows] == ["none", "loss 1 %", "loss 5 %", "loss 20 %", "stall 100 ms"]
+    hm = results["high_mu"]
+    ratio = hm["stall 100 ms"]["distance_m"] / hm["none"]["distance_m"]
+    assert rows[-1].endswith(f"| {ratio:.3f} |") and rows[0].endswith("| 1.000 |")
+    assert "| wheel speed fl, fr, rl, rr: second sender |" in rows[3]
+    assert "| no |" in rows[1]
+    doc = tmp_path / "doc.md"
+    doc.write_text("# Frame loss\n\nbefore\n\n<!-- table:frame-loss old -->\nold\n<!-- /table:frame-loss -->\nafter\n")
+    fl.write(doc, block)
+    text = doc.read_text()
+    assert text.startswith("# Frame loss\n\nbefore\n\n") and text.endswith("<!-- /table:frame-loss -->\nafter\n")
+    assert "old\n" not in text and text.count("| high_mu |") == 5

@@ -192,3 +192,52 @@ def test_tone_ring_in_the_plant_reads_the_rolling_wheel_and_drops_out_when_it_lo
     lock = next(i for i, o in enumerate(om) if o == 0.0)
     assert all(w == 0.0 for ti, w in zip(t, wss) if ti >= t[lock] + 0.060 + 0.001)
     assert wss[lock - 1] > 0.0
+
+
+def _frames_over(scn, steps):
+    """(step, frame id) of every frame the plant sends over `steps` steps from brake onset."""
+    p = runner.Plant(scn)
+    p.k = p.k0
+    out = []
+    for _ in range(steps):
+        out += [(p.k - p.k0, fid) for fid, _ in p.sensor_frames()]
+        p.k += 1
+    return p, out
+
+
+def test_frame_loss_drops_that_share_of_every_input_message_and_the_counters_move_on():
+    scn = load("high_mu")
+    scn.faults.loss = 0.05
+    p, out = _frames_over(scn, 4000)
+    _, full = _frames_over(load("high_mu"), 4000)
+    assert len(full) == 4000 + 2 * 400 and p.st["frames_lost"] == len(full) - len(out)
+    for fid in (cc.ID_WHEEL_SPEEDS, cc.ID_VEHICLE_MOTION, cc.ID_DRIVER_BRAKE):
+        n, m = sum(f == fid for _, f in full), sum(f == fid for _, f in out)
+        assert 0.03 < 1 - m / n < 0.07, f"{fid:#x}: {1 - m / n:.3f} lost"
+    # a lost frame still used its counter value: the next one skips it, as on a real bus
+    p = runner.Plant(load("high_mu"))
+    p.scn.faults.loss, p.k = 1.0, p.k0
+    assert p.sensor_frames() == []
+    p.scn.faults.loss = 0.0
+    p.k += 1
+    (fid, data), = p.sensor_frames()
+    q = runner.Plant(load("high_mu"))
+    q.k = q.k0 + 1
+    q.sensor_frames()  # step 0's frames built...
+    q.k = q.k0 + 1
+    assert (fid, data) == q.sensor_frames()[-1]  # ...so step 1's frame is the same bytes
+
+
+def test_a_stall_holds_every_frame_back_then_sends_them_at_once_in_order():
+    scn = load("high_mu")
+    scn.faults.stall_after_s, scn.faults.stall_ms = 0.1, 50.0
+    p, out = _frames_over(scn, 300)
+    _, full = _frames_over(load("high_mu"), 300)
+    assert [f for _, f in out] == [f for _, f in full], "frames lost or reordered by the stall"
+    at = [k for k, _ in out]
+    assert not any(100 <= k < 150 for k in at)
+    # the 50 held WHEEL_SPEEDS and 5 x 2 slow ones, then step 150's own three (a 10 ms step)
+    assert at.count(150) == 50 + 2 * 5 + 3
+    assert p.st["frames_stalled"] == 60
+    with pytest.raises(ScenarioError, match="stall"):
+        parse("[road]\nkind='uniform'\nmu=0.8\n[faults]\nstall={after_s=1.0}\n", "t")
