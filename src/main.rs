@@ -37,6 +37,8 @@ enum Command {
     Report(cli::report::Args),
     /// Watch absd on a bus or in a capture: a read-only terminal view at 10 Hz.
     Monitor(cli::monitor::Args),
+    /// Print the stored fault memory (DTCs, status, freeze frames) of a state directory.
+    Dtc(cli::dtc::Args),
 }
 
 fn main() -> ExitCode {
@@ -64,6 +66,7 @@ fn main() -> ExitCode {
         Command::Monitor(a) => cli::monitor::run(a),
         Command::Replay(a) => cli::replay::run(a),
         Command::Report(a) => cli::report::run(a),
+        Command::Dtc(a) => cli::dtc::run(a),
     };
     match result {
         Ok(code) => code,

@@ -23,6 +23,7 @@ mod dbc_load;
 mod dbc_props;
 mod dbc_vehicles;
 mod decode_cli;
+mod dtc_cli;
 mod hostile_bus;
 mod hostile_findings;
 mod hostile_secoc;

@@ -4,6 +4,7 @@
 pub mod check_config;
 pub mod dbc;
 pub mod decode;
+pub mod dtc;
 pub mod lockstep;
 pub mod monitor;
 pub mod replay;
