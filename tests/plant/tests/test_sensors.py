@@ -240,4 +240,4 @@ def test_a_stall_holds_every_frame_back_then_sends_them_at_once_in_order():
     assert at.count(150) == 50 + 2 * 5 + 3
     assert p.st["frames_stalled"] == 60
     with pytest.raises(ScenarioError, match="stall"):
-        parse("[road]\nkind='uniform'\nmu=0.8\n[faults]\nstall={after_s=1.0}\n", "t")
+        parse("v0_mps = 10.0\n[road]\nkind = 'uniform'\nsurface = 'dry_asphalt'\n[faults]\nstall = {after_s = 1.0}\n", "t")
