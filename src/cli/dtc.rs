@@ -7,7 +7,7 @@
 
 use absd::diag::dtc::code_text;
 use absd::diag::memory::{status, FaultMemory};
-use absd::diag::store::{decode, FILE_NAME};
+use absd::diag::store::{decode, FILE_NAME, MAX_FILE_BYTES};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -109,14 +109,14 @@ pub fn render(m: &FaultMemory, all: bool) -> String {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let path = args.state_dir.join(FILE_NAME);
-    let m = match std::fs::read(&path) {
+    let m = match absd::files::read_regular(&path, MAX_FILE_BYTES) {
         Ok(bytes) => decode(&bytes).map_err(|e| {
             super::coded(
                 super::EXIT_DATAERR,
                 format!("{}: not a fault memory absd can read: {e}", path.display()),
             )
         })?,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => FaultMemory::new(),
+        Err(e) if e.is_not_found() => FaultMemory::new(),
         Err(e) => {
             return Err(super::coded(
                 super::EXIT_NOINPUT,
