@@ -17,7 +17,8 @@ For each: the commands the plant received, how long the brakes were on the plant
 (no valid command for 20 ms: conventional braking), the wheel-seconds absd reported a wheel
 DEGRADED (driver pressure on that wheel), whether absd judged an input message compromised
 (its log), and the stopping distance against the case without loss. The table is written by this
-command (``--write``, between ``<!-- table:frame-loss -->`` markers) from the run's figures.
+command (``--write``, between its ``table:frame-loss`` markers, tests/doc_table.py) from the run's
+figures.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from tests import doc_table  # noqa: E402
 from tests.plant import runner  # noqa: E402
 from tests.plant.absd import DEFAULT_CONFIG  # noqa: E402
 from tests.plant.car_dynamics import WHEELS  # noqa: E402
@@ -43,6 +45,7 @@ SCENARIOS = ("high_mu", "opposite_mu", "split_mu", "wet_cobblestone")
 CASES = (("none", {}), ("loss 1 %", {"loss": 0.01}), ("loss 5 %", {"loss": 0.05}),
          ("loss 20 %", {"loss": 0.20}), ("stall 100 ms", {"stall_after_s": 1.0, "stall_ms": 100.0}))
 DEGRADED = 2
+NAME = "frame-loss"
 COMMAND = "python -m tests.matrix.frame_loss --write docs/results/frame-loss.md"
 
 
@@ -115,8 +118,8 @@ def _ratio(f: dict, base: dict) -> str:
 
 
 def table(results: dict) -> str:
-    lines = [f"<!-- table:frame-loss written by `{COMMAND}`; do not edit by hand -->",
-             "| scenario | case | frames lost / held | commands | brakes on fallback | wheel DEGRADED | "
+    """The table's rows (the block between its markers, tests/doc_table.py)."""
+    lines = ["| scenario | case | frames lost / held | commands | brakes on fallback | wheel DEGRADED | "
              "input judged compromised | distance | / no loss |",
              "|---|---|---|---|---|---|---|---|---|"]
     for name, cases in results.items():
@@ -127,21 +130,7 @@ def table(results: dict) -> str:
             lines.append(f"| {name} | {case} | {lost} | {f['commands']} | {f['fallback_s']:.3f} s | "
                          f"{f['degraded_wheel_s']:.3f} wheel-s | {comp} | {f['distance_m']:.3f} m | "
                          f"{_ratio(f, base)} |")
-    lines.append("<!-- /table:frame-loss -->")
     return "\n".join(lines)
-
-
-def write(path: Path, block: str) -> None:
-    """Replaces the table block of `path` (or appends it), leaving the rest as it is."""
-    text = path.read_text() if path.exists() else ""
-    start, end = "<!-- table:frame-loss", "<!-- /table:frame-loss -->"
-    if start in text and end in text:
-        a = text.index(start)
-        b = text.index(end) + len(end)
-        text = text[:a] + block + text[b:]
-    else:
-        text = (text.rstrip("\n") + "\n\n" if text else "") + block + "\n"
-    path.write_text(text)
 
 
 def main(argv=None) -> int:
@@ -157,12 +146,7 @@ def main(argv=None) -> int:
         results = run([s for s in a.scenarios.split(",") if s])
     if a.json:
         a.json.write_text(json.dumps(results, indent=1))
-    block = table(results)
-    if a.write:
-        write(a.write, block)
-    else:
-        print(block)
-    return 0
+    return doc_table.run("tests.matrix.frame_loss", a.write, NAME, f"`{COMMAND}`", lambda: table(results))
 
 
 if __name__ == "__main__":

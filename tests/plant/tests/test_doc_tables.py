@@ -311,7 +311,7 @@ def test_frame_loss_table_from_a_runs_figures(tmp_path):
     assert "| no |" in rows[1]
     doc = tmp_path / "doc.md"
     doc.write_text("# Frame loss\n\nbefore\n\n<!-- table:frame-loss old -->\nold\n<!-- /table:frame-loss -->\nafter\n")
-    fl.write(doc, block)
+    doc_table.write(doc, fl.NAME, fl.COMMAND, block)
     text = doc.read_text()
     assert text.startswith("# Frame loss\n\nbefore\n\n") and text.endswith("<!-- /table:frame-loss -->\nafter\n")
     assert "old\n" not in text and text.count("| high_mu |") == 5
