@@ -236,10 +236,17 @@ fn watch(port: &TestPort, d: Duration, seen: &mut Seen) {
 /// take for a loss of control (or a reload refusal that did not happen).
 /// What they are about is the judgement of live traffic, not timeouts.
 fn config(trigger: &str) -> Resolved {
-    test_config(&[
+    config_with(trigger, &[])
+}
+
+/// [`config`] with more dotted-key overrides.
+fn config_with(trigger: &str, more: &[(&str, &str)]) -> Resolved {
+    let mut keys = vec![
         ("loop.trigger", trigger),
         ("supervisor.wheel_speed_timeout_periods", "50"),
-    ])
+    ];
+    keys.extend_from_slice(more);
+    test_config(&keys)
 }
 
 /// A bus whose feeder has been sending for `live_for` since the socket
@@ -450,11 +457,7 @@ fn the_bus_restarts(trigger: &str, silence: Duration, driver: f64) -> (Seen, Run
     // The shipped idle timeout (systemd/absd.toml: 50 periods), not the
     // test config's 1 s: frame mode sees a silence of the whole bus only
     // through idle steps.
-    let r = test_config(&[
-        ("loop.trigger", trigger),
-        ("supervisor.wheel_speed_timeout_periods", "50"),
-        ("loop.idle_timeout_periods", "50"),
-    ]);
+    let r = config_with(trigger, &[("loop.idle_timeout_periods", "50")]);
     let (mut bus, port) = memory::pair();
     let (tx, rx) = bus.open(&r.plan.filters()).unwrap();
     let feeder = Feeder::start(port.injector());
