@@ -63,6 +63,46 @@ fn invalid_values_name_key_and_reason() {
 }
 
 #[test]
+fn diagnostics_keys_are_checked() {
+    let with = |section: &str| base_text() + "\n[diagnostics]\n" + section;
+    let e = parse_err(&with("state_directory = \"var/lib/absd\"\n"), &[]);
+    assert!(
+        e.contains("diagnostics.state_directory") && e.contains("not an absolute path"),
+        "{e}"
+    );
+    // A directory for a memory that is off does nothing: an error, not a silent default.
+    let e = parse_err(
+        &with("fault_memory = false\nstate_directory = \"/var/lib/absd\"\n"),
+        &[],
+    );
+    assert!(
+        e.contains("diagnostics.state_directory") && e.contains("fault_memory = false"),
+        "{e}"
+    );
+    let e = parse_err(&with("state_dir = \"/var/lib/absd\"\n"), &[]);
+    assert!(
+        e.contains("state_dir") && e.contains("unknown field"),
+        "{e}"
+    );
+    let e = parse_err(
+        &base_text(),
+        &[("ABSD__DIAGNOSTICS__FAULT_MEMORY", "maybe")],
+    );
+    assert!(e.contains("fault_memory"), "{e}");
+    let ok = config::parse(
+        &with("state_directory = \"/var/lib/absd\"\n"),
+        "test.toml",
+        EnvSource::Map(HashMap::new()),
+    )
+    .unwrap();
+    assert_eq!(
+        ok.diagnostics.state_directory.as_deref(),
+        Some(std::path::Path::new("/var/lib/absd"))
+    );
+    assert!(ok.diagnostics.fault_memory, "on by default");
+}
+
+#[test]
 fn environment_overrides_are_typed() {
     let m: HashMap<String, String> = [
         ("ABSD__LOOP__PERIOD_MS", "2"),

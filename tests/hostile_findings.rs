@@ -422,6 +422,7 @@ fn a_gap_under_the_timeout_then_a_late_loop_is_not_a_lost_sensor() {
                 input: InputId::Wheel(wh),
                 transition: Transition::Fault(FaultReason::Timeout),
                 at_step,
+                ..
             } = e
             {
                 faults.push((wh, at_step));

@@ -124,6 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 input,
                 transition,
                 at_step,
+                ..
             } = e
             {
                 if let Some(text) = describe_transition(input, transition) {

@@ -774,6 +774,7 @@ fn event_sink(events: &mut Vec<String>) -> impl FnMut(Event) + '_ {
             input,
             transition,
             at_step,
+            ..
         } = e
         {
             if let Some(text) = describe_transition(input, transition) {

@@ -80,6 +80,9 @@ pub struct Config {
     pub realtime: RealtimeConfig,
     #[serde(default)]
     pub telemetry: TelemetryConfig,
+    /// The fault memory (`[diagnostics]`; every key optional).
+    #[serde(default)]
+    pub diagnostics: DiagnosticsConfig,
     /// Yaw-moment control across the wheels (`[yaw_control]`; every key optional).
     #[serde(default)]
     pub yaw_control: crate::control::CrossWheelConfig,
@@ -482,6 +485,30 @@ pub struct TelemetryConfig {
     /// Minimum seconds between two log lines about the same fault.
     #[serde(default = "d_rate_limit")]
     pub fault_log_interval_s: f64,
+}
+
+/// `[diagnostics]`: the fault memory (`diag`, docs/diagnostics.md).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DiagnosticsConfig {
+    /// Keep a fault memory (DTCs with status, freeze frames). Off: absd
+    /// keeps none, in memory or on disk.
+    #[serde(default = "yes")]
+    pub fault_memory: bool,
+    /// Where the memory's file lives. Unset: systemd's `$STATE_DIRECTORY`
+    /// (`StateDirectory=absd`: /var/lib/absd); with neither, the memory is
+    /// kept in RAM only, and absd says so at start.
+    #[serde(default)]
+    pub state_directory: Option<PathBuf>,
+}
+
+impl Default for DiagnosticsConfig {
+    fn default() -> Self {
+        DiagnosticsConfig {
+            fault_memory: true,
+            state_directory: None,
+        }
+    }
 }
 
 /// A string and nothing else: the config crate would turn an integer into

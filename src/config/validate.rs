@@ -70,6 +70,21 @@ impl Config {
                 ),
             );
         }
+        let d = &self.diagnostics;
+        if let Some(dir) = &d.state_directory {
+            if !d.fault_memory {
+                return bad(
+                    "diagnostics.state_directory",
+                    "is set, but diagnostics.fault_memory = false keeps no memory to store there; remove one of the two".into(),
+                );
+            }
+            if !dir.is_absolute() {
+                return bad(
+                    "diagnostics.state_directory",
+                    format!("{} is not an absolute path", dir.display()),
+                );
+            }
+        }
         if let Err(why) = check_iface(&self.can.iface) {
             return bad("can.iface", why);
         }

@@ -38,6 +38,7 @@ use super::telemetry::{Counters, Event, InputId};
 use crate::config::Resolved;
 use crate::control::{Controller, CrossWheel, StepInput, StepOutput, WheelController, WheelParams};
 use crate::dbc::{E2eSpec, SecOcSpec, SignalCodec};
+use crate::diag::memory::LiveValues;
 use crate::estimate::{BrakeGain, GainSample, RefSpeedInput, ReferenceSpeed};
 use crate::frame::{make_id, Frame};
 use crate::plan::{CommandSpec, InputRef, StatusSpec, MAX_SLOTS, MAX_VALUES};
@@ -695,6 +696,7 @@ impl Core {
                     input: InputId::Wheel(k as u8),
                     transition: t,
                     at_step: step,
+                    live: self.live(),
                 });
             }
         }
@@ -747,6 +749,7 @@ impl Core {
                     input: id,
                     transition: t,
                     at_step: step,
+                    live: self.live(),
                 });
             }
         }
@@ -1209,6 +1212,21 @@ impl Core {
     /// Steps run so far.
     pub fn steps(&self) -> u64 {
         self.steps
+    }
+
+    /// The live values as they stand: the wheels' latest rim speeds (m/s,
+    /// NaN while unknown), the reference speed, and the last step's slip,
+    /// μ̂ and commands (the fault memory's freeze frame, `LiveBoard`).
+    pub fn live(&self) -> LiveValues {
+        LiveValues {
+            v_ref_mps: self.v_ref,
+            wheel_mps: self.wheel_raw_mps,
+            slip: self.report.map(|r| r.slip),
+            mu_hat: self.report.map(|r| r.mu_hat),
+            command_bar: self.report.map(|r| r.pressure_bar),
+            driver_bar: self.driver_bar,
+            mode: self.mode,
+        }
     }
 
     /// Fault bits for STATUS= lines: bit k = wheel k unusable, 4 ref, 5

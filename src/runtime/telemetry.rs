@@ -8,6 +8,7 @@
 //! events go through a bounded channel with `try_send`, and an event that does
 //! not fit is counted, not waited for.
 
+use crate::diag::memory::LiveValues;
 use crate::plan::MAX_SLOTS;
 use crate::supervisor::{FaultReason, Transition};
 use hdrhistogram::Histogram;
@@ -78,6 +79,80 @@ pub struct Counters {
     /// Latest overall mode (ABS_MODE encoding) and fault bits, for STATUS= lines.
     pub mode: AtomicU64,
     pub fault_bits: AtomicU64,
+    /// The loop's latest live values (freeze frames, diagnostics).
+    pub live: LiveBoard,
+}
+
+/// The loop's live values, published after every step for the slower side
+/// (the fault memory's freeze frames of faults that are not an input's, a
+/// diagnostic tester's live data): a sequence lock over relaxed atomics. The
+/// loop writes without waiting; a reader retries while a write is under way
+/// and gives up after a few tries (returning `None`), so it never waits for
+/// the loop either.
+#[derive(Default)]
+pub struct LiveBoard {
+    /// Odd while the loop writes; bumped twice per write.
+    seq: AtomicU64,
+    /// v_ref, wheel ×4, slip ×4, μ̂ ×4, command ×4, driver (f64 bits), mode.
+    words: [AtomicU64; LIVE_WORDS],
+}
+
+const LIVE_WORDS: usize = 19;
+
+impl LiveBoard {
+    /// Publishes `l` (the loop; one writer).
+    pub fn publish(&self, l: &LiveValues) {
+        use std::sync::atomic::{fence, Ordering::Release};
+        let s = self.seq.load(Relaxed);
+        self.seq.store(s.wrapping_add(1), Relaxed);
+        fence(Release);
+        let w = &self.words;
+        let mut i = 0;
+        let mut put = |x: f64| {
+            w[i].store(x.to_bits(), Relaxed);
+            i += 1;
+        };
+        put(l.v_ref_mps);
+        for a in [&l.wheel_mps, &l.slip, &l.mu_hat, &l.command_bar] {
+            a.iter().for_each(|&x| put(x));
+        }
+        put(l.driver_bar);
+        w[LIVE_WORDS - 1].store(u64::from(l.mode), Relaxed);
+        self.seq.store(s.wrapping_add(2), Release);
+    }
+
+    /// The latest whole set of values; `None` before the first step, or
+    /// when the loop was writing on every one of a few tries.
+    pub fn read(&self) -> Option<LiveValues> {
+        use std::sync::atomic::{fence, Ordering::Acquire};
+        for _ in 0..8 {
+            let s0 = self.seq.load(Acquire);
+            if s0 == 0 || s0 % 2 == 1 {
+                if s0 == 0 {
+                    return None;
+                }
+                std::hint::spin_loop();
+                continue;
+            }
+            let w: [u64; LIVE_WORDS] = std::array::from_fn(|i| self.words[i].load(Relaxed));
+            fence(Acquire);
+            if self.seq.load(Relaxed) != s0 {
+                continue;
+            }
+            let f = |i: usize| f64::from_bits(w[i]);
+            let four = |at: usize| [f(at), f(at + 1), f(at + 2), f(at + 3)];
+            return Some(LiveValues {
+                v_ref_mps: f(0),
+                wheel_mps: four(1),
+                slip: four(5),
+                mu_hat: four(9),
+                command_bar: four(13),
+                driver_bar: f(17),
+                mode: w[LIVE_WORDS - 1] as u8,
+            });
+        }
+        None
+    }
 }
 
 impl Counters {
@@ -122,6 +197,10 @@ pub enum Event {
         input: InputId,
         transition: Transition,
         at_step: u64,
+        /// The loop's values as the transition was judged (the fault
+        /// memory's freeze frame): this step's wheel speeds and driver
+        /// pressure, the previous step's estimate and commands.
+        live: LiveValues,
     },
     BusDown,
     BusUp {
@@ -273,6 +352,58 @@ pub fn slot_summary(name: &str, c: &SlotCounters) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_live_board_reads_back_whole_sets_of_values() {
+        let b = LiveBoard::default();
+        assert_eq!(b.read(), None, "nothing before the first step");
+        let l = |x: f64| LiveValues {
+            v_ref_mps: x,
+            wheel_mps: [x + 1.0, x + 2.0, f64::NAN, x + 4.0],
+            slip: [0.1, 0.2, 0.3, 0.4],
+            mu_hat: [0.5, 0.6, 0.7, 0.8],
+            command_bar: [10.0, 20.0, 30.0, 40.0],
+            driver_bar: 100.0 + x,
+            mode: 2,
+        };
+        b.publish(&l(1.0));
+        b.publish(&l(7.0));
+        let r = b.read().unwrap();
+        assert_eq!(r.v_ref_mps, 7.0);
+        assert_eq!(r.wheel_mps[..2], [8.0, 9.0]);
+        assert!(r.wheel_mps[2].is_nan());
+        assert_eq!(r.wheel_mps[3], 11.0);
+        assert_eq!(
+            (r.slip, r.mu_hat, r.command_bar),
+            (l(7.0).slip, l(7.0).mu_hat, l(7.0).command_bar)
+        );
+        assert_eq!((r.driver_bar, r.mode), (107.0, 2));
+        // A reader beside a writer only ever sees whole sets.
+        let b = std::sync::Arc::new(LiveBoard::default());
+        let w = {
+            let b = b.clone();
+            std::thread::spawn(move || {
+                // As the loop writes: a burst of stores, then a pause (a
+                // reader that only ever meets writes gives up, by design).
+                for i in 0..4_000 {
+                    b.publish(&l(f64::from(i)));
+                    if i % 4 == 0 {
+                        std::thread::yield_now();
+                    }
+                }
+            })
+        };
+        let mut seen = 0;
+        while !w.is_finished() {
+            if let Some(r) = b.read() {
+                assert_eq!(r.driver_bar - r.v_ref_mps, 100.0, "a torn read: {r:?}");
+                assert_eq!(r.wheel_mps[3] - r.v_ref_mps, 4.0, "a torn read: {r:?}");
+                seen += 1;
+            }
+        }
+        w.join().unwrap();
+        assert!(seen > 0);
+    }
 
     #[test]
     fn rate_limiter_counts_suppressed() {

@@ -69,11 +69,13 @@ def absd_binary(vcan):
 
 @pytest.fixture
 def start_absd(absd_binary):
-    """Factory: start_absd(trigger="frame") -> a running Absd; stopped (SIGTERM) at teardown."""
+    """Factory: start_absd(trigger="frame", env=None) -> a running Absd (env: added to its
+    environment); stopped (SIGTERM) at teardown."""
     procs = []
 
-    def start(trigger: str = "frame"):
-        p = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger=trigger, env=ifaces.absd_env() or None)
+    def start(trigger: str = "frame", env: dict[str, str] | None = None):
+        p = absd_mod.Absd(absd_mod.DEFAULT_CONFIG, absd_binary, trigger=trigger,
+                          env={**ifaces.absd_env(), **(env or {})} or None)
         procs.append(p)
         return p
 

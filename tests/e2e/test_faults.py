@@ -6,6 +6,8 @@ CRC test) and checks what the plant and absd's status pages show.
 from __future__ import annotations
 
 import math
+import re
+import subprocess
 import signal
 import tomllib
 
@@ -133,12 +135,13 @@ def test_sigkill_plant_falls_back(start_absd):
     assert m["stopped"], "the stop did not end after absd was killed"
 
 
-def test_controller_error_frames_are_reported_and_absd_keeps_controlling(start_absd):
+def test_controller_error_frames_are_reported_and_absd_keeps_controlling(start_absd, absd_binary, tmp_path):
     """A real controller's error frames (vcan has no controller: sent here from a raw socket, as
     python-can sends ``is_error_frame`` messages): error-passive at 1.0 s, bus-off at 1.2 s, the
     restart at 1.5 s. absd holds FLT_BUS in its status while error-passive or bus-off, clears it
     after the restart, logs each state once, and controls throughout: its commands, and so the
-    stop, are those of the same run without error frames to the last digit (lockstep)."""
+    stop, are those of the same run without error frames to the last digit (lockstep). The fault
+    memory keeps the bus-off (U0001-88): failed this cycle, passed again after the restart."""
     import can
 
     from tests.e2e import ifaces
@@ -155,7 +158,7 @@ def test_controller_error_frames_are_reported_and_absd_keeps_controlling(start_a
             errbus.send(can.Message(arbitration_id=cls, data=data, is_error_frame=True, is_extended_id=False))
             sent.append(plant.t)
 
-    d = start_absd("frame")
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
     try:
         res = runner.run(load("wet_cobblestone"), "lockstep", daemon=True, on_step=hook)
     finally:
@@ -182,3 +185,72 @@ def test_controller_error_frames_are_reported_and_absd_keeps_controlling(start_a
     assert any(r[ci[f"abs_{w}"]] == 1 for r in abs_after for w in WHEELS), "no ABS after the restart"
     for text in ("CAN controller error-passive", "CAN controller bus-off", "back to error-active"):
         assert text in log, f"absd's log does not say {text!r}\n{log[-2000:]}"
+    _, dtcs = _read_dtcs(absd_binary, tmp_path)
+    status, _ = dtcs.get(0xC00188, (0, []))
+    assert status & FAILED_THIS_CYCLE and not status & 0x01, f"U0001-88: status {status:02X}"
+
+
+DTC_LINE = re.compile(r"^(C|U)(\d{4})-([0-9A-F]{2}) \(0x([0-9A-F]{6})\) .*: status 0x([0-9A-F]{2})")
+FREEZE = re.compile(r"freeze frame: v_ref (\S+) m/s, wheels \[([^\]]*)\]")
+
+
+def _read_dtcs(absd_binary, state_dir) -> tuple[int, dict[int, tuple[int, list[float]]]]:
+    """`absd dtc --state-dir` as a workshop runs it: (operation cycle, {DTC number: (status,
+    the freeze frame's four rim speeds in m/s, NaN where unknown)})."""
+    out = subprocess.run([str(absd_binary), "dtc", "--state-dir", str(state_dir)], capture_output=True,
+                         text=True, timeout=30, check=True).stdout
+    lines = out.splitlines()
+    cycle = int(lines[0].removeprefix("operation cycle "))
+    dtcs, last = {}, None
+    for line in lines[1:]:
+        if m := DTC_LINE.match(line):
+            last = int(m.group(4), 16)
+            dtcs[last] = (int(m.group(5), 16), [])
+        elif (m := FREEZE.search(line)) and last is not None:
+            speeds = [float("nan") if x.strip() == "?" else float(x) for x in m.group(2).split(",")]
+            dtcs[last] = (dtcs[last][0], speeds)
+    return cycle, dtcs
+
+
+CONFIRMED, FAILED_THIS_CYCLE = 0x08, 0x02
+
+
+def test_a_sensor_fault_is_kept_in_the_fault_memory_with_its_freeze_frame(start_absd, absd_binary, tmp_path):
+    """Issue 19: absd under a StateDirectory (systemd's $STATE_DIRECTORY) keeps the FL sensor's
+    fault as a confirmed DTC, with a freeze frame whose other wheel speeds are within 1 % of the
+    plant's at that moment; after a restart (the next operation cycle) the DTC is still there,
+    confirmed, no longer failed this cycle."""
+    scn = load("wet_cobblestone")
+    scn.faults.wheel_sna, scn.faults.wheel_sna_after_s = 0, T_FAULT  # FL becomes SNA
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
+    res = runner.run(scn, "lockstep", daemon=True)
+    assert d.stop(timeout=5.0) == 0, d.log_text()[-2000:]
+    assert "fault memory " + str(tmp_path / "faults.json") in d.log_text()
+    cycle, dtcs = _read_dtcs(absd_binary, tmp_path)
+    assert cycle == 1
+    fl = {n: v for n, v in dtcs.items() if n >> 8 == 0x5011}  # C1011-xx: wheel-speed sensor FL
+    assert fl, f"no DTC of the FL sensor: {sorted(hex(n) for n in dtcs)}"
+    others = [hex(n) for n in dtcs if n >> 8 in (0x5012, 0x5013, 0x5014)]
+    assert not others, f"DTCs of healthy wheels: {others}"
+    number, (status, speeds) = next(iter(fl.items()))
+    assert status & CONFIRMED and status & FAILED_THIS_CYCLE, f"{number:06X}: status {status:02X}"
+    # The freeze frame is the step that judged FL faulted: between the fault and the first status
+    # that says so. The other wheels' rim speeds against the plant's (omega x radius) there.
+    radius = tomllib.loads(DEFAULT_CONFIG.read_text())["wheels"]["fr"]["radius_m"]
+    t_deg = next(t for t, s in _after(res, "state_FL", T_FAULT) if s == DEGRADED)
+    window = [r for r in res.rows if T_FAULT <= r[0] <= t_deg]
+    ci = {c: i for i, c in enumerate(res.columns)}
+
+    def worst(r):
+        return max(abs(speeds[k] - r[ci[f"omega_{w}"]] * radius) / (r[ci[f"omega_{w}"]] * radius)
+                   for k, w in enumerate(WHEELS) if k > 0)
+
+    best = min(window, key=worst)
+    assert worst(best) <= 0.01, f"freeze frame {speeds} against the plant at {best[0]:.3f} s: {worst(best):.2%}"
+
+    start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)}).stop(timeout=5.0)
+    cycle, again = _read_dtcs(absd_binary, tmp_path)
+    assert cycle == 2
+    status2, speeds2 = again[number]
+    assert status2 & CONFIRMED and not status2 & FAILED_THIS_CYCLE, f"{number:06X}: status {status2:02X}"
+    assert list(map(str, speeds2)) == list(map(str, speeds)), "the freeze frame changed across the restart"

@@ -256,6 +256,7 @@ impl<T: CanTx> ControlLoop<T> {
         };
         let out: StepOutputs = self.core.step(now_ns, ctx, &mut emit);
         self.core.account(c, &out);
+        c.live.publish(&self.core.live());
         if let Some(t) = st.tx.as_mut() {
             let mut send = |f: &Frame, counter: &AtomicU64| match t.send(f) {
                 Ok(()) => {

@@ -104,7 +104,7 @@ pub fn needs_restart(old: &Resolved, new: &Resolved) -> Option<&'static str> {
         dbg(&s)
     };
     let rx_rate = |r: &Resolved| dbg(&r.plan.slots.iter().map(|m| m.rx_rate).collect::<Vec<_>>());
-    let named: [(&'static str, String, String); 10] = [
+    let named: [(&'static str, String, String); 11] = [
         ("[can]", dbg(&o.can), dbg(&n.can)),
         ("[dbc]", dbg(&o.dbc), dbg(&n.dbc)),
         ("[inputs]", dbg(&o.inputs), dbg(&n.inputs)),
@@ -131,6 +131,11 @@ pub fn needs_restart(old: &Resolved, new: &Resolved) -> Option<&'static str> {
         ),
         ("[realtime]", dbg(&o.realtime), dbg(&n.realtime)),
         ("[telemetry]", dbg(&o.telemetry), dbg(&n.telemetry)),
+        (
+            "[diagnostics]",
+            dbg(&o.diagnostics),
+            dbg(&n.diagnostics),
+        ),
     ];
     if let Some((what, _, _)) = named.iter().find(|(_, a, b)| a != b) {
         return Some(what);

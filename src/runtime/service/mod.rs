@@ -31,6 +31,7 @@
 //! next reload; READY=1 follows in every case. The running configuration is
 //! never left half-applied.
 
+pub mod diagnostics;
 mod logging;
 mod notify;
 mod report;
@@ -41,10 +42,12 @@ pub use logging::{init as init_logging, JOURNAL_FIELD_PREFIX};
 use crate::can_io::socketcan::{SocketCanBus, SocketCanOptions};
 use crate::can_io::{BusError, CanBus};
 use crate::config::{self, ConfigError, EnvSource, Resolved, WHEEL_NAMES};
+use crate::diag::memory::TestResult;
 use crate::runtime::daemon::{
     open_with_retry, start, Backoff, ReloadError, ReloadOutcome, Running, StartError, StartOptions,
 };
 use crate::runtime::telemetry::{LoopHistograms, RateLimiter};
+use diagnostics::{Diagnostics, Keeping};
 use report::{log_counters, log_event, memory_kib, status_line};
 use signals::{Action, Signals};
 use std::path::{Path, PathBuf};
@@ -172,6 +175,8 @@ where
         e => ServiceError::Internal(e.to_string()),
     })?;
     let realtime_note = report_realtime(&resolved, &run);
+    let (mut diag, diag_note) = open_diagnostics(&resolved, &run);
+    let start_note = format!("{realtime_note}{diag_note}");
     info!(
         event = "ready",
         iface = resolved.config.can.iface.as_str(),
@@ -180,7 +185,7 @@ where
     );
     let mut reload_note = String::new();
     let status = |r: &Resolved, run: &Running, reload_note: &str| {
-        format!("{}{realtime_note}{reload_note}", status_line(r, run))
+        format!("{}{start_note}{reload_note}", status_line(r, run))
     };
     notify::ready(&status(&resolved, &run, &reload_note));
 
@@ -200,11 +205,19 @@ where
     let mut total = LoopHistograms::new();
     let handle = run.shutdown_handle();
     let t_start = Instant::now();
-    let drain = |run: &Running, total: &mut LoopHistograms, limiter: &mut RateLimiter| {
+    let mut last_drain = Instant::now();
+    let mut drain = |run: &Running,
+                     total: &mut LoopHistograms,
+                     limiter: &mut RateLimiter,
+                     diag: &mut Diagnostics| {
         let now = t_start.elapsed().as_nanos() as u64;
+        let wall = diagnostics::wall_ns();
         while let Ok(ev) = run.events.try_recv() {
+            diag.on_event(&ev, wall);
             log_event(ev, limiter, now);
         }
+        diag.tick(last_drain.elapsed(), &run.counters, wall);
+        last_drain = Instant::now();
         while let Ok(mut h) = run.histograms.try_recv() {
             info!(event = "stats", "loop: {}", h.summary());
             let _ = total.lateness.add(&h.lateness);
@@ -238,7 +251,7 @@ where
                 last_wd_steps = steps;
             }
             _ = ev_tick.tick() => {
-                drain(&run, &mut total, &mut limiter);
+                drain(&run, &mut total, &mut limiter, &mut diag);
                 if let Some(outcome) = run.reload_outcome() {
                     reload_note = report_reload(outcome);
                     notify::ready(&status(run.config(), &run, &reload_note));
@@ -251,12 +264,33 @@ where
     }
     notify::notify(&[sd_notify::NotifyState::Stopping]);
     while !run.finished() {
-        drain(&run, &mut total, &mut limiter);
+        drain(&run, &mut total, &mut limiter, &mut diag);
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
-    drain(&run, &mut total, &mut limiter);
+    drain(&run, &mut total, &mut limiter, &mut diag);
     let r = run.config().clone();
     log_counters(&r, &run, "final");
+    if let Some(st) = diag.finish() {
+        let level_error = st.errors > 0;
+        let text = format!(
+            "fault memory: {} writes, {} coalesced, {} failed{}",
+            st.writes,
+            st.coalesced,
+            st.errors,
+            st.last_error
+                .as_deref()
+                .map_or(String::new(), |e| format!(" (last: {e})"))
+        );
+        if level_error {
+            error!(
+                event = "diagnostics",
+                fault = "fault_memory_write",
+                "{text}"
+            );
+        } else {
+            info!(event = "diagnostics", "{text}");
+        }
+    }
     let last = tokio::task::spawn_blocking(move || run.join())
         .await
         .map_err(|e| ServiceError::Internal(format!("join: {e}")))?;
@@ -442,6 +476,63 @@ impl WaitLog {
                 since.elapsed().as_secs()
             );
             self.last_line = Instant::now();
+        }
+    }
+}
+
+/// Opens the fault memory (`[diagnostics]`, systemd's `$STATE_DIRECTORY`)
+/// and logs where it is kept; returns the memory and what the STATUS= line
+/// should keep saying.
+fn open_diagnostics(r: &Resolved, run: &Running) -> (Diagnostics, String) {
+    let rt = &r.config.realtime;
+    let requested = rt.mlockall || rt.sched_fifo_priority.is_some() || rt.cpu_affinity.is_some();
+    let realtime = requested.then_some(if run.realtime_warnings.is_empty() {
+        TestResult::Passed
+    } else {
+        TestResult::Failed
+    });
+    // systemd lists one directory per StateDirectory= entry, ':'-separated.
+    let systemd_dir = std::env::var_os("STATE_DIRECTORY").and_then(|v| {
+        std::env::split_paths(&v)
+            .next()
+            .filter(|p| !p.as_os_str().is_empty())
+    });
+    let named = r.config.diagnostics.state_directory.is_some() || systemd_dir.is_some();
+    let (diag, notes) = Diagnostics::open(&r.config.diagnostics, systemd_dir, realtime);
+    for n in notes {
+        warn!(event = "diagnostics", fault = "fault_memory_refused", "{n}");
+    }
+    match diag.keeping() {
+        Keeping::Off => {
+            info!(
+                event = "diagnostics",
+                "fault memory off (diagnostics.fault_memory = false)"
+            );
+            (diag, "; fault memory off".into())
+        }
+        Keeping::File(path) => {
+            info!(
+                event = "diagnostics",
+                "fault memory {} (operation cycle {})",
+                path.display(),
+                diag.memory().lock().map_or(0, |m| m.operation_cycle())
+            );
+            (diag, String::new())
+        }
+        Keeping::RamOnly(why) => {
+            if named {
+                error!(
+                    event = "diagnostics",
+                    fault = "fault_memory_not_persisted",
+                    "fault memory kept in RAM only, lost at exit: {why}"
+                );
+            } else {
+                warn!(
+                    event = "diagnostics",
+                    "fault memory kept in RAM only, lost at exit: {why}"
+                );
+            }
+            (diag, "; fault memory in RAM only".into())
         }
     }
 }

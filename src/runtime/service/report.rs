@@ -161,8 +161,7 @@ pub fn log_event(ev: Event, limiter: &mut RateLimiter, now_ns: u64) {
         Event::Input {
             input,
             transition,
-            at_step,
-        } => {
+            at_step, .. } => {
             let Some(text) = describe_transition(input, transition) else {
                 return;
             };
