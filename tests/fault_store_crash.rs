@@ -13,6 +13,12 @@
 //! test only. The directory is under CARGO_TARGET_TMPDIR, on the disk the
 //! build uses (not a tmpfs, where fsync costs nothing and the window
 //! between the temporary file and the rename is narrow).
+//!
+//! `powercut_guest` is the guest half of `tests/powercut/run`, the same
+//! states under hard power-offs of a QEMU guest: a SIGKILL leaves the
+//! kernel's page cache intact, so only a power cut tests the fsyncs. It
+//! lives here to share `state` and `sequence`, and does nothing unless
+//! `POWERCUT_DIR_ENV` is set.
 
 use absd::diag::store::TMP_NAME;
 use absd::diag::{
@@ -26,6 +32,10 @@ use std::time::{Duration, Instant};
 const CHILD_ENV: &str = "ABSD_FAULT_STORE_CHILD_DIR";
 const MODE_ENV: &str = "ABSD_FAULT_STORE_CHILD_MODE";
 const KILLS: u64 = 100;
+const POWERCUT_DIR_ENV: &str = "ABSD_POWERCUT_DIR";
+const POWERCUT_TTY_ENV: &str = "ABSD_POWERCUT_TTY";
+const POWERCUT_CUT_ENV: &str = "ABSD_POWERCUT_CUT";
+const POWERCUT_SAVE_ENV: &str = "ABSD_POWERCUT_SAVE";
 
 /// The memory of sequence number `s` (>= 1): between 1 and all of the DTCs
 /// failed, some confirmed, freeze frames and times from `s`.
@@ -89,6 +99,102 @@ fn child_writer() {
             s += 1;
             store.save(&state(s)).unwrap();
         }
+    }
+}
+
+/// The guest half of `tests/powercut/run` (issue 19's hard power-offs): run
+/// in a QEMU guest on an ext4 file system on a virtio disk, with
+/// `POWERCUT_DIR_ENV` set to the state directory there. First it loads what
+/// the previous boot left and reports it (`check <seq> tmp=<0|1> whole=<0|1>
+/// corrupt=<n>`, or `refused <why>`); the host compares that with the last
+/// save the previous boot reported done. Then, unless `POWERCUT_CUT_ENV` is
+/// `check`, it saves `state(s)` for s = the loaded sequence + 1, + 2, ... as
+/// fast as it can and reports `ok <s>` after each `save` returned, until
+/// the power goes: `sysrq:<ms>` makes a thread of its own write `o` to
+/// /proc/sysrq-trigger that many ms after the first save started (a power-off
+/// without any sync), `quit` waits for the host to quit QEMU over its
+/// monitor.
+///
+/// The reports go to `POWERCUT_TTY_ENV` (the guest's second serial port,
+/// whose other end is the host's pipe) with a `tcdrain` after each, so a
+/// line is in the host's hands before the next save begins: the file after
+/// the cut must be the state of the last `ok` line or of the save after it,
+/// nothing else. `POWERCUT_SAVE_ENV` selects a broken save (`in-place`,
+/// `no-fsync`) that exists only here, to show that the power cut catches
+/// what it is meant to catch; the default is `Store::save`.
+#[test]
+fn powercut_guest() {
+    let Some(dir) = std::env::var_os(POWERCUT_DIR_ENV) else {
+        return; // a normal run of the suite: nothing to do
+    };
+    let dir = std::path::PathBuf::from(dir);
+    let tty_path = std::env::var(POWERCUT_TTY_ENV).unwrap_or_else(|_| "/dev/ttyS1".into());
+    let cut = std::env::var(POWERCUT_CUT_ENV).unwrap_or_default();
+    let save_kind = std::env::var(POWERCUT_SAVE_ENV).unwrap_or_else(|_| "store".into());
+    let mut tty = std::fs::OpenOptions::new()
+        .write(true)
+        .open(&tty_path)
+        .unwrap_or_else(|e| panic!("{tty_path}: {e}"));
+    let mut report = |line: String| {
+        use std::io::Write;
+        use std::os::fd::AsRawFd;
+        tty.write_all(format!("powercut: {line}\n").as_bytes())
+            .unwrap();
+        // SAFETY: tcdrain on a file descriptor we own; it only waits.
+        let rc = unsafe { libc::tcdrain(tty.as_raw_fd()) };
+        assert_eq!(rc, 0, "tcdrain: {}", std::io::Error::last_os_error());
+    };
+    let store = Store::new(&dir);
+    let tmp = dir.join(TMP_NAME).exists();
+    let mut s = match store.load() {
+        Ok(m) => {
+            let s = sequence(&m);
+            let whole = if s > 0 {
+                m == state(s)
+            } else {
+                m == FaultMemory::new()
+            };
+            let corrupt = files(&dir).iter().filter(|n| n.contains("corrupt")).count();
+            report(format!(
+                "check {s} tmp={} whole={} corrupt={corrupt}",
+                u8::from(tmp),
+                u8::from(whole)
+            ));
+            s
+        }
+        Err(e) => {
+            // As the daemon would: the memory starts empty (the file is aside).
+            report(format!("refused {e}"));
+            0
+        }
+    };
+    if cut == "check" {
+        return;
+    }
+    if let Some(ms) = cut.strip_prefix("sysrq:") {
+        let ms: u64 = ms.parse().expect("sysrq:<ms>");
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(ms));
+            // The power-off: no sync, no unmount; the page cache is lost.
+            std::fs::write("/proc/sysrq-trigger", b"o").unwrap();
+        });
+    }
+    report(format!("writing {} {cut} {save_kind}", s + 1));
+    loop {
+        s += 1;
+        match save_kind.as_str() {
+            "store" => store.save(&state(s)).unwrap(),
+            "in-place" => {
+                std::fs::write(store.path(), absd::diag::store::encode(&state(s))).unwrap()
+            }
+            "no-fsync" => {
+                let tmp = dir.join(TMP_NAME);
+                std::fs::write(&tmp, absd::diag::store::encode(&state(s))).unwrap();
+                std::fs::rename(&tmp, store.path()).unwrap();
+            }
+            other => panic!("{POWERCUT_SAVE_ENV}={other}: store, in-place or no-fsync"),
+        }
+        report(format!("ok {s}"));
     }
 }
 
