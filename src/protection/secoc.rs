@@ -54,6 +54,13 @@ impl SecOcKey {
     pub fn from_bytes(b: [u8; 16]) -> Self {
         SecOcKey(b)
     }
+
+    /// The key's bytes, for another AES-128-CMAC user in the crate (the UDS
+    /// server's SecurityAccess keys: `uds::server`). Crate-private so that
+    /// key material does not leave the library.
+    pub(crate) fn as_bytes(&self) -> &[u8; 16] {
+        &self.0
+    }
 }
 
 /// Where the key comes from.
