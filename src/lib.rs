@@ -39,7 +39,9 @@ pub mod can_io;
 pub mod supervisor;
 // The 1 kHz control loop, trigger modes, status, telemetry, lifecycle.
 pub mod diag;
+// The UDS (ISO 14229-1) server over kernel ISO-TP: below runtime, which wires it.
 pub mod runtime;
+pub mod uds;
 
 // `absd monitor`: decoded bus state -> the text of a terminal view.
 pub mod monitor;
