@@ -39,6 +39,8 @@ enum Command {
     Monitor(cli::monitor::Args),
     /// Print the stored fault memory (DTCs, status, freeze frames) of a state directory.
     Dtc(cli::dtc::Args),
+    /// Serve a stored fault memory over UDS (ISO-TP) without the control loop: a bench tool.
+    UdsServe(cli::uds_serve::Args),
 }
 
 fn main() -> ExitCode {
@@ -67,6 +69,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => cli::replay::run(a),
         Command::Report(a) => cli::report::run(a),
         Command::Dtc(a) => cli::dtc::run(a),
+        Command::UdsServe(a) => cli::uds_serve::run(a),
     };
     match result {
         Ok(code) => code,

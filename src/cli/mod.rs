@@ -11,6 +11,7 @@ pub mod replay;
 pub mod report;
 pub mod run;
 pub mod sim;
+pub mod uds_serve;
 
 use std::process::ExitCode;
 
