@@ -71,7 +71,7 @@ extern "C" fn on_signal(_: libc::c_int) {
 }
 
 /// The `[uds]` section of `path` and its `[can] fd`, and the file's CRC-32.
-fn read_config(path: &PathBuf) -> anyhow::Result<(UdsConfig, bool, u32)> {
+fn read_config(path: &std::path::Path) -> anyhow::Result<(UdsConfig, bool, u32)> {
     let text = absd::files::read_regular_text(path, absd::files::CONFIG_MAX_BYTES)
         .map_err(|e| super::coded(super::EXIT_NOINPUT, format!("{}: {e}", path.display())))?;
     let bad = |m: String| super::coded(super::EXIT_CONFIG, format!("{}: {m}", path.display()));

@@ -487,7 +487,7 @@ impl Server {
     }
 
     fn read_data(&mut self, req: &[u8]) -> Reply {
-        if req.len() < 3 || (req.len() - 1) % 2 != 0 {
+        if req.len() < 3 || !(req.len() - 1).is_multiple_of(2) {
             return Err(nrc::INCORRECT_LENGTH);
         }
         let live: LiveData = self.backend.live();
