@@ -750,7 +750,7 @@ fn request() -> impl Strategy<Value = Vec<u8>> {
         ]),
         1 => any::<u8>(),
     ];
-    (
+    let random = (
         sid,
         sub,
         prop::collection::vec(any::<u8>(), 0..24),
@@ -761,28 +761,67 @@ fn request() -> impl Strategy<Value = Vec<u8>> {
             v.extend(rest);
             v.truncate(len);
             v
-        })
+        });
+    // The steps to the states random bytes never reach: the extended
+    // session, a seed, the right key for it (the test's seed source always
+    // gives SEED), so that the fuzz also runs unlocked.
+    let mut key = vec![0x27, 0x02];
+    key.extend_from_slice(&KEY);
+    let steps = prop::sample::select(vec![
+        vec![0x10, 0x03],
+        vec![0x27, 0x01],
+        key,
+        vec![0x85, 0x02],
+        vec![0x85, 0x81],
+        vec![0x11, 0x01],
+        vec![0x14, 0xFF, 0xFF, 0xFF],
+        vec![0x19, 0x04, 0x50, 0x11, 0x87, 0xFF],
+        vec![0x22, 0xFD, 0x08, 0xF1, 0x95],
+    ]);
+    prop_oneof![3 => random, 2 => steps]
 }
 
 /// How many request sequences the fuzz runs (each up to 32 requests).
 const FUZZ_CASES: u32 = 10_000;
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: FUZZ_CASES, ..ProptestConfig::default() })]
-
-    /// Random sequences of requests (SIDs, sub-functions, lengths, bytes,
-    /// addressing, time steps up to 12 s) against a server with a key:
-    /// never a panic, every answer valid for its request.
-    #[test]
-    fn fuzz_requests_never_panic_and_answer_validly(
-        seq in prop::collection::vec((request(), any::<bool>(), 0u64..12_000_000_000), 1..32)
-    ) {
+/// Random sequences of requests (SIDs, sub-functions, lengths, bytes,
+/// addressing, time steps mostly under 1 s, some up to 12 s; and a share of
+/// well-formed requests that reach the extended session and the unlocked
+/// state) against a server with a key: never a
+/// panic, every answer valid for its request, no suppressed NRC sent on
+/// functional addressing. Prints how many requests it ran.
+#[test]
+fn fuzz_requests_never_panic_and_answer_validly() {
+    use proptest::test_runner::{Config, TestRunner};
+    use std::cell::Cell;
+    let requests = Cell::new(0u64);
+    let answered = Cell::new(0u64);
+    let mut runner = TestRunner::new(Config {
+        cases: FUZZ_CASES,
+        failure_persistence: None,
+        ..Config::default()
+    });
+    let seqs = prop::collection::vec(
+        (
+            request(),
+            any::<bool>(),
+            prop_oneof![4 => 0u64..1_000_000_000, 1 => 0u64..12_000_000_000],
+        ),
+        1..32,
+    );
+    let result = runner.run(&seqs, |seq| {
         let (mut s, _) = setup();
         let mut now = 0u64;
         for (req, functional, dt) in seq {
             now += dt;
-            let a = if functional { Addressing::Functional } else { Addressing::Physical };
+            let a = if functional {
+                Addressing::Functional
+            } else {
+                Addressing::Physical
+            };
             let resp = s.handle(&req, a, now);
+            requests.set(requests.get() + 1);
+            answered.set(answered.get() + u64::from(resp.is_some()));
             if let Err(e) = valid_answer(&req, &resp) {
                 prop_assert!(false, "{}", e);
             }
@@ -792,5 +831,15 @@ proptest! {
                 }
             }
         }
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
     }
+    eprintln!(
+        "fuzz: {FUZZ_CASES} sequences, {} requests, {} answered",
+        requests.get(),
+        answered.get()
+    );
+    assert!(requests.get() >= u64::from(FUZZ_CASES));
 }
