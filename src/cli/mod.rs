@@ -22,6 +22,7 @@ pub const EXIT_DATAERR: u8 = 65; // EX_DATAERR: bad DBC, scenario or config cont
 pub const EXIT_NOINPUT: u8 = 66; // EX_NOINPUT: a file could not be opened
 pub const EXIT_UNAVAILABLE: u8 = 69; // EX_UNAVAILABLE: CAN interface missing
 pub const EXIT_SOFTWARE: u8 = 70; // EX_SOFTWARE
+pub const EXIT_TEMPFAIL: u8 = 75; // EX_TEMPFAIL: a restart was asked for (UDS ECUReset)
 pub const EXIT_CONFIG: u8 = 78; // EX_CONFIG
 
 /// Picks the exit code for an error by looking for a [`CodedError`] in its

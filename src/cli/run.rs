@@ -4,9 +4,11 @@
 //! or a required real-time option that cannot be had exits 78 (EX_CONFIG:
 //! restarting cannot fix it, and the unit's RestartPreventExitStatus=78
 //! stops systemd from trying), a missing interface with waiting off 69
-//! (EX_UNAVAILABLE: Restart=on-failure retries), anything else 70.
+//! (EX_UNAVAILABLE: Restart=on-failure retries), an ECUReset from a UDS
+//! tester 75 (EX_TEMPFAIL, after the hand-back: Restart=on-failure starts
+//! absd again), anything else 70.
 
-use super::{coded, EXIT_CONFIG, EXIT_SOFTWARE, EXIT_UNAVAILABLE};
+use super::{coded, EXIT_CONFIG, EXIT_SOFTWARE, EXIT_TEMPFAIL, EXIT_UNAVAILABLE};
 use absd::config::{self, Resolved};
 use absd::runtime::service::{self, ServiceError, ServiceOptions};
 use std::path::PathBuf;
@@ -39,6 +41,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 ServiceError::Config(_) | ServiceError::Realtime(_) => EXIT_CONFIG,
                 ServiceError::Unavailable(_) => EXIT_UNAVAILABLE,
                 ServiceError::Internal(_) => EXIT_SOFTWARE,
+                ServiceError::ResetRequested => EXIT_TEMPFAIL,
             };
             Err(coded(code, e))
         }

@@ -83,6 +83,9 @@ pub struct Config {
     /// The fault memory (`[diagnostics]`; every key optional).
     #[serde(default)]
     pub diagnostics: DiagnosticsConfig,
+    /// The UDS server over ISO-TP (`[uds]`, off by default; docs/uds.md).
+    #[serde(default)]
+    pub uds: crate::uds::UdsConfig,
     /// Yaw-moment control across the wheels (`[yaw_control]`; every key optional).
     #[serde(default)]
     pub yaw_control: crate::control::CrossWheelConfig,

@@ -85,6 +85,9 @@ impl Config {
                 );
             }
         }
+        if let Err(e) = self.uds.validate(self.can.fd) {
+            return bad("[uds]", e.to_string());
+        }
         if let Err(why) = check_iface(&self.can.iface) {
             return bad("can.iface", why);
         }

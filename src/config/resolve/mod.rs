@@ -126,9 +126,41 @@ pub fn resolve_with(cfg: &Config, dbs: &[Database], origin: &str) -> Result<Reso
         status,
         period_ns: (cfg.loop_.period_ms * 1e6).round() as u64,
     };
+    check_uds_ids(cfg, &plan, origin)?;
     Ok(Resolved {
         config: cfg.clone(),
         plan,
         notes: cx.notes,
     })
+}
+
+/// `[uds]`: its identifiers are none of the frames absd reads or sends (a
+/// tester's request would be taken for an input, or absd's own frames for a
+/// request).
+fn check_uds_ids(cfg: &Config, plan: &Plan, origin: &str) -> Result<(), ConfigError> {
+    let Some(ids) = cfg.uds.ids() else {
+        return Ok(());
+    };
+    let used: Vec<(u32, bool)> = plan
+        .filters()
+        .into_iter()
+        .chain([(plan.command.id, plan.command.extended)])
+        .chain(plan.status.as_ref().map(|s| (s.id, s.extended)))
+        .collect();
+    for (key, id) in [
+        ("uds.physical_request_id", ids.physical),
+        ("uds.functional_request_id", ids.functional),
+        ("uds.response_id", ids.response),
+    ] {
+        if used.contains(&(id, ids.extended)) {
+            return Err(ConfigError::Invalid {
+                origin: origin.into(),
+                key: key.into(),
+                reason: format!(
+                    "0x{id:X} is the identifier of a frame absd already reads or sends (an input, the command or the status message)"
+                ),
+            });
+        }
+    }
+    Ok(())
 }

@@ -104,7 +104,7 @@ pub fn needs_restart(old: &Resolved, new: &Resolved) -> Option<&'static str> {
         dbg(&s)
     };
     let rx_rate = |r: &Resolved| dbg(&r.plan.slots.iter().map(|m| m.rx_rate).collect::<Vec<_>>());
-    let named: [(&'static str, String, String); 11] = [
+    let named: [(&'static str, String, String); 12] = [
         ("[can]", dbg(&o.can), dbg(&n.can)),
         ("[dbc]", dbg(&o.dbc), dbg(&n.dbc)),
         ("[inputs]", dbg(&o.inputs), dbg(&n.inputs)),
@@ -136,6 +136,7 @@ pub fn needs_restart(old: &Resolved, new: &Resolved) -> Option<&'static str> {
             dbg(&o.diagnostics),
             dbg(&n.diagnostics),
         ),
+        ("[uds]", dbg(&o.uds), dbg(&n.uds)),
     ];
     if let Some((what, _, _)) = named.iter().find(|(_, a, b)| a != b) {
         return Some(what);

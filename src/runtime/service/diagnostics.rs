@@ -43,8 +43,9 @@ use crate::diag::memory::{FaultMemory, FreezeFrame, LiveValues, TestResult};
 use crate::diag::store::{PersistStats, Persister, Store};
 use crate::runtime::telemetry::{Counters, Event, InputId};
 use crate::supervisor::Transition;
+use crate::uds::{Backend, Identity, LiveData};
 use std::path::PathBuf;
-use std::sync::atomic::Ordering::Relaxed;
+use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, SystemTime};
 
@@ -152,6 +153,9 @@ impl Totals {
 pub struct Diagnostics {
     /// Shared with whoever reads the memory besides (a diagnostic tester).
     memory: Arc<Mutex<FaultMemory>>,
+    /// Set by another reader that changed the memory (a UDS clear): the
+    /// next tick persists it.
+    changed_elsewhere: Arc<AtomicBool>,
     persister: Option<Persister>,
     keeping: Keeping,
     inputs: [InputTest; INPUTS.len()],
@@ -206,6 +210,7 @@ impl Diagnostics {
         }
         let d = Diagnostics {
             memory: Arc::new(Mutex::new(memory)),
+            changed_elsewhere: Arc::new(AtomicBool::new(false)),
             persister,
             keeping,
             inputs: [InputTest::Untested; INPUTS.len()],
@@ -320,6 +325,9 @@ impl Diagnostics {
         if self.keeping == Keeping::Off {
             return;
         }
+        if self.changed_elsewhere.swap(false, Relaxed) {
+            self.persist();
+        }
         self.since_report += elapsed;
         if self.since_report < REPORT_INTERVAL {
             return;
@@ -409,7 +417,89 @@ impl Diagnostics {
 
     /// Writes what is pending and stops the writer.
     pub fn finish(self) -> Option<PersistStats> {
+        if self.changed_elsewhere.load(Relaxed) {
+            self.persist();
+        }
         self.persister.map(Persister::finish)
+    }
+
+    /// The daemon as a UDS server sees it: this memory (a change through it
+    /// is persisted at the next tick), the loop's live values, `identity`;
+    /// an ECUReset sets `reset`, which the service acts on.
+    pub fn uds_backend(
+        &self,
+        counters: Arc<Counters>,
+        identity: Identity,
+        reset: Arc<AtomicBool>,
+    ) -> UdsBackend {
+        UdsBackend {
+            memory: self.memory.clone(),
+            changed: self.changed_elsewhere.clone(),
+            counters,
+            identity,
+            reset,
+        }
+    }
+}
+
+/// Above this reference speed (m/s) an ECUReset is refused (NRC 0x22): a
+/// restart is conventional braking for as long as it takes.
+pub const RESET_MAX_SPEED_MPS: f64 = 0.3;
+
+/// [`Diagnostics::uds_backend`].
+pub struct UdsBackend {
+    memory: Arc<Mutex<FaultMemory>>,
+    changed: Arc<AtomicBool>,
+    counters: Arc<Counters>,
+    identity: Identity,
+    reset: Arc<AtomicBool>,
+}
+
+impl Backend for UdsBackend {
+    fn with_memory(&self, f: &mut dyn FnMut(&mut FaultMemory) -> bool) {
+        let mut m = self.memory.lock().unwrap_or_else(|p| p.into_inner());
+        if f(&mut m) {
+            self.changed.store(true, Relaxed);
+        }
+    }
+
+    fn live(&self) -> LiveData {
+        let c = &*self.counters;
+        let mut d = LiveData::unknown();
+        if let Some(l) = c.live.read() {
+            d.wheel_mps = l.wheel_mps;
+            d.v_ref_mps = l.v_ref_mps;
+            d.slip = l.slip;
+            d.mu_hat = l.mu_hat;
+            d.command_bar = l.command_bar;
+            d.driver_bar = l.driver_bar;
+            d.mode = l.mode;
+            d.fault_bits = c.fault_bits.load(Relaxed);
+        }
+        d.steps = c.steps.load(Relaxed);
+        d.overruns = c.overruns.load(Relaxed);
+        d.commands_sent = c.commands_sent.load(Relaxed);
+        d.tx_errors = c.tx_errors.load(Relaxed);
+        d.rx_rejected = c.rx_rejected();
+        d
+    }
+
+    fn identity(&self) -> Identity {
+        self.identity.clone()
+    }
+
+    /// Only at standstill (or with no reference speed at all: no wheel
+    /// has been seen).
+    fn request_reset(&self) -> bool {
+        let moving = self
+            .counters
+            .live
+            .read()
+            .is_some_and(|l| l.v_ref_mps > RESET_MAX_SPEED_MPS);
+        if !moving {
+            self.reset.store(true, Relaxed);
+        }
+        !moving
     }
 }
 

@@ -79,6 +79,10 @@ pub enum ServiceError {
     /// Anything else (threads, runtime, a loop that ended by itself).
     #[error("{0}")]
     Internal(String),
+    /// A UDS tester's ECUReset: absd handed the brakes back and stops so
+    /// that its service manager starts it again.
+    #[error("restart requested by a UDS tester (ECUReset); the brakes were handed back")]
+    ResetRequested,
 }
 
 /// Reads and resolves the configuration at `path` (environment overrides included).
@@ -176,7 +180,9 @@ where
     })?;
     let realtime_note = report_realtime(&resolved, &run);
     let (mut diag, diag_note) = open_diagnostics(&resolved, &run);
-    let start_note = format!("{realtime_note}{diag_note}");
+    let reset = Arc::new(AtomicBool::new(false));
+    let (uds, uds_note) = start_uds(&opts.config_path, &resolved, &run, &diag, &reset);
+    let start_note = format!("{realtime_note}{diag_note}{uds_note}");
     info!(
         event = "ready",
         iface = resolved.config.can.iface.as_str(),
@@ -257,6 +263,11 @@ where
                     notify::ready(&status(run.config(), &run, &reload_note));
                 }
                 if run.finished() { unexpected = true; break }
+                if reset.load(Relaxed) {
+                    warn!(event = "reset", "ECUReset from a UDS tester: handing the brakes back and exiting 75 for a restart");
+                    handle.shutdown();
+                    break
+                }
             }
             _ = status_tick.tick() => notify::status(&status(run.config(), &run, &reload_note)),
             _ = tel_tick.tick() => log_counters(run.config(), &run, "stats"),
@@ -270,6 +281,18 @@ where
     drain(&run, &mut total, &mut limiter, &mut diag);
     let r = run.config().clone();
     log_counters(&r, &run, "final");
+    if let Some(u) = uds {
+        let st = u.stop();
+        info!(
+            event = "uds",
+            "UDS: {} physical and {} functional requests, {} responses, {} receive and {} send errors",
+            st.physical_requests,
+            st.functional_requests,
+            st.responses,
+            st.rx_errors,
+            st.tx_errors
+        );
+    }
     if let Some(st) = diag.finish() {
         let level_error = st.errors > 0;
         let text = format!(
@@ -306,7 +329,65 @@ where
             "control loop ended unexpectedly".into(),
         ));
     }
+    if reset.load(Relaxed) {
+        return Err(ServiceError::ResetRequested);
+    }
     Ok(())
+}
+
+/// Starts the UDS server when `[uds] enabled` (docs/uds.md); a server that
+/// cannot start is an error in the log and in STATUS=, and absd brakes on.
+/// The configuration's digest (DID 0xFD10) is the CRC-32 of its file.
+fn start_uds(
+    path: &Path,
+    r: &Resolved,
+    run: &Running,
+    diag: &Diagnostics,
+    reset: &Arc<AtomicBool>,
+) -> (Option<crate::uds::UdsThread>, String) {
+    let cfg = &r.config;
+    if !cfg.uds.enabled {
+        return (None, String::new());
+    }
+    let digest = crate::files::read_regular(path, crate::files::CONFIG_MAX_BYTES)
+        .map(|b| {
+            crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC)
+                .checksum(&b)
+                .to_be_bytes()
+                .to_vec()
+        })
+        .unwrap_or_default();
+    let backend = diag.uds_backend(
+        run.counters.clone(),
+        crate::uds::Identity {
+            software_version: env!("CARGO_PKG_VERSION").into(),
+            config_digest: digest,
+        },
+        reset.clone(),
+    );
+    match crate::uds::spawn(&cfg.uds, &cfg.can.iface, Arc::new(backend)) {
+        Ok(t) => {
+            let ids = cfg.uds.ids().expect("enabled and validated");
+            info!(
+                event = "uds",
+                "UDS on {}: requests 0x{:X} (functional 0x{:X}), responses 0x{:X}{}",
+                cfg.can.iface,
+                ids.physical,
+                ids.functional,
+                ids.response,
+                if ids.extended { ", 29-bit" } else { "" }
+            );
+            (Some(t), String::new())
+        }
+        Err(e) => {
+            error!(
+                event = "uds",
+                fault = "uds_unavailable",
+                "UDS server not started: {e}"
+            );
+            (None, "; UDS server not started (see the log)".into())
+        }
+    }
 }
 
 /// Opens the interface, waiting for it when the config says so (`None`: a
