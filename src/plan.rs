@@ -48,6 +48,16 @@ impl Plan {
     pub fn filters(&self) -> Vec<(u32, bool)> {
         self.slots.iter().map(|s| (s.id, s.extended)).collect()
     }
+
+    /// The (raw id, extended) pairs absd sends: the command, then the
+    /// status message if there is one.
+    pub fn tx_ids(&self) -> Vec<(u32, bool)> {
+        let mut ids = vec![(self.command.id, self.command.extended)];
+        if let Some(s) = &self.status {
+            ids.push((s.id, s.extended));
+        }
+        ids
+    }
 }
 
 /// Most distinct input messages absd listens to.

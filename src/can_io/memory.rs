@@ -5,9 +5,22 @@
 //! the test thread can hold. The interface can be taken "down" to exercise
 //! reopen-with-backoff: while down, `open` fails and an open receive half
 //! reports an I/O error, as a SocketCAN socket does on ENETDOWN.
+//!
+//! The transmit half models a port that can be slower than the loop
+//! ([`TestPort::set_tx_port`]): a bounded queue that refuses a frame when
+//! full (ENOBUFS, as a full qdisc does) and a port that lets one frame leave
+//! at most every `interval`, at once when it has been idle that long (a
+//! token bucket of one frame, as a `tc` tbf qdisc with a one-frame burst).
+//! A frame reaches the test side, and its echo the daemon, when it leaves;
+//! the test side also gets when each frame was queued and when it left
+//! ([`TestPort::departures`]). The queue is pumped by the loop's own calls
+//! (`send`, `poll_echo`), on the loop's thread: no lock, no timer thread. By
+//! default (capacity 0, interval 0) a frame leaves as it is sent and its
+//! echo is there at once, as on vcan.
 
-use super::{monotonic_ns, BusError, CanBus, CanRx, CanTx, RxEvent, RxFrame};
+use super::{monotonic_ns, BusError, CanBus, CanRx, CanTx, Echo, RxEvent, RxFrame};
 use crate::frame::Frame;
+use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
@@ -22,12 +35,30 @@ struct Shared {
     /// receive timestamps does (a backlog then reads as a burst).
     stamp_on_read: AtomicBool,
     to_daemon_rx: Mutex<Option<Receiver<RxEvent>>>,
+    /// Transmit queue: frames it holds at most (0: unbounded).
+    tx_capacity: AtomicU64,
+    /// Transmit port: the shortest time between two frames leaving (0: at once).
+    tx_interval_ns: AtomicU64,
 }
+
+/// A frame the daemon sent, with when it was queued and when it left.
+#[derive(Clone, Copy, Debug)]
+pub struct Departure {
+    pub frame: Frame,
+    /// CLOCK_MONOTONIC nanoseconds of the daemon's `send`.
+    pub queued_ns: u64,
+    /// CLOCK_MONOTONIC nanoseconds when it left the port (its echo's stamp).
+    pub left_ns: u64,
+}
+
+/// Most frames or echoes the transmit half holds (a larger capacity is capped).
+pub const TX_QUEUE_MAX: usize = 64;
 
 /// The daemon's side of an in-memory bus.
 pub struct MemoryBus {
     shared: Arc<Shared>,
     from_daemon: Sender<Frame>,
+    departures: Sender<Departure>,
     name: String,
 }
 
@@ -36,32 +67,40 @@ pub struct TestPort {
     shared: Arc<Shared>,
     to_daemon: Sender<RxEvent>,
     from_daemon: Receiver<Frame>,
+    departures: Receiver<Departure>,
     /// For further daemon-side connectors ([`TestPort::bus`]).
     daemon_tx: Sender<Frame>,
+    departures_tx: Sender<Departure>,
 }
 
 /// Creates a connected bus / test-port pair (interface up).
 pub fn pair() -> (MemoryBus, TestPort) {
     let (to_daemon, to_daemon_rx) = mpsc::channel();
     let (from_daemon, from_daemon_rx) = mpsc::channel();
+    let (departures, departures_rx) = mpsc::channel();
     let shared = Arc::new(Shared {
         up: AtomicBool::new(true),
         opens: AtomicU64::new(0),
         stall_ns: AtomicU64::new(0),
         stamp_on_read: AtomicBool::new(false),
         to_daemon_rx: Mutex::new(Some(to_daemon_rx)),
+        tx_capacity: AtomicU64::new(0),
+        tx_interval_ns: AtomicU64::new(0),
     });
     (
         MemoryBus {
             shared: shared.clone(),
             from_daemon: from_daemon.clone(),
+            departures: departures.clone(),
             name: "mem0".into(),
         },
         TestPort {
             shared,
             to_daemon,
             from_daemon: from_daemon_rx,
+            departures: departures_rx,
             daemon_tx: from_daemon,
+            departures_tx: departures,
         },
     )
 }
@@ -77,6 +116,45 @@ fn down_error() -> BusError {
 pub struct MemoryTx {
     shared: Arc<Shared>,
     tx: Sender<Frame>,
+    departures: Sender<Departure>,
+    /// Frames queued, with when.
+    queue: VecDeque<(Frame, u64)>,
+    /// Echoes of frames that left, for `poll_echo`.
+    echoes: VecDeque<Echo>,
+    /// When the last frame left (0: none yet).
+    last_left_ns: u64,
+}
+
+impl MemoryTx {
+    /// Lets the frames leave whose time has come by `now`.
+    fn pump(&mut self, now: u64) {
+        let interval = self.shared.tx_interval_ns.load(Ordering::Acquire);
+        while let Some(&(frame, queued_ns)) = self.queue.front() {
+            let left_ns = if self.last_left_ns == 0 {
+                queued_ns
+            } else {
+                queued_ns.max(self.last_left_ns + interval)
+            };
+            if left_ns > now {
+                break;
+            }
+            self.queue.pop_front();
+            self.last_left_ns = left_ns;
+            let _ = self.tx.send(frame);
+            let _ = self.departures.send(Departure {
+                frame,
+                queued_ns,
+                left_ns,
+            });
+            // A socket whose receive queue is full loses the echo.
+            if self.echoes.len() < TX_QUEUE_MAX {
+                self.echoes.push_back(Echo {
+                    raw_id: frame.raw_id(),
+                    mono_ns: left_ns,
+                });
+            }
+        }
+    }
 }
 
 /// Receive half of the in-memory bus; gives the channel back when dropped so
@@ -112,6 +190,10 @@ impl CanBus for MemoryBus {
             MemoryTx {
                 shared: self.shared.clone(),
                 tx: self.from_daemon.clone(),
+                departures: self.departures.clone(),
+                queue: VecDeque::with_capacity(TX_QUEUE_MAX),
+                echoes: VecDeque::with_capacity(TX_QUEUE_MAX),
+                last_left_ns: 0,
             },
             MemoryRx {
                 shared: self.shared.clone(),
@@ -130,7 +212,26 @@ impl CanTx for MemoryTx {
         if !self.shared.up.load(Ordering::Acquire) {
             return Err(down_error());
         }
-        self.tx.send(*frame).map_err(|_| BusError::Closed)
+        let now = monotonic_ns();
+        self.pump(now);
+        let cap = match self.shared.tx_capacity.load(Ordering::Acquire) as usize {
+            0 => TX_QUEUE_MAX,
+            n => n.min(TX_QUEUE_MAX),
+        };
+        if self.queue.len() >= cap {
+            return Err(BusError::Io {
+                iface: "mem0".into(),
+                source: std::io::Error::from_raw_os_error(libc::ENOBUFS),
+            });
+        }
+        self.queue.push_back((*frame, now));
+        self.pump(now);
+        Ok(())
+    }
+
+    fn poll_echo(&mut self) -> Option<Echo> {
+        self.pump(monotonic_ns());
+        self.echoes.pop_front()
     }
 }
 
@@ -208,6 +309,7 @@ impl TestPort {
         MemoryBus {
             shared: self.shared.clone(),
             from_daemon: self.daemon_tx.clone(),
+            departures: self.departures_tx.clone(),
             name: "mem0".into(),
         }
     }
@@ -276,6 +378,25 @@ impl TestPort {
     /// Takes the interface down (true) or brings it back up (false).
     pub fn set_down(&self, down: bool) {
         self.shared.up.store(!down, Ordering::Release);
+    }
+
+    /// Makes the transmit port slow: a queue of `capacity` frames (0: the
+    /// most, [`TX_QUEUE_MAX`]) that refuses more with ENOBUFS, and at most
+    /// one frame leaving per `interval` (zero: frames leave as they are
+    /// sent). Takes effect at the daemon's next send.
+    pub fn set_tx_port(&self, capacity: usize, interval: Duration) {
+        self.shared
+            .tx_capacity
+            .store(capacity as u64, Ordering::Release);
+        self.shared
+            .tx_interval_ns
+            .store(interval.as_nanos() as u64, Ordering::Release);
+    }
+
+    /// The frames that left since the last call, with when they were
+    /// queued and when they left.
+    pub fn departures(&self) -> Vec<Departure> {
+        self.departures.try_iter().collect()
     }
 
     /// How many times the daemon opened the bus.

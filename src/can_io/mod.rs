@@ -13,6 +13,12 @@
 //! before absd starts, or a receive thread that stalls, leaves a backlog that
 //! the next reads return in one burst; judged on read times such a burst is a
 //! flood, judged on arrival times it is the sender's own cycle.
+//!
+//! The transmit half never waits: `send` refuses (EAGAIN/ENOBUFS) rather
+//! than blocks, and `poll_echo` hands the loop the echoes of the frames it
+//! sent, the sign that one has left, so that the loop's transmit gate
+//! (`runtime::daemon::tx_path`) can keep a command from being queued behind
+//! older ones.
 
 pub mod bus_state;
 pub mod memory;
@@ -82,13 +88,39 @@ impl BusError {
             ),
         }
     }
+
+    /// True when a send was refused because the socket's buffer or the
+    /// interface's queue is full (EAGAIN, ENOBUFS): the frame was not queued.
+    pub fn is_busy(&self) -> bool {
+        matches!(self, BusError::Io { source, .. } if matches!(
+            source.raw_os_error(),
+            Some(libc::ENOBUFS) | Some(libc::EAGAIN)
+        ))
+    }
 }
 
-/// The transmit half, owned by the control loop. `send` must not block for
-/// longer than the kernel needs to queue the frame.
+/// The echo of a frame this transmit half sent: the sign that it has left
+/// (on a controller that echoes on transmit completion, IFF_ECHO), with the
+/// time it came back on CLOCK_MONOTONIC.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Echo {
+    /// The frame's raw identifier.
+    pub raw_id: u32,
+    /// CLOCK_MONOTONIC nanoseconds of the echo: the kernel's receive stamp
+    /// of the echo where there is one, else the read time.
+    pub mono_ns: u64,
+}
+
+/// The transmit half, owned by the control loop. Neither method waits:
+/// `send` refuses ([`BusError::is_busy`]) rather than blocks when the
+/// socket or the interface's queue is full, and `poll_echo` returns `None`
+/// when no echo is there yet.
 pub trait CanTx: Send + 'static {
-    /// Queues one frame for transmission.
+    /// Queues one frame for transmission, without waiting.
     fn send(&mut self, frame: &Frame) -> Result<(), BusError>;
+    /// The next echo of a frame this half sent, in the order they were
+    /// sent, without waiting.
+    fn poll_echo(&mut self) -> Option<Echo>;
 }
 
 /// The receive half, owned by the receive thread.

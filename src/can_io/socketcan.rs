@@ -13,9 +13,26 @@
 //! (a drop is a gap in the alive-counter sequence). Error frames
 //! for bus-off, controller problems and restarts are subscribed to so the
 //! supervisor can report them.
+//!
+//! The transmit half has a socket of its own, non-blocking, with
+//! CAN_RAW_RECV_OWN_MSGS on, SO_TIMESTAMPNS and kernel filters for absd's own
+//! output identifiers only: the loop reads the echoes of its frames from it
+//! with `recvmsg(MSG_DONTWAIT)` (the echo is the frame absd sent, marked
+//! MSG_CONFIRM in `msg_flags`; the same identifier from another sender has no
+//! MSG_CONFIRM and is skipped). Why a second socket rather than the echo on the
+//! receive socket: the loop needs the echo at its next step, and a hand-over
+//! from the receive thread would add that thread's wake-up to every step; the
+//! input socket's filters stay as they are, so nothing absd sends, and no
+//! frame with absd's identifiers, ever reaches the input decoder. On a
+//! controller that echoes on transmit completion (IFF_ECHO: the SJA1000
+//! driver, real controllers) the echo means the frame is on the wire; vcan
+//! without `echo=1` has the CAN core loop the frame back as it is queued, so
+//! there the echo only means "accepted". SO_SNDBUF is set to the kernel's
+//! minimum, so that, were echoes lost, the socket refuses (EAGAIN) after a
+//! few frames instead of queueing hundreds; a full qdisc refuses with ENOBUFS.
 
 use super::{
-    arrival_ns, wall_mono_pair, BusError, CanBus, CanRx, CanTx, ErrorFrame, RxEvent, RxFrame,
+    arrival_ns, wall_mono_pair, BusError, CanBus, CanRx, CanTx, Echo, ErrorFrame, RxEvent, RxFrame,
 };
 use crate::frame::Frame;
 use embedded_can::Frame as _;
@@ -24,6 +41,7 @@ use socketcan::{
     SocketOptions,
 };
 use std::io::ErrorKind;
+use std::os::fd::{AsRawFd, RawFd};
 use std::sync::Arc;
 use std::time::{Duration, UNIX_EPOCH};
 
@@ -61,8 +79,10 @@ pub struct SocketCanOptions {
     pub fd: bool,
     /// Ask the kernel for receive timestamps.
     pub kernel_timestamps: bool,
-    /// Upper bound for a blocking send (SO_SNDTIMEO).
-    pub send_timeout: Duration,
+    /// The (raw id, extended) pairs absd sends: the transmit socket's
+    /// filters, so that it receives the echoes of these and nothing else
+    /// (empty: a transmit half that sees no echo, as `absd monitor` needs).
+    pub tx_ids: Vec<(u32, bool)>,
 }
 
 /// A SocketCAN interface that can be (re)opened.
@@ -82,9 +102,9 @@ enum Sock {
     Fd(CanFdSocket),
 }
 
-/// Transmit half of a SocketCAN socket.
+/// Transmit half: a socket of its own that also reads its echoes.
 pub struct SocketCanTx {
-    sock: Arc<Sock>,
+    sock: Sock,
     iface: String,
 }
 
@@ -140,7 +160,6 @@ impl CanBus for SocketCanBus {
                 if o.kernel_timestamps {
                     $s.set_recv_timestamp(true).map_err(err)?;
                 }
-                $s.set_write_timeout(o.send_timeout).map_err(err)?;
                 grow_rcvbuf(std::os::fd::AsRawFd::as_raw_fd($s));
             }};
         }
@@ -149,9 +168,10 @@ impl CanBus for SocketCanBus {
             Sock::Fd(s) => setup!(s),
         }
         let sock = Arc::new(sock);
+        let tx = open_tx(o).map_err(err)?;
         Ok((
             SocketCanTx {
-                sock: sock.clone(),
+                sock: tx,
                 iface: o.iface.clone(),
             },
             SocketCanRx {
@@ -167,13 +187,139 @@ impl CanBus for SocketCanBus {
     }
 }
 
+/// Sets an int socket option; returns the OS error.
+fn set_int(
+    fd: RawFd,
+    level: libc::c_int,
+    name: libc::c_int,
+    v: libc::c_int,
+) -> std::io::Result<()> {
+    // SAFETY: setsockopt reads `size_of::<c_int>()` bytes from a live local.
+    let r = unsafe {
+        libc::setsockopt(
+            fd,
+            level,
+            name,
+            (&v as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// The transmit socket: non-blocking, its own frames echoed, filters for
+/// absd's output identifiers, no error frames, the smallest send buffer.
+fn open_tx(o: &SocketCanOptions) -> std::io::Result<Sock> {
+    let sock = if o.fd {
+        Sock::Fd(CanFdSocket::open(&o.iface)?)
+    } else {
+        Sock::Classic(CanSocket::open(&o.iface)?)
+    };
+    let kf: Vec<CanFilter> = o
+        .tx_ids
+        .iter()
+        .map(|&(id, ext)| filter_for(id, ext))
+        .collect();
+    macro_rules! setup {
+        ($s:expr) => {{
+            if kf.is_empty() {
+                $s.set_filter_drop_all()?;
+            } else {
+                $s.set_filters(&kf)?;
+            }
+            $s.set_error_filter(0)?;
+            $s.set_recv_own_msgs(true)?;
+            $s.set_recv_timestamp(true)?;
+            $s.set_nonblocking(true)?;
+            // The kernel raises a smaller value to its minimum.
+            set_int($s.as_raw_fd(), libc::SOL_SOCKET, libc::SO_SNDBUF, 0)?;
+        }};
+    }
+    match &sock {
+        Sock::Classic(s) => setup!(s),
+        Sock::Fd(s) => setup!(s),
+    }
+    Ok(sock)
+}
+
+/// One echo from the transmit socket, without waiting: `Ok(None)` when its
+/// queue is empty. Frames with absd's identifiers from other senders (no
+/// MSG_CONFIRM) are skipped.
+fn read_echo(fd: RawFd) -> std::io::Result<Option<Echo>> {
+    loop {
+        // Room for a canfd_frame; only its identifier is read.
+        let mut buf = [0u8; 72];
+        // Aligned room for one SCM_TIMESTAMPNS (CMSG_SPACE(16) = 32 on 64-bit).
+        let mut ctrl = [0u64; 8];
+        let mut iov = libc::iovec {
+            iov_base: buf.as_mut_ptr().cast(),
+            iov_len: buf.len(),
+        };
+        // SAFETY: an all-zero msghdr is valid; the pointers set below live
+        // for the call.
+        let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = ctrl.as_mut_ptr().cast();
+        msg.msg_controllen = std::mem::size_of_val(&ctrl) as _;
+        // SAFETY: recvmsg writes at most iov_len and msg_controllen bytes
+        // into the buffers above.
+        let n = unsafe { libc::recvmsg(fd, &mut msg, libc::MSG_DONTWAIT) };
+        if n < 0 {
+            let e = std::io::Error::last_os_error();
+            return match e.kind() {
+                ErrorKind::WouldBlock | ErrorKind::Interrupted => Ok(None),
+                _ => Err(e),
+            };
+        }
+        let (read_wall, read_ns) = wall_mono_pair();
+        if n < 4 || msg.msg_flags & libc::MSG_CONFIRM == 0 {
+            continue;
+        }
+        let raw = u32::from_ne_bytes([buf[0], buf[1], buf[2], buf[3]]);
+        let raw_id = if raw & libc::CAN_EFF_FLAG != 0 {
+            raw & libc::CAN_EFF_MASK
+        } else {
+            raw & libc::CAN_SFF_MASK
+        };
+        let mut mono_ns = read_ns;
+        // SAFETY: the CMSG_* walk stays within msg_controllen of `ctrl`.
+        unsafe {
+            let mut c = libc::CMSG_FIRSTHDR(&msg);
+            while !c.is_null() {
+                if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
+                    let ts = std::ptr::read_unaligned(libc::CMSG_DATA(c) as *const libc::timespec);
+                    let wall = ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64;
+                    mono_ns = arrival_ns(wall, read_wall, read_ns);
+                }
+                c = libc::CMSG_NXTHDR(&msg, c);
+            }
+        }
+        return Ok(Some(Echo { raw_id, mono_ns }));
+    }
+}
+
 impl CanTx for SocketCanTx {
+    fn poll_echo(&mut self) -> Option<Echo> {
+        let fd = match &self.sock {
+            Sock::Classic(s) => s.as_raw_fd(),
+            Sock::Fd(s) => s.as_raw_fd(),
+        };
+        // A read error (the interface went away) is the receive thread's
+        // to act on; here it only means no echo.
+        read_echo(fd).ok().flatten()
+    }
+
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
         let io = |source| BusError::Io {
             iface: self.iface.clone(),
             source,
         };
-        match &*self.sock {
+        match &self.sock {
             Sock::Classic(s) => {
                 if frame.is_fd() {
                     return Err(BusError::Unsendable(*frame));

@@ -170,7 +170,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         iface: iface.clone(),
         fd: r.config.can.fd,
         kernel_timestamps: false,
-        send_timeout: Duration::from_millis(1),
+        tx_ids: Vec::new(),
     });
     let mut filters = r.plan.filters();
     filters.push((r.plan.command.id, r.plan.command.extended));

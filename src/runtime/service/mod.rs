@@ -104,7 +104,7 @@ pub fn socketcan_bus(r: &Resolved) -> SocketCanBus {
         iface: cfg.can.iface.clone(),
         fd: cfg.can.fd,
         kernel_timestamps: cfg.can.kernel_timestamps,
-        send_timeout: Duration::from_secs_f64(cfg.period_s()).max(Duration::from_micros(500)),
+        tx_ids: r.plan.tx_ids(),
     })
 }
 
@@ -209,6 +209,7 @@ where
             info!(event = "stats", "loop: {}", h.summary());
             let _ = total.lateness.add(&h.lateness);
             let _ = total.compute.add(&h.compute);
+            let _ = total.tx_latency.add(&h.tx_latency);
             h.reset();
             let _ = run.histograms_return.try_send(h);
         }
@@ -262,6 +263,7 @@ where
         .map_err(|e| ServiceError::Internal(format!("join: {e}")))?;
     let _ = total.lateness.add(&last.lateness);
     let _ = total.compute.add(&last.compute);
+    let _ = total.tx_latency.add(&last.tx_latency);
     info!(
         event = "final",
         "final loop statistics: {}",
