@@ -78,6 +78,14 @@ pub struct Counters {
     /// Latest overall mode (ABS_MODE encoding) and fault bits, for STATUS= lines.
     pub mode: AtomicU64,
     pub fault_bits: AtomicU64,
+    /// Commands built but not queued: the port had not sent the previous
+    /// step's frames, or refused (EAGAIN/ENOBUFS) (`daemon::tx_path`).
+    pub commands_dropped: AtomicU64,
+    /// Status pages not queued: they yield to the command.
+    pub status_dropped: AtomicU64,
+    /// Frames whose echo never came back (taken as lost after
+    /// `tx_path::ECHO_LOST_PERIODS`).
+    pub echoes_lost: AtomicU64,
 }
 
 impl Counters {
@@ -143,6 +151,10 @@ pub struct LoopHistograms {
     pub lateness: Histogram<u64>,
     /// Time from step start to the command being queued.
     pub compute: Histogram<u64>,
+    /// From the trigger (wheel-speed) frame's arrival stamp to the echo of
+    /// the command that answered it: the command's latency to the wire on a
+    /// controller that echoes on transmit completion.
+    pub tx_latency: Histogram<u64>,
 }
 
 impl LoopHistograms {
@@ -153,6 +165,7 @@ impl LoopHistograms {
         LoopHistograms {
             lateness: h(),
             compute: h(),
+            tx_latency: h(),
         }
     }
 
@@ -160,20 +173,25 @@ impl LoopHistograms {
     pub fn reset(&mut self) {
         self.lateness.reset();
         self.compute.reset();
+        self.tx_latency.reset();
     }
 
-    /// One line: p50/p99/max of both, in microseconds.
+    /// One line: p50/p99/max of each, in microseconds.
     pub fn summary(&self) -> String {
         let q = |h: &Histogram<u64>, p: f64| h.value_at_quantile(p) as f64 / 1000.0;
         format!(
-            "lateness p50 {:.1} us p99 {:.1} us max {:.1} us; compute p50 {:.1} us p99 {:.1} us max {:.1} us ({} steps)",
+            "lateness p50 {:.1} us p99 {:.1} us max {:.1} us; compute p50 {:.1} us p99 {:.1} us max {:.1} us ({} steps); trigger to command echo p50 {:.1} us p99 {:.1} us max {:.1} us ({} commands)",
             q(&self.lateness, 0.5),
             q(&self.lateness, 0.99),
             self.lateness.max() as f64 / 1000.0,
             q(&self.compute, 0.5),
             q(&self.compute, 0.99),
             self.compute.max() as f64 / 1000.0,
-            self.compute.len()
+            self.compute.len(),
+            q(&self.tx_latency, 0.5),
+            q(&self.tx_latency, 0.99),
+            self.tx_latency.max() as f64 / 1000.0,
+            self.tx_latency.len()
         )
     }
 }

@@ -7,6 +7,13 @@
 //! re-checks the slot's sample count, so a spurious or lost wake-up costs at
 //! most one idle timeout, never a wrong step.
 //!
+//! Sending goes through the transmit gate (`tx_path`): the loop first takes
+//! the echoes of what it sent (non-blocking reads of its transmit socket),
+//! then queues the command only if nothing of an earlier step is still in
+//! flight, and the status pages after it; what cannot go is dropped and
+//! counted, never queued to go late. `send` itself never waits (a
+//! non-blocking socket that refuses with EAGAIN/ENOBUFS).
+//!
 //! Everything the loop shares with slower threads is an atomic or a bounded
 //! channel used with `try_send`/`try_recv`: it never waits on them. A reload
 //! is built (allocated) by the service side; the loop only swaps it in and
@@ -14,14 +21,14 @@
 
 use super::error::StartError;
 use super::reload::{LoopParams, ReloadReply, ReloadRequest};
+use super::tx_path::{Dropped, TxGate};
 use crate::can_io::{monotonic_ns, BusState, CanTx};
 use crate::config::Trigger;
-use crate::frame::Frame;
 use crate::runtime::core::{Core, StepContext, StepOutputs};
 use crate::runtime::snapshot::Snapshot;
 use crate::runtime::telemetry::{Counters, Event, LoopHistograms};
 use crate::runtime::timing::{apply_realtime, PeriodicTimer, RealtimeOptions};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::*};
+use std::sync::atomic::{AtomicBool, Ordering::*};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -59,6 +66,8 @@ pub(super) struct ControlLoop<T: CanTx> {
 /// Per-run state of the loop (not configuration).
 struct State<T> {
     tx: Option<T>,
+    /// What of the frames sent is still in flight (`tx_path`).
+    gate: TxGate,
     hist: LoopHistograms,
     timer: PeriodicTimer,
     /// Frame mode: virtual time, steps x period.
@@ -101,6 +110,7 @@ impl<T: CanTx> ControlLoop<T> {
     fn run(mut self, tx: T) -> LoopHistograms {
         let mut st = State {
             tx: Some(tx),
+            gate: TxGate::new(self.period_ns),
             hist: LoopHistograms::new(),
             timer: PeriodicTimer::new(self.period_ns),
             vnow: 0,
@@ -237,15 +247,16 @@ impl<T: CanTx> ControlLoop<T> {
         let t0 = monotonic_ns();
         while let Ok(t) = self.channels.new_tx.try_recv() {
             st.tx = Some(t);
+            st.gate.reset();
         }
         self.core.read_inputs(&self.snap);
+        // FLT_BUS: an error frame, a reopen or persisting drops since the
+        // last status, or a controller that is still error-passive or bus-off.
+        let bus_fault = c.bus_fault_latched.swap(false, AcqRel);
         let ctx = StepContext::with_totals(
             c,
             st.tx.is_some() && c.bus_up.load(Acquire),
-            // FLT_BUS: an error frame or reopen since the last status, or
-            // a controller that is still error-passive or bus-off.
-            c.bus_fault_latched.swap(false, AcqRel)
-                || c.bus_state.load(Acquire) >= BusState::Passive.as_u8(),
+            bus_fault || c.bus_state.load(Acquire) >= BusState::Passive.as_u8(),
             st.handback_left.is_some(),
         );
         let events = &self.channels.events;
@@ -257,21 +268,15 @@ impl<T: CanTx> ControlLoop<T> {
         let out: StepOutputs = self.core.step(now_ns, ctx, &mut emit);
         self.core.account(c, &out);
         if let Some(t) = st.tx.as_mut() {
-            let mut send = |f: &Frame, counter: &AtomicU64| match t.send(f) {
-                Ok(()) => {
-                    counter.fetch_add(1, Relaxed);
-                }
-                Err(_) => {
-                    c.tx_errors.fetch_add(1, Relaxed);
-                    c.bus_fault_latched.store(true, Release);
-                }
-            };
-            if let Some(f) = &out.command {
-                send(f, &c.commands_sent);
+            let trigger_ns = self.snap.slots[self.trigger_slot].stamp();
+            let page0_sent = send_gated(t, &mut st.gate, &mut st.hist, c, &out, trigger_ns);
+            // A status that was built but dropped did not tell the car:
+            // keep the bus fault for the next one that goes.
+            if bus_fault && out.status_due && !page0_sent {
+                c.bus_fault_latched.store(true, Release);
             }
-            for f in out.status.iter().flatten() {
-                send(f, &c.status_sent);
-            }
+        } else if bus_fault {
+            c.bus_fault_latched.store(true, Release);
         }
         let t1 = monotonic_ns();
         st.hist.compute.saturating_record((t1 - t0).max(1));
@@ -302,4 +307,79 @@ impl<T: CanTx> ControlLoop<T> {
         }
         st.steps_since_hist = 0;
     }
+}
+
+/// Takes the echoes, then queues what the gate lets go: the command when
+/// nothing earlier is in flight, the status pages after it while the port
+/// keeps up (see `tx_path`); counts what is dropped. Returns whether the
+/// first status page was queued.
+fn send_gated<T: CanTx>(
+    t: &mut T,
+    gate: &mut TxGate,
+    hist: &mut LoopHistograms,
+    c: &Counters,
+    out: &StepOutputs,
+    trigger_ns: u64,
+) -> bool {
+    while let Some(e) = t.poll_echo() {
+        if let Some(latency) = gate.echo(e) {
+            hist.tx_latency.saturating_record(latency.max(1));
+        }
+    }
+    let now = monotonic_ns();
+    c.echoes_lost.fetch_add(gate.expire(now), Relaxed);
+    let free = gate.free(now);
+    let pacing = gate.pacing();
+    // May the status pages go: after this step's command, or in a free slot
+    // when there is none; under pacing only page 0 and only without a command.
+    let mut status_ok = free;
+    if let Some(f) = &out.command {
+        let sent = free
+            && match t.send(f) {
+                Ok(()) => {
+                    gate.queued(f.raw_id(), now, trigger_ns, true);
+                    c.commands_sent.fetch_add(1, Relaxed);
+                    true
+                }
+                Err(e) if e.is_busy() => false,
+                Err(_) => {
+                    c.tx_errors.fetch_add(1, Relaxed);
+                    c.bus_fault_latched.store(true, Release);
+                    false
+                }
+            };
+        if !sent {
+            c.commands_dropped.fetch_add(1, Relaxed);
+            if gate.command_dropped() == Dropped::Fault {
+                c.bus_fault_latched.store(true, Release);
+            }
+        }
+        status_ok = sent && !pacing;
+    }
+    let pages = if pacing { 1 } else { out.status.len() };
+    let mut page0_sent = false;
+    for (i, f) in out.status.iter().enumerate() {
+        let Some(f) = f else { continue };
+        if !status_ok || i >= pages || !gate.has_room() {
+            c.status_dropped.fetch_add(1, Relaxed);
+            continue;
+        }
+        match t.send(f) {
+            Ok(()) => {
+                gate.queued(f.raw_id(), now, 0, false);
+                c.status_sent.fetch_add(1, Relaxed);
+                page0_sent |= i == 0;
+            }
+            Err(e) => {
+                c.status_dropped.fetch_add(1, Relaxed);
+                if !e.is_busy() {
+                    c.tx_errors.fetch_add(1, Relaxed);
+                    c.bus_fault_latched.store(true, Release);
+                }
+                // The port refused: the later pages would not fit either.
+                status_ok = false;
+            }
+        }
+    }
+    page0_sent
 }

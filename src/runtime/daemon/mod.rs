@@ -5,13 +5,16 @@
 //!
 //! `start` wires the pieces, one file each: `open` (opening and reopening
 //! the bus), `control_loop` (the loop thread), `receive` (the receive
-//! thread), `reload` (what a reload may change, and the hand-over), `error`.
+//! thread), `reload` (what a reload may change, and the hand-over),
+//! `tx_path` (the transmit gate: a command is never queued to go late),
+//! `error`.
 
 mod control_loop;
 mod error;
 mod open;
 mod receive;
 mod reload;
+pub mod tx_path;
 
 pub use error::StartError;
 pub use open::{open_with_retry, Backoff};

@@ -19,8 +19,10 @@
 //!   token bucket out of tokens, a bus busy with others) shows the port's
 //!   own rate: the time between that echo and the one before is taken as the
 //!   port's spacing, and nothing is queued until that long after the last
-//!   echo. A command that leaves at once shrinks the spacing by an eighth, so
-//!   absd finds the port's rate again when it drains. On a port that keeps up
+//!   echo. A command that leaves at once shrinks the spacing by an eighth,
+//!   at most a quarter period, so that a try comes at most that much before
+//!   the port is ready, and absd finds the port's full rate again when it
+//!   drains (from 6.4 ms to every step in about 40 commands). On a port that keeps up
 //!   the spacing stays 0 and every step's frames go.
 //! - **The status yields.** Status pages are queued after the command of the
 //!   same step (FIFO: they never delay it), only when that command went (or
@@ -120,8 +122,8 @@ impl TxGate {
     pub fn echo(&mut self, e: Echo) -> Option<u64> {
         // Echoes come back in the order the frames were queued; one whose
         // frame is not in flight (forgotten as lost) is ignored.
-        let pos = (0..self.len)
-            .find(|&i| self.ring[(self.head + i) % IN_FLIGHT_MAX].0 == e.raw_id)?;
+        let pos =
+            (0..self.len).find(|&i| self.ring[(self.head + i) % IN_FLIGHT_MAX].0 == e.raw_id)?;
         for _ in 0..pos {
             self.pop();
         }
@@ -132,7 +134,9 @@ impl TxGate {
                 // Queued on an idle port and still held back: the port's rate.
                 self.spacing_ns = e.mono_ns.saturating_sub(self.last_echo_ns);
             } else {
-                self.spacing_ns -= self.spacing_ns / 8;
+                // By at most a quarter period a time: the next try then
+                // comes at most that much before the port is ready.
+                self.spacing_ns -= (self.spacing_ns / 8).min(self.period_ns / 4);
                 if self.spacing_ns < self.period_ns / 8 {
                     self.spacing_ns = 0;
                 }
@@ -161,8 +165,7 @@ impl TxGate {
     /// True when a frame may be queued now: nothing in flight, and the
     /// learned spacing since the last echo has passed.
     pub fn free(&self, now_ns: u64) -> bool {
-        self.len == 0
-            && (self.last_echo_ns == 0 || now_ns >= self.last_echo_ns + self.spacing_ns)
+        self.len == 0 && (self.last_echo_ns == 0 || now_ns >= self.last_echo_ns + self.spacing_ns)
     }
 
     /// Room for one more frame of this step.
@@ -234,11 +237,14 @@ mod tests {
         g.queued(CMD, 2 * MS, 0, true);
         g.echo(echo(CMD, 7_400_000));
         assert_eq!(g.spacing_ns(), 6_400_000);
-        assert!(!g.free(13 * MS), "not before the last echo plus the spacing");
+        assert!(
+            !g.free(13 * MS),
+            "not before the last echo plus the spacing"
+        );
         assert!(g.free(13_800_000));
         // Commands that leave at once shrink the spacing back to 0.
         let mut t = 14 * MS;
-        for _ in 0..40 {
+        for _ in 0..60 {
             g.queued(CMD, t, 0, true);
             g.echo(echo(CMD, t + 10_000));
             t += 7 * MS;
@@ -254,7 +260,11 @@ mod tests {
         }
         assert_eq!(g.command_dropped(), Dropped::Fault);
         g.queued(CMD, 0, 0, true);
-        assert_eq!(g.command_dropped(), Dropped::Counted, "a sent command resets");
+        assert_eq!(
+            g.command_dropped(),
+            Dropped::Counted,
+            "a sent command resets"
+        );
     }
 
     #[test]

@@ -7,7 +7,9 @@
 //! stats and final lines; `fault` (timeout, implausible, bus_down,
 //! bus_error) with `input` and `step` on fault lines, `recovered` or
 //! `acquired` with `input` on the lines that end one; the counters by name
-//! (`steps`, `commands_sent`, ...) on stats and final lines, and per input
+//! (`steps`, `commands_sent`, ...) on stats and final lines, the transmit
+//! gate's (`commands_dropped`, `status_dropped`, `echoes_lost`) on a line of
+//! their own, and per input
 //! message (`can_message`, `rx`, `dropped`, `dropped_crc`, ...).
 
 use crate::can_io::BusState;
@@ -102,6 +104,20 @@ pub fn log_counters(r: &Resolved, run: &Running, what: &'static str) {
         rx_rejected = c.rx_rejected(),
         events_dropped = dropped,
         "{what}: steps {steps} overruns {overruns} trigger_skipped {skipped} commands sent {sent} withheld {withheld} status sent {status} tx_errors {tx_errors} bus_errors {bus_errors} reopens {reopens} events_dropped {dropped}",
+    );
+    let (cmd_dropped, status_dropped, echoes_lost) = (
+        c.commands_dropped.load(Relaxed),
+        c.status_dropped.load(Relaxed),
+        c.echoes_lost.load(Relaxed),
+    );
+    info!(
+        event = what,
+        commands_sent = sent,
+        commands_dropped = cmd_dropped,
+        status_sent = status,
+        status_dropped,
+        echoes_lost,
+        "{what}: transmit: commands sent {sent} dropped {cmd_dropped}, status sent {status} dropped {status_dropped}, echoes lost {echoes_lost}",
     );
     if bus_errors > 0 {
         let n = |a: &std::sync::atomic::AtomicU64| a.load(Relaxed);
