@@ -34,6 +34,7 @@ mod offline_stepper;
 mod refspeed;
 mod replay;
 mod reproduce;
+mod tx_deadline;
 
 /// With `autotests = false` a new `tests/NAME.rs` that is neither a module
 /// here nor a `[[test]]` of Cargo.toml would never be built: refuse that.
