@@ -125,7 +125,8 @@ fn the_slow_port_model_queues_refuses_and_echoes() {
         tx.send(&f).unwrap();
     }
     let refused = tx.send(&f).unwrap_err();
-    assert!(matches!(refused, BusError::Io { .. }) && refused.is_busy());
+    assert!(matches!(refused, BusError::Busy { errno } if errno == libc::ENOBUFS));
+    assert!(refused.is_busy());
     assert!(!refused.needs_reopen());
     let e = tx.poll_echo().expect("the first frame's echo");
     assert_eq!(e.raw_id, 0x0A0);

@@ -219,9 +219,8 @@ impl CanTx for MemoryTx {
             n => n.min(TX_QUEUE_MAX),
         };
         if self.queue.len() >= cap {
-            return Err(BusError::Io {
-                iface: "mem0".into(),
-                source: std::io::Error::from_raw_os_error(libc::ENOBUFS),
+            return Err(BusError::Busy {
+                errno: libc::ENOBUFS,
             });
         }
         self.queue.push_back((*frame, now));

@@ -73,6 +73,11 @@ pub enum BusError {
     /// The frame cannot be sent on this socket (e.g. FD frame on a classic socket).
     #[error("frame not representable on this socket: {0:?}")]
     Unsendable(Frame),
+    /// The socket's buffer or the interface's queue is full (EAGAIN,
+    /// ENOBUFS): the frame was not queued. A variant of its own, without the
+    /// interface's name, so that a refusal on the loop allocates nothing.
+    #[error("transmit queue full (errno {errno})")]
+    Busy { errno: i32 },
 }
 
 impl BusError {
@@ -81,7 +86,7 @@ impl BusError {
     pub fn needs_reopen(&self) -> bool {
         match self {
             BusError::Open { .. } | BusError::Closed => true,
-            BusError::Unsendable(_) => false,
+            BusError::Unsendable(_) | BusError::Busy { .. } => false,
             BusError::Io { source, .. } => !matches!(
                 source.raw_os_error(),
                 Some(libc::ENOBUFS) | Some(libc::EAGAIN) | Some(libc::EINTR)
@@ -92,10 +97,14 @@ impl BusError {
     /// True when a send was refused because the socket's buffer or the
     /// interface's queue is full (EAGAIN, ENOBUFS): the frame was not queued.
     pub fn is_busy(&self) -> bool {
-        matches!(self, BusError::Io { source, .. } if matches!(
-            source.raw_os_error(),
-            Some(libc::ENOBUFS) | Some(libc::EAGAIN)
-        ))
+        match self {
+            BusError::Busy { .. } => true,
+            BusError::Io { source, .. } => matches!(
+                source.raw_os_error(),
+                Some(libc::ENOBUFS) | Some(libc::EAGAIN)
+            ),
+            _ => false,
+        }
     }
 }
 

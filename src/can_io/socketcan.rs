@@ -315,9 +315,13 @@ impl CanTx for SocketCanTx {
     }
 
     fn send(&mut self, frame: &Frame) -> Result<(), BusError> {
-        let io = |source| BusError::Io {
-            iface: self.iface.clone(),
-            source,
+        // A refusal is the loop's normal case on a busy port: no allocation.
+        let io = |source: std::io::Error| match source.raw_os_error() {
+            Some(errno @ (libc::EAGAIN | libc::ENOBUFS)) => BusError::Busy { errno },
+            _ => BusError::Io {
+                iface: self.iface.clone(),
+                source,
+            },
         };
         match &self.sock {
             Sock::Classic(s) => {
