@@ -16,8 +16,9 @@
 //! occurrence; but not a loss (no sample within the input's timeout): a loss
 //! counts once it has lasted a whole report interval in which the bus carried
 //! other frames. When every sender stops together (ignition off, a gateway
-//! that stopped, the end of a test run) no input's timeout test can run, and
-//! nine "lost" DTCs would tell the workshop nothing true.
+//! that stopped, the end of a test run) no input's test can run: nine "lost"
+//! DTCs would tell the workshop nothing true, so a report interval without
+//! any input frame reports no input's result.
 //!
 //! Besides the inputs, the counters give four tests (`diag::dtc`'s rows that
 //! were "not yet"): bus-off (the controller's state from error frames), TX
@@ -345,12 +346,16 @@ impl Diagnostics {
         self.ticks += 1;
         let now = Totals::read(counters);
         let last = std::mem::replace(&mut self.last, now);
-        // Frames came in the interval just ended: a lost input is the
-        // input's fault, not a silent bus (ignition off, a stopped gateway,
-        // the end of a test), where no input's timeout test can run.
+        // Frames came in the interval just ended. On a silent bus (ignition
+        // off, a stopped gateway, the end of a test) no input's test can
+        // run: a lost input is then no fault of its own, and nothing else
+        // can be judged without samples.
         let bus_carried = now.frames > last.frames;
         let mut changed = false;
         for (i, &id) in INPUTS.iter().enumerate() {
+            if !bus_carried {
+                break;
+            }
             let Some(input) = role(id) else { continue };
             for kind in INPUT_FAULTS {
                 let Some(dtc) = Dtc::of(Fault::Input(input, kind)) else {
@@ -365,9 +370,7 @@ impl Diagnostics {
                         kind: InputFault::Lost,
                         since,
                         ..
-                    } if kind == InputFault::Lost && (self.ticks < since + 2 || !bus_carried) => {
-                        continue
-                    }
+                    } if kind == InputFault::Lost && self.ticks < since + 2 => continue,
                     InputTest::Failing { kind: k, live, .. } if k == kind => {
                         (TestResult::Failed, live)
                     }
@@ -534,6 +537,12 @@ mod tests {
         Diagnostics::open(&DiagnosticsConfig::default(), None, None).0
     }
 
+    /// One report interval in which the bus carried input frames.
+    fn tick_with_traffic(d: &mut Diagnostics, c: &Counters, elapsed: Duration) {
+        c.slots[0].received.fetch_add(10, Relaxed);
+        d.tick(elapsed, c, 3);
+    }
+
     fn dtc(input: Input, kind: InputFault) -> Dtc {
         Dtc::of(Fault::Input(input, kind)).unwrap()
     }
@@ -561,10 +570,16 @@ mod tests {
         }
         // Two more failed reports (a standing fault) confirm it.
         for _ in 0..2 {
-            d.tick(REPORT_INTERVAL, &c, 3);
+            tick_with_traffic(&mut d, &c, REPORT_INTERVAL);
         }
         let m = d.memory.lock().unwrap();
         assert_ne!(m.status(open) & CONFIRMED_DTC, 0);
+        // A silent bus judges nothing: no more failed reports.
+        let debounce = m.debounce_count(open);
+        drop(m);
+        d.tick(REPORT_INTERVAL, &c, 4);
+        let m = d.memory.lock().unwrap();
+        assert_eq!(m.debounce_count(open), debounce);
         // The freeze frame stays the first failure's.
         assert_eq!(
             m.record(open).unwrap().freeze_frame.v_ref_mm_s,
@@ -583,7 +598,7 @@ mod tests {
         let mut d = ram();
         let c = Counters::default();
         d.on_event(&ev(InputId::Driver, Transition::Acquired, 0.0), 1);
-        d.tick(REPORT_INTERVAL, &c, 2);
+        tick_with_traffic(&mut d, &c, REPORT_INTERVAL);
         {
             let m = d.memory.lock().unwrap();
             for kind in INPUT_FAULTS {
@@ -602,7 +617,7 @@ mod tests {
             3,
         );
         d.on_event(&ev(InputId::Driver, Transition::Recovered, 0.0), 4);
-        d.tick(REPORT_INTERVAL, &c, 5);
+        tick_with_traffic(&mut d, &c, REPORT_INTERVAL);
         let m = d.memory.lock().unwrap();
         // Failed once (pending, an occurrence), then passed: testFailed off.
         assert_eq!(m.status(lost) & TEST_FAILED, 0);
@@ -631,10 +646,10 @@ mod tests {
         // Ten 20 ms drains are two report intervals: with the event's own
         // report, three failed reports, the confirmation threshold.
         for _ in 0..9 {
-            d.tick(Duration::from_millis(20), &c, 2);
+            tick_with_traffic(&mut d, &c, Duration::from_millis(20));
         }
         assert_eq!(d.lock().status(bad) & CONFIRMED_DTC, 0, "two reports only");
-        d.tick(Duration::from_millis(20), &c, 2);
+        tick_with_traffic(&mut d, &c, Duration::from_millis(20));
         assert_ne!(d.lock().status(bad) & CONFIRMED_DTC, 0);
     }
 
