@@ -739,3 +739,33 @@ fn held_on_repeat_is_taken_at_the_loops_rate_and_refused_where_the_wheel_is_held
     let e = support::try_test_config(&o).expect_err("a switch that does nothing");
     assert!(e.contains(key) && e.contains("do nothing"), "{e}");
 }
+
+#[test]
+fn uds_identifiers_may_not_be_absds_own_frames() {
+    let r = resolve_text(&base_text()).unwrap();
+    let cmd = r.plan.command.id;
+    let wheel = r.plan.slots[r.plan.wheels[0].slot].id;
+    let uds = |phys: u32, resp: u32| {
+        format!(
+            "{}\n[uds]\nenabled = true\nphysical_request_id = {phys}\nresponse_id = {resp}\n",
+            base_text()
+        )
+    };
+    refused(
+        &uds(wheel, 0x7E8),
+        &[
+            "uds.physical_request_id",
+            &format!("0x{wheel:X}"),
+            "an input",
+        ],
+    );
+    refused(&uds(0x7E0, cmd), &["uds.response_id", "the command"]);
+    let ok = resolve_text(&uds(0x7E0, 0x7E8)).unwrap();
+    assert!(ok.config.uds.enabled);
+    // A key of a server that is off does nothing: an error.
+    let e = parse_err(&(base_text() + "\n[uds]\nresponse_id = 2024\n"), &[]);
+    assert!(
+        e.contains("uds.response_id") && e.contains("enabled = false"),
+        "{e}"
+    );
+}

@@ -53,10 +53,11 @@
 //! The wheel speeds have the sensor DTCs of `supervisor::wheel_sensor`
 //! (open, stuck, erratic, offset) besides the ones every input has (lost,
 //! implausible, integrity, rate). The actuator-path, loop and configuration
-//! rows are evidence absd counts today (`runtime::telemetry::Counters`) but
-//! does not judge as a fault yet: the `evidence` column says which counter
-//! and [`DtcInfo::detected`] is false until the daemon's wiring decides when
-//! the counter means a failed test.
+//! rows are judged by the daemon's wiring from counters
+//! (`runtime::service::diagnostics`: the `evidence` column says which);
+//! [`DtcInfo::detected`] is false for the two it does not judge (commands
+//! withheld follow from the driver input's own DTC; a watchdog kill ends
+//! the process that would record it).
 
 use crate::supervisor::{Compromise, FaultReason, SensorFault};
 
@@ -352,24 +353,24 @@ const SYSTEM: [DtcInfo; 6] = [
         fault: Fault::TxErrors,
         group: Group::ActuatorPath,
         name: "brake pressure command: transmit errors",
-        evidence: "Counters::tx_errors (counted, not judged yet)",
-        detected: false,
+        evidence: "Counters::tx_errors: any refused command frame in a report interval",
+        detected: true,
     },
     DtcInfo {
         number: 0xC00188,
         fault: Fault::BusOff,
         group: Group::ActuatorPath,
         name: "CAN bus: bus-off",
-        evidence: "receive thread: error frame with CAN_ERR_BUSOFF, or the socket needs a reopen (not judged yet)",
-        detected: false,
+        evidence: "error frames: the controller bus-off (Counters::bus_state, bus_off)",
+        detected: true,
     },
     DtcInfo {
         number: 0x505192,
         fault: Fault::LoopOverrun,
         group: Group::ControlLoop,
         name: "control loop: periods missed (overruns)",
-        evidence: "Counters::overruns (counted, not judged yet)",
-        detected: false,
+        evidence: "Counters::overruns: more than 5 missed periods in a report interval",
+        detected: true,
     },
     DtcInfo {
         number: 0x505147,
@@ -384,8 +385,8 @@ const SYSTEM: [DtcInfo; 6] = [
         fault: Fault::RealtimeNotApplied,
         group: Group::Configuration,
         name: "configuration: real-time set-up requested but not applied",
-        evidence: "timing::apply_realtime's failures (logged at start, not judged yet)",
-        detected: false,
+        evidence: "timing::apply_realtime's failures (requested, not applied)",
+        detected: true,
     },
 ];
 

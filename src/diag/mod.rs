@@ -24,8 +24,8 @@
 //!   never taken for an empty memory; [`store::Persister`] writes on its
 //!   own thread, off the 1 kHz path.
 //!
-//! Not wired into the daemon yet, and no UDS server yet: docs/diagnostics.md
-//! says what that needs. The layering: `diag` uses `supervisor` (its fault
+//! The daemon feeds it from `runtime::service::diagnostics`, and `uds`
+//! serves it to a tester (docs/diagnostics.md, docs/uds.md). The layering: `diag` uses `supervisor` (its fault
 //! reasons) and nothing of `runtime`, so that `runtime` can use it.
 
 pub mod dtc;
