@@ -117,6 +117,18 @@ pub enum InputFault {
 }
 
 impl InputFault {
+    /// Every kind, in the table's order (a wheel has a DTC of each).
+    pub const ALL: [InputFault; 8] = [
+        InputFault::Lost,
+        InputFault::Implausible,
+        InputFault::Erratic,
+        InputFault::Open,
+        InputFault::Stuck,
+        InputFault::Offset,
+        InputFault::Integrity,
+        InputFault::Rate,
+    ];
+
     /// The kind of a supervisor fault.
     pub fn from_reason(r: FaultReason) -> InputFault {
         match r {
@@ -201,16 +213,7 @@ pub struct DtcInfo {
 }
 
 const fn wheel_rows(base: u32, input: Input, names: [&'static str; 8]) -> [DtcInfo; 8] {
-    let kinds = [
-        InputFault::Lost,
-        InputFault::Implausible,
-        InputFault::Erratic,
-        InputFault::Open,
-        InputFault::Stuck,
-        InputFault::Offset,
-        InputFault::Integrity,
-        InputFault::Rate,
-    ];
+    let kinds = InputFault::ALL;
     let evidence = [
         "supervisor: InputMonitor timeout of the wheel's speed",
         "supervisor: wheel_sensor Signal (SNA, range) or an implausible sample",

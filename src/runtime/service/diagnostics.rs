@@ -72,19 +72,6 @@ const INPUTS: [InputId; 9] = [
     InputId::Pedal,
 ];
 
-/// Every way an input can fail (the DTCs an input has are those of these
-/// that `Dtc::of` knows).
-const INPUT_FAULTS: [InputFault; 8] = [
-    InputFault::Lost,
-    InputFault::Implausible,
-    InputFault::Erratic,
-    InputFault::Open,
-    InputFault::Stuck,
-    InputFault::Offset,
-    InputFault::Integrity,
-    InputFault::Rate,
-];
-
 fn role(id: InputId) -> Option<Input> {
     Some(match id {
         InputId::Wheel(k) => return Input::wheel(usize::from(k)),
@@ -357,7 +344,7 @@ impl Diagnostics {
                 break;
             }
             let Some(input) = role(id) else { continue };
-            for kind in INPUT_FAULTS {
+            for kind in InputFault::ALL {
                 let Some(dtc) = Dtc::of(Fault::Input(input, kind)) else {
                     continue;
                 };
@@ -601,7 +588,7 @@ mod tests {
         tick_with_traffic(&mut d, &c, REPORT_INTERVAL);
         {
             let m = d.memory.lock().unwrap();
-            for kind in INPUT_FAULTS {
+            for kind in InputFault::ALL {
                 if let Some(x) = Dtc::of(Fault::Input(Input::Driver, kind)) {
                     assert_eq!(m.status(x), 0x00, "{kind:?}: passed, nothing pending");
                 }
