@@ -173,8 +173,10 @@ fn a_slow_port_gets_no_late_command_and_absd_controls_once_it_drains() {
     );
 
     // 156 frames/s against a 1 kHz loop, for a second.
+    let steps0 = run.counters.steps.load(Relaxed);
     port.set_tx_port(4, SLOW);
     std::thread::sleep(Duration::from_secs(1));
+    let slow_steps = run.counters.steps.load(Relaxed) - steps0;
     let slow = port.departures();
     let (sent1, dropped1, status_dropped1, tx_errors1) = counters(&run);
     let commands: Vec<&Departure> = slow.iter().filter(|d| is_command(d)).collect();
@@ -194,7 +196,12 @@ fn a_slow_port_gets_no_late_command_and_absd_controls_once_it_drains() {
         commands.iter().filter(|d| controlling(d)).count() >= commands.len() / 2,
         "absd keeps controlling on the slow port"
     );
-    assert!(dropped1 > 500, "dropped commands are counted: {dropped1}");
+    // At most 157 of the second's steps found the port free; the others
+    // dropped their command and counted it.
+    assert!(
+        dropped1 + 160 > slow_steps && slow_steps > 300,
+        "dropped commands are counted: {dropped1} of {slow_steps} steps"
+    );
     assert!(status_dropped1 > status_dropped0, "the status yields");
     assert_eq!(tx_errors1, 0, "a drop is not an I/O error");
     // Nothing queued waits behind a status page: every status page that
@@ -208,20 +215,23 @@ fn a_slow_port_gets_no_late_command_and_absd_controls_once_it_drains() {
 
     // The port drains again: absd keeps controlling while it finds the
     // port's full rate again, and within 300 ms it sends every step's
-    // command, nothing dropped.
+    // command, nothing dropped (counted against the steps the loop ran:
+    // a busy host runs fewer than the wall clock's).
     port.set_tx_port(0, Duration::ZERO);
     std::thread::sleep(Duration::from_millis(300));
     let recovering = port.departures();
-    let (_, dropped2, ..) = counters(&run);
+    let (sent2, dropped2, ..) = counters(&run);
+    let steps2 = run.counters.steps.load(Relaxed);
     std::thread::sleep(Duration::from_millis(300));
     let drained = port.departures();
     let (sent3, dropped3, ..) = counters(&run);
+    let steps = run.counters.steps.load(Relaxed) - steps2;
     assert!(recovering.iter().any(|d| is_command(d) && controlling(d)));
     assert_eq!(dropped3, dropped2, "drops once the port drains again");
-    let n = drained.iter().filter(|d| is_command(d)).count();
+    let n = drained.iter().filter(|d| is_command(d)).count() as u64;
     assert!(
-        n >= 200,
-        "{n} commands in 300 ms once the port drains (sent {sent1} -> {sent3})"
+        steps > 100 && n + 2 >= steps && sent3 - sent2 + 2 >= steps,
+        "{n} commands left in {steps} steps once the port drains (sent {sent1} -> {sent2} -> {sent3})"
     );
     assert!(drained
         .iter()
@@ -270,10 +280,12 @@ fn a_stuck_port_refuses_drops_are_counted_and_make_flt_bus() {
     let feeder = Feeder::start(port.injector());
     std::thread::sleep(Duration::from_millis(200));
     let _ = port.departures();
+    let c = &run.counters;
+    let steps0 = c.steps.load(Relaxed);
+    let dropped0 = c.commands_dropped.load(Relaxed);
     port.set_tx_port(1, Duration::from_secs(30));
     let stuck = Duration::from_nanos(ECHO_LOST_PERIODS * PERIOD_NS * 3);
     std::thread::sleep(stuck);
-    let c = &run.counters;
     let left = port.departures();
     assert!(
         left.len() <= 5,
@@ -282,7 +294,14 @@ fn a_stuck_port_refuses_drops_are_counted_and_make_flt_bus() {
     );
     assert!(c.echoes_lost.load(Relaxed) >= 1, "the lost echo is counted");
     let dropped = c.commands_dropped.load(Relaxed);
-    assert!(dropped as f64 > 0.8 * stuck.as_millis() as f64, "{dropped}");
+    // Nearly every step of the stall dropped its command (counted against
+    // the steps the loop ran, not the wall clock: a busy host runs fewer).
+    let steps = c.steps.load(Relaxed) - steps0;
+    assert!(
+        (dropped - dropped0) as f64 > 0.8 * steps as f64 && steps > 50,
+        "{} of {steps} steps dropped their command",
+        dropped - dropped0
+    );
     assert_eq!(c.tx_errors.load(Relaxed), 0);
     // FLT_BUS: the port drains again; the next status page reports the
     // drops that persisted (DROPS_FOR_FLT_BUS in a row).

@@ -20,10 +20,22 @@
 //!   own rate: the time between that echo and the one before is taken as the
 //!   port's spacing, and nothing is queued until that long after the last
 //!   echo. A command that leaves at once shrinks the spacing by an eighth,
-//!   at most a quarter period, so that a try comes at most that much before
-//!   the port is ready, and absd finds the port's full rate again when it
-//!   drains (from 6.4 ms to every step in about 40 commands). On a port that keeps up
-//!   the spacing stays 0 and every step's frames go.
+//!   at most a quarter period, so that absd finds the port's full rate again
+//!   when it drains (from 6.4 ms to every step in about 40 commands). On a
+//!   port that keeps up the spacing stays 0 and every step's frames go.
+//! - **Never more than a period early.** Each command's echo also proves the
+//!   port needs at most the time since the echo before; the spacing never
+//!   shrinks below the least such proof minus one period. A command that
+//!   leaves at once only because the loop tried late (a busy host, a missed
+//!   step) says nothing about the port, and without this floor a run of them
+//!   shrank the spacing until a try came several periods before the port was
+//!   ready and that command left late (CI, 2026-12-24: 1.3 ms after it was
+//!   queued). With it, a command waits at most one period for the port.
+//! - **Queueing, not transmission.** What a command waited is counted from
+//!   its `send` to its echo less the least such time seen on this port (a
+//!   frame's own time on the wire and the echo's way back: about 0.25 ms at
+//!   500 kbit/s), so a slow bit rate alone is not taken for a port that
+//!   holds frames back.
 //! - **The status yields.** Status pages are queued after the command of the
 //!   same step (FIFO: they never delay it), only when that command went (or
 //!   there was none and the port is free), and only while the port keeps up;
@@ -70,6 +82,12 @@ pub(super) struct TxGate {
     len: usize,
     /// The port's spacing learned from commands that waited (0: it keeps up).
     spacing_ns: u64,
+    /// The least echo-to-echo time of a command since the spacing was
+    /// learned: the port needs no more than that (0: not pacing).
+    proven_ns: u64,
+    /// The least time a command took from `send` to its echo: what leaving
+    /// and echoing take on this port, queueing aside.
+    echo_delay_ns: u64,
     /// When the last echo came back (0: none yet).
     last_echo_ns: u64,
     consecutive_drops: u32,
@@ -83,6 +101,8 @@ impl TxGate {
             head: 0,
             len: 0,
             spacing_ns: 0,
+            proven_ns: 0,
+            echo_delay_ns: u64::MAX,
             last_echo_ns: 0,
             consecutive_drops: 0,
         }
@@ -129,16 +149,30 @@ impl TxGate {
         }
         let (_, queued_ns, trigger_ns, command) = self.pop();
         if command {
-            let waited = e.mono_ns.saturating_sub(queued_ns);
-            if waited > self.period_ns / 4 && self.last_echo_ns != 0 {
+            self.echo_delay_ns = self.echo_delay_ns.min(e.mono_ns.saturating_sub(queued_ns));
+        }
+        if command && self.last_echo_ns != 0 {
+            // Time queued behind the port, beyond what any frame takes to
+            // leave and echo.
+            let waited = e.mono_ns.saturating_sub(queued_ns) - self.echo_delay_ns;
+            let gap = e.mono_ns.saturating_sub(self.last_echo_ns);
+            if waited > self.period_ns / 4 {
                 // Queued on an idle port and still held back: the port's rate.
-                self.spacing_ns = e.mono_ns.saturating_sub(self.last_echo_ns);
-            } else {
-                // By at most a quarter period a time: the next try then
-                // comes at most that much before the port is ready.
+                self.spacing_ns = gap;
+                self.proven_ns = gap;
+            } else if self.spacing_ns > 0 {
+                // The port left this one `gap` after the one before.
+                self.proven_ns = self.proven_ns.min(gap);
                 self.spacing_ns -= (self.spacing_ns / 8).min(self.period_ns / 4);
+                // A try at the floor waits at most a period (the port is
+                // ready `proven - echo delay` after an echo).
+                let floor = self
+                    .proven_ns
+                    .saturating_sub(self.echo_delay_ns + self.period_ns);
+                self.spacing_ns = self.spacing_ns.max(floor);
                 if self.spacing_ns < self.period_ns / 8 {
                     self.spacing_ns = 0;
+                    self.proven_ns = 0;
                 }
             }
         }
@@ -231,7 +265,8 @@ mod tests {
     #[test]
     fn a_held_back_command_teaches_the_port_spacing_and_it_decays() {
         let mut g = TxGate::new(MS);
-        g.queued(CMD, MS, 0, true);
+        // Every frame takes 10 us from send to echo on this port.
+        g.queued(CMD, MS - 10_000, 0, true);
         g.echo(echo(CMD, MS));
         // Queued on an idle port at 2 ms, left at 7.4 ms: a 6.4 ms port.
         g.queued(CMD, 2 * MS, 0, true);
@@ -242,14 +277,56 @@ mod tests {
             "not before the last echo plus the spacing"
         );
         assert!(g.free(13_800_000));
-        // Commands that leave at once shrink the spacing back to 0.
+        // The port drains: a 1 kHz loop tries at the first step the gate
+        // is free, every command leaves at once, and the spacing shrinks
+        // back to 0 within 60 commands.
         let mut t = 14 * MS;
-        for _ in 0..60 {
-            g.queued(CMD, t, 0, true);
-            g.echo(echo(CMD, t + 10_000));
-            t += 7 * MS;
+        let mut sent = 0;
+        while g.pacing() {
+            assert!(sent < 60, "still pacing after {sent} commands");
+            if g.free(t) {
+                g.queued(CMD, t, 0, true);
+                g.echo(echo(CMD, t + 10_000));
+                sent += 1;
+            }
+            t += MS;
         }
         assert_eq!(g.spacing_ns(), 0);
+    }
+
+    /// A port still at 6.4 ms and a loop that tries late every time (a busy
+    /// host): the commands leave at once, and the spacing still never
+    /// shrinks so far that a try on time would wait more than a period.
+    #[test]
+    fn late_tries_on_a_slow_port_never_bring_a_try_more_than_a_period_early() {
+        let port = 6_400_000;
+        let mut g = TxGate::new(MS);
+        g.queued(CMD, MS, 0, true);
+        g.echo(echo(CMD, MS));
+        g.queued(CMD, 2 * MS, 0, true);
+        g.echo(echo(CMD, MS + port));
+        assert_eq!(g.spacing_ns(), port);
+        let mut last = MS + port;
+        for _ in 0..100 {
+            // Three periods after the gate opened: the port is ready.
+            let t = last + g.spacing_ns() + 3 * MS;
+            assert!(g.free(t));
+            g.queued(CMD, t, 0, true);
+            g.echo(echo(CMD, t));
+            last = t;
+        }
+        assert!(
+            g.spacing_ns() >= port - MS,
+            "spacing {} ns: a try on time would wait {} ns",
+            g.spacing_ns(),
+            port - g.spacing_ns()
+        );
+        // A try on time now waits (here 1 ms) and so is no proof the port
+        // got faster: the spacing holds.
+        let t = last + g.spacing_ns();
+        g.queued(CMD, t, 0, true);
+        g.echo(echo(CMD, last + port));
+        assert!(g.spacing_ns() >= port - MS);
     }
 
     #[test]
