@@ -1,7 +1,8 @@
 //! `absd dtc` as a workshop runs it after the drive: the fault memory that
 //! `diag::store` wrote, printed with its status bits, occurrences and freeze
 //! frame; an empty or missing memory said so; a bad file refused and left
-//! where it is (read-only).
+//! where it is (read-only). `absd monitor` shows the confirmed DTCs of the
+//! same file.
 
 use crate::support::absd;
 use absd::diag::dtc::{code_text, Dtc, Fault, Input, InputFault};
@@ -104,5 +105,89 @@ fn no_memory_is_an_empty_one_and_a_bad_file_is_refused_and_kept() {
         std::fs::read_dir(dir.path()).unwrap().count(),
         1,
         "nothing moved or added"
+    );
+}
+
+/// `absd monitor --state-dir`: the view's fault-memory line lists the
+/// confirmed DTCs of the stored memory (a pending one is not listed), says
+/// "none" for an empty directory, and names the error for a bad file.
+#[test]
+fn the_monitor_shows_the_confirmed_dtcs() {
+    let capture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/wet_cobblestone-lockstep.log"
+    );
+    let config = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/e2e/absd-test.toml");
+    let monitor = |dir: &std::path::Path| {
+        let out = absd(
+            &[
+                "monitor",
+                "--config",
+                config,
+                "--capture",
+                capture,
+                "--at",
+                "1",
+                "--width",
+                "200",
+                "--state-dir",
+                dir.to_str().unwrap(),
+            ],
+            "",
+        );
+        assert_eq!(out.status.code(), Some(0), "{out:?}");
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        // The fault-memory line and the DTC lines under it.
+        let lines: Vec<&str> = text
+            .lines()
+            .skip_while(|l| !l.contains("fault memory ("))
+            .take_while(|l| l.contains("fault memory (") || l.contains("│  "))
+            .collect();
+        assert!(!lines.is_empty(), "no fault-memory line in\n{text}");
+        lines.join("\n")
+    };
+    let dir = tempfile::tempdir().unwrap();
+    assert!(
+        monitor(dir.path()).contains("confirmed DTCs: none"),
+        "{}",
+        monitor(dir.path())
+    );
+    let lost = Dtc::of(Fault::Input(Input::wheel(0).unwrap(), InputFault::Lost)).unwrap();
+    let pending = Dtc::of(Fault::Input(Input::wheel(1).unwrap(), InputFault::Lost)).unwrap();
+    let mut m = FaultMemory::new();
+    m.start_operation_cycle();
+    let ff = FreezeFrame::capture(&LiveValues {
+        v_ref_mps: 20.0,
+        wheel_mps: [14.0, 20.0, 20.0, 20.0],
+        slip: [0.3, 0.0, 0.0, 0.0],
+        mu_hat: [0.8; 4],
+        command_bar: [40.0; 4],
+        driver_bar: 100.0,
+        mode: 1,
+    });
+    for k in 0..3 {
+        m.report(lost, TestResult::Failed, &ff, k);
+    }
+    m.report(pending, TestResult::Failed, &ff, 5);
+    Store::new(dir.path()).save(&m).unwrap();
+    let line = monitor(dir.path());
+    assert!(line.contains("confirmed DTCs: 1 "), "{line}");
+    assert!(line.contains(&code_text(lost.number())), "{line}");
+    assert!(line.contains(lost.name()), "{line}");
+    assert!(
+        !line.contains(&code_text(pending.number())),
+        "pending, not confirmed: {line}"
+    );
+    let missing = dir.path().join("no-such-dir");
+    assert!(
+        monitor(&missing).contains("not read: no such directory"),
+        "{}",
+        monitor(&missing)
+    );
+    std::fs::write(dir.path().join(FILE_NAME), b"not a memory\n").unwrap();
+    let line = monitor(dir.path());
+    assert!(
+        line.contains("not read") && line.contains("not a fault memory absd can read"),
+        "{line}"
     );
 }

@@ -108,8 +108,16 @@ pub fn render(m: &FaultMemory, all: bool) -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let path = args.state_dir.join(FILE_NAME);
-    let m = match absd::files::read_regular(&path, MAX_FILE_BYTES) {
+    let m = load(&args.state_dir)?;
+    print!("{}", render(&m, args.all));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The fault memory stored in `dir` (none stored: an empty memory), read
+/// only; the error carries the exit code and names the file.
+pub fn load(dir: &std::path::Path) -> anyhow::Result<FaultMemory> {
+    let path = dir.join(FILE_NAME);
+    Ok(match absd::files::read_regular(&path, MAX_FILE_BYTES) {
         Ok(bytes) => decode(&bytes).map_err(|e| {
             super::coded(
                 super::EXIT_DATAERR,
@@ -123,7 +131,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 format!("{}: {e}", path.display()),
             ))
         }
-    };
-    print!("{}", render(&m, args.all));
-    Ok(ExitCode::SUCCESS)
+    })
+}
+
+/// The confirmed DTCs of a memory, one short text each (`absd monitor`).
+pub fn confirmed(m: &FaultMemory) -> Vec<String> {
+    m.supported()
+        .filter(|(_, s)| s & status::CONFIRMED_DTC != 0)
+        .map(|(dtc, _)| {
+            let n = m.record(dtc).map_or(0, |r| r.occurrences);
+            format!("{} {} (×{n})", code_text(dtc.number()), dtc.name())
+        })
+        .collect()
 }

@@ -9,7 +9,7 @@
 
 use absd::can_io::socketcan::{SocketCanBus, SocketCanOptions};
 use absd::can_io::{CanBus, CanRx, RxEvent};
-use absd::monitor::{ui, Model};
+use absd::monitor::{ui, FaultMemoryView, Model};
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -48,7 +48,55 @@ pub struct Args {
     /// Width of the text view (--text, --at).
     #[arg(long, default_value_t = 100)]
     width: u16,
+    /// Show the confirmed DTCs of the fault memory stored in this directory, read once a
+    /// second (default on a bus: the configuration's [diagnostics] state_directory, else
+    /// /var/lib/absd, systemd's StateDirectory=absd; with --capture only when given).
+    #[arg(long, value_name = "DIR")]
+    state_dir: Option<PathBuf>,
 }
+
+/// Where the fault memory is read from: `--state-dir`, else on a bus the
+/// configuration's directory or the unit's (none with the memory off).
+fn state_dir(args: &Args, r: &absd::config::Resolved) -> Option<PathBuf> {
+    if let Some(d) = &args.state_dir {
+        return Some(d.clone());
+    }
+    let d = &r.config.diagnostics;
+    (args.capture.is_none() && d.fault_memory).then(|| {
+        d.state_directory
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("/var/lib/absd"))
+    })
+}
+
+/// Reads the fault memory for the view.
+fn read_fault_memory(dir: Option<&std::path::Path>) -> FaultMemoryView {
+    let Some(dir) = dir else {
+        return FaultMemoryView::NotRead;
+    };
+    let shown = dir.display().to_string();
+    if !dir.is_dir() {
+        // No file in an existing directory is an empty memory; no directory
+        // is a wrong path (or absd never ran here).
+        return FaultMemoryView::Unreadable {
+            dir: shown,
+            error: "no such directory".into(),
+        };
+    }
+    match super::dtc::load(dir) {
+        Ok(m) => FaultMemoryView::Read {
+            dir: shown,
+            confirmed: super::dtc::confirmed(&m),
+        },
+        Err(e) => FaultMemoryView::Unreadable {
+            dir: shown,
+            error: format!("{e:#}"),
+        },
+    }
+}
+
+/// How often the fault memory is read again.
+const FAULT_MEMORY_EVERY: Duration = Duration::from_secs(1);
 
 /// Redraw period (10 Hz).
 const FRAME: Duration = Duration::from_millis(100);
@@ -118,6 +166,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )?;
         let name = path.display().to_string();
         let mut model = Model::new(&r, &name);
+        model.set_fault_memory(read_fault_memory(state_dir(&args, &r).as_deref()));
         let t0 = cap.frames.first().and_then(|c| c.t).unwrap_or(0.0);
         if let Some(at) = args.at {
             for c in &cap.frames {
@@ -182,8 +231,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut model = Model::new(&r, &iface);
     let mut out = open_out(&args)?;
     let start = Instant::now();
+    let dir = state_dir(&args, &r);
+    let mut read_at: Option<Instant> = None;
     let result = (|| -> anyhow::Result<()> {
         loop {
+            if read_at.is_none_or(|t| t.elapsed() >= FAULT_MEMORY_EVERY) {
+                read_at = Some(Instant::now());
+                model.set_fault_memory(read_fault_memory(dir.as_deref()));
+            }
             let frame_end = Instant::now() + FRAME;
             loop {
                 let left = frame_end.saturating_duration_since(Instant::now());

@@ -76,6 +76,23 @@ pub struct Model {
     status_rate: Rate,
     status_bad: u64,
     last_status: Option<f64>,
+    fault_memory: FaultMemoryView,
+}
+
+/// Confirmed DTCs listed one a line; the rest are counted.
+const MAX_DTC_LINES: usize = 6;
+
+/// What the monitor was told of the fault memory stored on this box (the
+/// caller reads the file: the model does no I/O).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum FaultMemoryView {
+    /// Not read (a capture, or the memory is off): no line.
+    #[default]
+    NotRead,
+    /// Read from `dir`: the confirmed DTCs, one text each.
+    Read { dir: String, confirmed: Vec<String> },
+    /// `dir` could not be read, and why.
+    Unreadable { dir: String, error: String },
 }
 
 /// What the terminal shows, as text.
@@ -121,7 +138,13 @@ impl Model {
             status_rate: Rate::default(),
             status_bad: 0,
             last_status: None,
+            fault_memory: FaultMemoryView::NotRead,
         }
+    }
+
+    /// The stored fault memory as last read.
+    pub fn set_fault_memory(&mut self, v: FaultMemoryView) {
+        self.fault_memory = v;
     }
 
     /// One frame received at `t` seconds (any clock, as long as it is one clock throughout).
@@ -257,6 +280,31 @@ impl Model {
             "seen failing CRC/length/counter here: inputs {bad}   commands {}   status {}",
             self.command_bad, self.status_bad
         ));
+        match &self.fault_memory {
+            FaultMemoryView::NotRead => {}
+            FaultMemoryView::Read { dir, confirmed } => {
+                lines.push(format!(
+                    "fault memory ({dir}): confirmed DTCs: {}",
+                    if confirmed.is_empty() {
+                        "none".to_string()
+                    } else {
+                        confirmed.len().to_string()
+                    }
+                ));
+                for c in confirmed.iter().take(MAX_DTC_LINES) {
+                    lines.push(format!("  {c}"));
+                }
+                if confirmed.len() > MAX_DTC_LINES {
+                    lines.push(format!(
+                        "  and {} more (absd dtc --state-dir {dir})",
+                        confirmed.len() - MAX_DTC_LINES
+                    ));
+                }
+            }
+            FaultMemoryView::Unreadable { dir, error } => {
+                lines.push(format!("fault memory ({dir}): not read: {error}"))
+            }
+        }
         if stale {
             lines.push(match self.last_status {
                 None => "no ABS status frame seen yet".into(),
