@@ -323,3 +323,59 @@ fn a_stuck_port_refuses_drops_are_counted_and_make_flt_bus() {
     run.shutdown_handle().shutdown();
     let _ = run.join();
 }
+
+/// A status page the gate dropped takes nothing with it: the core keeps
+/// what the page latched (here a rejected input frame, FLT_RX_REJECT) for
+/// the next page that goes, which without `status_not_sent` would not say
+/// it (the finding of issue 18's transmit gate).
+#[test]
+fn a_dropped_status_page_keeps_its_latches_for_the_next() {
+    use absd::runtime::core::{Core, StepContext};
+    use absd::runtime::snapshot::Snapshot;
+    let r = frame_config();
+    let flags_after_drop = |give_back: bool| -> (bool, bool) {
+        let mut core = Core::new(&r).unwrap();
+        let snap = Snapshot::default();
+        let mut pages = vec![];
+        let mut dropped = false;
+        for k in 0..400u64 {
+            core.read_inputs(&snap);
+            let ctx = StepContext {
+                bus_up: true,
+                // One input frame rejected at 50 ms.
+                rx_rejected_total: u64::from(k >= 50),
+                ..Default::default()
+            };
+            let out = core.step(k * PERIOD_NS, ctx, &mut |_| {});
+            if !out.status_due || k < 50 {
+                continue;
+            }
+            let p0 = out.status[0].map(|f| decode_status(&f).1.unwrap());
+            let p0 = p0.expect("page 0 built");
+            if !dropped {
+                // The first page after the rejection: dropped by the gate.
+                assert!(p0.flt_rx_reject, "the page built says it");
+                dropped = true;
+                if give_back {
+                    core.status_not_sent();
+                }
+                continue;
+            }
+            pages.push(p0.flt_rx_reject);
+            if pages.len() == 2 {
+                break;
+            }
+        }
+        (pages[0], pages[1])
+    };
+    assert_eq!(
+        flags_after_drop(true),
+        (true, false),
+        "the next page says it once, then the latch clears"
+    );
+    assert_eq!(
+        flags_after_drop(false),
+        (false, false),
+        "without status_not_sent the rejection is lost with the page"
+    );
+}

@@ -64,6 +64,18 @@ pub const MODE_ACTIVE: u8 = 1;
 pub const MODE_DEGRADED: u8 = 2;
 pub const MODE_PASSIVE: u8 = 3;
 
+/// The latches and totals a status page took when it was built.
+#[derive(Clone, Copy, Debug)]
+struct StatusTaken {
+    bus: bool,
+    overrun: bool,
+    reject: bool,
+    integrity: bool,
+    auth_failures: u64,
+    overruns: u64,
+    rejects: u64,
+}
+
 /// Per-step context from the loop.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct StepContext {
@@ -229,6 +241,9 @@ pub struct Core {
     status_auth_failures: u64,
     status_overruns: u64,
     status_rejects: u64,
+    /// What this step's status pages took from the latches, to give back
+    /// when they could not be sent ([`Core::status_not_sent`]).
+    status_taken: Option<StatusTaken>,
     /// Latest decisions (status, tests).
     pub report: [WheelReport; 4],
     /// Latest reference speed (m/s).
@@ -379,6 +394,7 @@ impl Core {
             status_auth_failures: 0,
             status_overruns: 0,
             status_rejects: 0,
+            status_taken: None,
             report: [WheelReport::default(); 4],
             v_ref: 0.0,
             driver_bar: f64::NAN,
@@ -960,6 +976,7 @@ impl Core {
         if driver_ok {
             out.command = self.build_command();
         }
+        self.status_taken = None;
         self.latched_bus |= ctx.bus_fault || !ctx.bus_up;
         self.latched_overrun |= ctx.overruns_total != self.status_overruns;
         self.latched_reject |= ctx.rx_rejected_total != self.status_rejects;
@@ -968,6 +985,15 @@ impl Core {
             if self.status_due(now_ns, st.interval_ns) {
                 out.status = self.build_status(&st, ctx, driver_ok, self.ref_bad());
                 out.status_due = true;
+                self.status_taken = Some(StatusTaken {
+                    bus: self.latched_bus,
+                    overrun: self.latched_overrun,
+                    reject: self.latched_reject,
+                    integrity: self.latched_integrity,
+                    auth_failures: self.status_auth_failures,
+                    overruns: self.status_overruns,
+                    rejects: self.status_rejects,
+                });
                 self.latched_bus = false;
                 self.latched_overrun = false;
                 self.latched_reject = false;
@@ -978,6 +1004,23 @@ impl Core {
             }
         }
         out
+    }
+
+    /// The status pages this step built did not go (the transmit gate
+    /// dropped them, the port refused): what they latched is kept for the
+    /// next pages, so an overrun, a rejected frame, an integrity or a bus
+    /// fault is never lost with a dropped page. Call it only in the step
+    /// whose outputs had `status_due`; otherwise it does nothing.
+    pub fn status_not_sent(&mut self) {
+        if let Some(t) = self.status_taken.take() {
+            self.latched_bus |= t.bus;
+            self.latched_overrun |= t.overrun;
+            self.latched_reject |= t.reject;
+            self.latched_integrity |= t.integrity;
+            self.status_auth_failures = t.auth_failures;
+            self.status_overruns = t.overruns;
+            self.status_rejects = t.rejects;
+        }
     }
 
     /// Whether the status pages are due at `now_ns`; when they are, the

@@ -272,12 +272,21 @@ impl<T: CanTx> ControlLoop<T> {
             let trigger_ns = self.snap.slots[self.trigger_slot].stamp();
             let page0_sent = send_gated(t, &mut st.gate, &mut st.hist, c, &out, trigger_ns);
             // A status that was built but dropped did not tell the car:
-            // keep the bus fault for the next one that goes.
-            if bus_fault && out.status_due && !page0_sent {
+            // keep what it latched (the bus fault here, the core's own
+            // latches there) for the next one that goes.
+            if out.status_due && !page0_sent {
+                self.core.status_not_sent();
+                if bus_fault {
+                    c.bus_fault_latched.store(true, Release);
+                }
+            }
+        } else {
+            if out.status_due {
+                self.core.status_not_sent();
+            }
+            if bus_fault {
                 c.bus_fault_latched.store(true, Release);
             }
-        } else if bus_fault {
-            c.bus_fault_latched.store(true, Release);
         }
         let t1 = monotonic_ns();
         st.hist.compute.saturating_record((t1 - t0).max(1));
