@@ -37,6 +37,26 @@
 //!   checkerboard 1 % shorter (1.297 against 1.310 ×); it is no cure for
 //!   patchy roads (README).
 //!
+//! - **A split needs evidence on one side** (`split_evidence_s`): the split
+//!   state (every wheel's reference slip bounded to `split_slip_max` for
+//!   `SPLIT_HOLD_S`) starts only when the limit acts *and* the axle's
+//!   proposed torque difference, signed and low-pass filtered (1 s),
+//!   exceeds the free margin. On a uniform road with a noisy sensor or a
+//!   tone ring the two wheels of an axle are no longer exact twins: their
+//!   law cycles drift out of phase, their proposals differ by more than the
+//!   free margin by turns, left then right, and each such step used to
+//!   start the split state, bounding λr to 0.15 under a friction peak at
+//!   0.31-0.40 (1.12-1.34 × the oracle on those roads, README). Their
+//!   filtered difference stays near zero; a split road's stays on one side
+//!   and passes the margin within 40-60 ms (split 0.9/0.3). The limit
+//!   itself still acts on every step, as before. The time constant was
+//!   chosen over the test matrix (README, "What a real car sends"): 0.1,
+//!   0.3, 0.5, 1 and 2 s shortened the noisy and tone-ring stops more the
+//!   longer it was, left the exact-sensor cells as they were, and moved
+//!   one split-μ cell's steering (hatchback, magic-formula tyres, 10 ms)
+//!   between 112° and 138° with no order in τ: that cell is at the edge of
+//!   the 120° limit whatever the key (119.5° at 0).
+//!
 //! The allowance follows a smaller wish at once. Tried and measured the other
 //! way (issue 23: the wish through a 3-50 ms low pass, so that the high
 //! wheel's dips in its law's cycle did not reset it): split μ got 6-8 %
@@ -81,6 +101,15 @@ pub struct CrossWheelConfig {
     /// straight.
     #[serde(default = "d_split_slip")]
     pub split_slip_max: f64,
+    /// Time constant (s) of the evidence that an axle is split (0..=2): the
+    /// axle's proposed torque difference, signed and low-pass filtered, must
+    /// exceed the free margin as well as the limit acting before the split
+    /// state (`split_slip_max`) starts. Twin wheels whose cycles run out of
+    /// phase on a uniform road differ by turns, left then right, and their
+    /// filtered difference stays small; a split road's stays on one side.
+    /// 0: the limit acting alone starts it (as before this key).
+    #[serde(default = "d_split_evidence")]
+    pub split_evidence_s: f64,
     /// With `[inputs.yaw_rate]`: below this yaw rate (rad/s) the allowance
     /// grows `fast_build_factor` times faster (0.001..=1; default 0.03).
     #[serde(default)]
@@ -115,6 +144,9 @@ fn d_free() -> f64 {
 fn d_split_slip() -> f64 {
     crate::control::PAPER_SLIP_REF
 }
+fn d_split_evidence() -> f64 {
+    1.0
+}
 
 /// How long an axle counts as split after its limit last acted (s).
 pub const SPLIT_HOLD_S: f64 = 0.5;
@@ -127,6 +159,7 @@ impl Default for CrossWheelConfig {
             rear_build_rate_bar_per_s: d_rear(),
             free_ratio: d_free(),
             split_slip_max: d_split_slip(),
+            split_evidence_s: d_split_evidence(),
             yaw_rate_ok_radps: None,
             yaw_rate_max_radps: None,
             fast_build_factor: None,
@@ -145,6 +178,13 @@ impl CrossWheelConfig {
                 "split_slip_max",
                 self.split_slip_max,
                 "must be a slip in 0.02..=1",
+            ));
+        }
+        if !(self.split_evidence_s.is_finite() && (0.0..=2.0).contains(&self.split_evidence_s)) {
+            return Err(super::invalid(
+                "split_evidence_s",
+                self.split_evidence_s,
+                "must be a time in 0..=2 s",
             ));
         }
         if !(self.free_ratio.is_finite() && (0.0..=1.0).contains(&self.free_ratio)) {
@@ -239,13 +279,26 @@ struct Axle {
     allowed: f64,
     /// The lower torque of the axle, low-pass filtered (N m); None = not yet.
     low: Option<f64>,
+    /// Time constant of the split evidence (s; 0: none needed).
+    evidence_s: f64,
+    /// The proposed difference (first wheel minus second), low-pass
+    /// filtered with the evidence time constant (N m).
+    diff: f64,
+}
+
+/// What one axle's limit did in a period.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Acted {
+    /// The limit lowered a torque.
+    capped: bool,
+    /// The filtered proposed difference is beyond the free margin.
+    one_sided: bool,
 }
 
 impl Axle {
     /// Limits the higher of `torque[a]`, `torque[b]` to the (filtered)
     /// lower plus the free margin plus the allowance; grows the allowance at
-    /// the rate limit, lets it follow a smaller wish at once. True when the
-    /// limit acted.
+    /// the rate limit, lets it follow a smaller wish at once.
     fn apply(
         &mut self,
         torque: &mut [f64; 4],
@@ -254,7 +307,14 @@ impl Axle {
         free_ratio: f64,
         dt: f64,
         growth: f64,
-    ) -> bool {
+    ) -> Acted {
+        let evidence_s = self.evidence_s;
+        let kd = if evidence_s > 0.0 {
+            dt / (evidence_s + dt)
+        } else {
+            1.0
+        };
+        self.diff += kd * ((torque[a] - torque[b]) - self.diff);
         let (lo, hi) = if torque[a] <= torque[b] {
             (a, b)
         } else {
@@ -269,17 +329,20 @@ impl Axle {
         self.allowed = wanted.min(self.allowed + growth * self.rate_nm_per_s * dt);
         // Never below the low wheel's own torque: the cap only evens out.
         let cap = (low + free + self.allowed).max(torque[lo]);
-        if torque[hi] > cap {
+        let capped = torque[hi] > cap;
+        if capped {
             torque[hi] = cap;
-            true
-        } else {
-            false
+        }
+        Acted {
+            capped,
+            one_sided: evidence_s == 0.0 || self.diff.abs() > free,
         }
     }
 
     fn reset(&mut self) {
         self.allowed = 0.0;
         self.low = None;
+        self.diff = 0.0;
     }
 }
 
@@ -312,6 +375,7 @@ impl CrossWheel {
     ) -> CrossWheel {
         let axle = |rate: f64, gain: f64| Axle {
             rate_nm_per_s: rate * gain,
+            evidence_s: cfg.split_evidence_s,
             ..Axle::default()
         };
         CrossWheel {
@@ -363,7 +427,8 @@ impl CrossWheel {
         let mut split = false;
         for (axle, a, b) in [(&mut self.front, FL, FR), (&mut self.rear, RL, RR)] {
             if controlled[a] && controlled[b] {
-                split |= axle.apply(torque, a, b, self.free_ratio, dt, growth);
+                let acted = axle.apply(torque, a, b, self.free_ratio, dt, growth);
+                split |= acted.capped && acted.one_sided;
             } else {
                 axle.reset();
             }
@@ -527,19 +592,73 @@ mod tests {
         let mut q = [1000.0, 1000.0, 900.0, 880.0];
         c.apply(&mut q, [true; 4], 0.001, None);
         assert_eq!(c.slip_ref_max(), None);
-        let mut q = [500.0, 3000.0, 300.0, 1800.0];
-        c.apply(&mut q, [true; 4], 0.001, None);
+        // A split road: one side's proposal far above the other's. The
+        // filtered difference passes the free margin within 60 ms here
+        // (where the lower side's torque also halves at the split).
+        for k in 0..80 {
+            if k == 40 {
+                assert_eq!(c.slip_ref_max(), None, "not yet after 40 ms");
+            }
+            let mut q = [500.0, 3000.0, 300.0, 1800.0];
+            c.apply(&mut q, [true; 4], 0.001, None);
+        }
         assert_eq!(c.slip_ref_max(), Some(0.15));
         for _ in 0..((SPLIT_HOLD_S / 0.001) as usize - 2) {
             let mut q = [1000.0, 1000.0, 900.0, 880.0];
             c.apply(&mut q, [true; 4], 0.001, None);
         }
         assert_eq!(c.slip_ref_max(), Some(0.15));
-        for _ in 0..3 {
+        // It ends SPLIT_HOLD_S after the limit last acted; the limit acts on
+        // while the filtered lower torque climbs back (0.05 s time constant).
+        let mut more = 0;
+        while c.slip_ref_max().is_some() {
             let mut q = [1000.0, 1000.0, 900.0, 880.0];
             c.apply(&mut q, [true; 4], 0.001, None);
+            more += 1;
+            assert!(more < 300, "still split 0.3 s after the hold");
         }
-        assert_eq!(c.slip_ref_max(), None);
+    }
+
+    /// Twin wheels on a uniform road whose law cycles run out of phase (35 ms,
+    /// half a cycle apart): their proposals differ by far more than the free
+    /// margin by turns, so the limit acts, but the filtered difference stays
+    /// small and the axle is not taken for split; with the evidence off
+    /// (`split_evidence_s = 0`) the same proposals start the split state.
+    #[test]
+    fn out_of_phase_twins_are_not_a_split_road() {
+        let twins = |k: usize| {
+            let phase = (k % 35) as f64 / 35.0 * std::f64::consts::TAU;
+            let a = 1500.0 + 600.0 * phase.sin();
+            let b = 1500.0 - 600.0 * phase.sin();
+            [a, b, 0.6 * a, 0.6 * b]
+        };
+        let run = |evidence_s: f64| {
+            let mut c = CrossWheel::new(
+                &CrossWheelConfig {
+                    split_evidence_s: evidence_s,
+                    ..CrossWheelConfig::default()
+                },
+                20.0,
+                12.0,
+            );
+            let (mut capped, mut split) = (0, 0);
+            for k in 0..2000 {
+                let mut q = twins(k);
+                let before = q;
+                c.apply(&mut q, [true; 4], 0.001, None);
+                capped += usize::from(q != before);
+                split += usize::from(c.slip_ref_max().is_some());
+            }
+            (capped, split)
+        };
+        let (capped, split) = run(CrossWheelConfig::default().split_evidence_s);
+        assert!(capped > 100, "the limit acts on the swings: {capped} steps");
+        assert_eq!(split, 0, "no split state on out-of-phase twins");
+        let (_, split_off) = run(0.0);
+        assert!(
+            split_off > 1500,
+            "without the evidence: {split_off} steps split"
+        );
     }
 
     #[test]
@@ -567,6 +686,13 @@ mod tests {
                     ..ok
                 },
                 "rear_build_rate_bar_per_s",
+            ),
+            (
+                CrossWheelConfig {
+                    split_evidence_s: 3.0,
+                    ..ok
+                },
+                "split_evidence_s",
             ),
         ] {
             assert!(bad.validate().unwrap_err().to_string().contains(key));
