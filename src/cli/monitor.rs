@@ -247,7 +247,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 }
                 match rx.recv(left) {
                     Ok(Some(RxEvent::Frame(f))) => model.feed(f.mono_ns as f64 * 1e-9, &f.frame),
-                    Ok(Some(RxEvent::BusError(_))) | Ok(None) => {}
+                    Ok(Some(RxEvent::BusError(e))) => model.bus_error(&e),
+                    Ok(None) => {}
                     Err(e) => return Err(coded(EXIT_UNAVAILABLE, e)),
                 }
             }

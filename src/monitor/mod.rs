@@ -8,10 +8,12 @@
 //!
 //! Everything is read the way the configuration maps it (see [`crate::capture::observe`]); the
 //! counters shown are absd's own (CNT_RX_REJECTED and CNT_OVERRUN of status page 0), beside the
-//! frames this monitor itself saw fail their CRC, length or alive counter.
+//! frames this monitor itself saw fail their CRC, length or alive counter; on a real port, the
+//! controller's state from the error frames its own socket receives (bus-off, error-passive...).
 
 pub mod ui;
 
+use crate::can_io::bus_state::{class as bus_class, BusState, ErrorFrame};
 use crate::capture::observe::{
     mode_name, wheel_state_name, CommandObs, Faults, Observation, Observer, StatusObs,
 };
@@ -77,6 +79,29 @@ pub struct Model {
     status_bad: u64,
     last_status: Option<f64>,
     fault_memory: FaultMemoryView,
+    bus: BusSeen,
+}
+
+/// The controller's error frames as this monitor's socket receives them
+/// (vcan sends none: the line shows only once one came).
+#[derive(Clone, Copy, Debug, Default)]
+struct BusSeen {
+    state: BusState,
+    frames: u64,
+    tx_timeouts: u64,
+    lost_arbitration: u64,
+    overflows: u64,
+    restarts: u64,
+}
+
+/// The state as `ip -details link` spells it.
+fn bus_state_name(s: BusState) -> &'static str {
+    match s {
+        BusState::Active => "ERROR-ACTIVE",
+        BusState::Warning => "ERROR-WARNING",
+        BusState::Passive => "ERROR-PASSIVE",
+        BusState::Off => "BUS-OFF",
+    }
 }
 
 /// Confirmed DTCs listed one a line; the rest are counted.
@@ -139,7 +164,20 @@ impl Model {
             status_bad: 0,
             last_status: None,
             fault_memory: FaultMemoryView::NotRead,
+            bus: BusSeen::default(),
         }
+    }
+
+    /// One error frame of the controller this monitor reads from (the
+    /// state it names, and the kinds counted).
+    pub fn bus_error(&mut self, e: &ErrorFrame) {
+        let b = &mut self.bus;
+        b.state = e.state_after(b.state);
+        b.frames += 1;
+        b.tx_timeouts += u64::from(e.tx_timeout());
+        b.lost_arbitration += u64::from(e.lost_arbitration());
+        b.overflows += u64::from(e.overflow());
+        b.restarts += u64::from(e.class & bus_class::RESTARTED != 0);
     }
 
     /// The stored fault memory as last read.
@@ -280,6 +318,18 @@ impl Model {
             "seen failing CRC/length/counter here: inputs {bad}   commands {}   status {}",
             self.command_bad, self.status_bad
         ));
+        if self.bus.frames > 0 {
+            let b = self.bus;
+            lines.push(format!(
+                "CAN controller (error frames here): {}   error frames {}   tx timeouts {}   lost arbitration {}   overflows {}   restarts {}",
+                bus_state_name(b.state),
+                b.frames,
+                b.tx_timeouts,
+                b.lost_arbitration,
+                b.overflows,
+                b.restarts
+            ));
+        }
         match &self.fault_memory {
             FaultMemoryView::NotRead => {}
             FaultMemoryView::Read { dir, confirmed } => {

@@ -178,3 +178,38 @@ fn shutdown_and_silence_show() {
     assert!(rows.iter().any(|r| r.contains("WHEEL_SPEEDS 0/s")));
     assert_eq!(buf[(0, 0)].fg, Color::Yellow);
 }
+
+/// The controller's error frames, as the monitor's socket receives them on a real port: no line
+/// until one comes (vcan has no controller), then the state they name and the kinds counted;
+/// bus-off stays until the restart.
+#[test]
+fn the_controller_state_shows_from_error_frames() {
+    use absd::can_io::bus_state::{class, controller, ErrorFrame};
+    let cap = capture::read_file(std::path::Path::new(CAPTURE), None).unwrap();
+    let mut m = model_at(&cap, 0.5);
+    let line = |m: &mut Model| {
+        let v = m.view();
+        v.lines
+            .iter()
+            .find(|l| l.starts_with("CAN controller"))
+            .cloned()
+    };
+    assert_eq!(line(&mut m), None, "no error frame, no line");
+    m.bus_error(&ErrorFrame::controller(controller::TX_PASSIVE));
+    let l = line(&mut m).unwrap();
+    assert!(
+        l.contains("ERROR-PASSIVE") && l.contains("error frames 1"),
+        "{l}"
+    );
+    m.bus_error(&ErrorFrame::of_class(class::TX_TIMEOUT));
+    m.bus_error(&ErrorFrame::of_class(class::BUS_OFF));
+    m.bus_error(&ErrorFrame::controller(controller::TX_WARNING));
+    let l = line(&mut m).unwrap();
+    assert!(l.contains("BUS-OFF") && l.contains("tx timeouts 1"), "{l}");
+    m.bus_error(&ErrorFrame::of_class(class::RESTARTED));
+    let l = line(&mut m).unwrap();
+    assert!(
+        l.contains("ERROR-ACTIVE") && l.contains("restarts 1") && l.contains("error frames 5"),
+        "{l}"
+    );
+}
