@@ -53,9 +53,10 @@
 //!   chosen over the test matrix (README, "What a real car sends"): 0.1,
 //!   0.3, 0.5, 1 and 2 s shortened the noisy and tone-ring stops more the
 //!   longer it was, left the exact-sensor cells as they were, and moved
-//!   one split-μ cell's steering (hatchback, magic-formula tyres, 10 ms)
-//!   between 112° and 138° with no order in τ: that cell is at the edge of
-//!   the 120° limit whatever the key (119.5° at 0).
+//!   two split-μ cells' steering (hatchback, magic-formula tyres, 10 ms and
+//!   15+3 ms hydraulics) over 112-138° and 96-124° with no order in τ
+//!   (113.2° and 119.5° at 0, 112.4° and 115.7° at 1 s): those cells are
+//!   at the edge of the 120° limit whatever the key.
 //!
 //! The allowance follows a smaller wish at once. Tried and measured the other
 //! way (issue 23: the wish through a 3-50 ms low pass, so that the high
