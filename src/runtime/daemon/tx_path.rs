@@ -25,7 +25,8 @@
 //!   port that keeps up the spacing stays 0 and every step's frames go.
 //! - **Never more than a period early.** Each command's echo also proves the
 //!   port needs at most the time since the echo before; the spacing never
-//!   shrinks below the least such proof minus one period. A command that
+//!   shrinks below the least such proof minus one period (and minus the
+//!   port's echo delay, below). A command that
 //!   leaves at once only because the loop tried late (a busy host, a missed
 //!   step) says nothing about the port, and without this floor a run of them
 //!   shrank the spacing until a try came several periods before the port was
