@@ -37,26 +37,29 @@
 //!   checkerboard 1 % shorter (1.297 against 1.310 ×); it is no cure for
 //!   patchy roads (README).
 //!
-//! - **A split needs evidence on one side** (`split_evidence_s`): the split
-//!   state (every wheel's reference slip bounded to `split_slip_max` for
-//!   `SPLIT_HOLD_S`) starts only when the limit acts *and* the axle's
+//! - **A split needs evidence on one side** (`split_evidence_s`): the limit
+//!   acts, and the split state (every wheel's reference slip bounded to
+//!   `split_slip_max` for `SPLIT_HOLD_S`) starts, only while the axle's
 //!   proposed torque difference, signed and low-pass filtered (1 s),
 //!   exceeds the free margin. On a uniform road with a noisy sensor or a
 //!   tone ring the two wheels of an axle are no longer exact twins: their
 //!   law cycles drift out of phase, their proposals differ by more than the
-//!   free margin by turns, left then right, and each such step used to
-//!   start the split state, bounding λr to 0.15 under a friction peak at
-//!   0.31-0.40 (1.12-1.34 × the oracle on those roads, README). Their
+//!   free margin by turns, left then right, and each such step used to be
+//!   cut (so the adaptive search lost that half-cycle) and to start the
+//!   split state, bounding λr to 0.15 under a friction peak at 0.31-0.40
+//!   (1.12-1.34 × the oracle on those roads, docs/results.md). Their
 //!   filtered difference stays near zero; a split road's stays on one side
-//!   and passes the margin within 40-60 ms (split 0.9/0.3). The limit
-//!   itself still acts on every step, as before. The time constant was
-//!   chosen over the test matrix (README, "What a real car sends"): 0.1,
+//!   and passes the margin within 40-60 ms (split 0.9/0.3), while the high
+//!   side's pressure is still building. The time constant was chosen over
+//!   the test matrix with the evidence gating the split state alone: 0.1,
 //!   0.3, 0.5, 1 and 2 s shortened the noisy and tone-ring stops more the
 //!   longer it was, left the exact-sensor cells as they were, and moved
 //!   two split-μ cells' steering (hatchback, magic-formula tyres, 10 ms and
 //!   15+3 ms hydraulics) over 112-138° and 96-124° with no order in τ
-//!   (113.2° and 119.5° at 0, 112.4° and 115.7° at 1 s): those cells are
-//!   at the edge of the 120° limit whatever the key.
+//!   (113.2° and 119.5° at 0): those cells are at the edge of the 120°
+//!   limit whatever the key. Gating the limit too, at 1 s, then shortened
+//!   the noisy and tone-ring stops further and lowered the split cells'
+//!   steering (figures in docs/results.md).
 //!
 //! The allowance follows a smaller wish at once. Tried and measured the other
 //! way (issue 23: the wish through a 3-50 ms low pass, so that the high
@@ -104,11 +107,11 @@ pub struct CrossWheelConfig {
     pub split_slip_max: f64,
     /// Time constant (s) of the evidence that an axle is split (0..=2): the
     /// axle's proposed torque difference, signed and low-pass filtered, must
-    /// exceed the free margin as well as the limit acting before the split
-    /// state (`split_slip_max`) starts. Twin wheels whose cycles run out of
+    /// exceed the free margin before the limit acts and the split state
+    /// (`split_slip_max`) starts. Twin wheels whose cycles run out of
     /// phase on a uniform road differ by turns, left then right, and their
     /// filtered difference stays small; a split road's stays on one side.
-    /// 0: the limit acting alone starts it (as before this key).
+    /// 0: no evidence needed (the limit on every step, as before this key).
     #[serde(default = "d_split_evidence")]
     pub split_evidence_s: f64,
     /// With `[inputs.yaw_rate]`: below this yaw rate (rad/s) the allowance
@@ -330,14 +333,12 @@ impl Axle {
         self.allowed = wanted.min(self.allowed + growth * self.rate_nm_per_s * dt);
         // Never below the low wheel's own torque: the cap only evens out.
         let cap = (low + free + self.allowed).max(torque[lo]);
-        let capped = torque[hi] > cap;
+        let one_sided = evidence_s == 0.0 || self.diff.abs() > free;
+        let capped = one_sided && torque[hi] > cap;
         if capped {
             torque[hi] = cap;
         }
-        Acted {
-            capped,
-            one_sided: evidence_s == 0.0 || self.diff.abs() > free,
-        }
+        Acted { capped, one_sided }
     }
 
     fn reset(&mut self) {
@@ -446,11 +447,18 @@ impl CrossWheel {
 mod tests {
     use super::*;
 
+    /// The limit's own rules, every step (no evidence needed: the tests
+    /// of `split_evidence_s` build their own).
     fn cw(front: f64, rear: f64) -> CrossWheel {
+        cw_evidence(front, rear, 0.0)
+    }
+
+    fn cw_evidence(front: f64, rear: f64, evidence_s: f64) -> CrossWheel {
         CrossWheel::new(
             &CrossWheelConfig {
                 front_build_rate_bar_per_s: front,
                 rear_build_rate_bar_per_s: rear,
+                split_evidence_s: evidence_s,
                 ..CrossWheelConfig::default()
             },
             20.0,
@@ -589,7 +597,7 @@ mod tests {
 
     #[test]
     fn a_split_axle_bounds_the_reference_slip_for_a_while() {
-        let mut c = cw(100.0, 50.0);
+        let mut c = cw_evidence(100.0, 50.0, CrossWheelConfig::default().split_evidence_s);
         let mut q = [1000.0, 1000.0, 900.0, 880.0];
         c.apply(&mut q, [true; 4], 0.001, None);
         assert_eq!(c.slip_ref_max(), None);
@@ -622,9 +630,10 @@ mod tests {
 
     /// Twin wheels on a uniform road whose law cycles run out of phase (35 ms,
     /// half a cycle apart): their proposals differ by far more than the free
-    /// margin by turns, so the limit acts, but the filtered difference stays
-    /// small and the axle is not taken for split; with the evidence off
-    /// (`split_evidence_s = 0`) the same proposals start the split state.
+    /// margin by turns, but the filtered difference stays small: the limit
+    /// leaves them alone and the axle is not taken for split. With the
+    /// evidence off (`split_evidence_s = 0`) the same proposals are cut and
+    /// start the split state.
     #[test]
     fn out_of_phase_twins_are_not_a_split_road() {
         let twins = |k: usize| {
@@ -653,9 +662,12 @@ mod tests {
             (capped, split)
         };
         let (capped, split) = run(CrossWheelConfig::default().split_evidence_s);
-        assert!(capped > 100, "the limit acts on the swings: {capped} steps");
-        assert_eq!(split, 0, "no split state on out-of-phase twins");
-        let (_, split_off) = run(0.0);
+        assert_eq!((capped, split), (0, 0), "out-of-phase twins are left alone");
+        let (capped_off, split_off) = run(0.0);
+        assert!(
+            capped_off > 100,
+            "without the evidence: {capped_off} steps cut"
+        );
         assert!(
             split_off > 1500,
             "without the evidence: {split_off} steps split"

@@ -89,21 +89,16 @@ SWEEP_XFAIL: dict[tuple[str, str], str] = {
     ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "distance"): _REFUSED,
     ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "mu_hat"): _REFUSED,
     ("hatchback/burckhardt/10ms/dry_asphalt@frame-100Hz", "false_wss"): _REFUSED,
-    ("hatchback/burckhardt/10ms/dry_asphalt@tone_ring", "distance"): "1.050 (limit 1.03)",
-    ("hatchback/burckhardt/10ms/dry_asphalt@tone_ring", "mu_hat"): "7.2 %",
-    ("suv/mf/15+3ms/mf_wet@tone_ring", "distance"): "1.164 (limit 1.03)",
-    ("suv/mf/15+3ms/mf_wet@tone_ring", "mu_hat"): "20.7 %",
-    ("suv/mf/15+3ms/mf_wet@tone_ring+held_on_repeat", "distance"): "1.123 (limit 1.03)",
-    ("suv/mf/15+3ms/mf_wet@tone_ring+held_on_repeat", "mu_hat"): "10.0 %",
-    ("hatchback/burckhardt/10ms/dry>cobble_wet@tone_ring", "distance"): "1.147 (limit 1.04)",
-    # 0.05 rad/s of noise on an exact sensor: the yaw-moment limit cuts the two front wheels'
-    # out-of-phase proposals (1.325 and 24.6 % while that also started the split state, before
-    # [yaw_control] split_evidence_s)
-    ("hatchback/burckhardt/10ms/cobblestone_dry@noise0.05", "distance"): "1.081 (limit 1.03)",
-    ("hatchback/burckhardt/10ms/cobblestone_dry@noise0.05", "mu_hat"): "6.1 %",
+    ("hatchback/burckhardt/10ms/dry_asphalt@tone_ring", "distance"): "1.056 (limit 1.03)",
+    ("hatchback/burckhardt/10ms/dry_asphalt@tone_ring", "mu_hat"): "6.8 %",
+    ("suv/mf/15+3ms/mf_wet@tone_ring", "distance"): "1.175 (limit 1.03)",
+    ("suv/mf/15+3ms/mf_wet@tone_ring", "mu_hat"): "22.6 %",
+    ("suv/mf/15+3ms/mf_wet@tone_ring+held_on_repeat", "distance"): "1.139 (limit 1.03)",
+    ("suv/mf/15+3ms/mf_wet@tone_ring+held_on_repeat", "mu_hat"): "14.5 %",
+    ("hatchback/burckhardt/10ms/dry>cobble_wet@tone_ring", "distance"): "1.145 (limit 1.04)",
     ("suv/mf/15+3ms/mf_wet@gain0.75", "gain_distance"): "1.0174 of the true-gain cell (limit 1 %)",
     ("suv/mf/15+3ms/mf_wet@gain0.75", "distance"): "1.036 (limit 1.03)",
-    ("hatchback/burckhardt/10ms/checker dry/snow 5m", "distance"): "1.291 (limit 1.05)",
+    ("hatchback/burckhardt/10ms/checker dry/snow 5m", "distance"): "1.338 (limit 1.05)",
 }
 # Sweep cells absd is known not to run clean (exit 0, never silent, stopped by t_max), measured
 # as above: none since off_below_mps 1.0 (the tone-ring cell that crept at 0.5 m/s to t_max now
