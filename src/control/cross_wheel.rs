@@ -290,19 +290,12 @@ struct Axle {
     diff: f64,
 }
 
-/// What one axle's limit did in a period.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-struct Acted {
-    /// The limit lowered a torque.
-    capped: bool,
-    /// The filtered proposed difference is beyond the free margin.
-    one_sided: bool,
-}
-
 impl Axle {
     /// Limits the higher of `torque[a]`, `torque[b]` to the (filtered)
     /// lower plus the free margin plus the allowance; grows the allowance at
-    /// the rate limit, lets it follow a smaller wish at once.
+    /// the rate limit, lets it follow a smaller wish at once; only while
+    /// the filtered difference says the axle is split. True when the limit
+    /// acted (the axle is split).
     fn apply(
         &mut self,
         torque: &mut [f64; 4],
@@ -311,7 +304,7 @@ impl Axle {
         free_ratio: f64,
         dt: f64,
         growth: f64,
-    ) -> Acted {
+    ) -> bool {
         let evidence_s = self.evidence_s;
         let kd = if evidence_s > 0.0 {
             dt / (evidence_s + dt)
@@ -338,7 +331,7 @@ impl Axle {
         if capped {
             torque[hi] = cap;
         }
-        Acted { capped, one_sided }
+        capped
     }
 
     fn reset(&mut self) {
@@ -429,8 +422,7 @@ impl CrossWheel {
         let mut split = false;
         for (axle, a, b) in [(&mut self.front, FL, FR), (&mut self.rear, RL, RR)] {
             if controlled[a] && controlled[b] {
-                let acted = axle.apply(torque, a, b, self.free_ratio, dt, growth);
-                split |= acted.capped && acted.one_sided;
+                split |= axle.apply(torque, a, b, self.free_ratio, dt, growth);
             } else {
                 axle.reset();
             }
@@ -643,14 +635,7 @@ mod tests {
             [a, b, 0.6 * a, 0.6 * b]
         };
         let run = |evidence_s: f64| {
-            let mut c = CrossWheel::new(
-                &CrossWheelConfig {
-                    split_evidence_s: evidence_s,
-                    ..CrossWheelConfig::default()
-                },
-                20.0,
-                12.0,
-            );
+            let mut c = cw_evidence(d_front(), d_rear(), evidence_s);
             let (mut capped, mut split) = (0, 0);
             for k in 0..2000 {
                 let mut q = twins(k);
