@@ -12,137 +12,36 @@
 //! `cargo bench --bench step`; ABSD_PYTHON selects the interpreter (default:
 //! .venv/bin/python, else python3). Target: <= 2 us per step.
 
-use absd::config::{self, EnvSource};
-use absd::dbc::Database;
-use absd::frame::{make_id, Frame};
+mod common;
+
 use absd::runtime::core::{Core, StepContext};
-use absd::runtime::rx::{RxDecoder, Verdict};
+use common::{resolved, root, thread_cpu_ns, Inputs};
 use std::path::PathBuf;
-
-/// Thread CPU time in ns: the hosts are shared, so wall time would count other
-/// processes' work; Python's side uses time.thread_time() likewise.
-fn thread_cpu_ns() -> u64 {
-    absd::can_io::clock_ns(libc::CLOCK_THREAD_CPUTIME_ID)
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-/// tests/e2e/absd-test.toml with dbc/abs.dbc and the given ABSD__ overrides.
-fn resolved(overrides: &[(&str, &str)]) -> absd::config::Resolved {
-    let mut env: std::collections::HashMap<String, String> = overrides
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
-    env.insert(
-        "ABSD__DBC__PATH".into(),
-        root().join("dbc/abs.dbc").display().to_string(),
-    );
-    let loaded = config::load(
-        &root().join("tests/e2e/absd-test.toml"),
-        EnvSource::Map(env),
-    )
-    .unwrap();
-    config::resolve(&loaded).unwrap()
-}
-
-fn encode(db: &Database, msg: &str, values: &[(&str, f64)], counter: u8) -> Frame {
-    let m = db.message_by_name(msg).expect("message in abs.dbc");
-    let mut data = vec![0u8; m.size];
-    for (name, v) in values {
-        m.signal(name)
-            .expect("signal")
-            .codec
-            .encode(&mut data, *v)
-            .expect("encodable");
-    }
-    if let Some(spec) = &m.e2e {
-        absd::protection::protect(spec, &mut data, counter);
-    }
-    Frame::data_frame(make_id(m.id, m.extended).unwrap(), &data).unwrap()
-}
 
 struct Bench {
     core: Core,
-    dec: RxDecoder,
-    ws: Vec<Frame>,
-    slow: Vec<(Frame, Frame)>,
+    inputs: Inputs,
     i: u64,
 }
 
 impl Bench {
     fn new() -> Bench {
         let r = resolved(&[]);
-        let db = Database::from_file(&root().join("dbc/abs.dbc")).unwrap();
-        let (v, r_m) = (25.0, 0.31);
-        let ws = (0..16u8)
-            .map(|c| {
-                let w = |slip: f64| v * (1.0 - slip) / r_m;
-                encode(
-                    &db,
-                    "WHEEL_SPEEDS",
-                    &[
-                        ("WHL_SPD_FL", w(0.02)),
-                        ("WHL_SPD_FR", w(0.03)),
-                        ("WHL_SPD_RL", w(0.30)),
-                        ("WHL_SPD_RR", w(0.31)),
-                        ("WHL_SPD_ALIVE", f64::from(c)),
-                    ],
-                    c,
-                )
-            })
-            .collect();
-        let slow = (0..16u8)
-            .map(|c| {
-                (
-                    encode(
-                        &db,
-                        "VEHICLE_MOTION",
-                        &[("VEH_SPD_REF", v), ("VEH_ACC_LONG", -6.0)],
-                        c,
-                    ),
-                    encode(
-                        &db,
-                        "DRIVER_BRAKE",
-                        &[("DRV_MC_PRESSURE", 120.0), ("DRV_BRAKE_PEDAL", 1.0)],
-                        c,
-                    ),
-                )
-            })
-            .collect();
         Bench {
             core: Core::new(&r).unwrap(),
-            dec: RxDecoder::new(&r.plan.slots),
-            ws,
-            slow,
+            inputs: Inputs::new(&r),
             i: 0,
-        }
-    }
-
-    fn feed(&mut self, f: &Frame) {
-        if let Verdict::Accepted { slot, .. } = self.dec.decode(f) {
-            let v = *self.dec.values(slot);
-            self.core.set_inputs(slot, &v);
         }
     }
 
     #[inline(never)]
     fn step(&mut self) -> u64 {
-        let i = self.i;
-        self.i += 1;
-        if i.is_multiple_of(10) {
-            let (a, b) = self.slow[(i / 10 % 16) as usize];
-            self.feed(&a);
-            self.feed(&b);
-        }
-        let f = self.ws[(i % 16) as usize];
-        self.feed(&f);
         let ctx = StepContext {
             bus_up: true,
             ..Default::default()
         };
-        let out = self.core.step(i * 1_000_000, ctx, &mut |_| {});
+        let out = self.inputs.step(&mut self.core, self.i, ctx);
+        self.i += 1;
         let c = out.command.map_or(0, |f| u64::from(f.data()[0]));
         out.status.iter().flatten().count() as u64 + c
     }

@@ -13,6 +13,7 @@
 
 mod support;
 
+mod actuator_test;
 mod config_props;
 mod daemon_config;
 mod daemon_lockstep;

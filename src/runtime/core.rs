@@ -33,6 +33,7 @@
 //! wheels timed out mid-stop in 2 of 4 opposite-μ runs, with frames 3-4 ms
 //! apart and a 5 ms timeout).
 
+use super::actuator_test::{ActuatorTest, Conditions};
 use super::snapshot::Snapshot;
 use super::telemetry::{Counters, Event, InputId};
 use crate::config::Resolved;
@@ -49,6 +50,7 @@ use crate::supervisor::{
     in_range, Compromise, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, Sample,
     SensorFault, Transition, WheelSensor,
 };
+use crate::uds::routine::STANDSTILL_MPS;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// The most steps in a row a wheel speed counts as held (64 ms at
@@ -89,6 +91,9 @@ pub struct StepContext {
     pub overruns_total: u64,
     /// Rejected input frames so far (for status).
     pub rx_rejected_total: u64,
+    /// The UDS tester's latest actuator-test request word
+    /// (`uds::routine::Cell::request_word`; 0: none).
+    pub routine_request: u32,
 }
 
 impl StepContext {
@@ -108,6 +113,7 @@ impl StepContext {
             handback,
             overruns_total: counters.overruns.load(Relaxed),
             rx_rejected_total: counters.rx_rejected(),
+            routine_request: counters.routine.request_word(),
         }
     }
 }
@@ -121,6 +127,9 @@ pub struct StepOutputs {
     pub status: [Option<Frame>; 4],
     /// Whether the status pages were due (they were built) this step.
     pub status_due: bool,
+    /// The actuator test's status word (`uds::routine::Status::to_word`),
+    /// for `uds::routine::Cell::publish`.
+    pub routine_status: u32,
 }
 
 /// The decision per wheel, kept for status and tests.
@@ -244,6 +253,8 @@ pub struct Core {
     /// What this step's status pages took from the latches, to give back
     /// when they could not be sent ([`Core::status_not_sent`]).
     status_taken: Option<StatusTaken>,
+    /// The UDS actuator test (`runtime::actuator_test`).
+    actuator_test: ActuatorTest,
     /// Latest decisions (status, tests).
     pub report: [WheelReport; 4],
     /// Latest reference speed (m/s).
@@ -395,6 +406,7 @@ impl Core {
             status_overruns: 0,
             status_rejects: 0,
             status_taken: None,
+            actuator_test: ActuatorTest::new(f64::from(cfg.uds.actuator_test_bar)),
             report: [WheelReport::default(); 4],
             v_ref: 0.0,
             driver_bar: f64::NAN,
@@ -487,8 +499,11 @@ impl Core {
         let demand = self.supervise(now_ns, step, events);
         let ax = self.estimate(demand.braking);
         self.control(ctx, demand, ax);
+        self.run_actuator_test(now_ns, ctx, demand, events);
         self.update_mode(ctx, demand.ok);
-        self.outputs(now_ns, ctx, demand.ok)
+        let mut out = self.outputs(now_ns, ctx, demand.ok);
+        out.routine_status = self.actuator_test.status().to_word();
+        out
     }
 
     /// Supervision: which of this step's samples are trusted. Every sample
@@ -942,6 +957,39 @@ impl Core {
         }
     }
 
+    /// The UDS actuator test (`runtime::actuator_test`), after the laws: on
+    /// this step's inputs, the tested wheel gets the test's pressure with
+    /// its ABS flag, the one command above the driver's that absd sends;
+    /// any broken condition ends the test in this step and the wheel keeps
+    /// what `commit` gave it. A change of the test's state is an event.
+    fn run_actuator_test(
+        &mut self,
+        now_ns: u64,
+        ctx: StepContext,
+        demand: Demand,
+        events: &mut impl FnMut(Event),
+    ) {
+        let before = self.actuator_test.status();
+        let wheels_ok = self.wheel_mon.iter().all(InputMonitor::usable);
+        let still = |v: f64| v.abs() <= STANDSTILL_MPS;
+        let cond = Conditions {
+            controlling: ctx.bus_up && !ctx.handback,
+            inputs_usable: demand.ok && wheels_ok,
+            standstill: wheels_ok
+                && still(self.v_ref)
+                && (0..4).all(|k| still(self.wheel_val[k] * self.params[k].radius_m)),
+            released: !demand.braking,
+        };
+        if let Some((k, bar)) = self.actuator_test.step(ctx.routine_request, now_ns, cond) {
+            self.report[k].pressure_bar = bar;
+            self.report[k].intervening = true;
+        }
+        let after = self.actuator_test.status();
+        if (after.state, after.wheel) != (before.state, before.wheel) {
+            events(Event::ActuatorTest(after));
+        }
+    }
+
     /// The reference speed's input is configured but not usable.
     fn ref_bad(&self) -> bool {
         self.reference.is_some() && !self.ref_mon.usable()
@@ -1221,6 +1269,7 @@ impl Core {
             self.integrity[s].continue_from(&old.integrity[s]);
         }
         self.stream = old.stream;
+        self.actuator_test.continue_from(&old.actuator_test);
         self.rejected_seen = old.rejected_seen;
         self.lost = old.lost;
         self.latched_integrity = old.latched_integrity;

@@ -89,6 +89,9 @@ pub struct Counters {
     /// Frames whose echo never came back (taken as lost after
     /// `tx_path::ECHO_LOST_PERIODS`).
     pub echoes_lost: AtomicU64,
+    /// The UDS actuator test's hand-over: the tester's request, the loop's
+    /// status (`uds::routine`).
+    pub routine: crate::uds::routine::Cell,
 }
 
 /// The loop's live values, published after every step for the slower side
@@ -222,6 +225,8 @@ pub enum Event {
         to: crate::can_io::BusState,
     },
     ShutdownStarted,
+    /// The UDS actuator test started, completed or was aborted.
+    ActuatorTest(crate::uds::routine::Status),
 }
 
 /// The loop's histograms (nanoseconds).

@@ -9,6 +9,7 @@
 //! of), and `fd = true` on a bus opened without CAN FD (`[can] fd = false`)
 //! is refused, since ISO-TP FD frames could not be sent there.
 
+use super::routine::TEST_BAR_RANGE;
 use crate::protection::secoc::KeySource;
 use serde::Deserialize;
 use std::path::PathBuf;
@@ -37,6 +38,10 @@ pub struct UdsConfig {
     /// S3server: a non-default session ends after this long without a
     /// request (ms; ISO 14229-2's 5000 by default).
     pub s3_timeout_ms: u32,
+    /// The actuator test's pressure (bar, whole; RoutineControl 0xF001,
+    /// `uds::routine`): 20 by default, 1..=100. Setting it needs a
+    /// SecurityAccess key, without which the test cannot run.
+    pub actuator_test_bar: u16,
 }
 
 /// OBD's functional request identifier.
@@ -56,6 +61,7 @@ impl Default for UdsConfig {
             security_key_file: None,
             security_key_credential: None,
             s3_timeout_ms: super::server::DEFAULT_S3_MS,
+            actuator_test_bar: super::routine::DEFAULT_TEST_BAR,
         }
     }
 }
@@ -92,6 +98,10 @@ pub enum UdsConfigError {
     BadCredential(String),
     #[error("uds.s3_timeout_ms: {0} is outside {min}..={max}", min = S3_RANGE_MS.0, max = S3_RANGE_MS.1)]
     S3OutOfRange(u32),
+    #[error("uds.actuator_test_bar: {0} is outside {min}..={max} bar", min = TEST_BAR_RANGE.0, max = TEST_BAR_RANGE.1)]
+    TestBarOutOfRange(u16),
+    #[error("uds.actuator_test_bar: set without a SecurityAccess key (it would do nothing: the actuator test runs only after SecurityAccess; set security_key_file or security_key_credential)")]
+    TestBarWithoutKey,
 }
 
 /// The identifiers of an enabled, validated section.
@@ -109,7 +119,7 @@ impl UdsConfig {
         use UdsConfigError::*;
         if !self.enabled {
             let d = UdsConfig::default();
-            let set: [(&'static str, bool); 8] = [
+            let set: [(&'static str, bool); 9] = [
                 ("physical_request_id", self.physical_request_id.is_some()),
                 (
                     "functional_request_id",
@@ -124,6 +134,10 @@ impl UdsConfig {
                     self.security_key_credential.is_some(),
                 ),
                 ("s3_timeout_ms", self.s3_timeout_ms != d.s3_timeout_ms),
+                (
+                    "actuator_test_bar",
+                    self.actuator_test_bar != d.actuator_test_bar,
+                ),
             ];
             return match set.iter().find(|(_, s)| *s) {
                 Some(&(key, _)) => Err(SetWhileDisabled { key }),
@@ -173,6 +187,14 @@ impl UdsConfig {
         }
         if !(S3_RANGE_MS.0..=S3_RANGE_MS.1).contains(&self.s3_timeout_ms) {
             return Err(S3OutOfRange(self.s3_timeout_ms));
+        }
+        if !(TEST_BAR_RANGE.0..=TEST_BAR_RANGE.1).contains(&self.actuator_test_bar) {
+            return Err(TestBarOutOfRange(self.actuator_test_bar));
+        }
+        if self.actuator_test_bar != UdsConfig::default().actuator_test_bar
+            && self.key_source().is_none()
+        {
+            return Err(TestBarWithoutKey);
         }
         Ok(())
     }
@@ -292,6 +314,30 @@ mod tests {
                 a: "functional_request_id",
                 b: "response_id",
                 id: 0x7DF
+            })
+        );
+    }
+
+    #[test]
+    fn the_actuator_test_pressure_is_bounded_and_needs_a_key() {
+        let mut c = on();
+        assert_eq!(c.actuator_test_bar, 20);
+        c.actuator_test_bar = 30;
+        assert_eq!(c.validate(false), Err(UdsConfigError::TestBarWithoutKey));
+        c.security_key_credential = Some("uds".into());
+        assert_eq!(c.validate(false), Ok(()));
+        for bad in [0, 101] {
+            c.actuator_test_bar = bad;
+            assert_eq!(
+                c.validate(false),
+                Err(UdsConfigError::TestBarOutOfRange(bad))
+            );
+        }
+        let c = parse("actuator_test_bar = 30").unwrap();
+        assert_eq!(
+            c.validate(false),
+            Err(UdsConfigError::SetWhileDisabled {
+                key: "actuator_test_bar"
             })
         );
     }

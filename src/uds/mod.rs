@@ -2,7 +2,8 @@
 //! absd answers a workshop tester as a brake ECU does (issue 19, item 3):
 //! sessions, ECU reset, identification and live data by DID, the fault
 //! memory's DTCs with freeze frames and extended data, clear,
-//! ControlDTCSetting and SecurityAccess. docs/uds.md is the user's view.
+//! ControlDTCSetting, SecurityAccess and, behind it, the per-wheel actuator
+//! test (RoutineControl). docs/uds.md is the user's view.
 //!
 //! Why it is split this way:
 //!
@@ -15,6 +16,10 @@
 //! - [`isotp`] is the transport: two kernel ISO-TP sockets (physical and
 //!   functional requests) polled by a thread of its own, which runs the
 //!   session timer and never touches the control loop.
+//! - [`routine`] is the actuator test's hand-over to the control loop (two
+//!   atomic words) and the conditions it runs under; the loop runs the test
+//!   itself (`runtime::actuator_test`), because only the loop sees this
+//!   step's inputs.
 //! - [`config`] is the `[uds]` section, typed and validated here so that the
 //!   config module only embeds it.
 //!
@@ -26,6 +31,7 @@
 pub mod config;
 pub mod did;
 pub mod isotp;
+pub mod routine;
 pub mod server;
 
 pub use config::{UdsConfig, UdsConfigError};
@@ -52,6 +58,19 @@ pub trait Backend: Send + Sync + 'static {
     /// restart (the response has to get out first: the transport writes it
     /// right after `handle` returns, and waits until it is on the bus).
     fn request_reset(&self) -> bool;
+    /// 0x31: hands `command` to the control loop's actuator test
+    /// ([`routine`]); false when there is no control loop to run it (the
+    /// request is then refused with 0x22). A backend without a loop (`absd
+    /// uds-serve`, the tests' benches) keeps this default.
+    fn routine(&self, _command: routine::Command) -> bool {
+        false
+    }
+    /// The actuator test's status as the loop last published it, and
+    /// whether the loop has taken the latest request; `None` without a
+    /// control loop.
+    fn routine_status(&self) -> Option<(routine::Status, bool)> {
+        None
+    }
 }
 
 /// The live values, in SI units; NaN where a value is unknown (the DID then

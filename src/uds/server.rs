@@ -17,6 +17,7 @@
 //! with the suppressPosRspMsgIndicationBit (bit 7 of a sub-function) no
 //! positive response; a negative response is always sent otherwise.
 
+use super::routine::{self, RID_ACTUATOR_TEST};
 use super::{did, Backend, Identity, LiveData};
 use crate::diag::dtc::Dtc;
 use crate::diag::memory::FaultMemory;
@@ -268,6 +269,15 @@ impl Server {
     /// again (ISO 14229-1: ControlDTCSetting lasts for the non-default
     /// session only).
     fn enter_session(&mut self, s: Session) {
+        // The actuator test lasts for the session it was started in (and
+        // needs the security access that a session change locks).
+        if self
+            .backend
+            .routine_status()
+            .is_some_and(|(st, _)| st.state == routine::State::Running)
+        {
+            self.backend.routine(routine::Command::SessionEnded);
+        }
         self.session = s;
         self.security.unlocked = false;
         self.security.seed = None;
@@ -291,7 +301,7 @@ impl Server {
         self.tick(now_ns);
         let &sid = request.first()?;
         self.last_request_ns = now_ns;
-        match self.dispatch(sid, request, now_ns) {
+        match self.dispatch(sid, request, addressing, now_ns) {
             Ok(r) => r,
             Err(code) => {
                 if addressing == Addressing::Functional && nrc::suppressed_on_functional(code) {
@@ -303,7 +313,7 @@ impl Server {
         }
     }
 
-    fn dispatch(&mut self, s: u8, req: &[u8], now_ns: u64) -> Reply {
+    fn dispatch(&mut self, s: u8, req: &[u8], addressing: Addressing, now_ns: u64) -> Reply {
         use sid::*;
         match s {
             DIAGNOSTIC_SESSION_CONTROL => self.session_control(req),
@@ -314,8 +324,7 @@ impl Server {
             SECURITY_ACCESS => self.security_access(req, now_ns),
             TESTER_PRESENT => self.tester_present(req),
             CONTROL_DTC_SETTING => self.control_dtc_setting(req),
-            // ROUTINE_CONTROL (the actuator test) is not implemented yet:
-            // docs/uds.md. Everything else is not supported either.
+            ROUTINE_CONTROL => self.routine_control(req, addressing),
             _ => Err(nrc::SERVICE_NOT_SUPPORTED),
         }
     }
@@ -486,6 +495,82 @@ impl Server {
         }
     }
 
+    /// 0x31 RoutineControl: the actuator test [`RID_ACTUATOR_TEST`]
+    /// (`uds::routine`), physically addressed only, in the extended session
+    /// after SecurityAccess. startRoutine's option record is the wheel (0
+    /// FL .. 3 RR); it is refused with 0x22 unless the loop's latest values
+    /// say standstill with the pedal released (the loop checks again on
+    /// every step and aborts on any change). requestRoutineResults' status
+    /// record: state (0 idle, 1 running, 2 completed, 3 aborted), abort
+    /// reason, wheel, pulses begun.
+    fn routine_control(&mut self, req: &[u8], addressing: Addressing) -> Reply {
+        if self.session != Session::Extended {
+            return Err(nrc::SERVICE_NOT_SUPPORTED_IN_ACTIVE_SESSION);
+        }
+        let (sf, suppress) = Self::sub(req)?;
+        if !(1..=3).contains(&sf) {
+            return Err(nrc::SUB_FUNCTION_NOT_SUPPORTED);
+        }
+        if req.len() < 4 {
+            return Err(nrc::INCORRECT_LENGTH);
+        }
+        let rid = u16::from_be_bytes([req[2], req[3]]);
+        // An actuator test is meant for one ECU: not on functional requests.
+        if rid != RID_ACTUATOR_TEST || addressing == Addressing::Functional {
+            return Err(nrc::REQUEST_OUT_OF_RANGE);
+        }
+        if !self.security.unlocked {
+            return Err(nrc::SECURITY_ACCESS_DENIED);
+        }
+        if req.len() != if sf == 0x01 { 5 } else { 4 } {
+            return Err(nrc::INCORRECT_LENGTH);
+        }
+        let status = self.backend.routine_status();
+        let running = status.is_some_and(|(s, _)| s.state == routine::State::Running)
+            || status.is_some_and(|(_, taken)| !taken);
+        let head = [sf, req[2], req[3]];
+        match sf {
+            0x01 => {
+                let wheel = req[4];
+                if wheel > 3 {
+                    return Err(nrc::REQUEST_OUT_OF_RANGE);
+                }
+                if running {
+                    return Err(nrc::REQUEST_SEQUENCE_ERROR);
+                }
+                if !routine_conditions(&self.backend.live())
+                    || !self.backend.routine(routine::Command::Start { wheel })
+                {
+                    return Err(nrc::CONDITIONS_NOT_CORRECT);
+                }
+                Self::reply(suppress, positive(req[0], &head))
+            }
+            0x02 => {
+                if !running {
+                    return Err(nrc::REQUEST_SEQUENCE_ERROR);
+                }
+                self.backend.routine(routine::Command::Stop);
+                Self::reply(suppress, positive(req[0], &head))
+            }
+            _ => {
+                let Some((s, _)) =
+                    status.filter(|(s, _)| running || s.state != routine::State::Idle)
+                else {
+                    return Err(nrc::REQUEST_SEQUENCE_ERROR);
+                };
+                let (state, reason) = match s.state {
+                    // Not taken yet: as good as running.
+                    _ if running => (routine::State::Running.code(), 0),
+                    routine::State::Aborted(a) => (s.state.code(), a.code()),
+                    st => (st.code(), 0),
+                };
+                let mut body = head.to_vec();
+                body.extend_from_slice(&[state, reason, s.wheel, s.pulses]);
+                Self::reply(suppress, positive(req[0], &body))
+            }
+        }
+    }
+
     fn read_data(&mut self, req: &[u8]) -> Reply {
         if req.len() < 3 || !(req.len() - 1).is_multiple_of(2) {
             return Err(nrc::INCORRECT_LENGTH);
@@ -536,6 +621,19 @@ impl Server {
         });
         result
     }
+}
+
+/// The actuator test's conditions on the loop's latest values: every wheel
+/// and the reference speed known and at standstill, the driver's pressure
+/// known and below the pedal threshold, and the loop running (a mode
+/// known). The rest (the bus, a hand-back) the loop checks as it starts.
+fn routine_conditions(l: &LiveData) -> bool {
+    let still = |v: f64| v.is_finite() && v.abs() <= routine::STANDSTILL_MPS;
+    l.wheel_mps.iter().all(|&w| still(w))
+        && still(l.v_ref_mps)
+        && l.driver_bar.is_finite()
+        && l.driver_bar < routine::RELEASED_BAR
+        && l.mode != LiveData::MODE_UNKNOWN
 }
 
 fn put_dtc(out: &mut Vec<u8>, d: Dtc, status: u8) {

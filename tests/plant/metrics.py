@@ -95,7 +95,8 @@ def compute(res) -> dict:
     peak = scn.road.uniform_peak()
     m["mu_peak"] = peak
     m["ideal_distance_m"] = v0 * v0 / (2 * G * peak) if peak else None
-    m["ratio_to_ideal"] = m["stop_distance_m"] / m["ideal_distance_m"] if peak else None
+    # A car at standstill from the start (the UDS actuator test) has no ideal distance.
+    m["ratio_to_ideal"] = m["stop_distance_m"] / m["ideal_distance_m"] if peak and v0 > 0 else None
     lock, longest = {}, {}
     for w in WHEELS:
         s = ci(f"slip_{w}")

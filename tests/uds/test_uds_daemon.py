@@ -3,19 +3,26 @@ lockstep stop with the plant: the live DIDs are the loop's values, the FL sensor
 back as a confirmed DTC with its freeze frame, an ECUReset while the car moves is refused
 (conditionsNotCorrect), a clear is persisted, and an ECUReset at standstill is answered, after
 which absd hands the brakes back and exits 75 (EX_TEMPFAIL: Restart=on-failure starts it again).
+And the actuator test (RoutineControl 0xF001) as a workshop runs it, on a car at standstill: refused
+in the default session and while locked, three pulses on one wheel and on no other, then aborted
+when the driver brakes; the commands are the ones the plant received. And the README's udsoncan
+session ("Diagnostics"), taken from README.md and run as a user runs it, against the same.
 
     tests/with-vcan .venv/bin/python -m pytest -q tests/uds
 """
 
 import subprocess
+import sys
+import threading
+import time
 import tomllib
 
 import pytest
 
-from tests.uds.test_uds import ABSD, UdsTester, nrc, version  # noqa: F401 (skips without vcan0)
+from tests.uds.test_uds import ABSD, IFACE, ROOT, SECRET, UdsTester, nrc, version  # noqa: F401 (skips without vcan0)
 
 udsoncan = pytest.importorskip("udsoncan")
-from udsoncan.services import ECUReset  # noqa: E402
+from udsoncan.services import DiagnosticSessionControl, ECUReset  # noqa: E402
 
 from tests.plant import runner  # noqa: E402
 from tests.plant.absd import DEFAULT_CONFIG, Absd  # noqa: E402
@@ -78,3 +85,130 @@ def test_absd_run_serves_live_data_dtcs_clear_and_reset(tmp_path):
     out = subprocess.run([str(ABSD), "dtc", "--state-dir", str(tmp_path)], capture_output=True,
                          text=True, timeout=30, check=True).stdout
     assert " (0x5011" not in out, out
+
+
+RID_ACTUATOR_TEST = 0xF001
+TEST_BAR = 20.0  # [uds] actuator_test_bar's default
+
+
+def test_the_actuator_test_pulses_one_wheel_at_standstill_and_the_pedal_aborts_it(tmp_path):
+    key = tmp_path / "uds.key"
+    key.write_text(SECRET.hex() + "\n")
+    key.chmod(0o600)
+    env = {"STATE_DIRECTORY": str(tmp_path), "ABSD__UDS__ENABLED": "true",
+           "ABSD__UDS__PHYSICAL_REQUEST_ID": str(0x7E0), "ABSD__UDS__RESPONSE_ID": str(0x7E8),
+           "ABSD__UDS__SECURITY_KEY_FILE": str(key)}
+    d = Absd(DEFAULT_CONFIG, ABSD, trigger="frame", env=env)
+    assert d.ready, d.log_text()[-2000:]
+    tester = UdsTester()
+    seen = {"cmds": [], "starts": {}}
+    try:
+        with tester.client() as c:
+            def hook(plant):
+                k = plant.k
+                if plant.last_cmd is not None:
+                    seen["cmds"].append((k, list(plant.last_cmd), list(plant.last_flags)))
+                if k == 100:
+                    # A new user's mistakes first: the default session, then locked.
+                    seen["default"] = nrc(c.start_routine, RID_ACTUATOR_TEST, b"\x00")
+                    c.change_session(DiagnosticSessionControl.Session.extendedDiagnosticSession)
+                    seen["locked"] = nrc(c.start_routine, RID_ACTUATOR_TEST, b"\x00")
+                    c.unlock_security_access(1)
+                    seen["bad_wheel"] = nrc(c.start_routine, RID_ACTUATOR_TEST, b"\x04")
+                    c.start_routine(RID_ACTUATOR_TEST, b"\x00")  # FL
+                    seen["starts"]["fl"] = k
+                elif k == 1800:
+                    r = c.get_routine_result(RID_ACTUATOR_TEST).service_data.routine_status_record
+                    seen["fl_result"] = bytes(r)
+                    c.start_routine(RID_ACTUATOR_TEST, b"\x03")  # RR, until the driver brakes
+                    seen["starts"]["rr"] = k
+                elif k % 500 == 0:
+                    c.tester_present()  # S3 is 5 s; a slow guest's lockstep runs longer
+
+            scn = load("high_mu")
+            scn.v0_mps, scn.preroll_s = 0.0, 2.4  # at standstill; the pedal at t = 0 (k 2400)
+            res = runner.run(scn, "lockstep", daemon=True, on_step=hook)
+            assert not res.metrics["daemon_silent"]
+            rr_result = bytes(c.get_routine_result(RID_ACTUATOR_TEST).service_data.routine_status_record)
+    finally:
+        tester.close()
+        d.stop(timeout=2.0)
+    log = d.log_text()
+    assert (seen["default"], seen["locked"], seen["bad_wheel"]) == (0x7F, 0x33, 0x31)
+    # state 2 completed, no abort reason, wheel 0 (FL), 3 pulses
+    assert seen["fl_result"] == bytes([2, 0, 0, 3]), seen["fl_result"].hex()
+    # state 3 aborted, reason 4 (the driver brakes), wheel 3 (RR)
+    assert rr_result[:3] == bytes([3, 4, 3]), rr_result.hex()
+    # The commands the plant got (each step's is the answer to the step before).
+    fl_on = [k for k, p, _ in seen["cmds"] if p[0] == TEST_BAR]
+    assert len(fl_on) == 750, f"FL at {TEST_BAR} bar for {len(fl_on)} steps, not 3 x 250"
+    assert fl_on[0] - seen["starts"]["fl"] <= 2 and fl_on[-1] - fl_on[0] == 1249
+    for k, p, flags in seen["cmds"]:
+        testing_rr = seen["starts"]["rr"] < k <= 2400
+        assert p[1] == 0.0 and p[2] == 0.0, (k, p)
+        assert p[3] in (0.0, TEST_BAR) if testing_rr else p[3] == 0.0, (k, p)
+        assert flags[1] == 0 and flags[2] == 0, (k, flags)
+    assert any(p[3] == TEST_BAR for k, p, _ in seen["cmds"]), "the RR test never pulsed"
+    # The pedal comes at k 2400 (t = 0) mid-pulse, and the run ends there: the last two commands
+    # the plant received answer k 2399 (pulsing) and k 2400 (the driver's 0 bar, no flag).
+    (t1, p1, f1, _), (t2, p2, f2, mc2) = res.stats["last_commands"][-2:]
+    assert (t1, p1[3], f1[3]) == (-0.001, TEST_BAR, 1), res.stats["last_commands"][-2:]
+    assert (t2, p2[3], f2[3]) == (0.0, mc2, 0), res.stats["last_commands"][-2:]
+    assert "UDS actuator test on fl completed (3 pulses)" in log, log[-3000:]
+    assert "UDS actuator test on rr aborted" in log and "the driver brakes" in log, log[-3000:]
+
+
+def readme_session() -> str:
+    """The python block of README.md's "Diagnostics" section."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("\n## Diagnostics\n", 1)[1].split("\n## ", 1)[0]
+    return section.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+def test_the_readme_session_runs_against_absd_run(tmp_path):
+    key = tmp_path / "uds.key"
+    key.write_text(SECRET.hex() + "\n")
+    key.chmod(0o600)
+    code = readme_session()
+    for old, new in (('channel="can0"', f'channel="{IFACE}"'), ('"/etc/absd/uds.key"', repr(str(key)))):
+        assert old in code, f"the README's session no longer has {old}"
+        code = code.replace(old, new)
+    env = {"STATE_DIRECTORY": str(tmp_path), "ABSD__UDS__ENABLED": "true",
+           "ABSD__UDS__PHYSICAL_REQUEST_ID": str(0x7E0), "ABSD__UDS__RESPONSE_ID": str(0x7E8),
+           "ABSD__UDS__SECURITY_KEY_FILE": str(key)}
+    d = Absd(DEFAULT_CONFIG, ABSD, trigger="frame", env=env)
+    assert d.ready, d.log_text()[-2000:]
+    user = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(user.stdout), daemon=True)
+    reader.start()
+    fl = []
+    try:
+        def hook(plant):
+            # A car standing at a workshop: the plant keeps about real time (the user's script
+            # runs on the wall clock: its imports alone take seconds in a TCG guest) and the
+            # run ends once the script has.
+            if user.poll() is None:
+                time.sleep(0.001)
+            elif plant.scn.t_max_s > 0:
+                plant.scn.t_max_s = -1.0
+            if plant.last_cmd is not None:
+                fl.append(plant.last_cmd[0])
+
+        scn = load("high_mu")
+        scn.v0_mps, scn.preroll_s = 0.0, 120.0  # at standstill, at most 2 min (the script's)
+        res = runner.run(scn, "lockstep", daemon=True, on_step=hook)
+        assert res.stats["missed_steps"] == 0, "absd left steps unanswered"
+        rc = user.wait(timeout=60)
+        reader.join(timeout=5)
+    finally:
+        if user.poll() is None:
+            user.kill()
+        d.stop(timeout=2.0)
+    out = "".join(lines)
+    assert rc == 0, out
+    assert out.splitlines()[0] == f"absd {version()}", out
+    assert "DTC " not in out, f"a fresh fault memory has no confirmed DTC: {out}"
+    assert out.splitlines()[-1] == "actuator test completed reason 0 pulses 3", out
+    assert fl.count(TEST_BAR) == 750, f"FL at {TEST_BAR} bar for {fl.count(TEST_BAR)} steps"

@@ -268,6 +268,7 @@ impl<T: CanTx> ControlLoop<T> {
         let out: StepOutputs = self.core.step(now_ns, ctx, &mut emit);
         self.core.account(c, &out);
         c.live.publish(&self.core.live());
+        c.routine.publish(out.routine_status);
         if let Some(t) = st.tx.as_mut() {
             let trigger_ns = self.snap.slots[self.trigger_slot].stamp();
             let page0_sent = send_gated(t, &mut st.gate, &mut st.hist, c, &out, trigger_ns);

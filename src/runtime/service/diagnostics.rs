@@ -44,7 +44,7 @@ use crate::diag::memory::{FaultMemory, FreezeFrame, LiveValues, TestResult};
 use crate::diag::store::{PersistStats, Persister, Store};
 use crate::runtime::telemetry::{Counters, Event, InputId};
 use crate::supervisor::Transition;
-use crate::uds::{Backend, Identity, LiveData};
+use crate::uds::{routine, Backend, Identity, LiveData};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -476,6 +476,15 @@ impl Backend for UdsBackend {
 
     fn identity(&self) -> Identity {
         self.identity.clone()
+    }
+
+    fn routine(&self, command: routine::Command) -> bool {
+        self.counters.routine.request(command);
+        true
+    }
+
+    fn routine_status(&self) -> Option<(routine::Status, bool)> {
+        Some(self.counters.routine.status())
     }
 
     /// Only at standstill (or with no reference speed at all: no wheel

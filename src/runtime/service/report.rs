@@ -268,6 +268,32 @@ pub fn log_event(ev: Event, limiter: &mut RateLimiter, now_ns: u64) {
                 _ => "",
             }
         ),
+        Event::ActuatorTest(s) => {
+            use crate::uds::routine::State;
+            let wheel = crate::config::WHEEL_NAMES[usize::from(s.wheel & 3)];
+            match s.state {
+                State::Running => warn!(
+                    event = "actuator_test",
+                    wheel,
+                    "UDS actuator test on {wheel}: pulsing its command at standstill (RoutineControl 0xF001)"
+                ),
+                State::Completed => info!(
+                    event = "actuator_test",
+                    wheel,
+                    "UDS actuator test on {wheel} completed ({} pulses)",
+                    s.pulses
+                ),
+                State::Aborted(a) => warn!(
+                    event = "actuator_test",
+                    wheel,
+                    reason = a.describe(),
+                    "UDS actuator test on {wheel} aborted after {} pulse(s): {}; the wheel has the driver's pressure again",
+                    s.pulses,
+                    a.describe()
+                ),
+                State::Idle => {}
+            }
+        }
         Event::ShutdownStarted => info!(
             event = "stop",
             "shutdown: handing the brakes back to the driver"

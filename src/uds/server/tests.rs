@@ -28,6 +28,11 @@ struct TestBackend {
     resets: AtomicU32,
     can_reset: AtomicBool,
     live: LiveData,
+    /// Stands for the control loop's side of the actuator test: `None`, a
+    /// backend without a loop.
+    routine: Option<routine::Cell>,
+    /// Starts handed to the loop.
+    starts: AtomicU32,
 }
 
 impl Backend for TestBackend {
@@ -49,6 +54,17 @@ impl Backend for TestBackend {
     fn request_reset(&self) -> bool {
         self.resets.fetch_add(1, Ordering::Relaxed);
         self.can_reset.load(Ordering::Relaxed)
+    }
+    fn routine(&self, command: routine::Command) -> bool {
+        let Some(c) = &self.routine else { return false };
+        if matches!(command, routine::Command::Start { .. }) {
+            self.starts.fetch_add(1, Ordering::Relaxed);
+        }
+        c.request(command);
+        true
+    }
+    fn routine_status(&self) -> Option<(routine::Status, bool)> {
+        self.routine.as_ref().map(routine::Cell::status)
     }
 }
 
@@ -106,7 +122,60 @@ fn backend_with(m: FaultMemory) -> Arc<TestBackend> {
             tx_errors: 0,
             rx_rejected: 7,
         },
+        routine: Some(routine::Cell::default()),
+        starts: AtomicU32::new(0),
     })
+}
+
+/// The car at standstill, the pedal released: the actuator test may run.
+const STILL: LiveData = LiveData {
+    wheel_mps: [0.0, 0.01, 0.0, 0.0],
+    v_ref_mps: 0.0,
+    slip: [0.0; 4],
+    mu_hat: [f64::NAN; 4],
+    command_bar: [0.0; 4],
+    driver_bar: 0.2,
+    mode: 0,
+    fault_bits: 0,
+    steps: 1000,
+    overruns: 0,
+    commands_sent: 1000,
+    tx_errors: 0,
+    rx_rejected: 0,
+};
+
+/// An unlocked server on a backend with these live values and, with
+/// `with_loop`, a control loop.
+fn routine_setup(live: LiveData, with_loop: bool) -> (Server, Arc<TestBackend>) {
+    let mut b = backend_with(memory());
+    let m = Arc::get_mut(&mut b).unwrap();
+    m.live = live;
+    if !with_loop {
+        m.routine = None;
+    }
+    let mut s = server_with(b.clone(), true);
+    unlock(&mut s);
+    (s, b)
+}
+
+/// What the test loop took: the latest request.
+fn taken(b: &TestBackend) -> Option<routine::Request> {
+    routine::Request::from_word(b.routine.as_ref()?.request_word())
+}
+
+/// The loop publishes `state` for the latest request.
+fn loop_says(b: &TestBackend, state: routine::State, wheel: u8, pulses: u8) {
+    let c = b.routine.as_ref().unwrap();
+    let seq = taken(b).map_or(0, |r| r.seq);
+    c.publish(
+        routine::Status {
+            seq,
+            state,
+            wheel,
+            pulses,
+        }
+        .to_word(),
+    );
 }
 
 fn server_with(b: Arc<TestBackend>, key: bool) -> Server {
@@ -168,17 +237,195 @@ fn the_key_is_the_cmac_of_the_seed() {
 }
 
 #[test]
-fn unknown_services_and_routine_control_are_not_supported() {
+fn unknown_services_are_not_supported() {
     let (mut s, _) = setup();
-    assert_eq!(
-        phys(&mut s, &[0x31, 0x01, 0x02, 0x00]),
-        r(&[0x7F, 0x31, 0x11])
-    );
     assert_eq!(phys(&mut s, &[0x2E, 0xF1, 0x90]), r(&[0x7F, 0x2E, 0x11]));
     assert_eq!(phys(&mut s, &[0x7F]), r(&[0x7F, 0x7F, 0x11]));
     assert_eq!(phys(&mut s, &[0x50, 0x01]), r(&[0x7F, 0x50, 0x11]));
     assert_eq!(phys(&mut s, &[]), None);
-    assert_eq!(func(&mut s, &[0x31, 0x01, 0x02, 0x00]), None);
+    assert_eq!(func(&mut s, &[0x2E, 0xF1, 0x90]), None);
+}
+
+/// RoutineControl's checks in ISO 14229-1's order: session (0x7F),
+/// sub-function (0x12), length (0x13), the routine identifier and the
+/// addressing (0x31), security (0x33), the exact length, the wheel (0x31),
+/// the sequence (0x24), the conditions (0x22). Nothing reaches the loop.
+#[test]
+fn routine_control_refusals() {
+    let start_fl = [0x31, 0x01, 0xF0, 0x01, 0x00];
+    let (mut s, b) = setup();
+    assert_eq!(phys(&mut s, &start_fl), r(&[0x7F, 0x31, 0x7F]));
+    extended(&mut s);
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x04, 0xF0, 0x01]),
+        r(&[0x7F, 0x31, 0x12])
+    );
+    assert_eq!(phys(&mut s, &[0x31, 0x01, 0xF0]), r(&[0x7F, 0x31, 0x13]));
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x01, 0xF0, 0x02, 0x00]),
+        r(&[0x7F, 0x31, 0x31])
+    );
+    assert_eq!(phys(&mut s, &start_fl), r(&[0x7F, 0x31, 0x33]), "locked");
+    let (mut s, b2) = routine_setup(STILL, true);
+    for bad_len in [
+        &[0x31, 0x01, 0xF0, 0x01][..],
+        &[0x31, 0x01, 0xF0, 0x01, 0, 0],
+    ] {
+        assert_eq!(phys(&mut s, bad_len), r(&[0x7F, 0x31, 0x13]));
+    }
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x02, 0xF0, 0x01, 0x00]),
+        r(&[0x7F, 0x31, 0x13])
+    );
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x01, 0xF0, 0x01, 0x04]),
+        r(&[0x7F, 0x31, 0x31])
+    );
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x03, 0xF0, 0x01]),
+        r(&[0x7F, 0x31, 0x24]),
+        "no test yet"
+    );
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x02, 0xF0, 0x01]),
+        r(&[0x7F, 0x31, 0x24]),
+        "none runs"
+    );
+    // Functionally addressed: refused, and the refusal (0x31) is not sent.
+    assert_eq!(func(&mut s, &start_fl), None);
+    assert_eq!(taken(&b2), None);
+    // Moving, braking, a wheel unknown, the loop not running, no loop at all: 0x22.
+    let cases = [
+        LiveData {
+            v_ref_mps: 0.3,
+            ..STILL
+        },
+        LiveData {
+            wheel_mps: [0.0, 0.0, 0.06, 0.0],
+            ..STILL
+        },
+        LiveData {
+            wheel_mps: [0.0, 0.0, f64::NAN, 0.0],
+            ..STILL
+        },
+        LiveData {
+            driver_bar: 0.5,
+            ..STILL
+        },
+        LiveData {
+            driver_bar: f64::NAN,
+            ..STILL
+        },
+        LiveData {
+            mode: LiveData::MODE_UNKNOWN,
+            ..STILL
+        },
+        LiveData::unknown(),
+    ];
+    for live in cases {
+        let (mut s, b) = routine_setup(live, true);
+        assert_eq!(phys(&mut s, &start_fl), r(&[0x7F, 0x31, 0x22]), "{live:?}");
+        assert_eq!(taken(&b), None);
+    }
+    let (mut s, _) = routine_setup(STILL, false);
+    assert_eq!(
+        phys(&mut s, &start_fl),
+        r(&[0x7F, 0x31, 0x22]),
+        "no control loop"
+    );
+    assert_eq!(b.starts.load(Ordering::Relaxed), 0);
+}
+
+/// A test from start to results, stop, a second start while one runs, and
+/// the end of the session, as the loop's status words say.
+#[test]
+fn routine_control_start_results_stop_and_the_session() {
+    let (mut s, b) = routine_setup(STILL, true);
+    let results = [0x31, 0x03, 0xF0, 0x01];
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x01, 0xF0, 0x01, 0x02]),
+        r(&[0x71, 0x01, 0xF0, 0x01])
+    );
+    assert_eq!(
+        taken(&b).map(|r| r.command),
+        Some(routine::Command::Start { wheel: 2 })
+    );
+    // Not taken by the loop yet: running (state 1), no reason, wheel and
+    // pulses of the (idle) status.
+    assert_eq!(
+        phys(&mut s, &results),
+        r(&[0x71, 0x03, 0xF0, 0x01, 1, 0, 0, 0])
+    );
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x01, 0xF0, 0x01, 0x00]),
+        r(&[0x7F, 0x31, 0x24]),
+        "one test at a time"
+    );
+    loop_says(&b, routine::State::Running, 2, 1);
+    assert_eq!(
+        phys(&mut s, &results),
+        r(&[0x71, 0x03, 0xF0, 0x01, 1, 0, 2, 1])
+    );
+    loop_says(&b, routine::State::Completed, 2, 3);
+    assert_eq!(
+        phys(&mut s, &results),
+        r(&[0x71, 0x03, 0xF0, 0x01, 2, 0, 2, 3])
+    );
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x02, 0xF0, 0x01]),
+        r(&[0x7F, 0x31, 0x24])
+    );
+    // Again, stopped by the tester: the loop says aborted, reason 1.
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x01, 0xF0, 0x01, 0x03]),
+        r(&[0x71, 0x01, 0xF0, 0x01])
+    );
+    loop_says(&b, routine::State::Running, 3, 1);
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x82, 0xF0, 0x01]),
+        None,
+        "suppressed positive"
+    );
+    assert_eq!(taken(&b).map(|r| r.command), Some(routine::Command::Stop));
+    loop_says(&b, routine::State::Aborted(routine::Abort::Stopped), 3, 1);
+    assert_eq!(
+        phys(&mut s, &results),
+        r(&[0x71, 0x03, 0xF0, 0x01, 3, 1, 3, 1])
+    );
+    // A running test ends with the session: a session change, and S3.
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x01, 0xF0, 0x01, 0x00]),
+        r(&[0x71, 0x01, 0xF0, 0x01])
+    );
+    loop_says(&b, routine::State::Running, 0, 1);
+    assert_eq!(phys(&mut s, &[0x10, 0x81]), None);
+    assert_eq!(
+        taken(&b).map(|r| r.command),
+        Some(routine::Command::SessionEnded)
+    );
+    loop_says(
+        &b,
+        routine::State::Aborted(routine::Abort::SessionEnded),
+        0,
+        1,
+    );
+    unlock(&mut s);
+    assert_eq!(
+        phys(&mut s, &results),
+        r(&[0x71, 0x03, 0xF0, 0x01, 3, 2, 0, 1])
+    );
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x01, 0xF0, 0x01, 0x01]),
+        r(&[0x71, 0x01, 0xF0, 0x01])
+    );
+    loop_says(&b, routine::State::Running, 1, 1);
+    s.tick(6 * S);
+    assert_eq!(s.session(), Session::Default);
+    assert_eq!(
+        taken(&b).map(|r| r.command),
+        Some(routine::Command::SessionEnded)
+    );
+    assert_eq!(b.starts.load(Ordering::Relaxed), 4);
 }
 
 #[test]
@@ -338,6 +585,8 @@ fn unknown_live_values_read_as_not_available() {
         resets: AtomicU32::new(0),
         can_reset: AtomicBool::new(false),
         live: LiveData::unknown(),
+        routine: None,
+        starts: AtomicU32::new(0),
     });
     let mut s = server_with(b, false);
     assert_eq!(
@@ -699,7 +948,7 @@ fn os_random_seeds_differ() {
 #[test]
 fn functional_addressing_suppresses_exactly_the_listed_nrcs() {
     let cases: [(&[u8], u8, bool); 9] = [
-        (&[0x31, 0x01, 0x02, 0x00], 0x11, false),
+        (&[0x2E, 0xF1, 0x90, 0x00], 0x11, false),
         (&[0x10, 0x02], 0x12, false),
         (&[0x22, 0x00, 0x01], 0x31, false),
         (&[0x11, 0x01], 0x7E, false),
@@ -727,7 +976,7 @@ fn valid_answer(req: &[u8], resp: &Option<Vec<u8>>) -> Result<(), String> {
     };
     if r.first() == Some(&sid.wrapping_add(0x40)) && sid != 0x3F {
         // A positive response only to a service this server has.
-        return if [0x10, 0x11, 0x14, 0x19, 0x22, 0x27, 0x3E, 0x85].contains(&sid) {
+        return if [0x10, 0x11, 0x14, 0x19, 0x22, 0x27, 0x31, 0x3E, 0x85].contains(&sid) {
             Ok(())
         } else {
             Err(format!("positive response {r:02X?} to SID {sid:02X}"))
@@ -777,6 +1026,10 @@ fn request() -> impl Strategy<Value = Vec<u8>> {
         vec![0x14, 0xFF, 0xFF, 0xFF],
         vec![0x19, 0x04, 0x50, 0x11, 0x87, 0xFF],
         vec![0x22, 0xFD, 0x08, 0xF1, 0x95],
+        vec![0x31, 0x01, 0xF0, 0x01, 0x00],
+        vec![0x31, 0x01, 0xF0, 0x01, 0x03],
+        vec![0x31, 0x02, 0xF0, 0x01],
+        vec![0x31, 0x03, 0xF0, 0x01],
     ]);
     prop_oneof![3 => random, 2 => steps]
 }
@@ -787,15 +1040,20 @@ const FUZZ_CASES: u32 = 10_000;
 /// Random sequences of requests (SIDs, sub-functions, lengths, bytes,
 /// addressing, time steps mostly under 1 s, some up to 12 s; and a share of
 /// well-formed requests that reach the extended session and the unlocked
-/// state) against a server with a key: never a
-/// panic, every answer valid for its request, no suppressed NRC sent on
-/// functional addressing. Prints how many requests it ran.
+/// state) against a server with a key, the car moving or at standstill:
+/// never a panic, every answer valid for its request, no suppressed NRC sent
+/// on functional addressing, and no request that reaches the brakes but a
+/// physical startRoutine, unlocked, at standstill (issue 19's "no UDS
+/// request makes absd command anything, except the routine under its
+/// stated conditions"). Prints how many requests it ran and how many
+/// started the test.
 #[test]
 fn fuzz_requests_never_panic_and_answer_validly() {
     use proptest::test_runner::{Config, TestRunner};
     use std::cell::Cell;
     let requests = Cell::new(0u64);
     let answered = Cell::new(0u64);
+    let started = Cell::new(0u64);
     let mut runner = TestRunner::new(Config {
         cases: FUZZ_CASES,
         failure_persistence: None,
@@ -809,8 +1067,16 @@ fn fuzz_requests_never_panic_and_answer_validly() {
         ),
         1..32,
     );
-    let result = runner.run(&seqs, |seq| {
-        let (mut s, _) = setup();
+    let result = runner.run(&(seqs, any::<bool>()), |(seq, still)| {
+        let b = backend_with(memory());
+        let b = if still {
+            let mut b = b;
+            Arc::get_mut(&mut b).unwrap().live = STILL;
+            b
+        } else {
+            b
+        };
+        let mut s = server_with(b.clone(), true);
         let mut now = 0u64;
         for (req, functional, dt) in seq {
             now += dt;
@@ -819,7 +1085,20 @@ fn fuzz_requests_never_panic_and_answer_validly() {
             } else {
                 Addressing::Physical
             };
+            let starts = b.starts.load(Ordering::Relaxed);
             let resp = s.handle(&req, a, now);
+            if b.starts.load(Ordering::Relaxed) != starts {
+                started.set(started.get() + 1);
+                prop_assert!(
+                    still
+                        && a == Addressing::Physical
+                        && s.unlocked()
+                        && req.len() == 5
+                        && req[..4] == [0x31, 0x01, 0xF0, 0x01],
+                    "{:02X?} started the actuator test",
+                    req
+                );
+            }
             requests.set(requests.get() + 1);
             answered.set(answered.get() + u64::from(resp.is_some()));
             if let Err(e) = valid_answer(&req, &resp) {
@@ -837,9 +1116,11 @@ fn fuzz_requests_never_panic_and_answer_validly() {
         panic!("{e}");
     }
     eprintln!(
-        "fuzz: {FUZZ_CASES} sequences, {} requests, {} answered",
+        "fuzz: {FUZZ_CASES} sequences, {} requests, {} answered, {} started the actuator test",
         requests.get(),
-        answered.get()
+        answered.get(),
+        started.get()
     );
+    assert!(started.get() > 0, "the fuzz never reached a start");
     assert!(requests.get() >= u64::from(FUZZ_CASES));
 }
