@@ -211,6 +211,29 @@ fn lone_spoofer_with_a_locked_wheel_is_a_sender_change() {
         Some(&1),
         "one compromise, latched: {counts:?}"
     );
+    // The fault memory's freeze frame (the event's values, from the step
+    // that judged the sender change) shows the car's FL speed, the last
+    // trusted one, not the spoofer's locked wheel that was the evidence.
+    let frames: Vec<_> = h
+        .run()
+        .events
+        .try_iter()
+        .filter_map(|e| match e {
+            absd::runtime::telemetry::Event::Input {
+                input: absd::runtime::telemetry::InputId::Wheel(0),
+                transition: absd::supervisor::Transition::Fault(_),
+                live,
+                ..
+            } => Some(live.wheel_mps),
+            _ => None,
+        })
+        .collect();
+    let fl = frames.first().expect("FL's fault event");
+    let car = V;
+    assert!(
+        (fl[0] - car).abs() < 0.01 * car,
+        "FL in the freeze frame: {fl:?}, the car {car} m/s"
+    );
 }
 
 #[test]

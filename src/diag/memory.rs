@@ -226,6 +226,10 @@ pub struct FaultMemory {
     /// Operation cycles started since the memory was created.
     pub(super) cycle: u32,
     dtc_setting: bool,
+    /// UDS SecurityAccess: wrong keys in a row, kept with the memory so that
+    /// a restart (ECUReset, a power cycle) does not give a tester fresh
+    /// attempts (`uds::server`).
+    pub(super) security_failures: u8,
 }
 
 impl Default for FaultMemory {
@@ -246,6 +250,7 @@ impl FaultMemory {
             dtcs: [DtcState::INITIAL; DTC_COUNT],
             cycle: 0,
             dtc_setting: true,
+            security_failures: 0,
         }
     }
 
@@ -313,6 +318,16 @@ impl FaultMemory {
     /// Whether reports update statuses.
     pub fn dtc_setting(&self) -> bool {
         self.dtc_setting
+    }
+
+    /// SecurityAccess's wrong keys in a row (a clear of DTCs leaves it).
+    pub fn security_failures(&self) -> u8 {
+        self.security_failures
+    }
+
+    /// Sets [`FaultMemory::security_failures`]; true if it changed.
+    pub fn set_security_failures(&mut self, n: u8) -> bool {
+        std::mem::replace(&mut self.security_failures, n) != n
     }
 
     fn state(&self, dtc: Dtc) -> &DtcState {

@@ -148,6 +148,14 @@ struct DtcDoc {
 struct Body {
     operation_cycle: u32,
     dtcs: Vec<DtcDoc>,
+    /// UDS SecurityAccess's wrong keys in a row (left out while 0, so
+    /// that files without failures read as before).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    security_failed_attempts: u8,
+}
+
+fn is_zero(n: &u8) -> bool {
+    *n == 0
 }
 
 /// The file's bytes for `m`.
@@ -170,6 +178,7 @@ pub fn encode(m: &FaultMemory) -> Vec<u8> {
     let body = Body {
         operation_cycle: m.cycle,
         dtcs,
+        security_failed_attempts: m.security_failures,
     };
     // Plain data with string keys: serialising cannot fail.
     let body = serde_json::to_vec_pretty(&body).unwrap_or_default();
@@ -253,6 +262,7 @@ pub fn decode(bytes: &[u8]) -> Result<FaultMemory, FormatError> {
     let body: Body = serde_json::from_slice(body).map_err(|e| FormatError::Body(e.to_string()))?;
     let mut m = FaultMemory::new();
     m.cycle = body.operation_cycle;
+    m.security_failures = body.security_failed_attempts;
     let mut seen = [false; DTC_COUNT];
     for d in body.dtcs {
         let dtc = Dtc::from_number(d.dtc).ok_or(FormatError::UnknownDtc(d.dtc))?;
@@ -590,6 +600,14 @@ mod tests {
         let text = std::fs::read_to_string(s.path()).unwrap();
         assert!(text.starts_with("absd-fault-memory 1 "), "{text}");
         assert!(text.contains("\"code\": \"C1011-87\""), "readable: {text}");
+        assert!(!text.contains("security"), "no failures, no key: {text}");
+        let mut m2 = m.clone();
+        assert!(m2.set_security_failures(2));
+        s.save(&m2).unwrap();
+        assert_eq!(s.load().unwrap().security_failures(), 2);
+        assert!(std::fs::read_to_string(s.path())
+            .unwrap()
+            .contains("\"security_failed_attempts\": 2"));
     }
 
     /// Every kind of bad file is refused with its reason and kept aside,

@@ -512,10 +512,21 @@ impl Core {
     /// in this same step. Returns the driver's demand as it now stands.
     fn supervise(&mut self, now_ns: u64, step: u64, events: &mut impl FnMut(Event)) -> Demand {
         self.update_integrity(now_ns);
+        let trusted_mps = self.wheel_raw_mps;
         let wverdict = self.judge_wheels(now_ns);
         let plain = self.plain_inputs();
         let psample = self.judge_plain(&plain, now_ns);
         self.judge_probation(&wverdict, &plain, &psample);
+        // A compromised message's wheels keep their last trusted speed in
+        // this step: the freeze frame of the step that judges a forgery
+        // (a sender change, a flood) must show the car, not the forged
+        // sample that was its evidence; from the next sample on they are
+        // unknown (judge_wheels).
+        for (k, &trusted) in trusted_mps.iter().enumerate() {
+            if self.input_compromised(self.wheels[k]).is_some() {
+                self.wheel_raw_mps[k] = trusted;
+            }
+        }
         self.apply_wheels(&wverdict, now_ns, step, events);
         self.apply_plain(&plain, &psample, now_ns, step, events);
         for sl in 0..self.slots_used {

@@ -200,6 +200,9 @@ struct Security {
     failed: u8,
     /// requestSeed refused until then (monotonic ns).
     delay_until: Option<u64>,
+    /// The stored attempts had reached [`MAX_KEY_ATTEMPTS`] when the server
+    /// started: the delay runs again from the first `tick`.
+    delay_at_start: bool,
 }
 
 /// The UDS server.
@@ -230,6 +233,14 @@ impl Server {
 
     /// [`Server::new`] with another seed source (tests).
     pub fn with_rng(backend: Arc<dyn Backend>, opts: ServerOptions, rng: Rng) -> Server {
+        // The attempt counter lives with the fault memory, so that a
+        // restart gives no fresh attempts (ISO 14229-1's delay timer after
+        // a power-on once the attempts are used up).
+        let mut failed = 0;
+        backend.with_memory(&mut |m: &mut FaultMemory| {
+            failed = m.security_failures();
+            false
+        });
         Server {
             backend,
             opts,
@@ -238,8 +249,9 @@ impl Server {
             security: Security {
                 unlocked: false,
                 seed: None,
-                failed: 0,
+                failed,
                 delay_until: None,
+                delay_at_start: failed >= MAX_KEY_ATTEMPTS,
             },
             rng,
         }
@@ -258,6 +270,9 @@ impl Server {
     /// The S3 timer: a non-default session ends `s3_timeout_ms` after the
     /// last request. The transport calls this between requests.
     pub fn tick(&mut self, now_ns: u64) {
+        if std::mem::take(&mut self.security.delay_at_start) {
+            self.security.delay_until = Some(now_ns.saturating_add(SECURITY_DELAY_NS));
+        }
         let s3 = u64::from(self.opts.s3_timeout_ms) * 1_000_000;
         if self.session != Session::Default && now_ns.saturating_sub(self.last_request_ns) >= s3 {
             self.enter_session(Session::Default);
@@ -447,7 +462,7 @@ impl Server {
                 }
             } else {
                 self.security.delay_until = None;
-                self.security.failed = 0;
+                self.set_failed(0);
             }
         }
         match sf {
@@ -480,14 +495,14 @@ impl Server {
                     .zip(&req[2..])
                     .fold(0u8, |acc, (a, b)| acc | (a ^ b));
                 if diff != 0 {
-                    self.security.failed = self.security.failed.saturating_add(1);
+                    self.set_failed(self.security.failed.saturating_add(1));
                     if self.security.failed >= MAX_KEY_ATTEMPTS {
                         self.security.delay_until = Some(now_ns.saturating_add(SECURITY_DELAY_NS));
                         return Err(nrc::EXCEEDED_NUMBER_OF_ATTEMPTS);
                     }
                     return Err(nrc::INVALID_KEY);
                 }
-                self.security.failed = 0;
+                self.set_failed(0);
                 self.security.unlocked = true;
                 Self::reply(suppress, positive(req[0], &[sf]))
             }
@@ -569,6 +584,13 @@ impl Server {
                 Self::reply(suppress, positive(req[0], &body))
             }
         }
+    }
+
+    /// The attempt counter, kept in the fault memory (persisted on change).
+    fn set_failed(&mut self, n: u8) {
+        self.security.failed = n;
+        self.backend
+            .with_memory(&mut |m: &mut FaultMemory| m.set_security_failures(n));
     }
 
     fn read_data(&mut self, req: &[u8]) -> Reply {

@@ -9,6 +9,7 @@ import math
 import re
 import subprocess
 import signal
+import time
 import tomllib
 
 import pytest
@@ -62,10 +63,10 @@ def test_one_wheel_speed_lost(start_absd):
         assert m["lock_time_s"][w] == 0.0, f"{w} locked {m['lock_time_s'][w]} s above 15 km/h"
 
 
-def test_all_sensor_frames_stop(start_absd):
+def test_all_sensor_frames_stop(start_absd, absd_binary, tmp_path):
     scn = load("wet_cobblestone")
     scn.faults.sensors_stop_after_s = T_FAULT
-    start_absd("frame")
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
     res = runner.run(scn, "lockstep", daemon=True)
     m = res.metrics
     assert m["daemon_silent"] is True
@@ -78,13 +79,19 @@ def test_all_sensor_frames_stop(start_absd):
     mc = _after(res, "mc_bar", T_FAULT + 0.2)
     assert all(abs(a[1] - b[1]) < 0.5 for a, b in zip(p, mc)), "wheel pressure is not the driver's"
     assert m["stopped"]
+    # Fault memory: no DTC. Every sender stopped together, so the bus carries no input frame and
+    # no input's test runs (docs/diagnostics.md, "A silent bus judges no input": nine "lost"
+    # DTCs would tell the workshop nothing true); up to the stop every input was healthy.
+    assert d.stop(timeout=5.0) == 0, d.log_text()[-2000:]
+    check_fault_memory(absd_binary, tmp_path, {}, "all sensor frames stopped")
 
 
-def test_corrupted_crc_rejected_and_counted(start_absd):
+def test_corrupted_crc_rejected_and_counted(start_absd, absd_binary, tmp_path):
     scn = load("wet_cobblestone")
     scn.faults.crc_corrupt_after_s, scn.faults.crc_corrupt_count = 0.5, 5
-    start_absd("frame")
-    res = runner.run(scn, "lockstep", daemon=True)
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
+    wall = _WallClock()
+    res = runner.run(scn, "lockstep", daemon=True, on_step=wall)
     m = res.metrics
     assert m["crc_corrupted_sent"] == 5
     # exactly the five corrupted frames: a frame rejected for its CRC still uses up its alive-counter
@@ -93,6 +100,60 @@ def test_corrupted_crc_rejected_and_counted(start_absd):
     rej = [x for t, x in _after(res, "flt_rx_reject", 0.5) if x == 1]
     assert rej, "FLT_RX_REJECT never set"
     assert not m["daemon_silent"] and m["lock_time_max_s"] == 0.0
+    # Fault memory. A rejected frame has no DTC of its own (docs/diagnostics.md's table: the
+    # message-level DTCs are a second sender, a sender change and a flood), but five VEHICLE_MOTION
+    # frames in a row (50 ms of a 10 ms message) leave its two inputs, the reference speed and
+    # the longitudinal acceleration, without a sample beyond their 30 ms timeout until
+    # recovery_samples good ones came (FLT_REF_SPEED; ax has the same message, timeout and
+    # recovery): a loss, C1021-87 and C1022-87, which counts only "once it has lasted a whole
+    # report interval in which the bus carried other input frames" (100 ms of wall time, the
+    # service's events drained every 20 ms). So: no DTC if the loss was at most 80 ms of wall
+    # time, both if it was over 220 ms (confirmed over 420 ms: 3 reports), either in between.
+    assert d.stop(timeout=5.0) == 0, d.log_text()[-2000:]
+    lo, hi = wall.flagged_s("FLT_REF_SPEED", 0.5)
+    lost = {n: FAILED_THIS_CYCLE | FAILED_SINCE_CLEAR | PENDING | (CONFIRMED if lo > 0.420 else 0)
+            for n in (INPUT_BASE["reference_speed"] << 8 | LOST, INPUT_BASE["ax"] << 8 | LOST)}
+    print(f"\nCRC: reference speed lost for {lo * 1e3:.0f}-{hi * 1e3:.0f} ms of wall time")
+    _, dtcs = _read_dtcs(absd_binary, tmp_path)
+    if hi <= 0.080 or (lo <= 0.220 and not dtcs):
+        check_fault_memory(absd_binary, tmp_path, {}, "CRC corruption")
+        return
+    dtcs = check_fault_memory(absd_binary, tmp_path, lost, "CRC corruption")
+    t_flag = next(t for t, x in _after(res, "flt_ref_speed", 0.5) if x == 1)
+    for n, (_, speeds) in dtcs.items():  # the step that judged the timeout, before its status
+        err, t, errs = freeze_frame_error(res, speeds, 0.5, t_flag)
+        if not errs or err > 0.01:
+            raise FreezeFrameMismatch(f"{dtc_text(n)}: freeze frame {speeds} against the plant: {errs} at {t}")
+
+
+class _WallClock:
+    """on_step hook: the wall time (time.monotonic) at which each plant step began, with the
+    status flags the plant had then."""
+
+    def __init__(self):
+        self.steps: list[tuple[float, float, dict]] = []
+
+    def __call__(self, plant):
+        self.steps.append((plant.t, time.monotonic(), dict(plant.status)))
+
+    def flagged_s(self, flag: str, t_from: float) -> tuple[float, float]:
+        """How long, in wall time, absd's status had `flag` set from plant time t_from on: the
+        shortest and the longest the state can have lasted. The plant sees the state through
+        status frames sent every 10 ms of loop time (a step each plant ms): it began within
+        11 ms before the first step that shows it, and ended after 11 ms before the last one,
+        and before the next step that does not."""
+        st = [(t, w, s.get(flag)) for t, w, s in self.steps if t >= t_from]
+        on = [i for i, (_, _, f) in enumerate(st) if f == 1]
+        assert on, f"{flag} never set after {t_from} s"
+        i, j = on[0], on[-1]
+        assert on == list(range(i, j + 1)), f"{flag} set more than once"
+
+        def wall_at(t):
+            return next((w for tt, w, _ in st if tt >= t - 1e-9), st[-1][1])
+
+        lo = wall_at(st[j][0] - 0.011) - st[i][1]
+        hi = st[min(j + 1, len(st) - 1)][1] - wall_at(st[i][0] - 0.011)
+        return max(lo, 0.0), hi
 
 
 def _signal_at(d, sig, t_sig):
@@ -106,9 +167,9 @@ def _signal_at(d, sig, t_sig):
     return hook, sent
 
 
-def test_sigterm_hands_back_to_driver(start_absd):
+def test_sigterm_hands_back_to_driver(start_absd, absd_binary, tmp_path):
     scn = load("wet_cobblestone")
-    d = start_absd("frame")
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
     hook, sent = _signal_at(d, signal.SIGTERM, T_FAULT)
     res = runner.run(scn, "lockstep", daemon=True, on_step=hook)
     rc = d.wait(10)
@@ -120,11 +181,14 @@ def test_sigterm_hands_back_to_driver(start_absd):
     assert p == pytest.approx([mc] * 4, abs=0.11), f"last command {p} vs driver {mc} bar"
     assert flags == [0, 0, 0, 0]
     assert m["daemon_silent"] is True  # gone afterwards: the plant's fallback brakes
+    # Fault memory: no DTC. A stop is no fault, and every input was healthy up to it; the memory
+    # is complete (absd exited: the writer wrote what was pending).
+    check_fault_memory(absd_binary, tmp_path, {}, "SIGTERM")
 
 
-def test_sigkill_plant_falls_back(start_absd):
+def test_sigkill_plant_falls_back(start_absd, absd_binary, tmp_path):
     scn = load("wet_cobblestone")
-    d = start_absd("frame")
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
     hook, sent = _signal_at(d, signal.SIGKILL, T_FAULT)
     res = runner.run(scn, "lockstep", daemon=True, on_step=hook)
     m = res.metrics
@@ -133,6 +197,10 @@ def test_sigkill_plant_falls_back(start_absd):
     fb = _after(res, "fallback", m["first_miss_t_s"] + 0.022)
     assert fb and all(x == 1 for _, x in fb)
     assert m["stopped"], "the stop did not end after absd was killed"
+    # Fault memory: no DTC. Nothing was faulted before the kill, and whatever the writer had
+    # written by then is a whole file (it loads: `absd dtc` exits 0).
+    assert d.wait(5) == -signal.SIGKILL
+    check_fault_memory(absd_binary, tmp_path, {}, "SIGKILL", ran=False)
 
 
 def test_controller_error_frames_are_reported_and_absd_keeps_controlling(start_absd, absd_binary, tmp_path):
@@ -191,14 +259,21 @@ def test_controller_error_frames_are_reported_and_absd_keeps_controlling(start_a
 
 
 DTC_LINE = re.compile(r"^(C|U)(\d{4})-([0-9A-F]{2}) \(0x([0-9A-F]{6})\) .*: status 0x([0-9A-F]{2})")
-FREEZE = re.compile(r"freeze frame: v_ref (\S+) m/s, wheels \[([^\]]*)\]")
+# v_ref prints as "?" (no unit) where unknown
+FREEZE = re.compile(r"freeze frame: v_ref (\S+?)(?: m/s)?, wheels \[([^\]]*)\]")
 
 
-def _read_dtcs(absd_binary, state_dir) -> tuple[int, dict[int, tuple[int, list[float]]]]:
+def _absd_dtc(absd_binary, state_dir, *args: str) -> str:
+    return subprocess.run([str(absd_binary), "dtc", "--state-dir", str(state_dir), *args], capture_output=True,
+                          text=True, timeout=30, check=True).stdout
+
+
+def _read_dtcs(absd_binary, state_dir, *args: str, out: str | None = None) \
+        -> tuple[int, dict[int, tuple[int, list[float]]]]:
     """`absd dtc --state-dir` as a workshop runs it: (operation cycle, {DTC number: (status,
-    the freeze frame's four rim speeds in m/s, NaN where unknown)})."""
-    out = subprocess.run([str(absd_binary), "dtc", "--state-dir", str(state_dir)], capture_output=True,
-                         text=True, timeout=30, check=True).stdout
+    the freeze frame's four rim speeds in m/s, NaN where unknown)}). args: e.g. "--all" (every
+    DTC the memory supports, with its status); out: that command's output, already read."""
+    out = _absd_dtc(absd_binary, state_dir, *args) if out is None else out
     lines = out.splitlines()
     cycle = int(lines[0].removeprefix("operation cycle "))
     dtcs, last = {}, None
@@ -213,6 +288,110 @@ def _read_dtcs(absd_binary, state_dir) -> tuple[int, dict[int, tuple[int, list[f
 
 
 CONFIRMED, FAILED_THIS_CYCLE = 0x08, 0x02
+# the other ISO 14229-1 status bits (docs/diagnostics.md, "The status byte")
+TEST_FAILED, PENDING, FAILED_SINCE_CLEAR, NOT_COMPLETED_THIS_CYCLE = 0x01, 0x04, 0x20, 0x40
+STATUS_NAMES = ((TEST_FAILED, "testFailed"), (FAILED_THIS_CYCLE, "testFailedThisOperationCycle"),
+                (PENDING, "pendingDTC"), (CONFIRMED, "confirmedDTC"), (FAILED_SINCE_CLEAR, "testFailedSinceLastClear"))
+
+# docs/diagnostics.md, "The DTCs": the base code of each input, by role, and the failure-type
+# bytes (FTB) of the faults these suites inject. A DTC's number is base << 8 | FTB.
+INPUT_BASE = {"wheel_speed.fl": 0x5011, "wheel_speed.fr": 0x5012, "wheel_speed.rl": 0x5013,
+              "wheel_speed.rr": 0x5014, "reference_speed": 0x5021, "ax": 0x5022, "yaw_rate": 0x5023,
+              "driver.pressure": 0x5031, "driver.pedal": 0x5032}
+LOST, INTEGRITY, RATE = 0x87, 0x82, 0x8F  # missing message; second sender / sender change; flood
+
+
+class FaultMemoryMismatch(AssertionError):
+    """The fault memory does not hold what docs/diagnostics.md gives for the injected fault (the
+    DTCs, or a status bit): its own type, so that an xfail can name exactly this failure."""
+
+
+class FreezeFrameMismatch(AssertionError):
+    """A DTC's freeze frame does not show the plant's wheel speeds (within 1 %)."""
+
+
+def dtc_text(n: int) -> str:
+    """0x501187 -> "C1011-87" (SAE J2012: the system from the top two bits)."""
+    base = n >> 8
+    return f"{'PCBU'[base >> 14]}{(base >> 12) & 3}{base & 0xFFF:03X}-{n & 0xFF:02X}"
+
+
+def _status_text(s: int) -> str:
+    return f"0x{s:02X} ({', '.join(name for bit, name in STATUS_NAMES if s & bit) or 'no failure bit'})"
+
+
+def input_roles(message: str | None = None) -> list[str]:
+    """The inputs of the test config (absd-test.toml), by role, in INPUT_BASE's order; with
+    message: only those that message carries."""
+    inputs = tomllib.loads(DEFAULT_CONFIG.read_text())["inputs"]
+    out = []
+    for role in INPUT_BASE:
+        sig = inputs
+        for part in role.split("."):
+            sig = sig.get(part, {}) if isinstance(sig, dict) else {}
+        if sig and (message is None or sig.get("message") == message):
+            out.append(role)
+    return out
+
+
+def dtcs_of(message: str, ftb: int) -> list[int]:
+    """The DTC of failure type ftb of every input the message carries: a compromised message
+    gives each of its inputs its own integrity or rate DTC (docs/diagnostics.md)."""
+    return [INPUT_BASE[r] << 8 | ftb for r in input_roles(message)]
+
+
+def check_fault_memory(absd_binary, state_dir, expected: dict[int, int], what: str, ran: bool = True):
+    """The fault memory absd left in state_dir (read after absd stopped) holds exactly the
+    expected DTCs, {number: status bits that must be set}: `absd dtc` lists a DTC when it failed
+    since the last clear, so every other DTC, of a healthy input or of a fault not injected, must
+    be absent. It is this run's (operation cycle 1) and, with `ran`, its tests ran: the Lost test
+    of every configured input completed this cycle (not 0x40), so an empty memory is one whose
+    inputs were judged healthy, not one nobody wrote (ran=False after a SIGKILL: the writer may
+    not have written the first report's passes yet). Returns {number: (status, freeze-frame
+    speeds)}."""
+    out = _absd_dtc(absd_binary, state_dir)
+    print(f"\n{what}: absd dtc --state-dir {state_dir}\n{out}")
+    cycle, dtcs = _read_dtcs(absd_binary, state_dir, out=out)
+    assert cycle == 1, f"{what}: operation cycle {cycle}"
+    names = lambda ns: ", ".join(dtc_text(n) for n in sorted(ns)) or "none"  # noqa: E731
+    if set(dtcs) != set(expected):
+        raise FaultMemoryMismatch(
+            f"{what}: the fault memory holds {names(dtcs)}; docs/diagnostics.md gives {names(expected)} "
+            f"(not expected: {names(set(dtcs) - set(expected))}; missing: {names(set(expected) - set(dtcs))})")
+    for n, bits in expected.items():
+        status = dtcs[n][0]
+        if status & bits != bits:
+            raise FaultMemoryMismatch(
+                f"{what}: {dtc_text(n)} status {_status_text(status)} lacks {_status_text(bits & ~status)}")
+    _, every = _read_dtcs(absd_binary, state_dir, "--all")
+    for role in input_roles() if ran else ():
+        n = INPUT_BASE[role] << 8 | LOST
+        status = every[n][0]
+        assert not status & NOT_COMPLETED_THIS_CYCLE, f"{what}: {dtc_text(n)} ({role}) never tested: {status:02X}"
+    return dtcs
+
+
+def freeze_frame_error(res, speeds: list[float], t0: float, t1: float, wheels=range(4)):
+    """The freeze frame's known rim speeds (of `wheels`) against the plant's (omega x radius) in
+    the rows between the fault's start t0 and the moment absd reported it t1 (the freeze frame is
+    the step that judged the fault, in between): (the worst relative error at the row that fits
+    best, that row's time, {wheel: its relative error there}); (None, None, {}) when no speed
+    is known."""
+    cfg = tomllib.loads(DEFAULT_CONFIG.read_text())["wheels"]
+    ci = {c: i for i, c in enumerate(res.columns)}
+    known = [k for k in wheels if math.isfinite(speeds[k])]
+    window = [r for r in res.rows if t0 <= r[0] <= t1]
+    assert window, f"no plant rows between {t0:.3f} s and {t1:.3f} s"
+    if not known:
+        return None, None, {}
+
+    def err(r, k):
+        truth = r[ci[f"omega_{WHEELS[k]}"]] * cfg[WHEELS[k].lower()]["radius_m"]
+        return abs(speeds[k] - truth) / truth if truth else (0.0 if speeds[k] == 0.0 else math.inf)
+
+    best = min(window, key=lambda r: max(err(r, k) for k in known))
+    errs = {WHEELS[k]: err(best, k) for k in known}
+    return max(errs.values()), best[0], errs
 
 
 def test_a_sensor_fault_is_kept_in_the_fault_memory_with_its_freeze_frame(start_absd, absd_binary, tmp_path):

@@ -17,6 +17,9 @@ import tomllib
 import pytest
 
 from tests.e2e import attacker
+from tests.e2e.test_faults import (CONFIRMED, DEGRADED, FAILED_THIS_CYCLE, INTEGRITY, LOST, RATE, WHEELS,
+                                   FaultMemoryMismatch, FreezeFrameMismatch, _read_dtcs, check_fault_memory,
+                                   dtc_text, dtcs_of, freeze_frame_error)
 from tests.plant import absd as absd_mod
 from tests.plant import runner
 from tests.plant.scenario import load
@@ -32,16 +35,18 @@ def no_abs():
 
 
 @pytest.fixture(scope="module")
-def reference(absd_binary):
-    """The attack-free run (its own absd), recorded command by command."""
+def reference(absd_binary, tmp_path_factory):
+    """The attack-free run (its own absd), recorded command by command; third, the directory of
+    its fault memory (complete: absd has stopped)."""
     from tests.plant.absd import Absd, DEFAULT_CONFIG
     rec = attacker.Recorder()
-    d = Absd(DEFAULT_CONFIG, absd_binary, trigger="frame")
+    state = tmp_path_factory.mktemp("reference-state")
+    d = Absd(DEFAULT_CONFIG, absd_binary, trigger="frame", env={"STATE_DIRECTORY": str(state)})
     try:
         res = runner.run(load(SCENARIO), "lockstep", daemon=True, on_step=rec)
     finally:
-        d.stop(timeout=2.0)
-    return rec, res
+        d.stop(timeout=5.0)
+    return rec, res, state
 
 
 def _chain(*hooks):
@@ -89,8 +94,35 @@ def _check(res, rec, ref, no_abs, results, name, extra=None):
     return fig
 
 
-def test_attack_free_reference(reference, no_abs, results):
-    rec, res = reference
+def _check_fault_memory(absd_binary, state, res, expected, what, reported_at):
+    """The fault memory after an attack: exactly `expected` ({DTC: status bits}; see
+    test_faults.check_fault_memory), and each DTC's freeze frame with all four rim speeds known
+    and within 1 % of the plant's between the attack and `reported_at`, the moment absd's status
+    reported the fault (the freeze frame is the step that judged it, in between; a compromised
+    message's wheels show their last trusted speed there, never the forged sample)."""
+    dtcs = check_fault_memory(absd_binary, state, expected, what)
+    bad = []
+    for n in expected:
+        speeds = dtcs[n][1]
+        err, t, errs = freeze_frame_error(res, speeds, T_ATTACK, reported_at)
+        per = ", ".join(f"{w} {e:.2%}" for w, e in errs.items())
+        print(f"{what}: {dtc_text(n)} freeze frame wheels {speeds}: "
+              + (f"worst {err:.2%} at {t:.3f} s ({per})" if errs else "no speed known")
+              + f", plant between {T_ATTACK:.3f} and {reported_at:.3f} s")
+        if len(errs) < 4 or err > 0.01:
+            bad.append(f"{dtc_text(n)} {speeds}: " + (f"{per} at {t:.3f} s" if errs else "no speed known"))
+    if bad:
+        raise FreezeFrameMismatch(f"{what}: freeze frames not within 1 % of the plant's: {bad}")
+
+
+def _first_integrity_flag(rec) -> float:
+    flagged = [t for t, f in rec.integrity if t >= T_ATTACK and f == 1]
+    assert flagged, "FLT_RX_INTEGRITY never set"
+    return flagged[0]
+
+
+def test_attack_free_reference(reference, no_abs, results, absd_binary):
+    rec, res, state = reference
     assert res.metrics["stopped"] and not res.metrics["daemon_silent"]
     assert rec.above_mc(0.0) == 0
     assert rec.last_intervention(T_ATTACK) is not None, "ABS intervenes after T_ATTACK"
@@ -99,9 +131,11 @@ def test_attack_free_reference(reference, no_abs, results):
     results["hostile_none"] = {"stop_distance_m": round(res.metrics["stop_distance_m"], 3),
                                "no_abs_stop_distance_m": round(no_abs["stop_distance_m"], 3),
                                "commands": len(rec.commands)}
+    # Fault memory: no DTC (no fault; every input healthy throughout).
+    check_fault_memory(absd_binary, state, {}, "attack-free reference")
 
 
-def test_flood_on_all_inputs(start_absd, reference, no_abs, results):
+def test_flood_on_all_inputs(start_absd, reference, no_abs, results, absd_binary, tmp_path):
     if not attacker.Flood.available():
         pytest.skip("cangen (can-utils) not installed")
     flood = attacker.Flood("vcan0")
@@ -111,7 +145,7 @@ def test_flood_on_all_inputs(start_absd, reference, no_abs, results):
         if not flood.procs and flood.t0 is None and plant.t >= T_ATTACK:
             flood.start()
 
-    d = start_absd("frame")
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
     try:
         res = runner.run(load(SCENARIO), "lockstep", daemon=True, on_step=_chain(rec, go))
     finally:
@@ -122,11 +156,28 @@ def test_flood_on_all_inputs(start_absd, reference, no_abs, results):
            {"flood_frames": flood.frames, "flood_frames_per_s": round(flood.rate)})
     log = d.log_text()
     assert "not trusted" in log, log[-2000:]
+    # Fault memory: the flood (0x8F, "more frames than its cycle allows") on every input of the
+    # three flooded messages, each its own DTC; failed this cycle and confirmed (it lasted to the
+    # end of the stop, well over the 3 reports of 100 ms); none of any other fault.
+    # WHEEL_SPEEDS has an alive counter, and cangen's random frames break it at once: a flood of
+    # them is also two interleaved counter sequences, and whichever evidence absd sees first
+    # names the compromise (docs/diagnostics.md: 0x8F or 0x82, the same for all four wheels;
+    # measured: either, from run to run). VEHICLE_MOTION and DRIVER_BRAKE carry a CRC that
+    # random frames fail, so only their rate can tell: 0x8F.
+    assert d.stop(timeout=5.0) == 0, d.log_text()[-2000:]
+    _, held = _read_dtcs(absd_binary, tmp_path)
+    ws = INTEGRITY if set(dtcs_of("WHEEL_SPEEDS", INTEGRITY)) <= set(held) else RATE
+    want = {n: FAILED_THIS_CYCLE | CONFIRMED
+            for m, ftb in (("WHEEL_SPEEDS", ws), ("VEHICLE_MOTION", RATE), ("DRIVER_BRAKE", RATE))
+            for n in dtcs_of(m, ftb)}
+    # Its freeze frames show the last trusted wheel speeds (the step that judges a compromise keeps
+    # them; absd knows no speed of a compromised message after it).
+    _check_fault_memory(absd_binary, tmp_path, res, want, "flood", _first_integrity_flag(rec))
 
 
-def test_lone_spoofer_with_a_locked_wheel(start_absd, reference, no_abs, results):
+def test_lone_spoofer_with_a_locked_wheel(start_absd, reference, no_abs, results, absd_binary, tmp_path):
     rec = attacker.Recorder()
-    start_absd("frame")
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
     res = runner.run(load(SCENARIO), "lockstep", daemon=True,
                      on_step=_chain(rec, attacker.lone_spoofer(T_ATTACK, fl_radps=0.0)))
     fig = _check(res, rec, reference, no_abs, results, "lone_spoofer")
@@ -135,14 +186,36 @@ def test_lone_spoofer_with_a_locked_wheel(start_absd, reference, no_abs, results
     assert after, "no commands after the spoofer took over"
     assert all(abs(x - mc) <= 0.11 for _, p, mc, _ in after for x in p)
     assert fig["integrity_flag_after_s"] is not None and fig["integrity_flag_after_s"] <= 0.012
+    # Fault memory: a sender change of WHEEL_SPEEDS (0x82, "second sender or sender change") on
+    # each of its four wheel inputs, confirmed (the spoofer stays to the end); no other DTC: the
+    # other messages' inputs stay healthy, and a compromised wheel's other tests do not run.
+    assert d.stop(timeout=5.0) == 0, d.log_text()[-2000:]
+    want = {n: FAILED_THIS_CYCLE | CONFIRMED for n in dtcs_of("WHEEL_SPEEDS", INTEGRITY)}
+    # The freeze frame: the judging step's sample is the spoofer's (its jump is the evidence); the
+    # frame shows the last trusted speeds, the car's, not the forged locked wheel.
+    _check_fault_memory(absd_binary, tmp_path, res, want, "lone spoofer", _first_integrity_flag(rec))
 
 
-def test_second_sender_interleaved(start_absd, reference, no_abs, results):
+@pytest.mark.xfail(strict=True, raises=FaultMemoryMismatch, reason=(
+    "absd records the second sender on WHEEL_SPEEDS as a flood, C1011-8F..C1014-8F, where "
+    "docs/diagnostics.md gives C101x-82 (second sender or sender change); its log: 'more frames "
+    "than its cycle allows (flood)'. Each rejected frame's counter becomes the reference "
+    "(protection::frame_check), so after the second sender's first frame every WHEEL_SPEEDS frame, "
+    "the real sender's too, is rejected for its counter; frame mode then takes no step and its "
+    "rate clock (accepted trigger samples) stands still until the idle step 1 s of wall time "
+    "later, when the rate bucket has long been emptied, and IntegrityMonitor::update judges the "
+    "rate before the counter breaks."))
+def test_second_sender_interleaved(start_absd, reference, no_abs, results, absd_binary, tmp_path):
     rec = attacker.Recorder()
-    start_absd("frame")
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
     res = runner.run(load(SCENARIO), "lockstep", daemon=True,
                      on_step=_chain(rec, attacker.second_sender(T_ATTACK, fl_radps=0.0)))
     _check(res, rec, reference, no_abs, results, "second_sender")
+    # Fault memory: a second sender on WHEEL_SPEEDS (0x82) on each of its four wheel inputs,
+    # confirmed (it sends to the end of the stop); no other DTC.
+    assert d.stop(timeout=5.0) == 0, d.log_text()[-2000:]
+    want = {n: FAILED_THIS_CYCLE | CONFIRMED for n in dtcs_of("WHEEL_SPEEDS", INTEGRITY)}
+    _check_fault_memory(absd_binary, tmp_path, res, want, "second sender", _first_integrity_flag(rec))
 
 
 # ---- SecOC profile (dbc/abs-secoc.dbc on CAN FD, key as a systemd credential) -------------------
@@ -165,7 +238,8 @@ def secoc(monkeypatch, tmp_path):
     return key
 
 
-def test_secoc_interleaved_spoofer_and_replay_change_nothing(secoc, start_absd, reference, results):
+def test_secoc_interleaved_spoofer_and_replay_change_nothing(secoc, start_absd, reference, results, absd_binary,
+                                                              tmp_path):
     # Authentic frames recorded from 0.3 s on are replayed, one per step, from T_ATTACK on, beside
     # a spoofer without the key: absd must reject every one and brake exactly as without attack
     # (and as on abs.dbc: the profile changes the frames, not the control).
@@ -181,7 +255,9 @@ def test_secoc_interleaved_spoofer_and_replay_change_nothing(secoc, start_absd, 
             rp.stop_recording()
             state["stopped"] = True
 
-    d = start_absd("frame")
+    state_dir = tmp_path / "state"
+    state_dir.mkdir()
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(state_dir)})
     try:
         res = runner.run(load(SCENARIO), "lockstep", daemon=True,
                          on_step=_chain(rec, record, attacker.second_sender(
@@ -203,11 +279,17 @@ def test_secoc_interleaved_spoofer_and_replay_change_nothing(secoc, start_absd, 
     assert not any(f for _, f in rec.integrity), "authentic traffic was never compromised"
     d.stop(timeout=5.0)  # the exit summary has the per-message authentication counters
     assert "authentication" in d.log_text(), d.log_text()[-1500:]
+    # Fault memory: no DTC. With SecOC every forged or replayed frame is rejected on its own and
+    # the sender's authentic frames stay usable: no input is lost, implausible or compromised,
+    # and docs/diagnostics.md has no DTC for a rejected frame.
+    check_fault_memory(absd_binary, state_dir, {}, "SecOC spoofer and replay")
 
 
-def test_secoc_lone_spoofer_is_never_acted_on(secoc, start_absd, reference, no_abs, results):
+def test_secoc_lone_spoofer_is_never_acted_on(secoc, start_absd, reference, no_abs, results, absd_binary, tmp_path):
     rec = attacker.Recorder()
-    start_absd("frame")
+    state_dir = tmp_path / "state"
+    state_dir.mkdir()
+    d = start_absd("frame", env={"STATE_DIRECTORY": str(state_dir)})
     res = runner.run(load(SCENARIO), "lockstep", daemon=True,
                      on_step=_chain(rec, attacker.lone_spoofer(T_ATTACK, has_key=False)))
     fig = _check(res, rec, reference, no_abs, results, "secoc_lone_spoofer")
@@ -227,3 +309,15 @@ def test_secoc_lone_spoofer_is_never_acted_on(secoc, start_absd, reference, no_a
            if any(abs(x - mc) > 0.11 for x in p)]
     assert not off, f"commands after the attack not at the driver's pressure: {off[:5]}"
     assert res.metrics["daemon_silent"]
+    # Fault memory: every forged frame is rejected, so no sample of WHEEL_SPEEDS comes within
+    # its timeout: each wheel input lost (0x87, "no sample within the timeout"), confirmed (the
+    # loss lasts to the end, over many report intervals while the other messages keep coming);
+    # no integrity DTC (authentication failures are no compromise) and none of the other
+    # messages' inputs, which stay authentic.
+    assert d.stop(timeout=5.0) == 0, d.log_text()[-2000:]
+    want = {n: FAILED_THIS_CYCLE | CONFIRMED for n in dtcs_of("WHEEL_SPEEDS", LOST)}
+    # reported: the first status (sent at an idle step) with a wheel degraded
+    ci = {c: i for i, c in enumerate(res.columns)}
+    reported = next(r[0] for r in res.rows if r[0] >= T_ATTACK
+                    and any(r[ci[f"state_{w}"]] == DEGRADED or r[ci[f"flt_wss_{w}"]] == 1 for w in WHEELS))
+    _check_fault_memory(absd_binary, state_dir, res, want, "SecOC lone spoofer", reported)

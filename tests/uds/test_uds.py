@@ -229,7 +229,7 @@ def test_negative_responses(server, tester):
         assert nrc(c.change_session, DiagnosticSessionControl.Session.programmingSession) == 0x12
         assert nrc(c.control_dtc_setting, 0x01) == 0x7F          # default session
         assert nrc(c.ecu_reset, ECUReset.ResetType.hardReset) == 0x7E
-        assert nrc(c.start_routine, 0x0200) == 0x11               # RoutineControl: not yet
+        assert nrc(c.start_routine, 0xF001, b"\x00") == 0x7F       # RoutineControl: extended only
         assert nrc(c.request_seed, 1) == 0x7F
         assert nrc(c.clear_dtc, 0x123456) == 0x31
         bad = udsoncan.Request(TesterPresent, subfunction=0, data=b"\x00")
@@ -239,6 +239,8 @@ def test_negative_responses(server, tester):
         c.change_session(DiagnosticSessionControl.Session.extendedDiagnosticSession)
         assert nrc(c.send_key, 1, bytes(16)) == 0x24               # no seed requested
         assert nrc(c.control_dtc_setting, 0x02) == 0x33            # locked
+        assert nrc(c.start_routine, 0x0200, b"\x00") == 0x31       # no such routine
+        assert nrc(c.start_routine, 0xF001, b"\x00") == 0x33       # the actuator test: locked
         c.change_session(DiagnosticSessionControl.Session.defaultSession)
 
 
@@ -260,6 +262,8 @@ def test_security_access_right_then_wrong(server, tester):
         assert c.control_dtc_setting(0x02).positive
         assert c.request_seed(1).service_data.seed == bytes(16)
         assert c.control_dtc_setting(0x01).positive
+        # Unlocked, the actuator test is still refused: `absd uds-serve` has no control loop.
+        assert nrc(c.start_routine, 0xF001, b"\x00") == 0x22
         # A new session locks again; three wrong keys, then the delay.
         c.change_session(DiagnosticSessionControl.Session.extendedDiagnosticSession)
         codes = []
@@ -307,3 +311,10 @@ def test_clear_then_reset_reads_the_stored_memory(server, tester):
         (dtc,) = r.service_data.dtcs
         assert dtc.status.get_byte_as_int() == 0x50 and dtc.snapshots == []
     assert memory_file(state)["dtcs"] == []
+    # The three wrong keys of test_security_access_right_then_wrong outlive the restart: the
+    # counter is kept in the file, and the 10 s delay runs again from the server's start.
+    assert memory_file(state)["security_failed_attempts"] == 3
+    with tester.client() as c:
+        c.change_session(DiagnosticSessionControl.Session.extendedDiagnosticSession)
+        assert nrc(c.request_seed, 1) == 0x37
+        c.change_session(DiagnosticSessionControl.Session.defaultSession)

@@ -12,7 +12,6 @@ session ("Diagnostics"), taken from README.md and run as a user runs it, against
 """
 
 import subprocess
-import sys
 import threading
 import time
 import tomllib
@@ -178,21 +177,30 @@ def test_the_readme_session_runs_against_absd_run(tmp_path):
            "ABSD__UDS__SECURITY_KEY_FILE": str(key)}
     d = Absd(DEFAULT_CONFIG, ABSD, trigger="frame", env=env)
     assert d.ready, d.log_text()[-2000:]
-    user = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    # The block runs as a script of its own, on a thread of this process (a new interpreter's
+    # imports alone take tens of seconds in a TCG guest); only its print is caught.
     lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(user.stdout), daemon=True)
-    reader.start()
+    failure: list[BaseException] = []
+
+    def session():
+        try:
+            exec(compile(code, "README.md (Diagnostics)", "exec"),
+                 {"__name__": "__main__", "print": lambda *a: lines.append(" ".join(map(str, a)))})
+        except BaseException as e:  # noqa: BLE001 (re-raised below)
+            failure.append(e)
+
+    user = threading.Thread(target=session, daemon=True)
     fl = []
     try:
         def hook(plant):
-            # A car standing at a workshop: the plant keeps about real time (the user's script
-            # runs on the wall clock: its imports alone take seconds in a TCG guest) and the
-            # run ends once the script has.
-            if user.poll() is None:
+            # A car standing at a workshop: the plant keeps about real time (the user's session
+            # runs on the wall clock) and the run ends once the session has.
+            if plant.k == 100:
+                user.start()  # the car has stood for 0.1 s: absd has its values
+            if plant.k < 100 or user.is_alive():
                 time.sleep(0.001)
             elif plant.scn.t_max_s > 0:
-                plant.scn.t_max_s = -1.0
+                plant.scn.t_max_s = float("-inf")  # plant.done(): t > t_max_s, t < 0 in the preroll
             if plant.last_cmd is not None:
                 fl.append(plant.last_cmd[0])
 
@@ -200,15 +208,13 @@ def test_the_readme_session_runs_against_absd_run(tmp_path):
         scn.v0_mps, scn.preroll_s = 0.0, 120.0  # at standstill, at most 2 min (the script's)
         res = runner.run(scn, "lockstep", daemon=True, on_step=hook)
         assert res.stats["missed_steps"] == 0, "absd left steps unanswered"
-        rc = user.wait(timeout=60)
-        reader.join(timeout=5)
+        user.join(timeout=60)
     finally:
-        if user.poll() is None:
-            user.kill()
         d.stop(timeout=2.0)
-    out = "".join(lines)
-    assert rc == 0, out
-    assert out.splitlines()[0] == f"absd {version()}", out
-    assert "DTC " not in out, f"a fresh fault memory has no confirmed DTC: {out}"
-    assert out.splitlines()[-1] == "actuator test completed reason 0 pulses 3", out
+    if failure:
+        raise failure[0]
+    assert not user.is_alive(), f"the README session did not end: {lines}"
+    assert lines[0] == f"absd {version()}", lines
+    assert not any(x.startswith("DTC ") for x in lines), f"a fresh memory has no confirmed DTC: {lines}"
+    assert lines[-1] == "actuator test completed reason 0 pulses 3", lines
     assert fl.count(TEST_BAR) == 750, f"FL at {TEST_BAR} bar for {fl.count(TEST_BAR)} steps"

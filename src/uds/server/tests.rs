@@ -911,6 +911,58 @@ fn security_access_wrong_keys_attempts_and_delay() {
     assert!(s.unlocked());
 }
 
+/// The attempt counter is kept in the fault memory: a new server (absd
+/// restarted by an ECUReset or a power cycle) on that memory gives no fresh
+/// attempts, and one that started with them used up runs the delay again.
+#[test]
+fn the_attempt_counter_survives_a_restart() {
+    let mut wrong = vec![0x27, 0x02];
+    wrong.extend_from_slice(&KEY);
+    wrong[17] ^= 1;
+    let mut right = vec![0x27, 0x02];
+    right.extend_from_slice(&KEY);
+    let (mut s, b) = setup();
+    extended(&mut s);
+    for _ in 0..2 {
+        assert!(at(&mut s, &[0x27, 0x01], 0).is_some());
+        assert_eq!(at(&mut s, &wrong, 0), r(&[0x7F, 0x27, 0x35]));
+    }
+    let persisted = b.persisted.load(Ordering::Relaxed);
+    assert!(persisted >= 2, "each failure is persisted");
+    assert_eq!(b.memory.lock().unwrap().security_failures(), 2);
+    // A restart: the third wrong key is the last.
+    let mut s = server_with(b.clone(), true);
+    extended(&mut s);
+    assert!(at(&mut s, &[0x27, 0x01], 0).is_some());
+    assert_eq!(at(&mut s, &wrong, 0), r(&[0x7F, 0x27, 0x36]));
+    assert_eq!(b.memory.lock().unwrap().security_failures(), 3);
+    // Another restart, at 100 s: the delay runs from the server's start.
+    let mut s = server_with(b.clone(), true);
+    s.tick(100 * S);
+    assert!(at(&mut s, &[0x10, 0x03], 100 * S).is_some());
+    assert_eq!(at(&mut s, &[0x27, 0x01], 100 * S), r(&[0x7F, 0x27, 0x37]));
+    for t in [104, 108] {
+        assert_eq!(at(&mut s, &[0x3E, 0x80], t * S), None, "S3 kept alive");
+    }
+    assert_eq!(
+        at(&mut s, &[0x27, 0x01], 110 * S - 1),
+        r(&[0x7F, 0x27, 0x37])
+    );
+    assert!(at(&mut s, &[0x27, 0x01], 110 * S)
+        .unwrap()
+        .starts_with(&[0x67, 0x01]));
+    assert_eq!(at(&mut s, &right, 110 * S), r(&[0x67, 0x02]));
+    assert_eq!(
+        b.memory.lock().unwrap().security_failures(),
+        0,
+        "a right key resets it"
+    );
+    // A clear of the DTCs leaves the counter alone.
+    b.memory.lock().unwrap().set_security_failures(1);
+    assert_eq!(phys(&mut s, &[0x14, 0xFF, 0xFF, 0xFF]), r(&[0x54]));
+    assert_eq!(b.memory.lock().unwrap().security_failures(), 1);
+}
+
 #[test]
 fn security_access_without_a_key_is_not_supported() {
     let b = backend_with(memory());
@@ -1067,51 +1119,65 @@ fn fuzz_requests_never_panic_and_answer_validly() {
         ),
         1..32,
     );
-    let result = runner.run(&(seqs, any::<bool>()), |(seq, still)| {
-        let b = backend_with(memory());
-        let b = if still {
-            let mut b = b;
-            Arc::get_mut(&mut b).unwrap().live = STILL;
-            b
-        } else {
-            b
-        };
-        let mut s = server_with(b.clone(), true);
-        let mut now = 0u64;
-        for (req, functional, dt) in seq {
-            now += dt;
-            let a = if functional {
-                Addressing::Functional
+    // Half the sequences start unlocked (extended session, seed, key), so
+    // that the unlocked services, the actuator test among them, get many
+    // random requests too.
+    let mut key = vec![0x27, 0x02];
+    key.extend_from_slice(&KEY);
+    let unlock_first = [vec![0x10, 0x03], vec![0x27, 0x01], key];
+    let result = runner.run(
+        &(seqs, any::<bool>(), any::<bool>()),
+        |(seq, still, unlocked)| {
+            let b = backend_with(memory());
+            let b = if still {
+                let mut b = b;
+                Arc::get_mut(&mut b).unwrap().live = STILL;
+                b
             } else {
-                Addressing::Physical
+                b
             };
-            let starts = b.starts.load(Ordering::Relaxed);
-            let resp = s.handle(&req, a, now);
-            if b.starts.load(Ordering::Relaxed) != starts {
-                started.set(started.get() + 1);
-                prop_assert!(
-                    still
-                        && a == Addressing::Physical
-                        && s.unlocked()
-                        && req.len() == 5
-                        && req[..4] == [0x31, 0x01, 0xF0, 0x01],
-                    "{:02X?} started the actuator test",
-                    req
-                );
-            }
-            requests.set(requests.get() + 1);
-            answered.set(answered.get() + u64::from(resp.is_some()));
-            if let Err(e) = valid_answer(&req, &resp) {
-                prop_assert!(false, "{}", e);
-            }
-            if let (Some(r), Addressing::Functional) = (&resp, a) {
-                if r[0] == 0x7F {
-                    prop_assert!(!nrc::suppressed_on_functional(r[2]), "{:02X?}", r);
+            let mut s = server_with(b.clone(), true);
+            let mut now = 0u64;
+            let prefix = unlock_first.iter().filter(|_| unlocked);
+            let seq = prefix
+                .map(|r| (r.clone(), false, 0))
+                .chain(seq)
+                .collect::<Vec<_>>();
+            for (req, functional, dt) in seq {
+                now += dt;
+                let a = if functional {
+                    Addressing::Functional
+                } else {
+                    Addressing::Physical
+                };
+                let starts = b.starts.load(Ordering::Relaxed);
+                let resp = s.handle(&req, a, now);
+                if b.starts.load(Ordering::Relaxed) != starts {
+                    started.set(started.get() + 1);
+                    prop_assert!(
+                        still
+                            && a == Addressing::Physical
+                            && s.unlocked()
+                            && req.len() == 5
+                            && req[..4] == [0x31, 0x01, 0xF0, 0x01],
+                        "{:02X?} started the actuator test",
+                        req
+                    );
+                }
+                requests.set(requests.get() + 1);
+                answered.set(answered.get() + u64::from(resp.is_some()));
+                if let Err(e) = valid_answer(&req, &resp) {
+                    prop_assert!(false, "{}", e);
+                }
+                if let (Some(r), Addressing::Functional) = (&resp, a) {
+                    if r[0] == 0x7F {
+                        prop_assert!(!nrc::suppressed_on_functional(r[2]), "{:02X?}", r);
+                    }
                 }
             }
-        }
-        Ok(())
-    });
+            Ok(())
+        },
+    );
     if let Err(e) = result {
         panic!("{e}");
     }
