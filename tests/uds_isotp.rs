@@ -75,8 +75,26 @@ macro_rules! need_isotp {
     };
 }
 
-/// The tester's ISO-TP socket: receives on `rx`, sends on `tx`.
+/// The tester's ISO-TP socket on vcan0: receives on `rx`, sends on `tx`.
 fn tester(rx: u32, tx: u32, extended: bool) -> OwnedFd {
+    tester_on(c"vcan0", rx, tx, extended, false)
+}
+
+/// SOL_CAN_ISOTP and CAN_ISOTP_LL_OPTS (linux/can/isotp.h), and its
+/// struct can_isotp_ll_options: written here from the kernel's header, not
+/// taken from absd's transport.
+const SOL_CAN_ISOTP: libc::c_int = libc::SOL_CAN_BASE + libc::CAN_ISOTP;
+const CAN_ISOTP_LL_OPTS: libc::c_int = 5;
+#[repr(C)]
+struct LlOptions {
+    mtu: u8,
+    tx_dl: u8,
+    tx_flags: u8,
+}
+
+/// The same on `iface`; with `fd`, ISO-TP over CAN FD frames (MTU 72,
+/// 64-byte frames).
+fn tester_on(iface: &std::ffi::CStr, rx: u32, tx: u32, extended: bool, fd_frames: bool) -> OwnedFd {
     let flag = if extended { libc::CAN_EFF_FLAG } else { 0 };
     // SAFETY: socket(2); the descriptor is owned at once.
     let fd = unsafe {
@@ -102,11 +120,29 @@ fn tester(rx: u32, tx: u32, extended: bool) -> OwnedFd {
         )
     };
     assert_eq!(r, 0);
+    if fd_frames {
+        let ll = LlOptions {
+            mtu: libc::CANFD_MTU as u8,
+            tx_dl: 64,
+            tx_flags: 0,
+        };
+        // SAFETY: a struct of the size passed.
+        let r = unsafe {
+            libc::setsockopt(
+                fd.as_raw_fd(),
+                SOL_CAN_ISOTP,
+                CAN_ISOTP_LL_OPTS,
+                (&ll as *const LlOptions).cast(),
+                std::mem::size_of::<LlOptions>() as libc::socklen_t,
+            )
+        };
+        assert_eq!(r, 0, "LL_OPTS: {}", std::io::Error::last_os_error());
+    }
     // SAFETY: zeroed sockaddr_can is valid; fields set below.
     let mut addr: libc::sockaddr_can = unsafe { std::mem::zeroed() };
     addr.can_family = libc::AF_CAN as libc::sa_family_t;
-    // SAFETY: a NUL-terminated literal.
-    addr.can_ifindex = unsafe { libc::if_nametoindex(c"vcan0".as_ptr()) } as libc::c_int;
+    // SAFETY: a NUL-terminated string.
+    addr.can_ifindex = unsafe { libc::if_nametoindex(iface.as_ptr()) } as libc::c_int;
     addr.can_addr.tp = libc::__c_anonymous_sockaddr_can_tp {
         rx_id: rx | flag,
         tx_id: tx | flag,
@@ -234,6 +270,133 @@ fn classic_29_bit() {
     assert_eq!(recv(&phys).unwrap(), [0x59, 0x01, 0xFF, 0x00, 0x00, 58]);
     let stats = t.stop();
     assert_eq!((stats.physical_requests, stats.responses), (5, 6));
+}
+
+/// A raw CAN FD socket on `iface` that sees every frame (the ISO-TP
+/// frames' lengths tell classic from FD).
+fn raw_fd_listener(iface: &std::ffi::CStr) -> OwnedFd {
+    // SAFETY: socket(2); the descriptor is owned at once.
+    let fd = unsafe {
+        OwnedFd::from_raw_fd(libc::socket(
+            libc::PF_CAN,
+            libc::SOCK_RAW | libc::SOCK_NONBLOCK,
+            libc::CAN_RAW,
+        ))
+    };
+    assert!(fd.as_raw_fd() >= 0);
+    let on: libc::c_int = 1;
+    // SAFETY: an int of the size passed.
+    let r = unsafe {
+        libc::setsockopt(
+            fd.as_raw_fd(),
+            libc::SOL_CAN_RAW,
+            libc::CAN_RAW_FD_FRAMES,
+            (&on as *const libc::c_int).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    assert_eq!(r, 0);
+    // SAFETY: zeroed sockaddr_can is valid; fields set below.
+    let mut addr: libc::sockaddr_can = unsafe { std::mem::zeroed() };
+    addr.can_family = libc::AF_CAN as libc::sa_family_t;
+    // SAFETY: a NUL-terminated string.
+    addr.can_ifindex = unsafe { libc::if_nametoindex(iface.as_ptr()) } as libc::c_int;
+    // SAFETY: a sockaddr_can of the size passed.
+    let r = unsafe {
+        libc::bind(
+            fd.as_raw_fd(),
+            (&addr as *const libc::sockaddr_can).cast(),
+            std::mem::size_of::<libc::sockaddr_can>() as libc::socklen_t,
+        )
+    };
+    assert_eq!(r, 0);
+    fd
+}
+
+/// The (identifier, data length) of every frame the listener has.
+fn frames_seen(fd: &OwnedFd) -> Vec<(u32, usize)> {
+    let mut out = vec![];
+    loop {
+        // SAFETY: a canfd_frame-sized, writable buffer.
+        let mut f: libc::canfd_frame = unsafe { std::mem::zeroed() };
+        let n = unsafe {
+            libc::read(
+                fd.as_raw_fd(),
+                (&mut f as *mut libc::canfd_frame).cast(),
+                std::mem::size_of::<libc::canfd_frame>(),
+            )
+        };
+        if n <= 0 {
+            return out;
+        }
+        out.push((f.can_id & libc::CAN_SFF_MASK, usize::from(f.len)));
+    }
+}
+
+/// `[uds] fd = true` (issue 19: "CAN FD optional") on an FD-capable vcan of
+/// its own (MTU 72, made here; skipped where it cannot be): a request of 61
+/// bytes in one FD frame, and a 235-byte response in 64-byte FD frames
+/// (4 of them, against 34 classic ones), read by an FD tester, with the
+/// frame lengths checked on a raw socket.
+#[test]
+fn iso_tp_over_can_fd_frames() {
+    need_isotp!();
+    let iface = c"vcanfd0";
+    let made = std::process::Command::new("sh")
+        .args([
+            "-c",
+            "ip link show vcanfd0 >/dev/null 2>&1 || ip link add dev vcanfd0 type vcan; \
+             ip link set vcanfd0 mtu 72 && ip link set vcanfd0 up",
+        ])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !made {
+        eprintln!("skipped: cannot make an FD-capable vcanfd0 (needs root and ip)");
+        return;
+    }
+    let mut cfg = config(0x7E0, 0x7DF, 0x7E8, false);
+    cfg.fd = true;
+    cfg.validate(true).unwrap();
+    let listen = raw_fd_listener(iface);
+    let t = absd::uds::spawn(&cfg, "vcanfd0", bench()).unwrap();
+    let phys = tester_on(iface, 0x7E8, 0x7E0, false, true);
+    // 0x22 with 30 DIDs: 61 bytes, one FD single frame; 12 of the DIDs
+    // supported, 6 each of F197 ("absd") and FD10 (4 bytes).
+    let mut req = vec![0x22];
+    let mut want = vec![0x62];
+    for k in 0..30 {
+        let did: [u8; 2] = if k % 5 == 0 {
+            [0xF1, 0x97]
+        } else if k % 5 == 1 {
+            [0xFD, 0x10]
+        } else {
+            [0xF1, 0x90]
+        };
+        req.extend_from_slice(&did);
+        match did {
+            [0xF1, 0x97] => want.extend_from_slice(&[0xF1, 0x97, b'a', b'b', b's', b'd']),
+            [0xFD, 0x10] => want.extend_from_slice(&[0xFD, 0x10, 1, 2, 3, 4]),
+            _ => {}
+        }
+    }
+    assert_eq!(req.len(), 61);
+    assert_eq!(ask(&phys, &req), want);
+    let all = ask(&phys, &[0x19, 0x0A]);
+    assert_eq!(all.len(), 3 + 58 * 4);
+    let stats = t.stop();
+    assert_eq!(stats.tx_errors, 0);
+    let seen = frames_seen(&listen);
+    let request: Vec<_> = seen.iter().filter(|f| f.0 == 0x7E0).collect();
+    let response: Vec<_> = seen.iter().filter(|f| f.0 == 0x7E8).collect();
+    assert_eq!(
+        request[0].1, 64,
+        "the 61-byte request in one FD frame: {seen:?}"
+    );
+    // 73 bytes: a first frame and one consecutive frame; 235 bytes: a
+    // first frame and three (62 + 3 x 63 bytes). Classic frames would take
+    // 11 and 34.
+    assert_eq!(response.len(), 6, "{seen:?}");
+    assert_eq!((response[0].1, response[2].1), (64, 64), "{seen:?}");
 }
 
 #[test]
