@@ -142,6 +142,14 @@ fn the_pedal_a_moving_wheel_and_a_stop_each_end_the_test_in_the_step_that_sees_t
     let c = steps(&mut h, 1, STILL, 0.0)[0];
     assert_eq!((c.bar[3], c.abs[3]), (0.0, false));
     assert_eq!(state(&h), State::Aborted(Abort::Stopped));
+    // A start while a wheel turns: aborted in its first step, and logged.
+    h.run()
+        .counters
+        .routine
+        .request(Routine::Start { wheel: 1 });
+    let c = steps(&mut h, 1, moving, 0.0)[0];
+    assert_eq!((c.bar[1], c.abs[1]), (0.0, false));
+    assert_eq!(state(&h), State::Aborted(Abort::Moving));
     let ev = test_events(&h);
     assert_eq!(
         ev,
@@ -152,6 +160,7 @@ fn the_pedal_a_moving_wheel_and_a_stop_each_end_the_test_in_the_step_that_sees_t
             State::Aborted(Abort::Moving),
             State::Running,
             State::Aborted(Abort::Stopped),
+            State::Aborted(Abort::Moving),
         ]
     );
 }

@@ -996,7 +996,10 @@ impl Core {
             self.report[k].intervening = true;
         }
         let after = self.actuator_test.status();
-        if (after.state, after.wheel) != (before.state, before.wheel) {
+        // A start, an end, or a start taken and ended in the same step (a
+        // condition broken from the first step: its pulses are still 0).
+        let refused_at_start = after.seq != before.seq && after.pulses == 0;
+        if (after.state, after.wheel) != (before.state, before.wheel) || refused_at_start {
             events(Event::ActuatorTest(after));
         }
     }

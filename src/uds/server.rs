@@ -285,11 +285,12 @@ impl Server {
     /// session only).
     fn enter_session(&mut self, s: Session) {
         // The actuator test lasts for the session it was started in (and
-        // needs the security access that a session change locks).
+        // needs the security access that a session change locks); a start
+        // the loop has not taken yet is replaced by this, so it never runs.
         if self
             .backend
             .routine_status()
-            .is_some_and(|(st, _)| st.state == routine::State::Running)
+            .is_some_and(|(st, taken)| st.state == routine::State::Running || !taken)
         {
             self.backend.routine(routine::Command::SessionEnded);
         }

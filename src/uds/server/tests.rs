@@ -426,6 +426,24 @@ fn routine_control_start_results_stop_and_the_session() {
         Some(routine::Command::SessionEnded)
     );
     assert_eq!(b.starts.load(Ordering::Relaxed), 4);
+    // A start the loop has not taken yet, then the session ends: the end
+    // replaces the start in the request word, so the test never runs.
+    loop_says(
+        &b,
+        routine::State::Aborted(routine::Abort::SessionEnded),
+        1,
+        1,
+    );
+    unlock(&mut s);
+    assert_eq!(
+        phys(&mut s, &[0x31, 0x01, 0xF0, 0x01, 0x02]),
+        r(&[0x71, 0x01, 0xF0, 0x01])
+    );
+    assert_eq!(phys(&mut s, &[0x10, 0x81]), None);
+    assert_eq!(
+        taken(&b).map(|r| r.command),
+        Some(routine::Command::SessionEnded)
+    );
 }
 
 #[test]
