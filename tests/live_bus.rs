@@ -257,10 +257,22 @@ fn start_on_live_bus(
     live_for: Duration,
     kernel_stamps: bool,
 ) -> (TestPort, Feeder, Running) {
+    start_on_live_bus_slipping(r, live_for, kernel_stamps, 0.3)
+}
+
+/// [`start_on_live_bus`] with the front-left wheel at `slip` from the
+/// first frame on.
+fn start_on_live_bus_slipping(
+    r: &Resolved,
+    live_for: Duration,
+    kernel_stamps: bool,
+    slip: f64,
+) -> (TestPort, Feeder, Running) {
     let (mut bus, port) = memory::pair();
     port.stamp_on_read(!kernel_stamps);
     let (tx, rx) = bus.open(&r.plan.filters()).unwrap();
     let feeder = Feeder::start(port.injector());
+    feeder.set_slip(slip);
     std::thread::sleep(live_for);
     let run = start(r, bus, tx, rx, StartOptions::default()).expect("daemon starts");
     (port, feeder, run)
@@ -305,6 +317,48 @@ fn started_on_a_live_bus_controls(trigger: &str, kernel_stamps: bool) {
     let took = assert_controls(&seen, &format!("{trigger} mode, started on a live bus"));
     println!("{trigger} mode: controlling {took:?} after the first command");
     drop(run);
+}
+
+/// absd (re)started while the driver's pressure has locked a wheel: the
+/// locked wheel reads 0 while the others turn. That is a wheel to release,
+/// not a sensor to distrust before it has ever been seen: a wheel whose
+/// first samples read 0 must be acquired and controlled like any other
+/// (an open sensor is still found, as `Open`, once absd has released it).
+/// Before the fix absd held such a wheel's samples until the others slowed
+/// below the "turning" speed: it never controlled the rest of the stop
+/// (the e2e restart mid-stop, controlling again only after 1.19 s).
+fn started_with_a_locked_wheel_controls(trigger: &str) {
+    let r = config(trigger);
+    let (port, feeder, run) = start_on_live_bus_slipping(&r, Duration::from_millis(20), true, 1.0);
+    let mut seen = Seen::default();
+    // The wheel stays locked until absd first releases it, then spins up
+    // within 20 ms to the 30 % slip the feeder holds (faster than a tyre
+    // could would be an erratic sensor).
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(200) && seen.first_controlling_after(t0).is_none() {
+        watch(&port, Duration::from_millis(2), &mut seen);
+    }
+    for i in 1..=20 {
+        feeder.set_slip(1.0 - 0.7 * f64::from(i) / 20.0);
+        watch(&port, Duration::from_millis(1), &mut seen);
+    }
+    watch(&port, Duration::from_millis(300), &mut seen);
+    drop(feeder);
+    let took = assert_controls(&seen, &format!("{trigger} mode, started with FL locked"));
+    println!("{trigger} mode, FL locked: controlling {took:?} after the first command");
+    drop(run);
+}
+
+#[test]
+fn frame_mode_started_with_a_locked_wheel_controls() {
+    let _one = one_at_a_time();
+    started_with_a_locked_wheel_controls("frame");
+}
+
+#[test]
+fn timer_mode_started_with_a_locked_wheel_controls() {
+    let _one = one_at_a_time();
+    started_with_a_locked_wheel_controls("timer");
 }
 
 #[test]

@@ -47,8 +47,8 @@ use crate::protection::secoc::Authenticator;
 use crate::supervisor::integrity::{IntegrityEvent, IntegrityMonitor, IntegritySpec, StreamCounts};
 use crate::supervisor::wheel_sensor::{self, Verdict as WheelVerdict};
 use crate::supervisor::{
-    in_range, Compromise, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, Sample,
-    SensorFault, Transition, WheelSensor,
+    in_range, Compromise, DriverBounds, DriverPlausibility, FaultReason, InputMonitor, InputState,
+    Sample, SensorFault, Transition, WheelSensor,
 };
 use crate::uds::routine::STANDSTILL_MPS;
 use std::sync::atomic::Ordering::Relaxed;
@@ -587,7 +587,17 @@ impl Core {
                     },
                     braking: braking_before,
                     released: braking_before && released,
-                    recovering: !self.wheel_mon[k].usable(),
+                    // Recovering from a sensor fault only: a wheel not seen
+                    // yet (a start or restart mid-stop), or back after a
+                    // timeout, that reads 0 while the others turn is a wheel
+                    // the driver's pressure has locked, to be released.
+                    recovering: matches!(
+                        self.wheel_mon[k].state(),
+                        InputState::Faulted {
+                            reason: FaultReason::Sensor(_),
+                            ..
+                        }
+                    ),
                 };
                 *wv = Some(self.wheel_sensor[k].check(self.value(ir), t, self.lost[ir.slot], cx));
             }

@@ -37,9 +37,11 @@
 //!   a wheel reading low while braking cannot be told from slip).
 //!
 //! A faulted wheel recovers through the caller's [`super::InputMonitor`]
-//! (consecutive good samples); while it recovers, a reading of 0 with the
-//! other wheels turning is never good (an open sensor would otherwise read
-//! as a locked wheel again, be released, and fault again, in a cycle).
+//! (consecutive good samples); while it recovers from a sensor fault, a
+//! reading of 0 with the other wheels turning is never good (an open
+//! sensor would otherwise read as a locked wheel again, be released, and
+//! fault again, in a cycle). A wheel not yet seen, or back after a timeout,
+//! that reads 0 is a locked wheel: it is used, and released.
 //! Plain arithmetic on f64 and ns, no allocation.
 
 /// Why a wheel-speed sensor is not trusted.
@@ -139,7 +141,11 @@ pub struct Context {
     pub braking: bool,
     /// absd has this wheel's brake released (see [`RELEASED_SHARE`]).
     pub released: bool,
-    /// The wheel is faulted and recovering (its monitor is not usable).
+    /// The wheel recovers from a sensor fault (its monitor is faulted for
+    /// one of [`SensorFault`]). Not at start-up and not after a timeout:
+    /// a wheel first seen reading 0 while the others turn is a wheel the
+    /// driver's pressure has locked (absd started or restarted mid-stop),
+    /// and holding its samples would keep the ABS off it for the stop.
     pub recovering: bool,
 }
 
