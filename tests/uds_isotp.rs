@@ -109,44 +109,47 @@ fn tester_on(iface: &std::ffi::CStr, rx: u32, tx: u32, extended: bool, fd_frames
         tv_sec: 5,
         tv_usec: 0,
     };
-    // SAFETY: a timeval of the size passed.
-    let r = unsafe {
-        libc::setsockopt(
-            fd.as_raw_fd(),
-            libc::SOL_SOCKET,
-            libc::SO_RCVTIMEO,
-            (&timeout as *const libc::timeval).cast(),
-            std::mem::size_of::<libc::timeval>() as libc::socklen_t,
-        )
-    };
-    assert_eq!(r, 0);
+    assert_eq!(
+        set_opt(&fd, libc::SOL_SOCKET, libc::SO_RCVTIMEO, &timeout),
+        0
+    );
     if fd_frames {
         let ll = LlOptions {
             mtu: libc::CANFD_MTU as u8,
             tx_dl: 64,
             tx_flags: 0,
         };
-        // SAFETY: a struct of the size passed.
-        let r = unsafe {
-            libc::setsockopt(
-                fd.as_raw_fd(),
-                SOL_CAN_ISOTP,
-                CAN_ISOTP_LL_OPTS,
-                (&ll as *const LlOptions).cast(),
-                std::mem::size_of::<LlOptions>() as libc::socklen_t,
-            )
-        };
+        let r = set_opt(&fd, SOL_CAN_ISOTP, CAN_ISOTP_LL_OPTS, &ll);
         assert_eq!(r, 0, "LL_OPTS: {}", std::io::Error::last_os_error());
     }
+    bind_can(&fd, iface, Some((rx | flag, tx | flag)));
+    fd
+}
+
+/// setsockopt(2) of `val` on `fd`; its return value.
+fn set_opt<T>(fd: &OwnedFd, level: libc::c_int, name: libc::c_int, val: &T) -> libc::c_int {
+    // SAFETY: `val` is a readable T of the size passed.
+    unsafe {
+        libc::setsockopt(
+            fd.as_raw_fd(),
+            level,
+            name,
+            (val as *const T).cast(),
+            std::mem::size_of::<T>() as libc::socklen_t,
+        )
+    }
+}
+
+/// Binds a CAN socket to `iface`; `tp`: the ISO-TP (rx, tx) identifiers.
+fn bind_can(fd: &OwnedFd, iface: &std::ffi::CStr, tp: Option<(u32, u32)>) {
     // SAFETY: zeroed sockaddr_can is valid; fields set below.
     let mut addr: libc::sockaddr_can = unsafe { std::mem::zeroed() };
     addr.can_family = libc::AF_CAN as libc::sa_family_t;
     // SAFETY: a NUL-terminated string.
     addr.can_ifindex = unsafe { libc::if_nametoindex(iface.as_ptr()) } as libc::c_int;
-    addr.can_addr.tp = libc::__c_anonymous_sockaddr_can_tp {
-        rx_id: rx | flag,
-        tx_id: tx | flag,
-    };
+    if let Some((rx_id, tx_id)) = tp {
+        addr.can_addr.tp = libc::__c_anonymous_sockaddr_can_tp { rx_id, tx_id };
+    }
     // SAFETY: a sockaddr_can of the size passed.
     let r = unsafe {
         libc::bind(
@@ -156,7 +159,6 @@ fn tester_on(iface: &std::ffi::CStr, rx: u32, tx: u32, extended: bool, fd_frames
         )
     };
     assert_eq!(r, 0, "bind: {}", std::io::Error::last_os_error());
-    fd
 }
 
 fn send(fd: &OwnedFd, req: &[u8]) {
@@ -285,31 +287,11 @@ fn raw_fd_listener(iface: &std::ffi::CStr) -> OwnedFd {
     };
     assert!(fd.as_raw_fd() >= 0);
     let on: libc::c_int = 1;
-    // SAFETY: an int of the size passed.
-    let r = unsafe {
-        libc::setsockopt(
-            fd.as_raw_fd(),
-            libc::SOL_CAN_RAW,
-            libc::CAN_RAW_FD_FRAMES,
-            (&on as *const libc::c_int).cast(),
-            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
-        )
-    };
-    assert_eq!(r, 0);
-    // SAFETY: zeroed sockaddr_can is valid; fields set below.
-    let mut addr: libc::sockaddr_can = unsafe { std::mem::zeroed() };
-    addr.can_family = libc::AF_CAN as libc::sa_family_t;
-    // SAFETY: a NUL-terminated string.
-    addr.can_ifindex = unsafe { libc::if_nametoindex(iface.as_ptr()) } as libc::c_int;
-    // SAFETY: a sockaddr_can of the size passed.
-    let r = unsafe {
-        libc::bind(
-            fd.as_raw_fd(),
-            (&addr as *const libc::sockaddr_can).cast(),
-            std::mem::size_of::<libc::sockaddr_can>() as libc::socklen_t,
-        )
-    };
-    assert_eq!(r, 0);
+    assert_eq!(
+        set_opt(&fd, libc::SOL_CAN_RAW, libc::CAN_RAW_FD_FRAMES, &on),
+        0
+    );
+    bind_can(&fd, iface, None);
     fd
 }
 
