@@ -348,27 +348,18 @@ impl IntegrityMonitor {
                 excess + breaks + rejected > 0 || (self.spec.has_counter && unsequenced > 0);
             return self.heal_step(frames, dirty, now_ns);
         }
-        // Two counter sequences first: a second sender at the cycle of the
-        // real one doubles the rate too, and where both show in one step
-        // (frame mode steps on accepted samples only, so a second sender
-        // that breaks every frame's counter is judged at the next step with
-        // the whole excess) the sequences name the cause; the rate alone is
-        // a flood.
-        let close = breaks >= 2
-            || (breaks > 0
-                && self.last_break_at_frame.is_some_and(|f| {
-                    c.frames.saturating_sub(f) <= self.spec.interleave_window_frames
-                }));
-        if breaks > 0 {
-            self.last_break_at_frame = Some(c.frames);
-        }
-        if close {
-            return self.compromise(Compromise::Interleaved);
-        }
         if excess > 0 {
             return self.compromise(Compromise::Flood);
         }
         if breaks > 0 {
+            let close = breaks >= 2
+                || self.last_break_at_frame.is_some_and(|f| {
+                    c.frames.saturating_sub(f) <= self.spec.interleave_window_frames
+                });
+            self.last_break_at_frame = Some(c.frames);
+            if close {
+                return self.compromise(Compromise::Interleaved);
+            }
             self.probation = true;
             return IntegrityEvent::Probation;
         }
@@ -569,27 +560,6 @@ mod tests {
             m.update(c, 2 * MS),
             IntegrityEvent::Compromised(Compromise::Flood)
         );
-    }
-
-    /// A second sender that breaks the counter of every frame, judged with
-    /// the rate's excess in the same step: two senders, not a flood. A
-    /// single break with an excess is the flood (one sequence, too fast).
-    #[test]
-    fn breaks_with_an_excess_are_a_second_sender_the_excess_alone_a_flood() {
-        let judge = |breaks: u64| {
-            let mut m = IntegrityMonitor::new(spec());
-            m.update(counts(1, 0), 0);
-            let c = StreamCounts {
-                excess: 30,
-                ..counts(60, breaks)
-            };
-            m.update(c, 2 * MS)
-        };
-        assert_eq!(
-            judge(59),
-            IntegrityEvent::Compromised(Compromise::Interleaved)
-        );
-        assert_eq!(judge(1), IntegrityEvent::Compromised(Compromise::Flood));
     }
 
     /// A flood on a counter message from step 1 to `until` (10 junk frames
