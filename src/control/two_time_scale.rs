@@ -651,15 +651,32 @@ impl WheelController for TwoTimeScale {
                 let (lam_pred, t_pred) = Self::predict(m, slip, b, delta_hat, dt);
                 let want = (dlr - self.k1 * (lam_pred - lr)) * g - delta_hat;
                 let cmd = t_pred + (want - t_pred) * self.inv_gain;
+                // The reference's feed-forward in that command.
+                let ff = dlr * g * self.inv_gain;
                 // A command beyond what the rate limit lets the actuator use
                 // this step moves the torque no faster, but it would sit in
                 // the delay line and act later: keep it to the useful range.
-                // Except where the law asks for the driver's torque or more:
-                // then the driver's pressure passes unchanged (conventional
-                // braking; the brake system's own rate limits apply), never a
-                // model's estimate of how fast it can follow.
+                // Except where the law asks for the driver's torque or more,
+                // even without the reference's feed-forward: then the
+                // driver's pressure passes unchanged (conventional braking;
+                // the brake system's own rate limits apply), never a model's
+                // estimate of how fast it can follow. The adaptive reference
+                // moves in steps (its dither, its centre), and the
+                // feed-forward of a step is a one-period impulse that alone
+                // may ask for more than the driver: passed through, it was a
+                // one-step release to the driver's pressure, with an INACTIVE
+                // status page, on wheels under control (19 in one e2e stop on
+                // wet cobblestone, 2 left with this rule). Holding every wheel
+                // under control to the useful range instead (no pass-through
+                // while below the driver) left none, but cost up to 1.6 % on
+                // split μ (the high-μ wheels re-apply more slowly): measured
+                // on the base matrix sweep, docs/results.md.
                 let (lo, hi) = m.effective_range(t_pred);
-                let hi = if cmd >= s.driver { f64::INFINITY } else { hi };
+                let hi = if cmd >= s.driver && cmd - ff >= s.driver {
+                    f64::INFINITY
+                } else {
+                    hi
+                };
                 envelope(super::clampf(cmd, lo, hi), &s, self.inv_tpb)
             }
         };

@@ -508,4 +508,65 @@ mod tests {
         assert!((last.v_mps - 10.0).abs() < 1e-9, "{last:?}");
         assert!((last.distance_m - 10.0 * last.t_s).abs() < 1e-6, "{last:?}");
     }
+
+    /// The adaptive reference moves in steps, and an actuator-aware law
+    /// under control must not answer a step's feed-forward impulse with the
+    /// driver's torque for one period (a one-step release to conventional
+    /// braking, seen on the e2e fault stop as RR at the driver's 150 bar
+    /// between two controlled commands). Counted over the controlled part of
+    /// a stop on each road: with the impulse passed through, 5-10 per second
+    /// of control (dry 6, wet 12, wet cobblestone 13, snow 28); with the
+    /// rule, 0-2.4 per second (2, 0, 3, 8): those left come after a large
+    /// step (the onset scan, a friction jump's restart), where the feedback
+    /// alone asks for the driver's torque.
+    #[test]
+    fn a_reference_step_is_no_one_step_release_to_the_driver() {
+        use crate::actuator::ActuatorConfig;
+        use crate::control::{SlipRef, TwoTimeScaleConfig};
+        for surface in [
+            Surface::DryAsphalt,
+            Surface::WetAsphalt,
+            Surface::CobblestoneWet,
+            Surface::Snow,
+        ] {
+            let law = TwoTimeScaleConfig {
+                slip_ref: SlipRef::Adaptive,
+                actuator_aware: true,
+                ..TwoTimeScaleConfig::default()
+            };
+            let mut sc = Scenario::paper(surface, ControllerConfig::TwoTimeScale(law));
+            sc.actuator = Some(ActuatorConfig {
+                lag_s: 0.010,
+                dead_time_s: 0.0,
+                rise_rate_nm_per_s: Some(20_000.0),
+                fall_rate_nm_per_s: Some(30_000.0),
+                min_torque_nm: 0.0,
+                max_torque_nm: None,
+            });
+            let r = run_with(&sc, true).unwrap();
+            let driver = sc.driver.torque_nm;
+            let tr = &r.trace;
+            let first = tr
+                .iter()
+                .position(|x| x.command_nm < driver - 1.0)
+                .expect("never controlled");
+            let ends = tr
+                .iter()
+                .rposition(|x| x.command_nm < driver - 1.0)
+                .unwrap();
+            let releases: Vec<f64> = (first + 1..ends)
+                .filter(|&i| {
+                    tr[i].command_nm >= driver - 1e-9
+                        && tr[i - 1].command_nm < driver - 1.0
+                        && tr[i + 1].command_nm < driver - 1.0
+                })
+                .map(|i| tr[i].t_s)
+                .collect();
+            let per_s = releases.len() as f64 / (tr[ends].t_s - tr[first].t_s);
+            assert!(
+                per_s < 3.0,
+                "{surface:?}: {per_s:.1} one-step releases per second of control, at {releases:?} s"
+            );
+        }
+    }
 }

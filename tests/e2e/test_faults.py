@@ -61,14 +61,11 @@ def test_one_wheel_speed_lost(start_absd):
         left += [(w, r[0], r[ci[f"p_cmd_{w}"]]) for w in WHEELS[1:] if r[ci[f"state_{w}"]] != CONTROLLING]
     for w in WHEELS[1:]:
         assert m["lock_time_s"][w] == 0.0, f"{w} locked {m['lock_time_s'][w]} s above 15 km/h"
-    if left:
-        # Known since 2026-12-24 23:00 UTC, not understood yet: on this stop RR gets the driver's
-        # 150 bar for the one step at 1.400 s (its law stops intervening for a step) and the next
-        # status says so, with the binaries of 5083f05, 5a413a4 and 1ae9e46 alike, although
-        # 5083f05's fresh-clone run passed this test at 20:00 UTC. Every other check above must
-        # still hold; this one is reported, not hidden (pytest -rxX).
-        w, t, p = left[0]
-        pytest.xfail(f"{w} left CONTROLLING at {t:.3f} s ({len(left)} rows, {w} commanded {p:.1f} bar)")
+    # Until 2026-12-25 RR got the driver's 150 bar for one step at 1.400 s here (and every coarse
+    # half-cycle below 15 km/h): the adaptive reference's step, fed forward, asked for more than
+    # the driver, and the actuator-aware law passed the driver through (control::two_time_scale).
+    assert not left, f"{left[0][0]} left CONTROLLING at {left[0][1]:.3f} s ({len(left)} rows, " \
+                     f"{left[0][0]} commanded {left[0][2]:.1f} bar)"
 
 
 def test_all_sensor_frames_stop(start_absd, absd_binary, tmp_path):
