@@ -181,9 +181,13 @@ fn interleaved_second_sender_degrades_every_wheel_it_carries() {
     // mode no step runs and absd falls silent (the brake system's fallback);
     // in timer mode (hostile_timer.rs) the wheels degrade and commands go on.
     assert!(cmds.len() <= 1, "{} commands", cmds.len());
+    // Silent means no status page either: no step, no page. (This read
+    // `flags.iter().all(..)` until 2026-12-25, which passed on the empty
+    // list it always had. FLT_RX_INTEGRITY comes with the idle step 1 s
+    // later, where the e2e suite's second sender sees it.)
     assert!(
-        flags.iter().all(|&f| f),
-        "FLT_RX_INTEGRITY in every status: {flags:?}"
+        flags.is_empty(),
+        "status pages while no step runs: {flags:?}"
     );
 }
 
