@@ -215,6 +215,7 @@ fn drive(r: &Resolved, steps: u64, seed: u64) -> u64 {
     let period_ns = r.plan.period_ns.max(1);
     let slow_every = (10_000_000 / period_ns).max(1);
     let mut rng = Rng(seed | 1);
+    let dref = r.plan.driver_pressure;
     let (mut v, mut driver) = (25.0f64, 0.0f64);
     let (mut c_ws, mut c_vm, mut c_db) = (0u8, 0u8, 0u8);
     let mut driver_sent_q = f64::NAN;
@@ -250,8 +251,10 @@ fn drive(r: &Resolved, steps: u64, seed: u64) -> u64 {
         frames.push(wheel_speeds(w, c_ws));
         c_ws = (c_ws + 1) & 15;
         // Hostile extras: garbage on an input id, or a repeated frame.
+        let mut garbage = None;
         match rng.next() % 50 {
             0 => {
+                garbage = Some(frames.len());
                 let id = [0x0A0, 0x0B0, 0x0C0][(rng.next() % 3) as usize];
                 let b = rng.next().to_le_bytes();
                 frames
@@ -260,8 +263,17 @@ fn drive(r: &Resolved, steps: u64, seed: u64) -> u64 {
             1 => frames.push(frames[0]),
             _ => {}
         }
-        for f in &frames {
-            rx.handle(f, now, &snap, &counters);
+        for (i, f) in frames.iter().enumerate() {
+            let accepted = rx.handle(f, now, &snap, &counters) == Some(dref.slot);
+            // Garbage that passes the driver message's 8-bit CRC and its
+            // counter by chance (about 1 in 1000 here) is the driver's word
+            // as far as any receiver can tell: the bound is its value until
+            // the sender's next frame, which absd then rejects for its
+            // counter and must not answer with a command above it.
+            let garbage_taken = Some(i) == garbage && accepted;
+            if garbage_taken && rx.values(dref.slot)[dref.value].is_finite() {
+                driver_sent_q = rx.values(dref.slot)[dref.value];
+            }
         }
         core.read_inputs(&snap);
         let out = core.step(now, ctx, &mut |_| {});
@@ -314,8 +326,10 @@ static ACCEPTED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize
 
 proptest! {
     // ~28 % of the draws are accepted (enough_generated_configs_are_accepted):
-    // about 36 configurations x 3000 steps per run.
-    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+    // about 36 configurations x 3000 steps per run. CP_CASES=N runs N
+    // draws instead (a longer search by hand; failures are kept in
+    // config_props.proptest-regressions and replayed first on every run).
+    #![proptest_config(ProptestConfig { cases: std::env::var("CP_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(128), ..ProptestConfig::default() })]
 
     #[test]
     fn accepted_configs_never_panic_nor_exceed_the_driver(g in gen(), seed in any::<u64>()) {
@@ -381,4 +395,53 @@ fn extreme_configs_run_the_threaded_daemon() {
             }
         }
     }
+}
+
+/// The rule the property found (`Core::doubt_driver`): after a frame of the
+/// driver's message that absd rejects for its counter (its CRC is right, so
+/// it may carry the real demand), no command goes out until the next sample
+/// is accepted; then the commands follow the new demand. The wheels roll
+/// freely, so every command is the driver's pressure.
+#[test]
+fn a_counter_break_on_the_driver_withholds_commands_until_its_next_sample() {
+    let r = frame_config();
+    let mut core = Core::new(&r).unwrap();
+    let mut rx = RxDecoder::new(&r.plan.slots);
+    let (snap, counters) = (Snapshot::default(), Counters::default());
+    let period_ns = r.plan.period_ns;
+    let ctx = StepContext {
+        bus_up: true,
+        ..Default::default()
+    };
+    let (mut c_ws, mut c_db) = (0u8, 0u8);
+    let mut sent: Vec<Option<f64>> = vec![];
+    for k in 0..100u64 {
+        let now = k * period_ns;
+        let mut frames = vec![];
+        if k % 10 == 0 {
+            frames.push(vehicle_motion(20.0, -5.0, (k / 10) as u8 & 15));
+            // At step 50 the sender's counter jumps by 6 (more than the
+            // 3 frames that may be lost in a row) with the pedal eased.
+            if k == 50 {
+                c_db = (c_db + 5) & 15;
+            }
+            let bar = if k < 50 { 100.0 } else { 70.0 };
+            frames.push(driver_brake(bar, true, c_db));
+            c_db = (c_db + 1) & 15;
+        }
+        frames.push(wheel_speeds([Some(20.0 / 0.31); 4], c_ws));
+        c_ws = (c_ws + 1) & 15;
+        for f in &frames {
+            rx.handle(f, now, &snap, &counters);
+        }
+        core.read_inputs(&snap);
+        let out = core.step(now, ctx, &mut |_| {});
+        sent.push(out.command.map(|f| decode_command(&f).bar[0]));
+    }
+    assert!(sent[20..50].iter().all(|&c| c == Some(100.0)), "{sent:?}");
+    assert!(
+        sent[50..60].iter().all(Option::is_none),
+        "withheld: {sent:?}"
+    );
+    assert!(sent[60..].iter().all(|&c| c == Some(70.0)), "{sent:?}");
 }

@@ -366,11 +366,16 @@ fn crc_and_counter_errors_are_rejected_and_counted() {
     let mut status = vec![];
     for k in 5..25 {
         let out = h.step([Some(free()); 4], Some(V), Some(90.0));
-        assert_eq!(
-            out.command.unwrap().bar,
-            [90.0; 4],
-            "step {k}: rejected frames change nothing"
-        );
+        // The frame that repeats the counter had a valid CRC: the demand it
+        // carries may be the driver's, so no command goes out until the
+        // sender's next frame (step 10; `Core::doubt_driver`). The frame
+        // with the broken CRC alone would change nothing.
+        let cmd = out.command.map(|c| c.bar);
+        if k < 10 {
+            assert_eq!(cmd, None, "step {k}: withheld after the counter break");
+        } else {
+            assert_eq!(cmd, Some([90.0; 4]), "step {k}: the sender's demand");
+        }
         status.extend(out.page0());
     }
     let c = &h.run().counters.slots[drv_slot];

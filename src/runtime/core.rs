@@ -12,6 +12,9 @@
 //! - without a usable driver demand no command is built at all, so the brake
 //!   system falls back to conventional braking by its own timeout; the
 //!   status frames keep going out and report why;
+//! - nor while a frame of the driver's message rejected for its alive
+//!   counter is newer than the demand held (`Core::doubt_driver`): its
+//!   value may be the real one, and lower;
 //! - during shutdown hand-back, commands equal the driver's demand;
 //! - an input whose message is compromised (flood, second sender, sender
 //!   change, failed authentication: `supervisor::integrity`) is lost, in
@@ -121,7 +124,8 @@ impl StepContext {
 /// What a step produced.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct StepOutputs {
-    /// The command frame (None: withheld because the driver demand is unknown).
+    /// The command frame (None: withheld because the driver demand is
+    /// unknown, or in doubt after a counter break of its message).
     pub command: Option<Frame>,
     /// Status pages to send after the command, in order.
     pub status: [Option<Frame>; 4],
@@ -193,6 +197,10 @@ pub struct Core {
     wheel_val: [f64; 4],
     driver_val: f64,
     driver_plaus: DriverPlausibility,
+    /// Counter breaks of the driver's message seen so far, and whether one
+    /// came since its last accepted sample (see `Core::doubt_driver`).
+    driver_breaks_seen: u64,
+    driver_doubt: bool,
     wheels: [InputRef; 4],
     reference: Option<InputRef>,
     ax: Option<InputRef>,
@@ -334,6 +342,8 @@ impl Core {
             integrity,
             wheel_val: [f64::NAN; 4],
             driver_val: f64::NAN,
+            driver_breaks_seen: 0,
+            driver_doubt: false,
             driver_plaus: DriverPlausibility::new(DriverBounds {
                 max_bar: sup.max_driver_pressure_bar,
                 rise_bar_per_s: sup.max_driver_rise_bar_per_s,
@@ -529,6 +539,7 @@ impl Core {
         }
         self.apply_wheels(&wverdict, now_ns, step, events);
         self.apply_plain(&plain, &psample, now_ns, step, events);
+        self.doubt_driver();
         for sl in 0..self.slots_used {
             if self.fresh[sl] {
                 self.lost[sl] = false;
@@ -807,6 +818,25 @@ impl Core {
         }
     }
 
+    /// A frame of the driver's message rejected for its alive counter (its
+    /// CRC was right) may carry the driver's real demand, lower than the one
+    /// held: after a corrupted frame that passed the CRC by chance, or a
+    /// second sender's, the sender's next frames break the counter. Until
+    /// the next sample is accepted in a step without a new break, no command
+    /// is built (the controllers keep running): a command is never bounded
+    /// by a demand that newer evidence may contradict. A frame lost or
+    /// failing its CRC is no such evidence.
+    fn doubt_driver(&mut self) {
+        let sl = self.driver.slot;
+        let breaks = self.stream[sl].breaks;
+        if breaks != self.driver_breaks_seen {
+            self.driver_breaks_seen = breaks;
+            self.driver_doubt = true;
+        } else if self.fresh[sl] {
+            self.driver_doubt = false;
+        }
+    }
+
     /// The driver's demand after supervision (kept in `driver_bar` for the
     /// next step's wheel-sensor checks and for tests).
     fn demand(&mut self) -> Demand {
@@ -1041,11 +1071,11 @@ impl Core {
     }
 
     /// Outputs: the command frame (withheld while the driver's demand is
-    /// unknown), the faults the status latches until it is sent, and the
+    /// unknown or in doubt), the faults the status latches until it is sent, and the
     /// status pages when they are due.
     fn outputs(&mut self, now_ns: u64, ctx: StepContext, driver_ok: bool) -> StepOutputs {
         let mut out = StepOutputs::default();
-        if driver_ok {
+        if driver_ok && !self.driver_doubt {
             out.command = self.build_command();
         }
         self.status_taken = None;
@@ -1293,6 +1323,8 @@ impl Core {
             self.integrity[s].continue_from(&old.integrity[s]);
         }
         self.stream = old.stream;
+        self.driver_breaks_seen = old.driver_breaks_seen;
+        self.driver_doubt = old.driver_doubt;
         self.actuator_test.continue_from(&old.actuator_test);
         self.rejected_seen = old.rejected_seen;
         self.lost = old.lost;
