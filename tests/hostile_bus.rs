@@ -311,3 +311,105 @@ fn driver_ramp_of_a_real_master_cylinder_is_accepted() {
     }
     assert_eq!(n, 300);
 }
+
+/// The e2e second sender, in memory: frame mode with a short idle timeout,
+/// so that the attack spans many idle steps (each after a silence in loop
+/// time). It is one compromise of each wheel, a second sender (DTC 0x82),
+/// not a flood, and it is not cleared and raised again at each idle step.
+#[test]
+fn a_second_sender_past_the_idle_steps_is_one_second_sender_compromise() {
+    use absd::runtime::telemetry::{Event, InputId};
+    use absd::supervisor::integrity::Compromise;
+    use absd::supervisor::{FaultReason, Transition};
+    let mut h = Harness::start(&test_config(&[("loop.idle_timeout_periods", "20")]));
+    for _ in 0..30 {
+        plant_step(&mut h, Some([Some(free()); 4]), &[]);
+    }
+    let _ = h.run().events.try_iter().count();
+    let steps_before = h.run().steps();
+    let mut atk = h.k as u8 + 8;
+    for _ in 0..80 {
+        let f = wheel_speeds([Some(0.0), Some(free()), Some(free()), Some(free())], atk);
+        atk = atk.wrapping_add(1);
+        plant_step(&mut h, Some([Some(free()); 4]), &[f]);
+    }
+    let idle_steps = h.run().steps() - steps_before;
+    assert!(idle_steps >= 4, "{idle_steps} steps during the attack");
+    let mut per_wheel = [const { Vec::new() }; 4];
+    for e in h.run().events.try_iter() {
+        if let Event::Input {
+            input: InputId::Wheel(k),
+            transition,
+            ..
+        } = e
+        {
+            per_wheel[k as usize].push(transition);
+        }
+    }
+    for (k, t) in per_wheel.iter().enumerate() {
+        assert_eq!(
+            t,
+            &[Transition::Fault(FaultReason::Compromised(
+                Compromise::Interleaved
+            ))],
+            "wheel {k} over {idle_steps} steps"
+        );
+    }
+}
+
+/// 20 % random loss on a busy gateway loses 4 wheel-speed frames in a row
+/// now and then, and twice within the interleave window too. Each gap
+/// breaks the counter forward; the frame after it is rejected and the one
+/// after that continues the sequence. Single-threaded (receive decoder and
+/// core, frame trigger), so that the count is exact: no compromise, every
+/// wheel usable, and every frame the core takes answered with a command.
+#[test]
+fn frames_lost_in_a_row_twice_close_together_are_no_second_sender() {
+    use absd::runtime::core::{Core, StepContext};
+    use absd::runtime::rx::RxDecoder;
+    use absd::runtime::snapshot::Snapshot;
+    use absd::runtime::telemetry::Counters;
+    // A wheel-speed timeout of 20 ms: with the e2e config's 5 ms a gap of 4
+    // frames plus the rejected one is a silence, which a restart explains.
+    let r = test_config(&[
+        ("loop.idle_timeout_periods", "5000"),
+        ("supervisor.wheel_speed_timeout_periods", "20"),
+    ]);
+    let mut core = Core::new(&r).unwrap();
+    let mut rx = RxDecoder::new(&r.plan.slots);
+    let (snap, counters) = (Snapshot::default(), Counters::default());
+    let ctx = StepContext {
+        bus_up: true,
+        ..Default::default()
+    };
+    let ws_slot = r.plan.wheels[0].slot;
+    // Frames 100-103 and 120-124 are lost: two gaps 16 frames apart.
+    let lost = |k: u64| (100..104).contains(&k) || (120..125).contains(&k);
+    let (mut steps, mut commands) = (0, 0);
+    for k in 0..400u64 {
+        let now = k * r.plan.period_ns;
+        let mut frames = vec![];
+        if k % 10 == 0 {
+            frames.push(vehicle_motion(V, -5.0, (k / 10) as u8 & 15));
+            frames.push(driver_brake(DRIVER, true, (k / 10) as u8 & 15));
+        }
+        if !lost(k) {
+            frames.push(wheel_speeds([Some(free()); 4], k as u8 & 15));
+        }
+        let mut triggered = false;
+        for f in &frames {
+            triggered |= rx.handle(f, now, &snap, &counters) == Some(ws_slot);
+        }
+        if triggered {
+            core.read_inputs(&snap);
+            let out = core.step(now, ctx, &mut |_| {});
+            steps += 1;
+            commands += u64::from(out.command.is_some());
+        }
+    }
+    assert_eq!(core.compromises(), 0, "no second sender");
+    assert!(core.report.iter().all(|w| w.usable), "every wheel usable");
+    // 400 frames, 9 lost, 2 rejected (the first after each gap).
+    assert_eq!(steps, 400 - 9 - 2);
+    assert_eq!(commands, steps);
+}

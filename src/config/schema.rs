@@ -387,7 +387,8 @@ pub struct SupervisorConfig {
     /// Burst a message may send ahead of its rate, in ms of its frames (at least 4 frames).
     #[serde(default = "d_rate_burst")]
     pub rate_burst_ms: f64,
-    /// Two alive-counter breaks within this many frames of a message are two senders.
+    /// Two alive-counter breaks within this many frames of a message, one of
+    /// them setting the counter back, are two senders.
     #[serde(default = "d_interleave")]
     pub interleave_window_frames: u32,
     /// Clean traffic (every frame accepted, in sequence, at no more than the

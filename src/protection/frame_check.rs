@@ -85,6 +85,13 @@ impl AliveCheck {
         self.last = None;
     }
 
+    /// Whether a counter that skipped `skipped` values went forward (frames
+    /// lost on the way) rather than back (a repeat, or another sender's
+    /// sequence behind this one): less than half the counter's range.
+    pub fn ahead(&self, skipped: u64) -> bool {
+        skipped < self.mask / 2
+    }
+
     /// How many frames in a row may be lost in transit and the next one
     /// still continue the sender's sequence: [`MAX_LOST_FRAMES`], or fewer
     /// for a narrow counter, so that a skip stays within a quarter of the
@@ -174,6 +181,18 @@ impl FrameCheck {
         }
     }
 
+    /// Whether a counter break (`Repeated` or `Skipped`) set the counter
+    /// back: a repeat, or a skip of half the counter's range or more. Frames
+    /// lost on the way only ever move it forward; of two interleaved
+    /// senders, one's frames set the other's counter back.
+    pub fn is_back(&self, v: FrameVerdict) -> bool {
+        match v {
+            FrameVerdict::Repeated { .. } => true,
+            FrameVerdict::Skipped { skipped, .. } => !self.alive.ahead(skipped),
+            _ => false,
+        }
+    }
+
     /// Forgets the sequence (after a reopen it restarts).
     pub fn reset(&mut self) {
         self.alive.reset();
@@ -186,6 +205,21 @@ mod tests {
     use super::*;
     use crate::dbc::Database;
     use crate::protection::protect;
+
+    #[test]
+    fn a_break_forward_is_frame_loss_a_break_back_is_not() {
+        let c = FrameCheck::for_spec(None); // a 4-bit counter
+        let skip = |skipped| FrameVerdict::Skipped {
+            counter: 0,
+            skipped,
+        };
+        assert!(c.is_back(FrameVerdict::Repeated { counter: 0 }));
+        assert!(!c.is_back(skip(4)), "5 ahead: 4 frames lost");
+        assert!(!c.is_back(skip(6)));
+        assert!(c.is_back(skip(7)), "8 ahead is half the range: back");
+        assert!(c.is_back(skip(13)), "3 behind");
+        assert!(!c.is_back(FrameVerdict::Accepted { in_sequence: false }));
+    }
 
     #[test]
     fn alive_counter() {

@@ -78,6 +78,9 @@ struct MsgState {
     rate: Option<(RateBucket, RateClock)>,
     /// The rate clock's time of the previous frame (restart detection).
     last_t: Option<u64>,
+    /// The last frame rejected for its counter set the counter back
+    /// (`FrameCheck::is_back`).
+    counter_back: bool,
     fresh: crate::protection::secoc::FreshnessCheck,
 }
 
@@ -129,6 +132,7 @@ impl RxDecoder {
                     }),
                     fresh: Default::default(),
                     last_t: None,
+                    counter_back: false,
                 })
                 .collect(),
         }
@@ -195,7 +199,8 @@ impl RxDecoder {
                         reason: Reject::Crc,
                     };
                 }
-                FrameVerdict::Repeated { .. } | FrameVerdict::Skipped { .. } => {
+                v @ (FrameVerdict::Repeated { .. } | FrameVerdict::Skipped { .. }) => {
+                    m.counter_back = m.check.is_back(v);
                     return Verdict::Rejected {
                         slot,
                         reason: Reject::Counter,
@@ -320,6 +325,9 @@ impl RxDecoder {
                 Slot::bump(&ss.rejected);
                 if reason == Reject::Counter {
                     Slot::bump(&ss.breaks);
+                    if self.msgs[slot].counter_back {
+                        Slot::bump(&ss.back_breaks);
+                    }
                 }
                 let c = &counters.slots[slot];
                 c.received.fetch_add(1, Relaxed);

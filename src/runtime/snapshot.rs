@@ -35,6 +35,9 @@ pub struct Slot {
     pub unsequenced: AtomicU64,
     pub rejected: AtomicU64,
     pub breaks: AtomicU64,
+    /// Breaks that set the counter back (a repeat, or a skip of half the
+    /// counter's range or more): never frame loss.
+    pub back_breaks: AtomicU64,
     pub excess: AtomicU64,
     pub auth_failures: AtomicU64,
     /// Frames that came after a silence longer than the message's timeout
@@ -64,6 +67,7 @@ impl Default for Slot {
             unsequenced: AtomicU64::new(0),
             rejected: AtomicU64::new(0),
             breaks: AtomicU64::new(0),
+            back_breaks: AtomicU64::new(0),
             excess: AtomicU64::new(0),
             auth_failures: AtomicU64::new(0),
             restarts: AtomicU64::new(0),
@@ -129,6 +133,7 @@ impl Slot {
             unsequenced: l(&self.unsequenced),
             rejected: l(&self.rejected),
             breaks: l(&self.breaks),
+            back_breaks: l(&self.back_breaks),
             excess: l(&self.excess),
             auth_failures: l(&self.auth_failures),
             restarts: l(&self.restarts),

@@ -47,7 +47,11 @@
 //!   forged frame happened to fit the counter looks like a sender change
 //!   for one frame). (What an attacker who stops, waits and restarts can do
 //!   is the limit of any unauthenticated scheme; `protection::secoc` is the answer.)
-//! - Silence for the timeout ends every compromise (the sender restarted).
+//! - Silence for the timeout ends every compromise (the sender restarted),
+//!   unless the frames that end it show the attack again: a restart
+//!   explains one counter break, not more. (In frame mode a second sender
+//!   on the trigger message gets every frame rejected; only idle steps run,
+//!   each after a silence in loop time, and each is the same compromise.)
 //!
 //! Where each thing is judged: the rate per frame on the receive side (the
 //! `excess` counter; `runtime::rx`, in bus time), everything else here, per
@@ -141,6 +145,9 @@ pub struct StreamCounts {
     pub rejected: u64,
     /// Alive-counter breaks not explained by CRC rejections or a restart.
     pub breaks: u64,
+    /// Those of them that set the counter back (a repeat, or a skip of half
+    /// the counter's range or more): frame loss never does.
+    pub back_breaks: u64,
     /// Frames over the rate, as judged by the receive side (timer mode).
     pub excess: u64,
     /// Frames that failed authentication (SecOC). Counted for the status,
@@ -199,6 +206,8 @@ pub struct IntegrityMonitor {
     /// `restarts` as of the last step with frames.
     seen_restarts: u64,
     last_break_at_frame: Option<u64>,
+    /// The last break set the counter back.
+    last_break_back: bool,
     /// While compromised: the start of the current run of clean traffic and
     /// its frames.
     clean_since_ns: Option<u64>,
@@ -219,6 +228,7 @@ impl IntegrityMonitor {
             last_frame_ns: None,
             seen_restarts: 0,
             last_break_at_frame: None,
+            last_break_back: false,
             clean_since_ns: None,
             clean_frames: 0,
             compromises: 0,
@@ -260,6 +270,7 @@ impl IntegrityMonitor {
     fn clear(&mut self) {
         self.state = None;
         self.last_break_at_frame = None;
+        self.last_break_back = false;
         self.probation = false;
         self.clean_since_ns = None;
         self.clean_frames = 0;
@@ -308,6 +319,7 @@ impl IntegrityMonitor {
         let unsequenced = d(c.unsequenced, self.seen.unsequenced);
         let rejected = d(c.rejected, self.seen.rejected);
         let breaks = d(c.breaks, self.seen.breaks);
+        let back = d(c.back_breaks, self.seen.back_breaks);
         let excess = d(c.excess, self.seen.excess);
         self.seen = c;
         // Silence long enough for a restart: on the receive side's clock
@@ -329,16 +341,30 @@ impl IntegrityMonitor {
         let restarted = (silent && self.last_frame_ns.is_some()) || c.restarts > self.seen_restarts;
         self.seen_restarts = c.restarts;
         self.last_frame_ns = Some(now_ns);
+        // A restart explains one break, the new sender's first frame; the
+        // rest of the step is judged as any other. In frame mode a second
+        // sender on the trigger message gets every frame rejected, so only
+        // idle steps run, each after a silence in loop time: the breaks it
+        // brings are the attack's, not a restart's.
+        let (breaks, back) = if restarted {
+            (breaks.saturating_sub(1), back.saturating_sub(1))
+        } else {
+            (breaks, back)
+        };
         if restarted {
-            let was = self.state.is_some();
-            self.clear();
-            if was {
-                return IntegrityEvent::Cleared;
+            let attack_again = excess + breaks > 0;
+            if self.state.is_some() && attack_again {
+                // The same compromise goes on (no clear and raise again at
+                // every idle step).
+            } else {
+                let was = self.state.is_some();
+                self.clear();
+                if was {
+                    return IntegrityEvent::Cleared;
+                }
             }
         }
-        // Breaks of a restart are the new sender's first frames, not a break.
-        let breaks = if restarted { 0 } else { breaks };
-        if self.state == Some(Compromise::SenderChanged) && breaks > 0 {
+        if self.state == Some(Compromise::SenderChanged) && back > 0 {
             // The old sequence goes on beside the new one: two senders, not
             // a change of sender; that heals once one sequence is left.
             self.state = Some(Compromise::Interleaved);
@@ -348,22 +374,40 @@ impl IntegrityMonitor {
                 excess + breaks + rejected > 0 || (self.spec.has_counter && unsequenced > 0);
             return self.heal_step(frames, dirty, now_ns);
         }
-        if excess > 0 {
-            return self.compromise(Compromise::Flood);
+        if excess + breaks == 0 {
+            return IntegrityEvent::None;
         }
+        // Two breaks close together are two senders when one of them set
+        // the counter back: frames lost on the way only move it forward
+        // (20 % random loss loses 4 in a row now and then, twice within a
+        // window too), while of two interleaved sequences one always sets
+        // the other back.
+        let prev_near = breaks > 0
+            && self
+                .last_break_at_frame
+                .is_some_and(|f| c.frames.saturating_sub(f) <= self.spec.interleave_window_frames);
+        let close = (breaks >= 2 && back > 0) || (prev_near && (back > 0 || self.last_break_back));
         if breaks > 0 {
-            let close = breaks >= 2
-                || self.last_break_at_frame.is_some_and(|f| {
-                    c.frames.saturating_sub(f) <= self.spec.interleave_window_frames
-                });
             self.last_break_at_frame = Some(c.frames);
-            if close {
-                return self.compromise(Compromise::Interleaved);
-            }
-            self.probation = true;
-            return IntegrityEvent::Probation;
+            self.last_break_back = back > 0;
         }
-        IntegrityEvent::None
+        if excess > 0 {
+            // Over the rate and two sequences in one step: a second sender
+            // when most of the frames that left the sequence broke it (each
+            // sender's frames break the other's counter); a flood when most
+            // failed their CRC or carried no counter.
+            let second = close && 2 * breaks > unsequenced;
+            return self.compromise(if second {
+                Compromise::Interleaved
+            } else {
+                Compromise::Flood
+            });
+        }
+        if close {
+            return self.compromise(Compromise::Interleaved);
+        }
+        self.probation = true;
+        IntegrityEvent::Probation
     }
 
     /// The verdict on the first sample after a single break: `plausible` is
@@ -426,12 +470,15 @@ mod tests {
     }
 
     /// `frames` in all, `breaks` of them counter rejections (out of sequence).
+    /// `frames` in all, `breaks` of them breaks that set the counter back
+    /// (what a second sender's frames do).
     fn counts(frames: u64, breaks: u64) -> StreamCounts {
         StreamCounts {
             frames,
             unsequenced: breaks,
             rejected: breaks,
             breaks,
+            back_breaks: breaks,
             ..Default::default()
         }
     }
@@ -626,5 +673,90 @@ mod tests {
         );
         assert_eq!(m.heals, 1);
         assert_eq!(m.compromised(), None);
+    }
+
+    /// Frame mode, a second sender on the trigger message: every frame is
+    /// rejected for its counter, so only idle steps run, 20 ms apart, each
+    /// after a silence longer than the timeout, each with the frames since
+    /// the last over the rate.
+    #[test]
+    fn a_second_sender_seen_only_at_idle_steps_is_one_second_sender() {
+        let mut m = IntegrityMonitor::new(spec());
+        for k in 0..10u64 {
+            m.update(counts(k + 1, 0), k * MS);
+        }
+        let mut c = counts(10, 0);
+        let mut events = vec![];
+        for idle in 1..=10u64 {
+            // 40 frames since the last step, every one a break, 20 over the rate.
+            c.frames += 40;
+            c.unsequenced += 40;
+            c.rejected += 40;
+            c.breaks += 40;
+            c.back_breaks += 20;
+            c.excess += 20;
+            events.push(m.update(c, (10 + 20 * idle) * MS));
+        }
+        assert_eq!(
+            events[0],
+            IntegrityEvent::Compromised(Compromise::Interleaved)
+        );
+        assert!(
+            events[1..].iter().all(|e| *e == IntegrityEvent::None),
+            "{events:?}"
+        );
+        assert_eq!(m.compromises, 1);
+        // The same with a flood of CRC failures: a flood.
+        let mut m = IntegrityMonitor::new(spec());
+        for k in 0..10u64 {
+            m.update(counts(k + 1, 0), k * MS);
+        }
+        let mut c = counts(10, 0);
+        c.frames += 40;
+        c.unsequenced += 40;
+        c.rejected += 40;
+        c.breaks += 3;
+        c.back_breaks += 2;
+        c.excess += 20;
+        assert_eq!(
+            m.update(c, 30 * MS),
+            IntegrityEvent::Compromised(Compromise::Flood)
+        );
+        // A restart with one break, then silence and a clean restart: cleared.
+        let mut m = IntegrityMonitor::new(spec());
+        m.update(counts(1, 0), 0);
+        assert_eq!(m.update(counts(2, 1), 20 * MS), IntegrityEvent::None);
+        assert_eq!(m.compromised(), None);
+    }
+
+    /// 20 % random frame loss: now and then 4 frames or more lost in a row,
+    /// which breaks the counter forward (not back), twice within the window.
+    /// Each is probation on its own, never two senders; a break that sets
+    /// the counter back within the window still is.
+    #[test]
+    fn breaks_forward_close_together_are_frame_loss_not_a_second_sender() {
+        let mut m = IntegrityMonitor::new(spec());
+        let lost = |frames, breaks| StreamCounts {
+            back_breaks: 0,
+            ..counts(frames, breaks)
+        };
+        m.update(counts(1, 0), 0);
+        assert_eq!(m.update(lost(2, 1), MS), IntegrityEvent::Probation);
+        assert_eq!(m.judge_probation(true), IntegrityEvent::None);
+        for k in 3..20u64 {
+            assert_eq!(m.update(lost(k, 1), (k - 1) * MS), IntegrityEvent::None);
+        }
+        assert_eq!(m.update(lost(20, 2), 19 * MS), IntegrityEvent::Probation);
+        assert_eq!(m.judge_probation(true), IntegrityEvent::None);
+        assert_eq!(m.compromised(), None);
+        // A third break, 10 frames on, that sets the counter back: two senders.
+        let back = StreamCounts {
+            back_breaks: 1,
+            ..lost(30, 3)
+        };
+        assert_eq!(
+            m.update(back, 20 * MS),
+            IntegrityEvent::Compromised(Compromise::Interleaved)
+        );
     }
 }

@@ -18,7 +18,7 @@ import pytest
 
 from tests.e2e import attacker
 from tests.e2e.test_faults import (CONFIRMED, DEGRADED, FAILED_THIS_CYCLE, INTEGRITY, LOST, RATE, WHEELS,
-                                   FaultMemoryMismatch, FreezeFrameMismatch, _read_dtcs, check_fault_memory,
+                                   FreezeFrameMismatch, _read_dtcs, check_fault_memory,
                                    dtc_text, dtcs_of, freeze_frame_error)
 from tests.plant import absd as absd_mod
 from tests.plant import runner
@@ -196,17 +196,6 @@ def test_lone_spoofer_with_a_locked_wheel(start_absd, reference, no_abs, results
     _check_fault_memory(absd_binary, tmp_path, res, want, "lone spoofer", _first_integrity_flag(rec))
 
 
-@pytest.mark.xfail(strict=True, raises=FaultMemoryMismatch, reason=(
-    "absd records the second sender on WHEEL_SPEEDS as a flood, C1011-8F..C1014-8F, where "
-    "docs/diagnostics.md gives C101x-82 (second sender or sender change); its log: 'more frames "
-    "than its cycle allows (flood)'. Each rejected frame's counter becomes the reference "
-    "(protection::frame_check), so after the second sender's first frame every WHEEL_SPEEDS frame, "
-    "the real sender's too, is rejected for its counter; frame mode then takes no step and its "
-    "rate clock (accepted trigger samples) stands still until the idle step 1 s of wall time "
-    "later, when the rate bucket has long been emptied. Judging two close breaks before the "
-    "rate in IntegrityMonitor::update (tried 2026-12-25) did not change this verdict, and it "
-    "made the cangen flood record -82 on VEHICLE_MOTION and DRIVER_BRAKE too: the flood verdict "
-    "comes from another path, not found yet."))
 def test_second_sender_interleaved(start_absd, reference, no_abs, results, absd_binary, tmp_path):
     rec = attacker.Recorder()
     d = start_absd("frame", env={"STATE_DIRECTORY": str(tmp_path)})
