@@ -429,6 +429,10 @@ pub struct ReferenceSpeed {
     ground_extrapolated: f64,
     ground_good_run: u32,
     ground_rejections: u64,
+    /// The estimate rests on the braked wheels alone since the ground speed was lost (braking,
+    /// no accelerometer): a lower bound, not a prediction a returning ground speed could jump
+    /// from (see `check_ground`).
+    wheels_only: bool,
     /// Time (s) since the estimate was last anchored to the ground speed or free-rolling wheels.
     dead_reckoning_s: f64,
     /// Fastest wheel of the previous update and its filtered slope (m/s²).
@@ -455,6 +459,7 @@ impl ReferenceSpeed {
             ground_extrapolated: 0.0,
             ground_good_run: 0,
             ground_rejections: 0,
+            wheels_only: false,
             dead_reckoning_s: 0.0,
             fastest_prev: None,
             fastest_slope: 0.0,
@@ -491,6 +496,15 @@ impl ReferenceSpeed {
             .ax_mps2
             .filter(|a| a.is_finite() && a.abs() <= MAX_ABS_AX_MPS2);
         self.update_wheel_slope(&wheels, dt);
+        // Set while braking with neither the ground speed nor an accelerometer; cleared only
+        // when the wheels roll freely again or the ground speed is used (not when `ax` comes
+        // back: with VEHICLE_MOTION it returns with the ground speed, in the update that judges
+        // the ground speed against this estimate).
+        if !input.braking {
+            self.wheels_only = false;
+        } else if input.ground_mps.is_none() && ax.is_none() {
+            self.wheels_only = true;
+        }
 
         // The acceleration the estimate follows (before the standstill and slope bounds).
         let accel = match ax {
@@ -517,6 +531,7 @@ impl ReferenceSpeed {
                     self.v = g;
                 }
                 self.ground_ever_used = true;
+                self.wheels_only = false;
                 self.observe(g, ax.map(|_| accel), dt);
                 self.dead_reckoning_s = 0.0;
                 (g, RefSource::Ground)
@@ -636,7 +651,12 @@ impl ReferenceSpeed {
         // The jump rule needs a ground history: an estimate that only the wheels have set (a
         // start mid-stop, when the wheel speeds came first) is a lower bound while braking, not
         // a prediction the first ground samples must match.
-        if self.initialized && self.ground_ever_used {
+        // Nor while the estimate rests on braked wheels alone since the ground speed was lost:
+        // with locked wheels and no accelerometer it falls with them, and the ground speed that
+        // comes back (VEHICLE_MOTION after a timeout) would be a jump from it until the end of
+        // the stop. A ground speed present but doubted keeps the rule (`wheels_only` is set only
+        // by its absence).
+        if self.initialized && self.ground_ever_used && !self.wheels_only {
             let predicted = self.ground_used.unwrap_or(self.v) + accel * dt;
             let tol =
                 cfg.ground_max_jump_mps + cfg.ground_jump_growth_mps_per_s * self.dead_reckoning_s;

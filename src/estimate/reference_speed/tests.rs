@@ -785,3 +785,66 @@ fn a_start_mid_stop_takes_the_ground_speed_that_comes_after_the_wheels() {
         }
     }
 }
+
+/// Braking with all wheels locked, the ground speed lost for 0.3 s (VEHICLE_MOTION timed out)
+/// and then back, true: it is used again after the recovery count, not rejected as a jump from
+/// the locked wheels' estimate for the rest of the stop. Without an accelerometer, and with the
+/// accelerometer on VEHICLE_MOTION too (lost and back with the ground speed, in one update).
+#[test]
+fn ground_speed_back_after_a_loss_with_locked_wheels_and_no_accelerometer_is_used_again() {
+    for ax_on_vehicle_motion in [false, true] {
+        ground_back_after_a_loss(ax_on_vehicle_motion);
+    }
+}
+
+fn ground_back_after_a_loss(ax_on_vehicle_motion: bool) {
+    let cfg = cfg();
+    let stop = Stop::new(27.8, 8.0, [1.0; 4]);
+    let mut est = ReferenceSpeed::new(&cfg);
+    let mut back_at = None;
+    for k in 0..2500 {
+        let t = k as f64 * DT;
+        let mut input = stop.input(t);
+        let lost = (1.0..1.3).contains(&t);
+        if lost || !ax_on_vehicle_motion {
+            input.ax_mps2 = None;
+        }
+        input.ground_mps = (!lost).then_some(stop.v(t));
+        let out = est.update(&input);
+        if t >= 1.3 && back_at.is_none() && out.source == RefSource::Ground {
+            back_at = Some(t);
+        }
+        if let Some(b) = back_at {
+            if t > b {
+                assert!((out.v_mps - stop.v(t)).abs() < 0.05, "t {t}: {}", out.v_mps);
+            }
+        }
+    }
+    let back_at = back_at.expect("the ground speed was never used again");
+    let n = cfg.ground_recover_updates as f64;
+    assert!(
+        back_at <= 1.3 + (n + 1.0) * DT,
+        "ax on VEHICLE_MOTION {ax_on_vehicle_motion}: used again at {back_at} s"
+    );
+}
+
+/// The same stop with the ground speed present but glitching +5 m/s for 0.1 s: without an
+/// accelerometer the jump rule still rejects it (only a *lost* ground speed lifts the rule).
+#[test]
+fn a_doubted_ground_speed_without_an_accelerometer_keeps_the_jump_rule() {
+    let stop = Stop::new(27.8, 8.0, [0.15; 4]);
+    let mut est = ReferenceSpeed::new(&cfg());
+    for k in 0..2000 {
+        let t = k as f64 * DT;
+        let mut input = stop.input(t);
+        input.ax_mps2 = None;
+        let glitch = if (1.0..1.1).contains(&t) { 5.0 } else { 0.0 };
+        input.ground_mps = Some(stop.v(t) + glitch);
+        let out = est.update(&input);
+        if (1.0..1.1).contains(&t) {
+            assert_ne!(out.source, RefSource::Ground, "t {t}: the glitch was used");
+            assert!(out.v_mps < stop.v(t) + 1.0, "t {t}: {}", out.v_mps);
+        }
+    }
+    assert_eq!(est.ground_rejections(), 100);
+}
