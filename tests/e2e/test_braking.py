@@ -305,7 +305,9 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
     # +7.89 % once at opposite mu, both without an absd fault). Such a run is repeated, up to
     # TIMER_ATTEMPTS in all, its figures kept and printed. If every attempt stalled, the least
     # stalled one (shortest WHEEL_SPEEDS gap) is judged, as every run was before this rule,
-    # without the wheel-fault check.
+    # without the wheel-fault check. A run whose plant fell behind its clock without such a gap
+    # (timer_mode.fell_behind: steps integrated on a held command) is repeated the same way; it
+    # keeps the wheel-fault check.
     attempts = []
     for attempt in range(TIMER_ATTEMPTS):
         run = timer_mode.run(name, start_absd, out_dir / f"capture-timer-{name}-{attempt}.log")
@@ -313,9 +315,12 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
         text = timer_mode.describe(name, fig)
         print(f"\nattempt {attempt + 1}: {text}")
         attempts.append((run, fig, text))
-        if not timer_mode.stalled(fig):
+        if not (timer_mode.stalled(fig) or timer_mode.fell_behind(fig)):
             break
-    run, fig, text = min(attempts, key=lambda a: a[1]["max_ws_gap_ms"])
+    # A run whose plant fell behind its clock is repeated too (timer_mode.fell_behind); the
+    # judged one is the first that neither stalled nor fell behind, else the least stalled.
+    run, fig, text = min(attempts, key=lambda a: (timer_mode.stalled(a[1]) or timer_mode.fell_behind(a[1]),
+                                                  a[1]["max_ws_gap_ms"]))
     stalled = timer_mode.stalled(fig)
     _keep(run.result, out_dir, "absd-timer")
     fig["attempts"] = [t for _, _, t in attempts]

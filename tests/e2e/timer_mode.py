@@ -39,6 +39,14 @@ def stalled(fig: dict) -> bool:
     """The run's plant left WHEEL_SPEEDS out for the wheel-speed timeout (``TimerRun.figures``)."""
     return fig["max_ws_gap_ms"] >= WHEEL_TIMEOUT_MS
 
+
+def fell_behind(fig: dict) -> bool:
+    """The run's plant fell behind its own clock and integrated steps on a held command (its
+    ``catch_up_steps``): in the guest a run at 1 kHz has none, and a run with some is a plant that
+    did not keep the closed loop the test compares (CI, 2026-12-25: opposite mu +1.64 % with 6
+    steps caught up and a 3.9 ms gap, every absd figure clean; -0.03 % in the repeat)."""
+    return (fig["catch_up_share"] or 0.0) > 0.0
+
 _LATE = re.compile(r"lateness p50 ([\d.]+) us p99 ([\d.]+) us max ([\d.]+) us")
 #: A wheel-speed input that came back during the stop (absd's log): each one was a fault while
 #: the plant kept sending, i.e. a wheel without ABS on legitimate traffic. The fault at the end
