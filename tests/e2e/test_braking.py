@@ -315,12 +315,10 @@ def test_timer_mode_braking_matches_lockstep(name, start_absd, out_dir, results)
         text = timer_mode.describe(name, fig)
         print(f"\nattempt {attempt + 1}: {text}")
         attempts.append((run, fig, text))
-        if not (timer_mode.stalled(fig) or timer_mode.fell_behind(fig)):
+        if not timer_mode.repeat(fig):
             break
-    # A run whose plant fell behind its clock is repeated too (timer_mode.fell_behind); the
-    # judged one is the first that neither stalled nor fell behind, else the least stalled.
-    run, fig, text = min(attempts, key=lambda a: (timer_mode.stalled(a[1]) or timer_mode.fell_behind(a[1]),
-                                                  a[1]["max_ws_gap_ms"]))
+    # The judged run: the first that neither stalled nor fell behind, else the least stalled.
+    run, fig, text = min(attempts, key=lambda a: (timer_mode.repeat(a[1]), a[1]["max_ws_gap_ms"]))
     stalled = timer_mode.stalled(fig)
     _keep(run.result, out_dir, "absd-timer")
     fig["attempts"] = [t for _, _, t in attempts]

@@ -47,6 +47,12 @@ def fell_behind(fig: dict) -> bool:
     steps caught up and a 3.9 ms gap, every absd figure clean; -0.03 % in the repeat)."""
     return (fig["catch_up_share"] or 0.0) > 0.0
 
+
+def repeat(fig: dict) -> bool:
+    """The run is not the comparison's premise and is repeated: it stalled or fell behind."""
+    return stalled(fig) or fell_behind(fig)
+
+
 _LATE = re.compile(r"lateness p50 ([\d.]+) us p99 ([\d.]+) us max ([\d.]+) us")
 #: A wheel-speed input that came back during the stop (absd's log): each one was a fault while
 #: the plant kept sending, i.e. a wheel without ABS on legitimate traffic. The fault at the end
