@@ -16,10 +16,6 @@ use crate::support;
 
 use absd::config::Resolved;
 use absd::frame::Frame;
-use absd::runtime::core::{Core, StepContext};
-use absd::runtime::rx::RxDecoder;
-use absd::runtime::snapshot::Snapshot;
-use absd::runtime::telemetry::Counters;
 use proptest::prelude::*;
 use std::fmt::Write as _;
 use support::*;
@@ -208,10 +204,7 @@ impl Rng {
 
 /// Runs `steps` steps; returns the number of commands sent.
 fn drive(r: &Resolved, steps: u64, seed: u64) -> u64 {
-    let mut core = Core::new(r).expect("an accepted configuration builds");
-    let mut rx = RxDecoder::new(&r.plan.slots);
-    let snap = Snapshot::default();
-    let counters = Counters::default();
+    let mut rig = CoreRig::new(r);
     let period_ns = r.plan.period_ns.max(1);
     let slow_every = (10_000_000 / period_ns).max(1);
     let mut rng = Rng(seed | 1);
@@ -220,10 +213,6 @@ fn drive(r: &Resolved, steps: u64, seed: u64) -> u64 {
     let (mut c_ws, mut c_vm, mut c_db) = (0u8, 0u8, 0u8);
     let mut driver_sent_q = f64::NAN;
     let mut sent = 0;
-    let ctx = StepContext {
-        bus_up: true,
-        ..Default::default()
-    };
     for k in 0..steps {
         let now = k * period_ns;
         let mut frames: Vec<Frame> = vec![];
@@ -264,19 +253,18 @@ fn drive(r: &Resolved, steps: u64, seed: u64) -> u64 {
             _ => {}
         }
         for (i, f) in frames.iter().enumerate() {
-            let accepted = rx.handle(f, now, &snap, &counters) == Some(dref.slot);
+            let accepted = rig.receive(f, now) == Some(dref.slot);
             // Garbage that passes the driver message's 8-bit CRC and its
             // counter by chance (about 1 in 1000 here) is the driver's word
             // as far as any receiver can tell: the bound is its value until
             // the sender's next frame, which absd then rejects for its
             // counter and must not answer with a command above it.
             let garbage_taken = Some(i) == garbage && accepted;
-            if garbage_taken && rx.values(dref.slot)[dref.value].is_finite() {
-                driver_sent_q = rx.values(dref.slot)[dref.value];
+            if garbage_taken && rig.rx.values(dref.slot)[dref.value].is_finite() {
+                driver_sent_q = rig.rx.values(dref.slot)[dref.value];
             }
         }
-        core.read_inputs(&snap);
-        let out = core.step(now, ctx, &mut |_| {});
+        let out = rig.step(now);
         if let Some(f) = out.command {
             let c = decode_command(&f);
             for p in c.bar {
@@ -405,14 +393,8 @@ fn extreme_configs_run_the_threaded_daemon() {
 #[test]
 fn a_counter_break_on_the_driver_withholds_commands_until_its_next_sample() {
     let r = frame_config();
-    let mut core = Core::new(&r).unwrap();
-    let mut rx = RxDecoder::new(&r.plan.slots);
-    let (snap, counters) = (Snapshot::default(), Counters::default());
+    let mut rig = CoreRig::new(&r);
     let period_ns = r.plan.period_ns;
-    let ctx = StepContext {
-        bus_up: true,
-        ..Default::default()
-    };
     let (mut c_ws, mut c_db) = (0u8, 0u8);
     let mut sent: Vec<Option<f64>> = vec![];
     for k in 0..100u64 {
@@ -432,10 +414,9 @@ fn a_counter_break_on_the_driver_withholds_commands_until_its_next_sample() {
         frames.push(wheel_speeds([Some(20.0 / 0.31); 4], c_ws));
         c_ws = (c_ws + 1) & 15;
         for f in &frames {
-            rx.handle(f, now, &snap, &counters);
+            rig.receive(f, now);
         }
-        core.read_inputs(&snap);
-        let out = core.step(now, ctx, &mut |_| {});
+        let out = rig.step(now);
         sent.push(out.command.map(|f| decode_command(&f).bar[0]));
     }
     assert!(sent[20..50].iter().all(|&c| c == Some(100.0)), "{sent:?}");

@@ -365,23 +365,13 @@ fn a_second_sender_past_the_idle_steps_is_one_second_sender_compromise() {
 /// wheel usable, and every frame the core takes answered with a command.
 #[test]
 fn frames_lost_in_a_row_twice_close_together_are_no_second_sender() {
-    use absd::runtime::core::{Core, StepContext};
-    use absd::runtime::rx::RxDecoder;
-    use absd::runtime::snapshot::Snapshot;
-    use absd::runtime::telemetry::Counters;
     // A wheel-speed timeout of 20 ms: with the e2e config's 5 ms a gap of 4
     // frames plus the rejected one is a silence, which a restart explains.
     let r = test_config(&[
         ("loop.idle_timeout_periods", "5000"),
         ("supervisor.wheel_speed_timeout_periods", "20"),
     ]);
-    let mut core = Core::new(&r).unwrap();
-    let mut rx = RxDecoder::new(&r.plan.slots);
-    let (snap, counters) = (Snapshot::default(), Counters::default());
-    let ctx = StepContext {
-        bus_up: true,
-        ..Default::default()
-    };
+    let mut rig = CoreRig::new(&r);
     let ws_slot = r.plan.wheels[0].slot;
     // Frames 100-103 and 120-124 are lost: two gaps 16 frames apart.
     let lost = |k: u64| (100..104).contains(&k) || (120..125).contains(&k);
@@ -398,17 +388,19 @@ fn frames_lost_in_a_row_twice_close_together_are_no_second_sender() {
         }
         let mut triggered = false;
         for f in &frames {
-            triggered |= rx.handle(f, now, &snap, &counters) == Some(ws_slot);
+            triggered |= rig.receive(f, now) == Some(ws_slot);
         }
         if triggered {
-            core.read_inputs(&snap);
-            let out = core.step(now, ctx, &mut |_| {});
+            let out = rig.step(now);
             steps += 1;
             commands += u64::from(out.command.is_some());
         }
     }
-    assert_eq!(core.compromises(), 0, "no second sender");
-    assert!(core.report.iter().all(|w| w.usable), "every wheel usable");
+    assert_eq!(rig.core.compromises(), 0, "no second sender");
+    assert!(
+        rig.core.report.iter().all(|w| w.usable),
+        "every wheel usable"
+    );
     // 400 frames, 9 lost, 2 rejected (the first after each gap).
     assert_eq!(steps, 400 - 9 - 2);
     assert_eq!(commands, steps);

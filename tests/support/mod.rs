@@ -1,15 +1,20 @@
 //! The one support module of the Rust test binaries (`mod support;` in each): the test configs
 //! (the e2e test config and any config file, with dotted-key overrides as `ABSD__` variables
 //! give them), `absd` as a user runs it, an independent bit packer and CRC-8 (so the tests do
-//! not check absd's codec against itself), the abs.dbc frames the plant sends, and a lockstep
-//! harness on the memory bus. (The counting allocator is `tests/alloc_count`, apart: it
+//! not check absd's codec against itself), the abs.dbc frames the plant sends, a lockstep
+//! harness on the memory bus, and the control thread's step on the test's own thread
+//! ([`CoreRig`]). (The counting allocator is `tests/alloc_count`, apart: it
 //! replaces the global allocator of the binary that declares it.)
 #![allow(dead_code)]
 
 use absd::can_io::memory::{self, TestPort};
 use absd::config::{self, ConfigError, EnvSource, Resolved};
 use absd::frame::{make_id, Frame};
+use absd::runtime::core::{Core, StepContext, StepOutputs};
 use absd::runtime::daemon::{start, Running, StartOptions};
+use absd::runtime::rx::RxDecoder;
+use absd::runtime::snapshot::Snapshot;
+use absd::runtime::telemetry::Counters;
 use embedded_can::Frame as _;
 use std::collections::HashMap;
 use std::io::Write;
@@ -289,6 +294,44 @@ pub struct StepFrames {
 impl StepFrames {
     pub fn page0(&self) -> Option<StatusPage0> {
         self.status.iter().find_map(|f| decode_status(f).1)
+    }
+}
+
+/// The control thread's step without its threads: the receive decoder and the core on the
+/// test's thread, so that the test sees every frame's verdict and every step exactly (and a
+/// per-thread allocation count covers them).
+pub struct CoreRig {
+    pub core: Core,
+    pub rx: RxDecoder,
+    pub snap: Snapshot,
+    pub counters: Counters,
+    /// The step's context: the bus up, nothing else.
+    pub ctx: StepContext,
+}
+
+impl CoreRig {
+    pub fn new(r: &Resolved) -> CoreRig {
+        CoreRig {
+            core: Core::new(r).expect("an accepted configuration builds"),
+            rx: RxDecoder::new(&r.plan.slots),
+            snap: Snapshot::default(),
+            counters: Counters::default(),
+            ctx: StepContext {
+                bus_up: true,
+                ..Default::default()
+            },
+        }
+    }
+
+    /// Decodes one received frame stamped `now_ns`; the slot it published, if any.
+    pub fn receive(&mut self, f: &Frame, now_ns: u64) -> Option<usize> {
+        self.rx.handle(f, now_ns, &self.snap, &self.counters)
+    }
+
+    /// One step of the core at `now_ns` on what was received (events dropped).
+    pub fn step(&mut self, now_ns: u64) -> StepOutputs {
+        self.core.read_inputs(&self.snap);
+        self.core.step(now_ns, self.ctx, &mut |_| {})
     }
 }
 
