@@ -670,7 +670,13 @@ impl WheelController for TwoTimeScale {
                 // under control to the useful range instead (no pass-through
                 // while below the driver) left none, but cost up to 1.6 % on
                 // split μ (the high-μ wheels re-apply more slowly): measured
-                // on the base matrix sweep, docs/results.md.
+                // on the base matrix sweep, docs/results.md. What remains
+                // (runs of 2-3 periods after the search's largest moves) was
+                // not removed at its cause either: slewing λr's centre, a
+                // smaller largest move of the search, or testing the torque
+                // wanted before the lag inversion, each
+                // cost the base sweep (docs/results.md, "The pass-through
+                // that remains").
                 let (lo, hi) = m.effective_range(t_pred);
                 let hi = if cmd >= s.driver && cmd - ff >= s.driver {
                     f64::INFINITY
