@@ -1,4 +1,4 @@
-//! The 1 kHz path allocates nothing (ARCHITECTURE.md's invariants; the brief's standard): what the
+//! The 1 kHz path allocates nothing (ARCHITECTURE.md's invariants): what the
 //! control thread does per step, from the received frame to the command and status frames. The
 //! receive decoder, `Core::read_inputs`, `Core::step` (supervision, the four two-time-scale laws
 //! with their adaptive references, the cross-wheel limit, the command and status encoding), the
